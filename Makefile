@@ -1,0 +1,29 @@
+# One entry point for set-up, the main job, the tests and the benchmarks.
+# Every target creates .venv if it is missing and installs the package with its test extras.
+PYTHON ?= python3
+VENV := .venv
+PY := $(VENV)/bin/python
+STAMP := $(VENV)/.installed
+OUT ?= results
+
+.PHONY: demo test bench install clean
+
+$(STAMP): pyproject.toml
+	test -x $(PY) || $(PYTHON) -m venv $(VENV)
+	$(PY) -m pip install --quiet --upgrade pip
+	$(PY) -m pip install --quiet -e '.[test]'
+	touch $(STAMP)
+
+install: $(STAMP)
+
+demo: $(STAMP)
+	MPLBACKEND=Agg $(VENV)/bin/liveteach demo --out $(OUT)
+
+test: $(STAMP)
+	MPLBACKEND=Agg $(PY) -m pytest
+
+bench: $(STAMP)
+	MPLBACKEND=Agg $(PY) benchmarks/run.py
+
+clean:
+	rm -rf $(VENV) results
