@@ -1,1 +1,14 @@
-"""liveteach."""
+"""liveteach: teach a robot while it works.
+
+Motion models (GMM/GMR over a phase, the mini-batched partial-demonstration update, HMMs with
+Gaussian-mixture emissions), shared-control laws, and MuJoCo worlds for the experiments of the
+teleoperation paper and the SAPHARI report. See the README for a tour.
+"""
+from .gmm import GMM
+from .partial import direct_update, partial_update, refit_update
+from .phase import DiscretePhase, RhythmicPhase, wrap, wrap_centered
+
+__version__ = "0.1.0"
+
+__all__ = ["GMM", "partial_update", "refit_update", "direct_update", "RhythmicPhase",
+           "DiscretePhase", "wrap", "wrap_centered", "__version__"]

@@ -17,7 +17,6 @@ from __future__ import annotations
 from typing import Mapping
 
 import numpy as np
-from scipy.linalg import solve_triangular
 
 LOG_2PI = float(np.log(2.0 * np.pi))
 
@@ -47,7 +46,7 @@ def check_periodic(periodic: Mapping[int, float] | None, n_dims: int) -> dict[in
 
 
 def wrap_columns(diff: np.ndarray, periodic: Mapping[int, float]) -> np.ndarray:
-    """Wrap the periodic columns (last axis) of an array of differences into ``[-P/2, P/2)``, in place.
+    """Wrap the periodic columns (last axis) of an array of differences into ``[-P/2, P/2]``, in place.
 
     Parameters
     ----------
@@ -60,10 +59,9 @@ def wrap_columns(diff: np.ndarray, periodic: Mapping[int, float]) -> np.ndarray:
     """
     for dim, period in periodic.items():
         col = diff[..., dim]
-        half = 0.5 * period
-        col += half
-        np.mod(col, period, out=col)
-        col -= half
+        # x - P*rint(x/P): a few SIMD passes, many times faster than np.mod. Exact halves
+        # (x = +-P/2) stay where they are, so the range is [-P/2, P/2].
+        col -= period * np.rint(col * (1.0 / period))
     return diff
 
 
@@ -142,12 +140,9 @@ def precision_cholesky(chol: np.ndarray) -> np.ndarray:
     -------
     P : array, shape (K, D, D), with ``inv(cov[k]) = P[k] @ P[k].T``.
     """
-    K, D, _ = chol.shape
-    eye = np.eye(D)
-    out = np.empty_like(chol)
-    for k in range(K):
-        out[k] = solve_triangular(chol[k], eye, lower=True).T
-    return out
+    inv = np.linalg.inv(chol)  # batched; the inverse of a lower-triangular matrix is lower
+    # LU round-off can leave ~1e-17 above the diagonal: keep the factor exactly triangular.
+    return np.swapaxes(np.tril(inv), 1, 2)
 
 
 def log_gaussian(diff: np.ndarray, prec_chol: np.ndarray) -> np.ndarray:
@@ -208,7 +203,9 @@ def normalize_log_weights(log_w: np.ndarray, axis: int = 0) -> tuple[np.ndarray,
     m = np.max(log_w, axis=axis, keepdims=True)
     # An all -inf column (impossible under finite parameters) would give NaN: keep it finite.
     m = np.where(np.isfinite(m), m, 0.0)
-    w = np.exp(log_w - m)
+    # Clipping at -700 keeps exp out of the subnormal range (two orders of magnitude slower)
+    # and changes a weight by less than 1e-304 relative to the largest one.
+    w = np.exp(np.maximum(log_w - m, -700.0))
     s = np.sum(w, axis=axis, keepdims=True)
     w /= s
     return w, np.squeeze(np.log(s) + m, axis=axis)

@@ -1,0 +1,542 @@
+"""Gaussian mixture model over (phase, position) with EM and Gaussian mixture regression (GMR).
+
+The model follows the teleoperation paper, section II: full covariances, standard EM with
+``reg_covar * I`` in every M-step, and GMR for retrieval. Any dimension can be periodic
+(``periodic={dim: period}``); a periodic value is seen by component k as
+``mu_k + wrap(x - mu_k)`` with ``wrap`` into ``[-P/2, P/2)`` in every pdf, E-step, M-step sum and
+GMR term, and periodic means are wrapped into ``[0, P)`` after every M-step (DESIGN decision 1).
+
+A fitted model is a value: its arrays are read-only, ``em_step`` and the partial update return new
+models, and the per-component terms that GMR needs are computed once and cached.
+"""
+from __future__ import annotations
+
+import math
+from typing import Mapping, Sequence
+
+import numpy as np
+
+from . import io as _io
+from .gaussian import (LOG_2PI, NotPositiveDefiniteError, check_finite_2d, check_periodic,
+                       cholesky_factors, differences, normalize_log_weights, precision_cholesky,
+                       symmetrize, wrap_values)
+from .quadratic import Design
+
+_FLOOR = 10 * np.finfo(float).eps  # added to responsibility sums, as scikit-learn does
+
+
+def _readonly(a: np.ndarray) -> np.ndarray:
+    a = np.array(a, dtype=float, copy=True)
+    a.flags.writeable = False
+    return a
+
+
+def m_step(design: Design, resp_kn: np.ndarray, m_old: np.ndarray, masks,
+           reg_covar: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Standard M-step from responsibilities, computed from moments about the old means.
+
+    With ``d_ik = x_i - mu_k`` (wrapped on periodic dimensions), ``N_k = sum_i r_ik`` and
+    ``delta_k = sum_i r_ik d_ik / N_k``: ``mu_k' = mu_k + delta_k`` (which is ``sum_i r_ik x_i / N_k``
+    with periodic values unwrapped around ``mu_k``) and
+    ``S_k' = sum_i r_ik (d_ik - delta_k)(d_ik - delta_k)^T / N_k + reg_covar I``.
+
+    Parameters
+    ----------
+    design : Design of the data X, shape (N, D)
+    resp_kn : array, shape (K, N), columns summing to one
+    m_old : array, shape (K, D), old means in the design's centred frame
+    masks : the design's shift masks for ``m_old``
+    reg_covar : float
+
+    Returns
+    -------
+    priors (K,), means (K, D) wrapped into the period, covariances (K, D, D)
+    """
+    D = design.d
+    S0, S1, S2 = design.moments(resp_kn, m_old, masks)
+    nk = S0 + _FLOOR
+    delta = S1 / nk[:, None]
+    cov = (S2 - delta[:, :, None] * S1[:, None, :] - S1[:, :, None] * delta[:, None, :]
+           + S0[:, None, None] * delta[:, :, None] * delta[:, None, :]) / nk[:, None, None]
+    cov = symmetrize(cov)
+    cov[:, np.arange(D), np.arange(D)] += reg_covar
+    means = wrap_values(m_old + delta + design.centre, design.periodic)
+    return nk / nk.sum(), means, cov
+
+
+class GMM:
+    """Gaussian mixture model with full covariances and optional periodic dimensions.
+
+    Parameters
+    ----------
+    n_components : int
+        Number of Gaussians K, >= 1.
+    periodic : mapping dim -> period, optional
+        Periodic dimensions, e.g. ``{0: 2*np.pi}`` for a rhythmic phase in column 0.
+    reg_covar : float
+        Added to the diagonal of every covariance in every M-step (the seed's ``eps I``), >= 0.
+    tol : float
+        EM stops when the mean log-likelihood per sample changes by less than ``tol``.
+    max_iter : int
+        Maximum number of EM iterations.
+    init : {"phase", "kmeans++"}
+        ``"phase"`` (default, deterministic): the data are cut into K consecutive bins of equal
+        width along column ``init_dim`` (the phase) and each component starts from its bin's mean
+        and covariance, as LfD toolkits do. ``"kmeans++"``: k-means++ seeding (with
+        ``random_state``) followed by a few Lloyd iterations on standardised data.
+    init_dim : int
+        Column used by the phase initialisation (default 0).
+    random_state : int or numpy Generator, optional
+        Seed for ``init="kmeans++"`` and for ``sample``.
+
+    Attributes
+    ----------
+    priors : array, shape (K,)
+    means : array, shape (K, D)
+    covariances : array, shape (K, D, D)
+    n_iter_ : int
+        EM iterations run by ``fit``.
+    converged_ : bool
+    n_samples_ : int
+        Number of samples the model was fitted to (used by the direct-update baseline).
+    """
+
+    def __init__(self, n_components: int, periodic: Mapping[int, float] | None = None,
+                 reg_covar: float = 1e-6, tol: float = 1e-5, max_iter: int = 500,
+                 init: str = "phase", init_dim: int = 0, random_state=None):
+        if isinstance(n_components, bool) or not isinstance(n_components, (int, np.integer)) \
+                or n_components < 1:
+            raise ValueError(f"n_components must be an integer >= 1, got {n_components!r}")
+        reg_covar = float(reg_covar)
+        if not np.isfinite(reg_covar) or reg_covar < 0:
+            raise ValueError(f"reg_covar must be finite and >= 0, got {reg_covar!r}")
+        if not float(tol) >= 0:
+            raise ValueError(f"tol must be >= 0, got {tol!r}")
+        if int(max_iter) < 1:
+            raise ValueError(f"max_iter must be >= 1, got {max_iter!r}")
+        if init not in ("phase", "kmeans++"):
+            raise ValueError(f"init must be 'phase' or 'kmeans++', got {init!r}")
+        self.n_components = int(n_components)
+        self.periodic = dict(periodic or {})
+        self.reg_covar = reg_covar
+        self.tol = float(tol)
+        self.max_iter = int(max_iter)
+        self.init = init
+        self.init_dim = int(init_dim)
+        self.random_state = random_state
+        self.n_iter_ = 0
+        self.converged_ = False
+        self.n_samples_ = 0
+        self._params = None
+
+    # ------------------------------------------------------------------ construction
+    @classmethod
+    def from_params(cls, priors, means, covariances, periodic: Mapping[int, float] | None = None,
+                    reg_covar: float = 1e-6, **kwargs) -> "GMM":
+        """A model from given parameters, validated.
+
+        Parameters
+        ----------
+        priors : array, shape (K,), positive, summing to one
+        means : array, shape (K, D)
+        covariances : array, shape (K, D, D), symmetric positive definite
+        periodic : mapping dim -> period, optional
+        reg_covar : float
+        **kwargs : further constructor arguments (tol, max_iter, ...)
+
+        Returns
+        -------
+        GMM
+        """
+        priors = np.asarray(priors, dtype=float)
+        means = np.asarray(means, dtype=float)
+        covariances = np.asarray(covariances, dtype=float)
+        if priors.ndim != 1:
+            raise ValueError(f"priors must have shape (K,), got {priors.shape}")
+        K = priors.shape[0]
+        if means.ndim != 2 or means.shape[0] != K:
+            raise ValueError(f"means must have shape ({K}, D), got {means.shape}")
+        D = means.shape[1]
+        if covariances.shape != (K, D, D):
+            raise ValueError(f"covariances must have shape ({K}, {D}, {D}), got "
+                             f"{covariances.shape}")
+        model = cls(K, periodic=periodic, reg_covar=reg_covar, **kwargs)
+        model._set_params(priors, means, covariances)
+        return model
+
+    def _new(self, priors, means, covariances) -> "GMM":
+        """A model with the same settings and new parameters."""
+        m = GMM(self.n_components, self.periodic, self.reg_covar, self.tol, self.max_iter,
+                self.init, self.init_dim, self.random_state)
+        m.n_samples_ = self.n_samples_
+        m._set_params(priors, means, covariances)
+        return m
+
+    def _set_params(self, priors, means, covariances) -> None:
+        priors = np.asarray(priors, dtype=float)
+        means = np.asarray(means, dtype=float)
+        covariances = np.asarray(covariances, dtype=float)
+        K, D = means.shape
+        if not np.all(np.isfinite(priors)) or np.any(priors <= 0):
+            raise ValueError(f"priors must be finite and > 0, got {priors}")
+        if abs(priors.sum() - 1.0) > 1e-6:
+            raise ValueError(f"priors must sum to 1, they sum to {priors.sum():.9g}")
+        if not np.all(np.isfinite(means)):
+            k = int(np.argwhere(~np.isfinite(means))[0][0])
+            raise ValueError(f"means of component {k} are not finite")
+        if not np.allclose(covariances, np.swapaxes(covariances, 1, 2), rtol=1e-8, atol=1e-12):
+            k = int(np.argmax(np.abs(covariances - np.swapaxes(covariances, 1, 2)).max(axis=(1, 2))))
+            raise NotPositiveDefiniteError(f"covariance of component {k} is not symmetric")
+        self.periodic = check_periodic(self.periodic, D)
+        chol = cholesky_factors(covariances)
+        self._params = (_readonly(priors / priors.sum()), _readonly(wrap_values(means,
+                                                                               self.periodic)),
+                        _readonly(covariances))
+        self._prec_chol = precision_cholesky(chol)
+        self._prec_chol.flags.writeable = False
+        self._precisions = np.matmul(self._prec_chol, np.swapaxes(self._prec_chol, 1, 2))
+        self._log_priors = np.log(self._params[0])
+        log_det_half = np.log(np.diagonal(self._prec_chol, axis1=1, axis2=2)).sum(axis=1)
+        self._log_const = self._log_priors + log_det_half - 0.5 * D * LOG_2PI
+        self._gmr_cache: dict = {}
+
+    def _require_fitted(self):
+        if self._params is None:
+            raise ValueError("this GMM has no parameters yet: call fit(X) or use GMM.from_params")
+
+    @property
+    def priors(self) -> np.ndarray:
+        """Mixing weights, shape (K,)."""
+        self._require_fitted()
+        return self._params[0]
+
+    @property
+    def means(self) -> np.ndarray:
+        """Component means, shape (K, D)."""
+        self._require_fitted()
+        return self._params[1]
+
+    @property
+    def covariances(self) -> np.ndarray:
+        """Component covariances, shape (K, D, D)."""
+        self._require_fitted()
+        return self._params[2]
+
+    @property
+    def n_dims(self) -> int:
+        """Number of dimensions D."""
+        return self.means.shape[1]
+
+    # ------------------------------------------------------------------ validation helpers
+    def _check_X(self, X, name: str = "X") -> np.ndarray:
+        return check_finite_2d(X, name, n_cols=self.n_dims if self._params is not None else None)
+
+    # ------------------------------------------------------------------ EM
+    def _log_weighted(self, design: Design):
+        """log(pi_k N(x_i; mu_k, S_k)), shape (K, N), with the local means and shift masks."""
+        m = design.local_means(self.means)
+        masks = design.shift_masks(m)
+        return design.log_densities(m, self._precisions, self._log_const, masks=masks), m, masks
+
+    def _e_step(self, design: Design):
+        log_w, m, masks = self._log_weighted(design)
+        resp, log_norm = normalize_log_weights(log_w, axis=0)
+        return resp, float(np.mean(log_norm)), m, masks
+
+    def em_step(self, X) -> "GMM":
+        """One standard EM iteration (E-step then M-step with ``reg_covar``), as a new model.
+
+        Parameters
+        ----------
+        X : array, shape (N, D)
+
+        Returns
+        -------
+        GMM
+        """
+        self._require_fitted()
+        design = Design(self._check_X(X), self.periodic)
+        resp, _, m, masks = self._e_step(design)
+        return self._new(*m_step(design, resp, m, masks, self.reg_covar))
+
+    def fit(self, X) -> "GMM":
+        """Fit by EM until the mean log-likelihood changes by less than ``tol``.
+
+        Parameters
+        ----------
+        X : array, shape (N, D), N >= n_components; column ``init_dim`` is the phase for the
+            default initialisation.
+
+        Returns
+        -------
+        self, with ``n_iter_``, ``converged_`` and ``n_samples_`` set.
+        """
+        X = check_finite_2d(X, "X")
+        N, D = X.shape
+        if N < self.n_components:
+            raise ValueError(f"X has {N} samples, fewer than n_components={self.n_components}")
+        self.periodic = check_periodic(self.periodic, D)
+        if not 0 <= self.init_dim < D:
+            raise ValueError(f"init_dim={self.init_dim} does not exist in data with {D} columns")
+        X = wrap_values(X, self.periodic)
+        design = Design(X, self.periodic)
+        self._set_params(*self._initial_params(X, design))
+        prev = -np.inf
+        self.converged_ = False
+        self.n_iter_ = 0
+        for it in range(1, self.max_iter + 1):
+            resp, ll, m, masks = self._e_step(design)
+            if abs(ll - prev) < self.tol:
+                self.converged_ = True
+                break
+            prev = ll
+            self._set_params(*m_step(design, resp, m, masks, self.reg_covar))
+            self.n_iter_ = it
+        self.n_samples_ = N
+        return self
+
+    def _initial_params(self, X: np.ndarray, design: Design):
+        if design.order is not None:  # responsibilities are in the design's row order
+            X = X[design.order]
+        K = self.n_components
+        N, D = X.shape
+        if self.init == "phase":
+            col = X[:, self.init_dim]
+            if self.init_dim in self.periodic:
+                lo, hi = 0.0, self.periodic[self.init_dim]
+            else:
+                lo, hi = float(col.min()), float(col.max())
+            if hi > lo:
+                labels = np.minimum(((col - lo) / (hi - lo) * K).astype(int), K - 1)
+            else:
+                labels = np.arange(N) * K // N
+            # A bin left empty (data covering part of the phase) takes points by rank instead.
+            if np.unique(labels).size < K:
+                labels = np.empty(N, dtype=int)
+                labels[np.argsort(col, kind="stable")] = np.arange(N) * K // N
+        else:
+            labels = _kmeanspp_labels(X, K, np.random.default_rng(self.random_state))
+        resp = np.zeros((K, N))
+        resp[labels, np.arange(N)] = 1.0
+        # Start the periodic means at the bin centres' circular mean so that wrapped differences
+        # of a bin are small; then one M-step from those responsibilities.
+        means0 = np.empty((K, D))
+        for k in range(K):
+            pts = X[labels == k]
+            means0[k] = _circular_mean(pts, self.periodic) if len(pts) else X.mean(axis=0)
+        m0 = design.local_means(means0)
+        return m_step(design, resp, m0, design.shift_masks(m0), self.reg_covar)
+
+    # ------------------------------------------------------------------ scoring
+    def score_samples(self, X) -> np.ndarray:
+        """Log-likelihood of each sample, shape (N,)."""
+        self._require_fitted()
+        design = Design(self._check_X(X), self.periodic)
+        return design.unsort(normalize_log_weights(self._log_weighted(design)[0], axis=0)[1])
+
+    def score(self, X) -> float:
+        """Mean log-likelihood per sample of X (shape (N, D))."""
+        return float(np.mean(self.score_samples(X)))
+
+    def responsibilities(self, X) -> np.ndarray:
+        """Posterior probability of each component for each sample, shape (N, K)."""
+        self._require_fitted()
+        design = Design(self._check_X(X), self.periodic)
+        return design.unsort(normalize_log_weights(self._log_weighted(design)[0], axis=0)[0]).T
+
+    def sample(self, n_samples: int, random_state=None) -> np.ndarray:
+        """Draw samples, periodic dimensions wrapped into their period.
+
+        Parameters
+        ----------
+        n_samples : int
+        random_state : int or Generator, optional (default: the model's ``random_state``)
+
+        Returns
+        -------
+        X : array, shape (n_samples, D)
+        """
+        self._require_fitted()
+        rng = np.random.default_rng(self.random_state if random_state is None else random_state)
+        counts = rng.multinomial(int(n_samples), self.priors)
+        chol = np.linalg.cholesky(self.covariances)
+        out = [self.means[k] + rng.standard_normal((c, self.n_dims)) @ chol[k].T
+               for k, c in enumerate(counts)]
+        X = np.concatenate(out, axis=0)
+        return wrap_values(X[rng.permutation(len(X))], self.periodic)
+
+    # ------------------------------------------------------------------ GMR
+    def _gmr_terms(self, in_dims: tuple[int, ...]):
+        terms = self._gmr_cache.get(in_dims)
+        if terms is not None:
+            return terms
+        D = self.n_dims
+        for d in in_dims:
+            if not 0 <= d < D:
+                raise ValueError(f"input dimension {d} does not exist in a model with {D} dims")
+        if len(set(in_dims)) != len(in_dims) or len(in_dims) >= D:
+            raise ValueError(f"in_dims must be distinct and leave at least one output, "
+                             f"got {in_dims} for D={D}")
+        out_dims = tuple(d for d in range(D) if d not in in_dims)
+        i, o = np.array(in_dims), np.array(out_dims)
+        S = self.covariances
+        S_ii = S[:, i[:, None], i[None, :]]
+        S_oi = S[:, o[:, None], i[None, :]]
+        S_oo = S[:, o[:, None], o[None, :]]
+        chol_ii = cholesky_factors(S_ii, "input covariance")
+        prec_ii = precision_cholesky(chol_ii)
+        # slope_k = S_oi S_ii^-1 = S_oi P P^T
+        slope = np.matmul(np.matmul(S_oi, prec_ii), np.swapaxes(prec_ii, 1, 2))
+        cond_cov = symmetrize(S_oo - np.matmul(slope, np.swapaxes(S_oi, 1, 2)))
+        log_norm = (self._log_priors + np.log(np.diagonal(prec_ii, axis1=1, axis2=2)).sum(1)
+                    - 0.5 * len(in_dims) * LOG_2PI)
+        mu_i = np.ascontiguousarray(self.means[:, i])
+        mu_o = np.ascontiguousarray(self.means[:, o])
+        periodic_in = {j: self.periodic[d] for j, d in enumerate(in_dims) if d in self.periodic}
+        periodic_out = {j: self.periodic[d] for j, d in enumerate(out_dims) if d in self.periodic}
+        scalar = None
+        if len(in_dims) == 1:
+            # Fast path for one scalar input: 1-D arrays, precision as a plain vector.
+            prec = prec_ii[:, 0, 0] ** 2
+            period = periodic_in.get(0)
+            scalar = (mu_i[:, 0].copy(), -0.5 * prec, log_norm.copy(), mu_o, slope[:, :, 0].copy(),
+                      period)
+        terms = dict(in_dims=in_dims, out_dims=out_dims, mu_i=mu_i, mu_o=mu_o, slope=slope,
+                     cond_cov=cond_cov, prec_ii=prec_ii, log_norm=log_norm,
+                     prec_in=np.matmul(prec_ii, np.swapaxes(prec_ii, 1, 2)),
+                     periodic_in=periodic_in, periodic_out=periodic_out, scalar=scalar)
+        self._gmr_cache[in_dims] = terms
+        return terms
+
+    def predict(self, x_in, in_dims: Sequence[int] = (0,), return_cov: bool = False):
+        """Gaussian mixture regression: E[x_out | x_in] and optionally Cov[x_out | x_in].
+
+        ``h_k = pi_k N(x_in; mu_k^I, S_k^II) / sum_l ...``,
+        ``m_k = mu_k^O + S_k^OI (S_k^II)^-1 (x_in - mu_k^I)``, mean ``sum_k h_k m_k`` and
+        covariance ``sum_k h_k (S_k^OO - S_k^OI (S_k^II)^-1 S_k^IO + m_k m_k^T) - mean mean^T``
+        (the spread between components included). Periodic input dimensions use wrapped
+        differences; periodic outputs are wrapped into their period.
+
+        Parameters
+        ----------
+        x_in : float, or array of shape (N,) (one input dimension) or (N, len(in_dims))
+        in_dims : sequence of int
+            Input dimensions; the outputs are the remaining ones in increasing order.
+        return_cov : bool
+
+        Returns
+        -------
+        mean : array, shape (D_out,) for a scalar ``x_in``, else (N, D_out)
+        cov : array, shape (D_out, D_out) or (N, D_out, D_out), if ``return_cov``
+        """
+        self._require_fitted()
+        t = self._gmr_terms(tuple(int(d) for d in in_dims))
+        if not return_cov and t["scalar"] is not None and isinstance(x_in, (float, int,
+                                                                          np.floating)):
+            return self._predict_scalar(float(x_in), t["scalar"], t["periodic_out"])
+        scalar_input = np.ndim(x_in) == 0
+        x = np.asarray(x_in, dtype=float)
+        n_in = len(t["in_dims"])
+        x = x.reshape(-1, n_in) if (x.ndim <= 1) else x
+        x = check_finite_2d(x, "x_in", n_cols=n_in)
+        diff = differences(x, t["mu_i"], t["periodic_in"])  # (K, N, I)
+        log_w = t["log_norm"][:, None] - 0.5 * np.einsum(
+            "kni,kni->kn", *(2 * [np.matmul(diff, t["prec_ii"])]))
+        h, _ = normalize_log_weights(log_w, axis=0)  # (K, N)
+        m = t["mu_o"][:, None, :] + np.matmul(diff, np.swapaxes(t["slope"], 1, 2))  # (K, N, O)
+        mean = np.einsum("kn,kno->no", h, m)
+        if return_cov:
+            cov = np.einsum("kn,koq->noq", h, t["cond_cov"]) + np.einsum("kn,kno,knq->noq", h, m, m)
+            cov -= mean[:, :, None] * mean[:, None, :]
+            cov = symmetrize(cov)
+        if t["periodic_out"]:
+            mean = wrap_values(mean, t["periodic_out"])
+        if scalar_input:
+            return (mean[0], cov[0]) if return_cov else mean[0]
+        return (mean, cov) if return_cov else mean
+
+    @staticmethod
+    def _predict_scalar(s: float, terms, periodic_out) -> np.ndarray:
+        mu_i, neg_half_prec, log_norm, mu_o, slope, period = terms
+        if not math.isfinite(s):
+            raise ValueError(f"x_in must be finite, got {s}")
+        d = s - mu_i
+        if period is not None:
+            d = (d + 0.5 * period) % period - 0.5 * period
+        log_w = log_norm + neg_half_prec * d * d
+        w = np.exp(log_w - log_w.max())
+        out = (w @ (mu_o + slope * d[:, None])) / w.sum()
+        if periodic_out:
+            out = wrap_values(out, periodic_out)
+        return out
+
+    # ------------------------------------------------------------------ files
+    def save(self, path) -> None:
+        """Save as ``.npz`` with a JSON header (format version, class, periodic dims, reg_covar).
+
+        Parameters
+        ----------
+        path : path; ``.npz`` appended if it has no suffix.
+        """
+        self._require_fitted()
+        _io.save_arrays(path, "GMM", {"priors": self.priors, "means": self.means,
+                                      "covariances": self.covariances},
+                        meta={"periodic": {str(k): v for k, v in self.periodic.items()},
+                              "reg_covar": self.reg_covar, "tol": self.tol,
+                              "max_iter": self.max_iter, "n_samples": self.n_samples_})
+
+    @classmethod
+    def load(cls, path) -> "GMM":
+        """Load a model saved by :meth:`save`; refuses corrupt, foreign or pickle-bearing files.
+
+        Returns
+        -------
+        GMM, predicting bit-for-bit as the saved one.
+        """
+        header, arrays = _io.load_arrays(path, "GMM", ("priors", "means", "covariances"))
+        try:
+            periodic = {int(k): float(v) for k, v in header.get("periodic", {}).items()}
+            model = cls.from_params(arrays["priors"], arrays["means"], arrays["covariances"],
+                                    periodic=periodic, reg_covar=float(header["reg_covar"]),
+                                    tol=float(header.get("tol", 1e-5)),
+                                    max_iter=int(header.get("max_iter", 500)))
+        except (KeyError, TypeError, ValueError) as e:
+            raise _io.ModelFileError(f"{path}: invalid GMM parameters ({e})") from e
+        model.n_samples_ = int(header.get("n_samples", 0))
+        return model
+
+    def __repr__(self) -> str:
+        state = f"D={self.n_dims}" if self._params is not None else "unfitted"
+        return f"GMM(n_components={self.n_components}, periodic={self.periodic}, {state})"
+
+
+def _circular_mean(pts: np.ndarray, periodic: Mapping[int, float]) -> np.ndarray:
+    """Mean of points, circular on the periodic dimensions; shape (D,)."""
+    m = pts.mean(axis=0)
+    for d, P in periodic.items():
+        ang = pts[:, d] * (2 * np.pi / P)
+        m[d] = (np.arctan2(np.sin(ang).mean(), np.cos(ang).mean()) % (2 * np.pi)) * P / (2 * np.pi)
+    return m
+
+
+def _kmeanspp_labels(X: np.ndarray, K: int, rng: np.random.Generator, n_iter: int = 10):
+    """k-means++ seeding then Lloyd iterations on standardised data; labels, shape (N,)."""
+    Z = (X - X.mean(0)) / np.maximum(X.std(0), 1e-12)
+    centres = [Z[rng.integers(len(Z))]]
+    d2 = np.sum((Z - centres[0]) ** 2, axis=1)
+    for _ in range(1, K):
+        p = d2 / d2.sum() if d2.sum() > 0 else np.full(len(Z), 1.0 / len(Z))
+        centres.append(Z[rng.choice(len(Z), p=p)])
+        d2 = np.minimum(d2, np.sum((Z - centres[-1]) ** 2, axis=1))
+    C = np.array(centres)
+    for _ in range(n_iter):
+        labels = np.argmin(((Z[:, None, :] - C[None]) ** 2).sum(-1), axis=1)
+        for k in range(K):
+            if np.any(labels == k):
+                C[k] = Z[labels == k].mean(0)
+    labels = np.argmin(((Z[:, None, :] - C[None]) ** 2).sum(-1), axis=1)
+    # Give every component at least one point so that no bin is empty.
+    for k in range(K):
+        if not np.any(labels == k):
+            labels[rng.integers(len(Z))] = k
+    return labels

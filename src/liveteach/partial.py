@@ -1,0 +1,248 @@
+"""Updating a GMM from a partial demonstration: the teleoperation paper's modified EM and the two
+baselines a user would compare it with.
+
+``partial_update`` is the seed's method (section III.C), one iteration per mini batch:
+
+E-step, eq. (3), evaluated in the log domain (DESIGN decision 3)::
+
+    log h_ik = log pi_k + logaddexp(log N(x_i; mu_k, S_k), log N(x_i^I; mu_k^I, S_k^II)) - log Z_i
+
+with the two pdfs of different dimension added exactly as written. The second term, the pdf of the
+input (phase) alone, keeps a point that is far from every component in the output assigned to the
+components nearest in phase, instead of letting all pdfs underflow.
+
+M-step (DESIGN decision 4), means and covariances only, priors unchanged::
+
+    mu_k'  = (sum_i h_ik x_i + alpha mu_k) / (sum_i h_ik + alpha)
+    S_k'   = (sum_i h_ik (x_i - mu_k')(x_i - mu_k')^T + alpha S_k) / (sum_i h_ik + alpha) + eps I
+
+periodic values are seen as ``mu_k + wrap(x_i - mu_k)`` and periodic means are wrapped back.
+
+Baselines: ``refit_update`` (a new fit to samples of the old model plus the new data) and
+``direct_update`` (Calinon & Billard 2007, the "direct update" with accumulated responsibilities).
+"""
+from __future__ import annotations
+
+from typing import Sequence
+
+import numpy as np
+
+from .gaussian import check_finite_2d, symmetrize, wrap_values
+from .gmm import GMM
+from .quadratic import Design
+
+COVARIANCE_BLENDS = ("seed", "shifted")
+
+
+def _check_alpha(alpha) -> float:
+    alpha = float(alpha)
+    if not np.isfinite(alpha) or alpha < 0:
+        raise ValueError(f"alpha must be a finite number >= 0, got {alpha!r}")
+    return alpha
+
+
+def _check_batch(model: GMM, X_batch, name: str = "X_batch") -> np.ndarray:
+    X = np.asarray(X_batch, dtype=float)
+    if X.ndim == 2 and X.shape[0] == 0:
+        raise ValueError(f"{name} is empty: a batch needs at least one sample")
+    return check_finite_2d(X, name, n_cols=model.n_dims)
+
+
+def modified_responsibilities(model: GMM, X_batch, in_dims: Sequence[int] = (0,)) -> np.ndarray:
+    """Responsibilities of the modified E-step, seed eq. (3).
+
+    Parameters
+    ----------
+    model : GMM
+    X_batch : array, shape (N, D)
+    in_dims : sequence of int
+        Input dimensions (the phase) whose marginal pdf is added to the joint pdf.
+
+    Returns
+    -------
+    h : array, shape (N, K), rows summing to one.
+    """
+    X = _check_batch(model, X_batch)
+    design = Design(X, model.periodic)
+    return design.unsort(_modified_e_step(model, design, tuple(int(d) for d in in_dims))[0]).T
+
+
+def _modified_e_step(model: GMM, design: Design, in_dims: tuple[int, ...]):
+    """h (K, N), local means (K, D) and shift masks of the seed's eq. (3)."""
+    m = design.local_means(model.means)
+    masks = design.shift_masks(m)
+    t = model._gmr_terms(in_dims)
+    # t["log_norm"] holds log pi_k + log det(S_II)^(-1/2) - I/2 log(2 pi): log pi_k N(x^I; ...).
+    joint = (model._precisions, model._log_const, None)
+    marg = (t["prec_in"], t["log_norm"], in_dims)
+    K = model.n_components
+    if set(model.periodic) <= set(in_dims):
+        L = design.stacked_log_densities(m, [joint, marg], masks)
+    else:
+        L = np.vstack([design.log_densities(m, *joint, masks=masks),
+                       design.log_densities(m, *marg, masks=design.shift_masks(m, in_dims))])
+    # log pi_k + logaddexp(a, b) == logaddexp(log pi_k + a, log pi_k + b); normalising by the
+    # per-sample max of both terms needs two exps per (k, i) and no log. Differences below
+    # -700 are clipped: exp stays out of the subnormal range (100x slower) and changes by
+    # less than 1e-304 relative to the largest term.
+    L -= L.max(axis=0)
+    np.maximum(L, -700.0, out=L)
+    np.exp(L, out=L)
+    h = L[:K]
+    h += L[K:]
+    h /= h.sum(axis=0)
+    return h, m, masks
+
+
+def partial_update(model: GMM, X_batch, alpha: float = 10.0, in_dims: Sequence[int] = (0,),
+                   reg_covar: float | None = None, covariance: str = "seed") -> GMM:
+    """One iteration of the seed's modified EM on a mini batch of a partial demonstration.
+
+    Parameters
+    ----------
+    model : GMM
+        The model in use; not modified.
+    X_batch : array, shape (N, D)
+        New samples (phase in the input dimensions, positions in the others), N >= 1.
+    alpha : float
+        Weight of the old parameters, >= 0 (the seed uses 10). ``alpha -> inf`` leaves the model
+        unchanged; ``alpha = 0`` is a plain M-step on the batch.
+    in_dims : sequence of int
+        Input dimensions whose marginal pdf enters the E-step (the phase: ``(0,)``).
+    reg_covar : float, optional
+        The ``eps`` added to every covariance; default the model's ``reg_covar``.
+    covariance : {"seed", "shifted"}
+        ``"seed"`` (default) blends the old covariance as the seed writes it; ``"shifted"`` also
+        adds the shift of the mean, ``alpha (mu_k - mu_k')(mu_k - mu_k')^T``, so that the blend is
+        the covariance of the pooled old and new statistics.
+
+    Returns
+    -------
+    GMM
+        A new model with the same priors.
+    """
+    alpha = _check_alpha(alpha)
+    if covariance not in COVARIANCE_BLENDS:
+        raise ValueError(f"covariance must be one of {COVARIANCE_BLENDS}, got {covariance!r}")
+    eps = model.reg_covar if reg_covar is None else float(reg_covar)
+    if not np.isfinite(eps) or eps < 0:
+        raise ValueError(f"reg_covar must be finite and >= 0, got {reg_covar!r}")
+    X = _check_batch(model, X_batch)
+    design = Design(X, model.periodic)
+    h, m, masks = _modified_e_step(model, design, tuple(int(d) for d in in_dims))
+    S0, S1, S2 = design.moments(h, m, masks)  # moments of d_ik = x_i - mu_k (wrapped)
+    D = design.d
+    denom = S0 + alpha
+    keep = denom <= 0  # alpha = 0 and a component with no responsibility: keeps its parameters
+    denom = np.where(keep, 1.0, denom)
+    # mu_k' - mu_k = sum_i h_ik (x_i - mu_k) / (N_k + alpha): centred, so periodic wrapping holds.
+    shift = S1 / denom[:, None]
+    # sum_i h_ik (x_i - mu_k')(x_i - mu_k')^T from the moments about mu_k
+    scatter = (S2 - shift[:, :, None] * S1[:, None, :] - S1[:, :, None] * shift[:, None, :]
+               + S0[:, None, None] * shift[:, :, None] * shift[:, None, :])
+    old = alpha * model.covariances
+    if covariance == "shifted":
+        old = old + alpha * shift[:, :, None] * shift[:, None, :]
+    cov = symmetrize((scatter + old) / denom[:, None, None])
+    cov[:, np.arange(D), np.arange(D)] += eps
+    if np.any(keep):
+        cov[keep] = model.covariances[keep]
+    means = wrap_values(model.means + shift, model.periodic)
+    return model._new(model.priors, means, cov)
+
+
+def refit_update(model: GMM, X_batch, n_samples: int | None = None, random_state=0,
+                 **fit_kwargs) -> GMM:
+    """Baseline: a full refit on samples of the old model plus the new data.
+
+    Parameters
+    ----------
+    model : GMM
+    X_batch : array, shape (N, D)
+    n_samples : int, optional
+        Samples drawn from the old model; default ``model.n_samples_`` (or N if unknown).
+    random_state : int or Generator
+        Seed for the samples.
+    **fit_kwargs : passed to the new :class:`GMM` (tol, max_iter, init, ...).
+
+    Returns
+    -------
+    GMM
+        A new model fitted by standard EM, with ``n_iter_`` and ``converged_`` set.
+    """
+    X = _check_batch(model, X_batch)
+    n = int(n_samples if n_samples is not None else (model.n_samples_ or len(X)))
+    old = model.sample(n, random_state=random_state) if n > 0 else np.empty((0, model.n_dims))
+    kwargs = dict(periodic=model.periodic, reg_covar=model.reg_covar, tol=model.tol,
+                  max_iter=model.max_iter, random_state=random_state)
+    kwargs.update(fit_kwargs)
+    return GMM(model.n_components, **kwargs).fit(np.vstack([old, X]))
+
+
+def direct_update(model: GMM, X_batch, n_old: int | None = None, tol: float | None = None,
+                  max_iter: int = 100) -> GMM:
+    """Baseline: Calinon & Billard's direct update with accumulated responsibilities.
+
+    The old data are summarised by ``E_k = n_old * pi_k`` and the old parameters; EM then runs on
+    the new data only, the M-step pooling old and new statistics::
+
+        E_k'   = E_k + sum_i h_ik
+        pi_k'  = E_k' / (n_old + N)
+        mu_k'  = (E_k mu_k + sum_i h_ik x_i) / E_k'
+        S_k'   = (E_k (S_k + (mu_k - mu_k')(mu_k - mu_k')^T)
+                  + sum_i h_ik (x_i - mu_k')(x_i - mu_k')^T) / E_k' + reg_covar I
+
+    with standard responsibilities on the new data, iterated until the mean log-likelihood of the
+    new data changes by less than ``tol``.
+
+    Parameters
+    ----------
+    model : GMM
+    X_batch : array, shape (N, D)
+    n_old : int, optional
+        Number of samples the old model summarises; default ``model.n_samples_`` (must be > 0).
+    tol : float, optional (default: the model's tol)
+    max_iter : int
+
+    Returns
+    -------
+    GMM, with ``n_iter_`` set to the iterations run.
+    """
+    X = _check_batch(model, X_batch)
+    n_old = int(n_old if n_old is not None else model.n_samples_)
+    if n_old <= 0:
+        raise ValueError("direct_update needs n_old > 0: the number of samples the model summarises")
+    tol = model.tol if tol is None else float(tol)
+    E_old = n_old * model.priors
+    mu_old, S_old = model.means, model.covariances
+    D = model.n_dims
+    design = Design(X, model.periodic)
+    m_old = design.local_means(mu_old)
+    masks_old = design.shift_masks(m_old)
+    cur = model
+    prev = -np.inf
+    it = 0
+    for it in range(1, max_iter + 1):
+        resp, ll, _, _ = cur._e_step(design)
+        if abs(ll - prev) < tol:
+            it -= 1
+            break
+        prev = ll
+        # Statistics relative to the old means (wrapped), so periodic data pool correctly.
+        S0, S1, S2 = design.moments(resp, m_old, masks_old)
+        E_new = E_old + S0
+        shift = S1 / E_new[:, None]  # mu' - mu_old
+        scatter = (S2 - shift[:, :, None] * S1[:, None, :] - S1[:, :, None] * shift[:, None, :]
+                   + S0[:, None, None] * shift[:, :, None] * shift[:, None, :])
+        old_part = E_old[:, None, None] * (S_old + shift[:, :, None] * shift[:, None, :])
+        cov = symmetrize((scatter + old_part) / E_new[:, None, None])
+        cov[:, np.arange(D), np.arange(D)] += model.reg_covar
+        priors = E_new / E_new.sum()
+        cur = model._new(priors, wrap_values(mu_old + shift, model.periodic), cov)
+    cur.n_samples_ = n_old + len(X)
+    cur.n_iter_ = it
+    return cur
+
+
+__all__ = ["partial_update", "modified_responsibilities", "refit_update", "direct_update",
+           "COVARIANCE_BLENDS"]

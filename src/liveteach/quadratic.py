@@ -1,0 +1,258 @@
+"""Mixture numerics through quadratic features: every log-density and every weighted moment of a
+mixture as one matrix product.
+
+A Gaussian log-density is a quadratic polynomial of the data point, so with the features
+``phi(z) = [1, z_1..z_D, z_i z_j (i <= j)]`` of a centred point ``z = x - c``,
+
+    log N(x; mu, S) + const = w . phi(z),
+
+and the log-densities of all K components at all N points are the single product ``W @ Phi``,
+shape (K, F) @ (F, N). Likewise the responsibility-weighted moments that an M-step needs are
+``R @ Phi.T``. This replaces K x N x D passes of elementwise work by BLAS products.
+
+Periodic dimensions (DESIGN decision 1): component k sees a periodic value as
+``mu_k + wrap(x - mu_k)``, i.e. the point shifted by ``P j`` with ``j in {-1, 0, 1}``. A shift of
+the point is a shift of the mean the other way, so the shifted log-densities come from the same
+features with coefficients of the shifted means, and each (k, n) takes the value of its own shift
+(a mask). The moments are split by the same masks and shifted back in closed form.
+
+Precision: the data are centred (non-periodic dimensions on their mean, periodic ones on P/2)
+before the features are formed, so the quadratic terms cancel only to the extent of (distance from
+the data's centre / component spread)^2, about 1e-12 relative for motion data.
+"""
+from __future__ import annotations
+
+import itertools
+from typing import Mapping, Sequence
+
+import numpy as np
+
+
+class Design:
+    """Data prepared once for repeated mixture computations.
+
+    Parameters
+    ----------
+    X : array, shape (N, D)
+        Finite data; periodic columns are wrapped into ``[0, P)`` here.
+    periodic : mapping dim -> period
+
+    Attributes
+    ----------
+    centre : array, shape (D,)
+    Z : array, shape (N, D), ``X - centre``
+    Phi : array, shape (F, N), the quadratic features, ``F = 1 + D + D (D + 1) / 2``
+    pairs : list of (i, j), i <= j, the order of the quadratic rows
+    """
+
+    def __init__(self, X: np.ndarray, periodic: Mapping[int, float]):
+        X = np.asarray(X, dtype=float)
+        N, D = X.shape
+        self.periodic = dict(periodic)
+        self.n, self.d = N, D
+        centre = X.mean(axis=0) if N else np.zeros(D)
+        for dim, P in self.periodic.items():
+            centre[dim] = 0.5 * P
+        self.centre = centre
+        Z = X - centre
+        for dim, P in self.periodic.items():
+            # into [-P/2, P/2): the wrapped data, relative to the centre of the period
+            Z[:, dim] -= P * np.floor(Z[:, dim] / P + 0.5)
+        # With one periodic dimension the rows are sorted along it, so that the points a
+        # component sees shifted by +-P form one contiguous run (see shift_masks).
+        self.order = None
+        if len(self.periodic) == 1:
+            (pdim,) = self.periodic
+            self.order = np.argsort(Z[:, pdim], kind="stable")
+            Z = Z[self.order]
+        self.Z = Z
+        self.pairs = [(i, j) for i in range(D) for j in range(i, D)]
+        F = 1 + D + len(self.pairs)
+        Phi = np.empty((F, N))
+        Phi[0] = 1.0
+        Phi[1:1 + D] = Z.T
+        for r, (i, j) in enumerate(self.pairs):
+            np.multiply(Z[:, i], Z[:, j], out=Phi[1 + D + r])
+        self.Phi = Phi
+
+    def local_means(self, means: np.ndarray) -> np.ndarray:
+        """Means in the centred frame, periodic ones in ``[-P/2, P/2)``; shape (K, D)."""
+        m = np.asarray(means, dtype=float) - self.centre
+        for dim, P in self.periodic.items():
+            m[:, dim] -= P * np.floor(m[:, dim] / P + 0.5)
+        return m
+
+    def shift_masks(self, m: np.ndarray, dims: Sequence[int] | None = None):
+        """Which (component, point) pairs see a periodic value shifted by +-P.
+
+        Parameters
+        ----------
+        m : array, shape (K, D), local means
+        dims : dimensions considered (default all); periodic ones among them are wrapped.
+
+        Returns
+        -------
+        list of groups ``(shifts, runs)``: ``shifts`` array (K, D), the shift added to the points
+        of component k in this group; ``runs`` a list of ``(k, sel)`` where ``sel`` selects the
+        points (a slice when the rows are sorted along the one periodic dimension, else an index
+        array). Empty when nothing is shifted.
+        """
+        per = [d for d in self.periodic if dims is None or d in dims]
+        if not per:
+            return []
+        K = m.shape[0]
+        if self.order is not None:
+            (d,) = per
+            P = self.periodic[d]
+            col = self.Z[:, d]
+            # z - m < -P/2 (a prefix of the sorted column): shift +P; z - m >= P/2 (a suffix): -P
+            lo = np.searchsorted(col, m[:, d] - 0.5 * P, side="left")
+            hi = np.searchsorted(col, m[:, d] + 0.5 * P, side="left")
+            shifts = np.zeros((K, self.d))
+            runs = []
+            for k in range(K):
+                if lo[k] > 0:
+                    shifts[k, d] = P
+                    runs.append((k, slice(0, int(lo[k]))))
+                elif hi[k] < self.n:
+                    shifts[k, d] = -P
+                    runs.append((k, slice(int(hi[k]), self.n)))
+            return [(shifts, runs)] if runs else []
+        j = {}
+        for d in per:
+            P = self.periodic[d]
+            diff = self.Z[None, :, d] - m[:, d, None]
+            j[d] = (diff < -0.5 * P, diff >= 0.5 * P)  # point shifted by +P, by -P
+        out = []
+        for combo in itertools.product((-1, 0, 1), repeat=len(per)):
+            if not any(combo):
+                continue
+            mask = None
+            for d, c in zip(per, combo):
+                part = j[d][0] if c == 1 else j[d][1] if c == -1 else ~(j[d][0] | j[d][1])
+                mask = part if mask is None else mask & part
+            runs = [(k, np.flatnonzero(mask[k])) for k in range(K) if mask[k].any()]
+            if runs:
+                shifts = np.zeros((K, self.d))
+                for d, c in zip(per, combo):
+                    shifts[:, d] = c * self.periodic[d]
+                out.append((shifts, runs))
+        return out
+
+    def unsort(self, A: np.ndarray) -> np.ndarray:
+        """Put the columns (last axis, one per point) of ``A`` back in the order of the input X."""
+        if self.order is None:
+            return A
+        out = np.empty_like(A)
+        out[..., self.order] = A
+        return out
+
+    def coefficients(self, m: np.ndarray, precisions: np.ndarray, const: np.ndarray,
+                     dims: Sequence[int] | None = None) -> np.ndarray:
+        """Coefficients W such that ``W @ Phi`` is ``const_k - 0.5 (z - m_k)^T L_k (z - m_k)``.
+
+        Parameters
+        ----------
+        m : array, shape (K, D), local means
+        precisions : array, shape (K, I, I), inverse covariances over ``dims``
+        const : array, shape (K,)
+        dims : the I dimensions the Gaussians live on (default all D)
+
+        Returns
+        -------
+        W : array, shape (K, F)
+        """
+        D = self.d
+        dims = list(range(D)) if dims is None else list(dims)
+        K = m.shape[0]
+        mi = m[:, dims]
+        Lm = np.einsum("kij,kj->ki", precisions, mi)
+        W = np.zeros((K, 1 + D + len(self.pairs)))
+        W[:, 0] = const - 0.5 * np.einsum("ki,ki->k", mi, Lm)
+        W[:, [1 + d for d in dims]] = Lm
+        pos = {d: a for a, d in enumerate(dims)}
+        for r, (i, j) in enumerate(self.pairs):
+            if i in pos and j in pos:
+                a, b = pos[i], pos[j]
+                W[:, 1 + D + r] = (-0.5 if i == j else -1.0) * precisions[:, a, b]
+        return W
+
+    def log_densities(self, m: np.ndarray, precisions: np.ndarray, const: np.ndarray,
+                      dims: Sequence[int] | None = None, masks=None) -> np.ndarray:
+        """``const_k - 0.5 d_kn^T L_k d_kn`` with ``d_kn`` the wrapped ``z_n - m_k``; shape (K, N).
+
+        Parameters
+        ----------
+        m, precisions, const, dims : as in :meth:`coefficients`
+        masks : output of :meth:`shift_masks` for these means and dims (computed if None)
+        """
+        if masks is None:
+            masks = self.shift_masks(m, dims)
+        return self.stacked_log_densities(m, [(precisions, const, dims)], masks)
+
+    def stacked_log_densities(self, m: np.ndarray, specs, masks) -> np.ndarray:
+        """Several sets of log-densities sharing the means and the shift masks, in one product.
+
+        Parameters
+        ----------
+        m : array, shape (K, D), local means
+        specs : list of S tuples (precisions, const, dims) as in :meth:`coefficients`; the masks
+            must be valid for each (true when every periodic dimension is in every ``dims``).
+        masks : output of :meth:`shift_masks`
+
+        Returns
+        -------
+        L : array, shape (S * K, N), the S blocks of (K, N) stacked
+        """
+        K = m.shape[0]
+        W = np.vstack([self.coefficients(m, p, c, d) for p, c, d in specs])
+        L = W @ self.Phi
+        for shifts, runs in masks:
+            # the point shifted by +shift is the mean shifted by -shift
+            Ws = np.stack([self.coefficients(m - shifts, p, c, d) for p, c, d in specs], axis=1)
+            for k, sel in runs:  # rows k, K + k, ... of L are component k in each set
+                L[k::K, sel] = Ws[k] @ self.Phi[:, sel]
+        return L
+
+    def moments(self, R: np.ndarray, m: np.ndarray, masks=None):
+        """Weighted moments of the wrapped differences ``d_kn = z~_kn - m_k``.
+
+        Parameters
+        ----------
+        R : array, shape (K, N), weights (responsibilities)
+        m : array, shape (K, D), local means
+        masks : output of :meth:`shift_masks` over all dims (computed if None)
+
+        Returns
+        -------
+        S0 : array (K,), ``sum_n r_kn``
+        S1 : array (K, D), ``sum_n r_kn d_kn``
+        S2 : array (K, D, D), ``sum_n r_kn d_kn d_kn^T``
+        """
+        D = self.d
+        if masks is None:
+            masks = self.shift_masks(m)
+        K = R.shape[0]
+        G = R @ self.Phi.T  # (K, F): sum r, sum r z, sum r z_i z_j
+        S0 = G[:, 0].copy()
+        S1 = G[:, 1:1 + D].copy()
+        iu = tuple(np.array(self.pairs).T)
+        S2 = np.zeros((K, D, D))
+        S2[:, iu[0], iu[1]] = G[:, 1 + D:]
+        S2[:, iu[1], iu[0]] = G[:, 1 + D:]
+        for shifts, runs in masks:
+            # moments of z + s instead of z over the shifted runs: add the difference
+            g0 = np.zeros(K)
+            g1 = np.zeros((K, D))
+            for k, sel in runs:
+                r = R[k, sel]
+                g0[k] = r.sum()
+                g1[k] = r @ self.Z[sel]
+            S1 += g0[:, None] * shifts
+            S2 += (g1[:, :, None] * shifts[:, None, :] + shifts[:, :, None] * g1[:, None, :]
+                   + g0[:, None, None] * shifts[:, :, None] * shifts[:, None, :])
+        # re-centre on each component's mean: sum r (z - m)(z - m)^T
+        S2 = (S2 - S1[:, :, None] * m[:, None, :] - m[:, :, None] * S1[:, None, :]
+              + S0[:, None, None] * m[:, :, None] * m[:, None, :])
+        S1 = S1 - S0[:, None] * m
+        return S0, S1, S2
