@@ -1,0 +1,941 @@
+"""Hidden Markov model with Gaussian-mixture emissions: the SAPHARI report's motion primitive.
+
+A skill is encoded as an HMM ``lambda = (pi, A, c, mu, Sigma)`` with emissions
+``B_i(o) = sum_k c_ik N(o; mu_ik, Sigma_ik)`` (report, section 2), learned by Baum-Welch from
+several kinesthetic demonstrations, replayed by Gaussian regression over time, and refined from a
+new demonstration with a forgetting factor (report, section 3; DESIGN decisions 9 and 10).
+
+Observation space and time
+--------------------------
+Every observation row is ``o_t`` of dimension D and, by default, **column** ``time_dim = 0`` **is
+time** in seconds (demonstrations recorded as ``t, x, y, z``), exactly like the phase column of the
+GMM. The HMM treats that column as an ordinary observation dimension: each state's Gaussians learn
+where in time they live, which ties the states to the progress of the motion. Because the time
+column is part of the observation, ``score``, ``fit`` and ``weighted_em_step`` are plain GMM-HMM
+computations (they match hmmlearn's ``GMMHMM`` with full covariances on the same D columns) and
+the output of :meth:`HMM.generate` lives in the same space as a demonstration (time column
+included), so :meth:`HMM.refine` can feed it straight back into a re-estimation.
+With ``time_dim=None`` the observations carry no time; generation then propagates the state
+occupancy through ``A`` (see :meth:`HMM.generate`).
+
+Parameters have exactly the shapes of hmmlearn's ``GMMHMM(covariance_type="full")``:
+``startprob (S,)``, ``transmat (S, S)``, ``weights (S, M)``, ``means (S, M, D)``,
+``covariances (S, M, D, D)``.
+"""
+from __future__ import annotations
+
+from typing import Sequence
+
+import numpy as np
+
+from . import io as _io
+from scipy.special import logsumexp
+
+from .gaussian import LOG_2PI, NotPositiveDefiniteError, check_finite_2d, symmetrize
+from .hmm_numerics import (emission_factors, emissions, forward_backward,
+                           forward_log_likelihood, mixture_responsibilities)
+
+TOPOLOGIES = ("left-right", "cyclic", "ergodic")
+_SUM_TOL = 1e-6  # tolerance on "rows sum to one"
+
+
+def topology_mask(n_states: int, topology: str) -> np.ndarray:
+    """Allowed transitions of a topology.
+
+    ``"left-right"``: ``i -> i`` and ``i -> i+1`` (the last state is absorbing);
+    ``"cyclic"``: the same plus ``last -> first`` (a rhythmic skill);
+    ``"ergodic"``: every transition.
+
+    Parameters
+    ----------
+    n_states : int
+    topology : str, one of ``TOPOLOGIES``
+
+    Returns
+    -------
+    mask : bool array, shape (n_states, n_states)
+    """
+    if topology not in TOPOLOGIES:
+        raise ValueError(f"topology must be one of {TOPOLOGIES}, got {topology!r}")
+    S = int(n_states)
+    if topology == "ergodic":
+        return np.ones((S, S), dtype=bool)
+    mask = np.eye(S, dtype=bool)
+    idx = np.arange(S - 1)
+    mask[idx, idx + 1] = True
+    if topology == "cyclic":
+        mask[S - 1, 0] = True
+    return mask
+
+
+def _readonly(a) -> np.ndarray:
+    a = np.array(a, dtype=float, copy=True)
+    a.flags.writeable = False
+    return a
+
+
+class HMM:
+    """HMM with Gaussian-mixture emissions (full covariances), Baum-Welch, regression, refinement.
+
+    Parameters
+    ----------
+    n_states : int
+        Number of hidden states S, >= 1.
+    n_mix : int
+        Gaussians per state M, >= 1.
+    topology : {"left-right", "cyclic", "ergodic"}
+        Allowed transitions (:func:`topology_mask`). Structural zeros of ``startprob`` and
+        ``transmat`` (every zero, as in hmmlearn) are kept by every re-estimation.
+    reg_covar : float
+        Added to the diagonal of every covariance in every M-step (and the initialisation), >= 0.
+        In the unit of the observations squared (m^2 for positions in metres, s^2 for time).
+    tol : float
+        ``fit`` stops when the log-likelihood per frame (all sequences) improves by less than
+        ``tol`` nats.
+    max_iter : int
+        Maximum Baum-Welch iterations of ``fit``.
+    random_state : int or numpy Generator, optional
+        Seed of :meth:`sample`. The K-bins initialisation of ``fit`` is deterministic.
+    time_dim : int or None
+        Column of the observations that holds time (seconds), the input of the regression in
+        :meth:`generate`; ``None`` when the observations carry no time.
+    normalize_time : bool
+        With ``time_dim`` set: every sequence given to ``fit``, ``weighted_em_step``, ``refine``,
+        ``score`` and ``posteriors`` has its time column mapped to the progress
+        ``tau = (t - t_0) / (t_end - t_0)`` in [0, 1] before any computation, so the model's time
+        column (``means[..., time_dim]``) is progress, demonstrations of different durations
+        align start to start and end to end, and the durations in seconds are kept in
+        ``time_span``; :meth:`generate` maps progress back to seconds. ``False`` keeps seconds.
+
+    Attributes
+    ----------
+    startprob : array, shape (S,)
+    transmat : array, shape (S, S)
+    weights : array, shape (S, M)
+    means : array, shape (S, M, D)
+    covariances : array, shape (S, M, D, D)
+        Read-only arrays; every update returns a new HMM.
+    time_span : tuple (t_start, t_end) or None
+        Mean start and end time of the demonstrations (seconds), weighted like the statistics.
+    n_samples : float or None
+        Mean number of frames of the demonstrations (weighted likewise).
+    n_iter_ : int
+    converged_ : bool
+    """
+
+    def __init__(self, n_states: int, n_mix: int = 1, topology: str = "left-right",
+                 reg_covar: float = 1e-6, tol: float = 1e-4, max_iter: int = 100,
+                 random_state=None, time_dim: int | None = 0, normalize_time: bool = True):
+        for name, v in (("n_states", n_states), ("n_mix", n_mix)):
+            if isinstance(v, bool) or not isinstance(v, (int, np.integer)) or v < 1:
+                raise ValueError(f"{name} must be an integer >= 1, got {v!r}")
+        if topology not in TOPOLOGIES:
+            raise ValueError(f"topology must be one of {TOPOLOGIES}, got {topology!r}")
+        reg_covar = float(reg_covar)
+        if not np.isfinite(reg_covar) or reg_covar < 0:
+            raise ValueError(f"reg_covar must be finite and >= 0, got {reg_covar!r}")
+        if not float(tol) >= 0:
+            raise ValueError(f"tol must be >= 0, got {tol!r}")
+        if isinstance(max_iter, bool) or int(max_iter) < 1:
+            raise ValueError(f"max_iter must be an integer >= 1, got {max_iter!r}")
+        if time_dim is not None and (isinstance(time_dim, bool) or int(time_dim) < 0):
+            raise ValueError(f"time_dim must be a column index >= 0 or None, got {time_dim!r}")
+        self.n_states = int(n_states)
+        self.n_mix = int(n_mix)
+        self.topology = topology
+        self.reg_covar = reg_covar
+        self.tol = float(tol)
+        self.max_iter = int(max_iter)
+        self.random_state = random_state
+        self.time_dim = None if time_dim is None else int(time_dim)
+        self.normalize_time = bool(normalize_time)
+        self.time_span: tuple[float, float] | None = None
+        self.n_samples: float | None = None
+        self.n_iter_ = 0
+        self.converged_ = False
+        self._params = None
+
+    # ------------------------------------------------------------------ construction
+    @classmethod
+    def from_params(cls, startprob, transmat, weights, means, covariances,
+                    topology: str = "ergodic", reg_covar: float = 1e-6,
+                    time_span: tuple[float, float] | None = None, n_samples: float | None = None,
+                    **kwargs) -> "HMM":
+        """A model from given parameters, validated.
+
+        Parameters
+        ----------
+        startprob : array, shape (S,), >= 0, summing to one
+        transmat : array, shape (S, S), >= 0, every row summing to one, zero wherever the
+            ``topology`` forbids a transition
+        weights : array, shape (S, M), >= 0, every row summing to one
+        means : array, shape (S, M, D), finite
+        covariances : array, shape (S, M, D, D), symmetric positive definite
+        topology : str
+            Default ``"ergodic"`` (no constraint on ``transmat``).
+        reg_covar : float
+        time_span : (t_start, t_end), optional
+            Duration information for :meth:`generate` (seconds).
+        n_samples : float, optional
+            Typical number of frames of a demonstration, for :meth:`generate`.
+        **kwargs : further constructor arguments (``n_mix`` is taken from ``weights``;
+            ``tol``, ``max_iter``, ``random_state``, ``time_dim``).
+
+        Returns
+        -------
+        HMM
+
+        Raises
+        ------
+        ValueError
+            Naming the parameter (and state / row / entry) that is malformed.
+        """
+        weights = np.asarray(weights, dtype=float)
+        if weights.ndim != 2:
+            raise ValueError(f"weights must have shape (S, M), got {weights.shape}")
+        S, M = weights.shape
+        model = cls(S, n_mix=M, topology=topology, reg_covar=reg_covar, **kwargs)
+        model._set_params(startprob, transmat, weights, means, covariances)
+        model.time_span = None if time_span is None else _check_span(time_span)
+        if n_samples is not None:
+            n_samples = float(n_samples)
+            if not np.isfinite(n_samples) or n_samples < 2:
+                raise ValueError(f"n_samples must be a finite number >= 2, got {n_samples!r}")
+        model.n_samples = n_samples
+        return model
+
+    def _settings(self) -> dict:
+        return dict(n_mix=self.n_mix, topology=self.topology, reg_covar=self.reg_covar,
+                    tol=self.tol, max_iter=self.max_iter, random_state=self.random_state,
+                    time_dim=self.time_dim, normalize_time=self.normalize_time)
+
+    def _new(self, params, time_span, n_samples) -> "HMM":
+        m = HMM(self.n_states, **self._settings())
+        m._set_params(*params)
+        m.time_span, m.n_samples = time_span, n_samples
+        return m
+
+    def _set_params(self, startprob, transmat, weights, means, covariances) -> None:
+        S, M = self.n_states, self.n_mix
+        startprob = np.asarray(startprob, dtype=float)
+        transmat = np.asarray(transmat, dtype=float)
+        weights = np.asarray(weights, dtype=float)
+        means = np.asarray(means, dtype=float)
+        covariances = np.asarray(covariances, dtype=float)
+        if startprob.shape != (S,):
+            raise ValueError(f"startprob must have shape ({S},), got {startprob.shape}")
+        if transmat.shape != (S, S):
+            raise ValueError(f"transmat must have shape ({S}, {S}), got {transmat.shape}")
+        if weights.shape != (S, M):
+            raise ValueError(f"weights must have shape ({S}, {M}), got {weights.shape}")
+        if means.ndim != 3 or means.shape[:2] != (S, M):
+            raise ValueError(f"means must have shape ({S}, {M}, D), got {means.shape}")
+        D = means.shape[2]
+        if covariances.shape != (S, M, D, D):
+            raise ValueError(f"covariances must have shape ({S}, {M}, {D}, {D}), got "
+                             f"{covariances.shape}")
+        if self.time_dim is not None and not self.time_dim < D:
+            raise ValueError(f"time_dim={self.time_dim} does not exist in observations with {D} "
+                             f"columns (pass time_dim=None for observations without time)")
+        _check_stochastic(startprob[None, :], "startprob", row_word=None)
+        _check_stochastic(transmat, "transmat", row_word="row")
+        _check_stochastic(weights, "weights", row_word="state")
+        forbidden = ~topology_mask(S, self.topology) & (transmat != 0)
+        if forbidden.any():
+            i, j = np.argwhere(forbidden)[0]
+            raise ValueError(f"transmat[{i}, {j}] = {transmat[i, j]:.3g} but a {self.topology} "
+                             f"topology has no transition {i} -> {j}")
+        if not np.all(np.isfinite(means)):
+            i, k = np.argwhere(~np.isfinite(means))[0][:2]
+            raise ValueError(f"means of state {i}, mixture {k} are not finite")
+        asym = np.abs(covariances - np.swapaxes(covariances, -1, -2)).max(axis=(-1, -2))
+        scale = np.abs(covariances).max(axis=(-1, -2)) + 1e-300
+        if not np.all(np.isfinite(asym)) or np.any(asym > 1e-8 * scale):
+            bad = ~np.isfinite(asym) | (asym > 1e-8 * scale)
+            i, k = np.argwhere(bad)[0]
+            raise NotPositiveDefiniteError(f"covariance of state {i}, mixture {k} is not "
+                                           f"symmetric or not finite")
+        try:
+            prec, log_norm = emission_factors(covariances)
+        except NotPositiveDefiniteError:
+            for i in range(S):
+                for k in range(M):
+                    try:
+                        np.linalg.cholesky(covariances[i, k])
+                    except np.linalg.LinAlgError:
+                        ev = np.linalg.eigvalsh(covariances[i, k])[0]
+                        raise NotPositiveDefiniteError(
+                            f"covariance of state {i}, mixture {k} is not positive definite "
+                            f"(smallest eigenvalue {ev:.3g})") from None
+            raise
+        self._params = tuple(_readonly(a) for a in (startprob, transmat, weights, means,
+                                                    covariances))
+        self._prec, self._log_norm = prec, log_norm
+        with np.errstate(divide="ignore"):
+            self._log_weights = np.log(self._params[2])
+        self._gmr = None
+
+    def _require_fitted(self):
+        if self._params is None:
+            raise ValueError("this HMM has no parameters yet: call fit(sequences) or use "
+                             "HMM.from_params")
+
+    @property
+    def startprob(self) -> np.ndarray:
+        """Initial state distribution, shape (S,)."""
+        self._require_fitted()
+        return self._params[0]
+
+    @property
+    def transmat(self) -> np.ndarray:
+        """Transition matrix, ``transmat[i, j] = P(q_{t+1}=j | q_t=i)``, shape (S, S)."""
+        self._require_fitted()
+        return self._params[1]
+
+    @property
+    def weights(self) -> np.ndarray:
+        """Mixture weights ``c_ik``, shape (S, M)."""
+        self._require_fitted()
+        return self._params[2]
+
+    @property
+    def means(self) -> np.ndarray:
+        """Component means ``mu_ik``, shape (S, M, D)."""
+        self._require_fitted()
+        return self._params[3]
+
+    @property
+    def covariances(self) -> np.ndarray:
+        """Component covariances ``Sigma_ik``, shape (S, M, D, D)."""
+        self._require_fitted()
+        return self._params[4]
+
+    @property
+    def n_dims(self) -> int:
+        """Observation dimension D (time column included)."""
+        return self.means.shape[2]
+
+    # ------------------------------------------------------------------ input checks
+    def _check_sequences(self, sequences, n_dims: int | None, min_len: int,
+                         name: str = "sequences") -> list[np.ndarray]:
+        if isinstance(sequences, np.ndarray) and sequences.ndim == 2:
+            sequences = [sequences]
+        try:
+            seqs = list(sequences)
+        except TypeError:
+            raise ValueError(f"{name} must be a list of arrays of shape (T, D)") from None
+        if not seqs:
+            raise ValueError(f"{name} is empty: need at least one sequence")
+        out = []
+        for d, X in enumerate(seqs):
+            X = check_finite_2d(X, f"{name}[{d}]")
+            if n_dims is None:
+                n_dims = X.shape[1]
+            if X.shape[1] != n_dims:
+                raise ValueError(f"{name}[{d}] has {X.shape[1]} columns, expected {n_dims} "
+                                 f"(all sequences must have the same dimensions)")
+            if X.shape[0] < min_len:
+                raise ValueError(f"{name}[{d}] has {X.shape[0]} frames, fewer than n_states="
+                                 f"{self.n_states}")
+            if self.time_dim is not None:
+                if self.time_dim >= n_dims:
+                    raise ValueError(f"{name}[{d}] has {n_dims} columns, so time_dim="
+                                     f"{self.time_dim} does not exist (pass time_dim=None for "
+                                     f"observations without time)")
+                if self.topology != "cyclic":
+                    back = np.flatnonzero(np.diff(X[:, self.time_dim]) < 0)
+                    if back.size:
+                        r = int(back[0]) + 1
+                        raise ValueError(f"{name}[{d}]: time (column {self.time_dim}) decreases "
+                                         f"at row {r} ({X[r - 1, self.time_dim]:.6g} -> "
+                                         f"{X[r, self.time_dim]:.6g})")
+                if self.normalize_time and not X[-1, self.time_dim] > X[0, self.time_dim]:
+                    raise ValueError(f"{name}[{d}]: time (column {self.time_dim}) must end later "
+                                     f"than it starts to be normalised, got "
+                                     f"{X[0, self.time_dim]:.6g} .. {X[-1, self.time_dim]:.6g}")
+            out.append(X)
+        return out
+
+    def _model_space(self, X: np.ndarray) -> np.ndarray:
+        """A validated sequence in the model's observation space (time as progress if asked)."""
+        if self.time_dim is None or not self.normalize_time:
+            return X
+        td = self.time_dim
+        t = X[:, td]
+        if not t[-1] > t[0]:
+            raise ValueError(f"time (column {td}) must end later than it starts to be "
+                             f"normalised, got {t[0]:.6g} .. {t[-1]:.6g}")
+        X = X.copy()
+        X[:, td] = (t - t[0]) / (t[-1] - t[0])
+        return X
+
+    # ------------------------------------------------------------------ inference
+    def _emissions(self, X):
+        return emissions(X, self._log_weights, self.means, self._prec, self._log_norm)
+
+    def score(self, X) -> float:
+        """Total log-likelihood ``log p(X | lambda)`` of one sequence (as hmmlearn's ``score``).
+
+        Parameters
+        ----------
+        X : array, shape (T, D)
+
+        Returns
+        -------
+        float, nats
+        """
+        self._require_fitted()
+        X = self._model_space(check_finite_2d(X, "X", n_cols=self.n_dims))
+        em = self._emissions(X)
+        return forward_log_likelihood(em.log_state, self.startprob, self.transmat)
+
+    def posteriors(self, X) -> np.ndarray:
+        """State posteriors ``gamma_i(t) = P(q_t = i | X, lambda)`` of one sequence.
+
+        Parameters
+        ----------
+        X : array, shape (T, D)
+
+        Returns
+        -------
+        gamma : array, shape (T, S), rows summing to one
+        """
+        self._require_fitted()
+        X = self._model_space(check_finite_2d(X, "X", n_cols=self.n_dims))
+        return forward_backward(self._emissions(X).log_state, self.startprob,
+                                self.transmat).gamma
+
+    # ------------------------------------------------------------------ Baum-Welch
+    def _time_emissions(self, X, em):
+        """Emissions of the time column alone (the time marginals of the components)."""
+        S, M, _ = self.means.shape
+        td = self.time_dim
+        var = self.covariances[:, :, td, td]
+        dt = X[None, None, :, td] - self.means[:, :, td, None]                # (S, M, T)
+        log_comp = (self._log_weights - 0.5 * (LOG_2PI + np.log(var)))[:, :, None] \
+            - 0.5 * dt ** 2 / var[:, :, None]
+        log_state = (log_comp[:, 0, :] if M == 1 else logsumexp(log_comp, axis=1)).T
+        return em._replace(log_comp=log_comp, log_state=np.ascontiguousarray(log_state))
+
+    def _statistics(self, seqs: list[np.ndarray], w: np.ndarray, align: str = "joint"):
+        """Weighted E-step statistics over sequences; returns (stats dict, total log-lik)."""
+        S, M, D = self.means.shape
+        if align not in ("joint", "time"):
+            raise ValueError(f"align must be 'joint' or 'time', got {align!r}")
+        if align == "time" and self.time_dim is None:
+            raise ValueError("align='time' needs a time dimension; this HMM has time_dim=None")
+        st = dict(start=np.zeros(S), trans=np.zeros((S, S)), n=np.zeros(S * M),
+                  delta=np.zeros((S * M, D)), scatter=np.zeros((S * M, D, D)))
+        total = 0.0
+        for X, wd in zip(seqs, w):
+            if wd == 0:
+                continue
+            em = self._emissions(X)
+            if align == "time":
+                em = self._time_emissions(X, em)
+            post = forward_backward(em.log_state, self.startprob, self.transmat)
+            total += wd * post.log_likelihood
+            r = (wd * mixture_responsibilities(em, post.gamma)).reshape(S * M, -1)  # (SM, T)
+            st["start"] += wd * post.gamma[0]
+            st["trans"] += wd * post.xi_sum
+            st["n"] += r.sum(axis=1)
+            st["delta"] += np.einsum("kt,ktd->kd", r, em.diff)
+            st["scatter"] += np.matmul(np.swapaxes(em.diff * r[:, :, None], 1, 2), em.diff)
+        return st, total
+
+    def _m_step(self, st) -> tuple[np.ndarray, ...]:
+        """The SAPHARI re-estimation from weighted statistics (see :meth:`weighted_em_step`)."""
+        S, M, D = self.means.shape
+        pi_old, A_old, c_old, mu_old, cov_old = self._params
+        start = np.where(pi_old == 0, 0.0, st["start"])
+        pi = start / start.sum()
+        trans = np.where(A_old == 0, 0.0, st["trans"])
+        rows = trans.sum(axis=1, keepdims=True)
+        A = np.where(rows > 0, trans / np.where(rows > 0, rows, 1.0), A_old)
+        n = st["n"].reshape(S, M)
+        n_state = n.sum(axis=1, keepdims=True)
+        c = np.where(n_state > 0, n / np.where(n_state > 0, n_state, 1.0), c_old)
+        n_flat = st["n"]
+        seen = n_flat > 0
+        safe = np.where(seen, n_flat, 1.0)
+        mu = mu_old.reshape(S * M, D) + np.where(seen[:, None], st["delta"] / safe[:, None], 0.0)
+        cov = symmetrize(st["scatter"] / safe[:, None, None])
+        cov[:, np.arange(D), np.arange(D)] += self.reg_covar
+        cov = np.where(seen[:, None, None], cov, cov_old.reshape(S * M, D, D))
+        return pi, A, c, mu.reshape(S, M, D), cov.reshape(S, M, D, D)
+
+    def _summary(self, seqs, w):
+        """Weighted mean duration information of the sequences (time_span, n_samples)."""
+        w = np.asarray(w, dtype=float) / np.sum(w)
+        n = float(np.dot(w, [len(X) for X in seqs]))
+        span = None
+        if self.time_dim is not None:
+            t0 = float(np.dot(w, [X[0, self.time_dim] for X in seqs]))
+            t1 = float(np.dot(w, [X[-1, self.time_dim] for X in seqs]))
+            span = (t0, t1) if t1 > t0 else None
+        return span, n
+
+    def weighted_em_step(self, sequences: Sequence[np.ndarray], weights,
+                         align: str = "joint") -> "HMM":
+        """One Baum-Welch re-estimation with per-sequence weights: the SAPHARI equations.
+
+        With ``gamma_i^d(t)``, ``gamma_ik^d(t)`` and ``xi_ij^d(t)`` from forward-backward on
+        sequence ``d`` under the current model and ``w^d`` its weight::
+
+            pi_i'    = sum_d w^d gamma_i^d(1) / sum_d w^d
+            A_ij'    = sum_d w^d sum_{t<T_d} xi_ij^d(t) / sum_d w^d sum_{t<T_d} gamma_i^d(t)
+            c_ik'    = sum_d w^d sum_t gamma_ik^d(t) / sum_d w^d sum_t gamma_i^d(t)
+            mu_ik'   = sum_d w^d sum_t gamma_ik^d(t) o^d(t) / N_ik,
+                       N_ik = sum_d w^d sum_t gamma_ik^d(t)
+            Sigma_ik' = sum_d w^d sum_t gamma_ik^d(t) (o^d(t) - mu_ik)(o^d(t) - mu_ik)^T / N_ik
+                        + reg_covar I
+
+        The covariance statistics are centred on the **old** means ``mu_ik``, as the report writes
+        them (and as hmmlearn's GMMHMM accumulates them); this equals the ML scatter about the new
+        mean plus ``(mu_ik' - mu_ik)(mu_ik' - mu_ik)^T``, so a correction that moves a mean also
+        widens that Gaussian. The ``pi`` of the report is normalised by ``sum_d w^d`` so that any
+        positive weights give a distribution. Zeros of ``pi`` and ``A`` stay zero (topology). A
+        state or component that no frame visits (zero statistics) keeps its old parameters.
+        ``time_span`` and ``n_samples`` become the weighted means over the sequences.
+
+        ``align`` chooses the observation model of the E-step that yields ``gamma`` and ``xi``:
+        ``"joint"`` (default, the plain Baum-Welch E-step, identical to hmmlearn's) uses the full
+        emissions ``B_i(o)``; ``"time"`` uses only the time marginals
+        ``sum_k c_ik N(t; mu_ik^t, s_ik^tt)`` (needs ``time_dim``), so each frame is attributed to
+        the states active at its time whatever its position, the analogue for the HMM of the
+        phase-marginal E-step of DESIGN decision 3. The M-step is the same in both cases.
+
+        Parameters
+        ----------
+        sequences : list of arrays, shape (T_d, D), T_d >= n_states
+        weights : array-like, shape (n_sequences,), >= 0 with a positive sum
+        align : {"joint", "time"}
+
+        Returns
+        -------
+        HMM, a new model (this one is unchanged)
+        """
+        self._require_fitted()
+        seqs = self._check_sequences(sequences, self.n_dims, self.n_states)
+        w = np.asarray(weights, dtype=float).reshape(-1)
+        if w.shape != (len(seqs),):
+            raise ValueError(f"weights has {w.size} entries for {len(seqs)} sequences")
+        if not np.all(np.isfinite(w)) or np.any(w < 0) or not w.sum() > 0:
+            raise ValueError(f"weights must be finite, >= 0 and not all zero, got {w}")
+        st, _ = self._statistics([self._model_space(X) for X in seqs], w, align)
+        span, n = self._summary(seqs, w)
+        return self._new(self._m_step(st), span, n)
+
+    def fit(self, sequences: Sequence[np.ndarray]) -> "HMM":
+        """Baum-Welch over several demonstrations of possibly different lengths.
+
+        Initialisation (K-bins, deterministic): every demonstration is cut into ``n_states``
+        consecutive segments of (nearly) equal length, each segment into ``n_mix`` consecutive
+        sub-segments; component ``(i, k)`` starts from the mean and covariance (+ ``reg_covar I``)
+        of its sub-segments pooled over the demonstrations, ``c_ik`` from their share of the state's
+        frames, and ``A`` from the mean segment length ``d_i``: ``a_ii = 1 - 1/max(d_i, 2)``, the
+        rest to ``i+1`` (left-right, cyclic; ergodic: 90 % to ``i+1 mod S`` and 10 % spread over
+        the others). ``pi`` starts in state 0 (left-right: exactly; otherwise with one pseudo-count
+        spread over all states so that no start is a structural zero). Then Baum-Welch (all
+        weights one) until the log-likelihood per frame improves by less than ``tol``.
+
+        Parameters
+        ----------
+        sequences : list of arrays, shape (T_d, D), T_d >= n_states; or one (T, D) array.
+            With ``time_dim`` set, that column is time and must not decrease (except cyclic).
+
+        Returns
+        -------
+        self, with ``n_iter_``, ``converged_``, ``time_span`` and ``n_samples`` set.
+        """
+        raw = self._check_sequences(sequences, None, self.n_states)
+        seqs = [self._model_space(X) for X in raw]
+        self._set_params(*self._k_bins(seqs))
+        w = np.ones(len(seqs))
+        n_frames = sum(len(X) for X in seqs)
+        prev = -np.inf
+        self.converged_ = False
+        self.n_iter_ = 0
+        for it in range(1, self.max_iter + 1):
+            st, ll = self._statistics(seqs, w)
+            ll /= n_frames
+            if ll - prev < self.tol:
+                self.converged_ = True
+                break
+            prev = ll
+            self._set_params(*self._m_step(st))
+            self.n_iter_ = it
+        self.time_span, self.n_samples = self._summary(raw, w)
+        return self
+
+    def _k_bins(self, seqs):
+        S, M, D = self.n_states, self.n_mix, seqs[0].shape[1]
+        chunks = [[[] for _ in range(M)] for _ in range(S)]
+        seg_len = np.zeros(S)
+        for X in seqs:
+            for i, seg in enumerate(np.array_split(np.arange(len(X)), S)):
+                seg_len[i] += len(seg) / len(seqs)
+                for k, sub in enumerate(np.array_split(seg, M)):
+                    if len(sub):
+                        chunks[i][k].append(X[sub])
+        weights = np.zeros((S, M))
+        means = np.zeros((S, M, D))
+        cov = np.zeros((S, M, D, D))
+        eye = np.eye(D)
+        for i in range(S):
+            state_pts = np.concatenate([c for ck in chunks[i] for c in ck])
+            for k in range(M):
+                pts = np.concatenate(chunks[i][k]) if chunks[i][k] else state_pts
+                weights[i, k] = len(pts) if chunks[i][k] else 1.0
+                means[i, k] = pts.mean(axis=0)
+                dev = pts - means[i, k]
+                cov[i, k] = symmetrize(dev.T @ dev / len(pts)) + self.reg_covar * eye
+        weights /= weights.sum(axis=1, keepdims=True)
+        stay = 1.0 - 1.0 / np.maximum(seg_len, 2.0)
+        A = np.diag(stay)
+        if self.topology == "left-right":
+            A[np.arange(S - 1), np.arange(1, S)] = 1.0 - stay[:-1]
+            A[S - 1, S - 1] = 1.0
+        elif self.topology == "cyclic":
+            if S > 1:
+                A[np.arange(S), (np.arange(S) + 1) % S] = 1.0 - stay
+            else:
+                A[0, 0] = 1.0
+        else:
+            if S == 1:
+                A[0, 0] = 1.0
+            elif S == 2:
+                A[[0, 1], [1, 0]] = 1.0 - stay
+            else:
+                for i in range(S):
+                    others = [j for j in range(S) if j != i]
+                    A[i, others] = 0.1 * (1.0 - stay[i]) / (S - 2)
+                    A[i, (i + 1) % S] = 0.9 * (1.0 - stay[i])
+        A /= A.sum(axis=1, keepdims=True)
+        pi = np.zeros(S)
+        pi[0] = 1.0
+        if self.topology != "left-right":
+            pi = (len(seqs) * pi + np.full(S, 1.0 / S)) / (len(seqs) + 1)
+        return pi, A, weights, means, cov
+
+    # ------------------------------------------------------------------ generation
+    def _occupancy(self, n: int) -> np.ndarray:
+        """``p_t = pi A^t`` for ``t = 0..n-1``, shape (n, S)."""
+        p = np.empty((n, self.n_states))
+        p[0] = self.startprob
+        for t in range(1, n):
+            p[t] = p[t - 1] @ self.transmat
+        return p
+
+    def _gmr_terms(self):
+        if self._gmr is not None:
+            return self._gmr
+        S, M, D = self.means.shape
+        td = self.time_dim
+        out = np.array([d for d in range(D) if d != td])
+        mu = self.means.reshape(S * M, D)
+        cov = self.covariances.reshape(S * M, D, D)
+        var_t = cov[:, td, td]
+        slope = cov[:, out, td] / var_t[:, None]  # Sigma_ot / sigma_tt, (SM, O)
+        cond = symmetrize(cov[:, out[:, None], out[None, :]]
+                          - slope[:, :, None] * cov[:, td, out][:, None, :])
+        n_ref = int(round(self.n_samples)) if self.n_samples else None
+        self._gmr = dict(out=out, mu_t=mu[:, td].copy(), var_t=var_t, mu_o=mu[:, out], slope=slope,
+                         cond=cond, n_ref=n_ref)
+        return self._gmr
+
+    def state_weights(self, n_steps: int | None = None) -> np.ndarray:
+        """Prior weight of each state in the regression: its expected share of the frames.
+
+        ``w_i = (1/n) sum_{t=0}^{n-1} (pi A^t)_i`` with ``n`` the demonstrations' mean length
+        ``n_samples`` (or ``n_steps`` if the model has no ``n_samples``): the expected fraction of
+        the motion spent in state ``i`` under the model's own Markov chain.
+
+        Parameters
+        ----------
+        n_steps : int, optional
+
+        Returns
+        -------
+        array, shape (S,), summing to one
+        """
+        self._require_fitted()
+        n = int(round(self.n_samples)) if self.n_samples else n_steps
+        if not n or n < 1:
+            raise ValueError("the model has no n_samples; pass n_steps")
+        w = self._occupancy(int(n)).mean(axis=0)
+        return w / w.sum()
+
+    def generation_times(self, n_steps: int | None = None, duration: float | None = None,
+                         rate: float | None = None) -> np.ndarray:
+        """Query times of :meth:`generate` (seconds), shape (n_steps,).
+
+        Start at ``time_span[0]``; ``duration`` defaults to the demonstrations' mean duration;
+        the number of steps is ``n_steps``, or ``round(duration * rate) + 1`` with ``rate``
+        defaulting to the demonstrations' mean rate ``(n_samples - 1) / (t_end - t_start)``.
+        Without a stored ``time_span`` (a model built by ``from_params`` without one) the span is
+        estimated from the time marginals as ``[min(mu_t - sqrt(3) sigma_t),
+        max(mu_t + sqrt(3) sigma_t)]`` (exact for states covering uniform time segments).
+        """
+        self._require_fitted()
+        if self.time_dim is None:
+            raise ValueError("this HMM has no time dimension (time_dim=None): generate by n_steps")
+        if n_steps is not None and rate is not None:
+            raise ValueError("give n_steps or rate, not both")
+        span = self.time_span
+        if span is None:
+            g = self._gmr_terms()
+            half = np.sqrt(3.0 * g["var_t"])
+            span = (float(np.min(g["mu_t"] - half)), float(np.max(g["mu_t"] + half)))
+        t0, full = span[0], span[1] - span[0]
+        if duration is None:
+            duration = full
+        duration = float(duration)
+        if not np.isfinite(duration) or duration <= 0:
+            raise ValueError(f"duration must be a finite number > 0 (seconds), got {duration!r}")
+        if n_steps is None:
+            if rate is None:
+                if not self.n_samples:
+                    raise ValueError("the model has no sampling information; pass n_steps or "
+                                     "rate")
+                rate = (self.n_samples - 1.0) / full
+            rate = float(rate)
+            if not np.isfinite(rate) or rate <= 0:
+                raise ValueError(f"rate must be a finite number > 0 (Hz), got {rate!r}")
+            n_steps = int(round(duration * rate)) + 1
+        if isinstance(n_steps, bool) or int(n_steps) < 2:
+            raise ValueError(f"n_steps must be an integer >= 2, got {n_steps!r}")
+        return t0 + np.linspace(0.0, duration, int(n_steps))
+
+    def generate(self, n_steps: int | None = None, duration: float | None = None,
+                 rate: float | None = None, return_cov: bool = False):
+        """A smooth trajectory from the model by time-driven Gaussian regression.
+
+        With a time column (``time_dim``), DESIGN decision 9 "time as an input dimension": every
+        component ``(i, k)`` is a joint Gaussian over time ``t`` and the outputs ``x`` (the other
+        columns); at each query time (:meth:`generation_times`)::
+
+            h_ik(t) = w_i c_ik N(t; mu_ik^t, s_ik^tt) / sum_jl w_j c_jl N(t; mu_jl^t, s_jl^tt)
+            m_ik(t) = mu_ik^x + Sigma_ik^xt / s_ik^tt (t - mu_ik^t)
+            x(t)    = sum_ik h_ik(t) m_ik(t)
+            Cov(t)  = sum_ik h_ik(t) (Sigma_ik^xx - Sigma_ik^xt Sigma_ik^tx / s_ik^tt
+                                      + m_ik m_ik^T) - x x^T
+
+        with ``w_i`` the state's expected share of the motion (:meth:`state_weights`). The
+        trajectory is smooth (a ratio of Gaussians in ``t``) and spans the demonstrations'
+        mean duration unless told otherwise. With ``normalize_time`` the regression input is the
+        progress ``tau = linspace(0, 1, n_steps)`` and the returned time column is
+        ``t_start + tau * duration`` (seconds), so the whole motion is played in ``duration``.
+
+        Without a time column (``time_dim=None``) the state occupancy is propagated through the
+        transition matrix, one step per frame, ``p_t = pi A^t``, and
+        ``x(t) = sum_ik p_t(i) c_ik mu_ik`` with the matching mixture covariance;
+        ``duration`` and ``rate`` do not apply and ``n_steps`` defaults to ``n_samples``.
+
+        Parameters
+        ----------
+        n_steps : int, optional
+        duration : float, optional, seconds
+        rate : float, optional, Hz
+        return_cov : bool
+
+        Returns
+        -------
+        X : array, shape (n_steps, D)
+            Same columns as the demonstrations (time column = the query times).
+        cov : array, shape (n_steps, D_out, D_out), if ``return_cov``
+            Covariance of the non-time columns (all D columns when ``time_dim`` is None).
+        """
+        self._require_fitted()
+        if self.time_dim is None:
+            if duration is not None or rate is not None:
+                raise ValueError("duration and rate need a time dimension; this HMM has "
+                                 "time_dim=None, pass n_steps")
+            n = n_steps if n_steps is not None else (
+                int(round(self.n_samples)) if self.n_samples else None)
+            if n is None or isinstance(n, bool) or int(n) < 1:
+                raise ValueError(f"n_steps must be an integer >= 1, got {n_steps!r}")
+            p = self._occupancy(int(n))                                       # (n, S)
+            h = (p[:, :, None] * self.weights[None]).reshape(int(n), -1)      # (n, SM)
+            mu = self.means.reshape(-1, self.n_dims)
+            X = h @ mu
+            if not return_cov:
+                return X
+            second = np.einsum("nk,kde->nde", h, self.covariances.reshape(-1, self.n_dims,
+                                                                          self.n_dims)
+                               + mu[:, :, None] * mu[:, None, :])
+            return X, symmetrize(second - X[:, :, None] * X[:, None, :])
+        times = self.generation_times(n_steps, duration, rate)
+        tau = np.linspace(0.0, 1.0, len(times)) if self.normalize_time else times
+        g = self._gmr_terms()
+        w = self.state_weights(len(times))
+        with np.errstate(divide="ignore"):
+            log_prior = (np.log(w)[:, None] + self._log_weights).reshape(-1)
+        dt = tau[None, :] - g["mu_t"][:, None]                                # (SM, n)
+        log_h = (log_prior - 0.5 * (LOG_2PI + np.log(g["var_t"])))[:, None] \
+            - 0.5 * dt ** 2 / g["var_t"][:, None]
+        log_h -= log_h.max(axis=0, keepdims=True)
+        h = np.exp(log_h)
+        h /= h.sum(axis=0, keepdims=True)                                     # (SM, n)
+        m = g["mu_o"][:, None, :] + dt[:, :, None] * g["slope"][:, None, :]   # (SM, n, O)
+        x = np.einsum("kn,kno->no", h, m)
+        X = np.empty((len(times), self.n_dims))
+        X[:, self.time_dim] = times
+        X[:, g["out"]] = x
+        if not return_cov:
+            return X
+        cov = np.einsum("kn,koq->noq", h, g["cond"]) + np.einsum("kn,kno,knq->noq", h, m, m)
+        cov -= x[:, :, None] * x[:, None, :]
+        return X, symmetrize(cov)
+
+    def refine(self, new_demo, forgetting: float = 0.5, align: str | None = None) -> "HMM":
+        """Incremental refinement with a forgetting factor (report, section 3; DESIGN decision 10).
+
+        One :meth:`weighted_em_step` over two sequences: ``new_demo`` with weight ``eta =
+        forgetting`` and the trajectory the current model generates (:meth:`generate` with its
+        defaults: the demonstrations' mean duration and rate) with weight ``1 - eta``. No old data
+        is kept; the generated trajectory stands for everything learned so far.
+
+        Alignment (our choice where the report is silent): by default (``align=None``) a model
+        with a time column aligns both sequences to the states by time (``align="time"`` of
+        :meth:`weighted_em_step`); a model without one uses the joint E-step. The reason: a
+        correction is, by design, far from the old path at the place it corrects (a new goal
+        100 mm away is some 40 standard deviations of the end state), and the joint E-step then
+        hands those frames to whichever state is broadest, so the end states never see the
+        correction (measured in ``tests/test_hmm.py``: the end point stays ~50 mm off after four
+        refinements). Aligning by time attributes every corrected frame to the state active at
+        that time, and the report's M-step moves that state by ``eta`` of the correction.
+        ``align="joint"`` gives the E-step of plain Baum-Welch.
+
+        Parameters
+        ----------
+        new_demo : array, shape (T, D), T >= n_states, same columns as the model
+        forgetting : float in (0, 1]
+        align : {None, "joint", "time"}
+
+        Returns
+        -------
+        HMM, a new model
+        """
+        self._require_fitted()
+        try:
+            eta = float(forgetting)
+        except (TypeError, ValueError):
+            raise ValueError(f"forgetting must be a number in (0, 1], got {forgetting!r}") \
+                from None
+        if not (np.isfinite(eta) and 0.0 < eta <= 1.0):
+            raise ValueError(f"forgetting must be in (0, 1], got {forgetting!r}")
+        new_demo = self._check_sequences([new_demo], self.n_dims, self.n_states,
+                                         name="new_demo")[0]
+        if align is None:
+            align = "joint" if self.time_dim is None else "time"
+        generated = self.generate()
+        return self.weighted_em_step([new_demo, generated], [eta, 1.0 - eta], align=align)
+
+    def sample(self, n_steps: int, random_state=None) -> tuple[np.ndarray, np.ndarray]:
+        """Draw one sequence from the model (state path by the Markov chain, then emissions).
+
+        Parameters
+        ----------
+        n_steps : int, >= 1
+        random_state : int or Generator, optional (default: the model's ``random_state``)
+
+        Returns
+        -------
+        X : array, shape (n_steps, D)
+        states : int array, shape (n_steps,)
+        """
+        self._require_fitted()
+        if isinstance(n_steps, bool) or int(n_steps) < 1:
+            raise ValueError(f"n_steps must be an integer >= 1, got {n_steps!r}")
+        rng = np.random.default_rng(self.random_state if random_state is None else random_state)
+        n = int(n_steps)
+        S = self.n_states
+        states = np.empty(n, dtype=int)
+        states[0] = rng.choice(S, p=self.startprob)
+        for t in range(1, n):
+            states[t] = rng.choice(S, p=self.transmat[states[t - 1]])
+        chol = np.linalg.cholesky(self.covariances)
+        X = np.empty((n, self.n_dims))
+        for t, i in enumerate(states):
+            k = rng.choice(self.n_mix, p=self.weights[i])
+            X[t] = self.means[i, k] + chol[i, k] @ rng.standard_normal(self.n_dims)
+        return X, states
+
+    # ------------------------------------------------------------------ files
+    def save(self, path) -> None:
+        """Save as ``.npz`` with a JSON header (class "HMM", topology, settings, time span).
+
+        Parameters
+        ----------
+        path : path; ``.npz`` appended if it has no suffix.
+        """
+        self._require_fitted()
+        _io.save_arrays(path, "HMM", {"startprob": self.startprob, "transmat": self.transmat,
+                                      "weights": self.weights, "means": self.means,
+                                      "covariances": self.covariances},
+                        meta={"n_states": self.n_states, "n_mix": self.n_mix,
+                              "topology": self.topology, "reg_covar": self.reg_covar,
+                              "tol": self.tol, "max_iter": self.max_iter,
+                              "time_dim": self.time_dim, "normalize_time": self.normalize_time,
+                              "time_span": None if self.time_span is None else list(
+                                  self.time_span),
+                              "n_samples": self.n_samples, "n_iter": self.n_iter_,
+                              "converged": self.converged_})
+
+    @classmethod
+    def load(cls, path) -> "HMM":
+        """Load a model saved by :meth:`save`; refuses corrupt, foreign or pickle-bearing files.
+
+        Returns
+        -------
+        HMM with bit-identical parameters.
+        """
+        names = ("startprob", "transmat", "weights", "means", "covariances")
+        header, arrays = _io.load_arrays(path, "HMM", names)
+        try:
+            span = header.get("time_span")
+            model = cls.from_params(*(arrays[n] for n in names),
+                                    topology=str(header["topology"]),
+                                    reg_covar=float(header["reg_covar"]),
+                                    time_span=None if span is None else tuple(span),
+                                    n_samples=header.get("n_samples"),
+                                    tol=float(header.get("tol", 1e-4)),
+                                    max_iter=int(header.get("max_iter", 100)),
+                                    time_dim=header.get("time_dim"),
+                                    normalize_time=bool(header.get("normalize_time", True)))
+        except (KeyError, TypeError, ValueError) as e:
+            raise _io.ModelFileError(f"{path}: invalid HMM parameters ({e})") from e
+        model.n_iter_ = int(header.get("n_iter", 0))
+        model.converged_ = bool(header.get("converged", False))
+        return model
+
+    def __repr__(self) -> str:
+        dims = f"D={self.n_dims}" if self._params is not None else "unfitted"
+        return (f"HMM(n_states={self.n_states}, n_mix={self.n_mix}, topology={self.topology!r}, "
+                f"time_dim={self.time_dim}, {dims})")
+
+
+def _check_stochastic(P: np.ndarray, name: str, row_word: str | None) -> None:
+    """Entries finite and >= 0, rows summing to one; ValueError naming the bad row."""
+    where = (lambda r: "") if row_word is None else (lambda r: f" {row_word} {r}")
+    bad = ~np.isfinite(P) | (P < 0)
+    if bad.any():
+        r, c = np.argwhere(bad)[0]
+        raise ValueError(f"{name}{where(r)} has an entry that is negative or not finite "
+                         f"({P[r, c]!r})")
+    sums = P.sum(axis=1)
+    off = np.abs(sums - 1.0) > _SUM_TOL
+    if off.any():
+        r = int(np.argmax(off))
+        raise ValueError(f"{name}{where(r)} sums to {sums[r]:.9g}, not 1")
+
+
+def _check_span(span) -> tuple[float, float]:
+    try:
+        t0, t1 = (float(v) for v in span)
+    except (TypeError, ValueError):
+        raise ValueError(f"time_span must be (t_start, t_end), got {span!r}") from None
+    if not (np.isfinite(t0) and np.isfinite(t1) and t1 > t0):
+        raise ValueError(f"time_span must be finite with t_end > t_start, got {span!r}")
+    return (t0, t1)

@@ -1,0 +1,285 @@
+"""Numerics of hidden Markov models with Gaussian-mixture emissions: emission log-densities,
+forward-backward, and the posterior statistics that Baum-Welch re-estimation needs.
+
+Everything here takes plain arrays; :mod:`liveteach.hmm` holds the model built on top of it.
+
+Notation (shapes)
+-----------------
+``S`` states, ``M`` mixture components per state, ``D`` observation dimensions, ``T`` frames.
+
+- ``startprob`` (S,), ``transmat`` (S, S) with ``transmat[i, j] = P(q_{t+1} = j | q_t = i)``;
+- ``weights`` (S, M), ``means`` (S, M, D), ``covariances`` (S, M, D, D), exactly hmmlearn's
+  ``GMMHMM`` with ``covariance_type="full"``.
+
+Forward-backward
+----------------
+The recursion runs in probability space with two scalings that keep every number in range:
+
+1. per frame, the emission log-likelihoods are shifted by their maximum over states,
+   ``b_t(i) = exp(log B_t(i) - m_t)`` with ``m_t = max_i log B_t(i)``, so that ``max_i b_t(i) = 1``;
+2. the classic per-frame normalisation (Rabiner 1989): ``alpha_t = (alpha_{t-1} A) * b_t / c_t`` with
+   ``c_t`` the sum of the unnormalised vector, ``beta_t = A (b_{t+1} beta_{t+1}) / c_{t+1}``.
+
+Then ``log p(O) = sum_t (log c_t + m_t)``, ``gamma_t = alpha_t * beta_t`` and
+``sum_t xi_t = A * (alpha_{1..T-1}^T (b_{2..T} * beta_{2..T} / c_{2..T}))``. If some ``c_t`` is zero
+(every state the chain can reach at ``t`` has an emission more than ~700 nats below the best one,
+which is reachable only through a structural zero) the same sequence is redone in the log domain,
+which is exact but slower.
+"""
+from __future__ import annotations
+
+from typing import NamedTuple
+
+import numpy as np
+from scipy.special import logsumexp
+
+from .gaussian import LOG_2PI, cholesky_factors, precision_cholesky
+
+
+class Emissions(NamedTuple):
+    """Emission log-densities of one sequence.
+
+    Attributes
+    ----------
+    log_comp : array, shape (S, M, T)
+        ``log c_ik + log N(o_t; mu_ik, Sigma_ik)``.
+    log_state : array, shape (T, S)
+        ``log b_i(o_t) = logsumexp_k log_comp[i, k, t]``.
+    diff : array, shape (S*M, T, D)
+        ``o_t - mu_ik`` (components flattened state-major), reused by the covariance statistics.
+    """
+
+    log_comp: np.ndarray
+    log_state: np.ndarray
+    diff: np.ndarray
+
+
+class Posteriors(NamedTuple):
+    """Forward-backward output of one sequence.
+
+    Attributes
+    ----------
+    log_likelihood : float
+        ``log p(O | lambda)``.
+    gamma : array, shape (T, S)
+        ``gamma_i(t) = P(q_t = i | O)``; rows sum to one.
+    xi_sum : array, shape (S, S)
+        ``sum_{t=1}^{T-1} xi_ij(t)``, the expected number of ``i -> j`` transitions.
+    """
+
+    log_likelihood: float
+    gamma: np.ndarray
+    xi_sum: np.ndarray
+
+
+def emission_factors(covariances: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Precision Cholesky factors of all components and their log-normalisers.
+
+    Parameters
+    ----------
+    covariances : array, shape (S, M, D, D)
+
+    Returns
+    -------
+    prec_chol : array, shape (S*M, D, D)
+        Upper factors with ``inv(Sigma) = P P^T`` (see :mod:`liveteach.gaussian`).
+    log_norm : array, shape (S*M,)
+        ``-D/2 log(2 pi) - 1/2 log det Sigma``.
+
+    Raises
+    ------
+    NotPositiveDefiniteError
+        Naming the first flattened component (``state * M + mix``) that is not PD.
+    """
+    S, M, D, _ = covariances.shape
+    prec = precision_cholesky(cholesky_factors(covariances.reshape(S * M, D, D),
+                                               what="covariance (state*n_mix + mix)"))
+    log_norm = np.log(np.diagonal(prec, axis1=1, axis2=2)).sum(axis=1) - 0.5 * D * LOG_2PI
+    return prec, log_norm
+
+
+def emissions(X: np.ndarray, log_weights: np.ndarray, means: np.ndarray, prec_chol: np.ndarray,
+              log_norm: np.ndarray) -> Emissions:
+    """Emission log-densities of all frames under all states and mixture components at once.
+
+    Parameters
+    ----------
+    X : array, shape (T, D)
+    log_weights : array, shape (S, M)
+        ``log c_ik`` (``-inf`` allowed for a zero weight).
+    means : array, shape (S, M, D)
+    prec_chol, log_norm : from :func:`emission_factors`
+
+    Returns
+    -------
+    Emissions
+    """
+    S, M, D = means.shape
+    diff = X[None, :, :] - means.reshape(S * M, 1, D)
+    y = np.matmul(diff, prec_chol)
+    maha = np.einsum("knd,knd->kn", y, y)
+    with np.errstate(divide="ignore"):
+        log_comp = (log_norm[:, None] - 0.5 * maha).reshape(S, M, -1) + log_weights[:, :, None]
+    if M == 1:
+        log_state = log_comp[:, 0, :].T.copy()
+    else:
+        log_state = logsumexp(log_comp, axis=1).T
+    return Emissions(log_comp, log_state, diff)
+
+
+def forward_backward(log_b: np.ndarray, startprob: np.ndarray, transmat: np.ndarray) -> Posteriors:
+    """Posteriors of one sequence: scaled forward-backward, log domain if scaling underflows.
+
+    Parameters
+    ----------
+    log_b : array, shape (T, S)
+        Emission log-likelihoods ``log b_i(o_t)``.
+    startprob : array, shape (S,)
+    transmat : array, shape (S, S)
+
+    Returns
+    -------
+    Posteriors
+    """
+    out = _forward_backward_scaled(log_b, startprob, transmat)
+    if out is None:
+        out = forward_backward_log(log_b, startprob, transmat)
+    return out
+
+
+def _forward_backward_scaled(log_b, startprob, transmat):
+    T, S = log_b.shape
+    shift = log_b.max(axis=1)
+    if not np.all(np.isfinite(shift)):
+        return None
+    b = np.exp(log_b - shift[:, None])
+    ones = np.ones(S)
+    c = np.empty(T)
+    alphas = [None] * T
+    # Hot loops: ndarray methods on length-S vectors (~1.5 us a frame); a zero or NaN scale is
+    # detected after the loop and sends the sequence to the log domain.
+    with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
+        a = startprob * b[0]
+        ct = a.dot(ones)
+        c[0] = ct
+        prev = a / ct
+        alphas[0] = prev
+        for t in range(1, T):
+            a = prev.dot(transmat)
+            a *= b[t]
+            ct = a.dot(ones)
+            c[t] = ct
+            prev = a / ct
+            alphas[t] = prev
+        if not (np.all(c > 0) and np.all(np.isfinite(c))):
+            return None
+        bb = b / c[:, None]  # b_t / c_t, shared by beta and xi
+        betas = [None] * T
+        nxt = ones
+        betas[T - 1] = nxt
+        for t in range(T - 2, -1, -1):
+            nxt = transmat.dot(bb[t + 1] * nxt)
+            betas[t] = nxt
+    alpha = np.array(alphas)
+    beta = np.array(betas)
+    if not np.all(np.isfinite(beta)):
+        return None
+    gamma = alpha * beta
+    gamma /= gamma.sum(axis=1, keepdims=True)
+    if T > 1:
+        xi_sum = transmat * (alpha[:-1].T @ (bb[1:] * beta[1:]))
+    else:
+        xi_sum = np.zeros((S, S))
+    log_lik = float(np.log(c).sum() + shift.sum())
+    return Posteriors(log_lik, gamma, xi_sum)
+
+
+def forward_backward_log(log_b: np.ndarray, startprob: np.ndarray,
+                         transmat: np.ndarray) -> Posteriors:
+    """Log-domain forward-backward (exact for any dynamic range, slower than the scaled one).
+
+    Parameters and return as :func:`forward_backward`.
+    """
+    T, S = log_b.shape
+    with np.errstate(divide="ignore"):
+        log_A = np.log(transmat)
+        log_pi = np.log(startprob)
+    log_alpha = np.empty((T, S))
+    log_alpha[0] = log_pi + log_b[0]
+    for t in range(1, T):
+        log_alpha[t] = logsumexp(log_alpha[t - 1][:, None] + log_A, axis=0) + log_b[t]
+    log_beta = np.empty((T, S))
+    log_beta[-1] = 0.0
+    for t in range(T - 2, -1, -1):
+        log_beta[t] = logsumexp(log_A + (log_b[t + 1] + log_beta[t + 1])[None, :], axis=1)
+    log_lik = float(logsumexp(log_alpha[-1]))
+    log_gamma = log_alpha + log_beta
+    log_gamma -= logsumexp(log_gamma, axis=1, keepdims=True)
+    gamma = np.exp(log_gamma)
+    if T > 1:
+        log_xi = (log_alpha[:-1, :, None] + log_A[None, :, :]
+                  + (log_b[1:] + log_beta[1:])[:, None, :]) - log_lik
+        xi_sum = np.exp(logsumexp(log_xi, axis=0))
+    else:
+        xi_sum = np.zeros((S, S))
+    return Posteriors(log_lik, gamma, xi_sum)
+
+
+def forward_log_likelihood(log_b: np.ndarray, startprob: np.ndarray,
+                           transmat: np.ndarray) -> float:
+    """``log p(O | lambda)`` by the forward pass only (scaled, log domain if it underflows).
+
+    Parameters
+    ----------
+    log_b : array, shape (T, S)
+    startprob : array, shape (S,)
+    transmat : array, shape (S, S)
+
+    Returns
+    -------
+    float
+    """
+    T, S = log_b.shape
+    shift = log_b.max(axis=1)
+    if np.all(np.isfinite(shift)):
+        b = np.exp(log_b - shift[:, None])
+        a = startprob * b[0]
+        total = 0.0
+        ok = True
+        log = np.log
+        for t in range(T):
+            if t:
+                a = np.dot(a, transmat)
+                a *= b[t]
+            ct = a.sum()
+            if not ct > 0:
+                ok = False
+                break
+            total += log(ct)
+            a /= ct
+        if ok:
+            return float(total + shift.sum())
+    with np.errstate(divide="ignore"):
+        log_A = np.log(transmat)
+        la = np.log(startprob) + log_b[0]
+    for t in range(1, T):
+        la = logsumexp(la[:, None] + log_A, axis=0) + log_b[t]
+    return float(logsumexp(la))
+
+
+def mixture_responsibilities(em: Emissions, gamma: np.ndarray) -> np.ndarray:
+    """``gamma_ik(t) = gamma_i(t) c_ik N_ik(o_t) / b_i(o_t)``.
+
+    Parameters
+    ----------
+    em : Emissions
+    gamma : array, shape (T, S)
+
+    Returns
+    -------
+    array, shape (S, M, T)
+    """
+    with np.errstate(invalid="ignore", under="ignore"):
+        r = np.exp(em.log_comp - em.log_state.T[:, None, :])
+    r = np.nan_to_num(r, nan=0.0)  # a component with weight 0 under an all -inf frame
+    return r * gamma.T[:, None, :]
