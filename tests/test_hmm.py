@@ -1,0 +1,348 @@
+"""Tests of liveteach.hmm: hmmlearn equivalence, generation, refinement, bad input, files."""
+import warnings
+
+import numpy as np
+import pytest
+from hypothesis import given, settings, strategies as st
+
+from liveteach.datasets import DEFAULT_GOAL, DEFAULT_START, kinesthetic_demos
+from liveteach.hmm import HMM, topology_mask
+from liveteach.hmm_numerics import forward_backward, forward_backward_log
+from liveteach.io import ModelFileError
+
+hmmlearn_hmm = pytest.importorskip("hmmlearn.hmm")
+
+
+def random_params(rng, S, M, D, topology):
+    mask = topology_mask(S, topology)
+    A = rng.uniform(0.2, 1.0, (S, S)) * mask
+    A /= A.sum(axis=1, keepdims=True)
+    pi = rng.uniform(0.1, 1.0, S) if topology == "ergodic" else np.eye(S)[0]
+    pi = pi / pi.sum()
+    w = rng.uniform(0.2, 1.0, (S, M))
+    w /= w.sum(axis=1, keepdims=True)
+    mu = rng.normal(size=(S, M, D)) * 2.0
+    L = rng.normal(size=(S, M, D, D)) * 0.5
+    cov = L @ np.swapaxes(L, -1, -2) + 0.3 * np.eye(D)
+    return pi, A, w, mu, cov
+
+
+def peer(params, S, M):
+    ref = hmmlearn_hmm.GMMHMM(S, M, covariance_type="full", init_params="", params="stmcw",
+                              n_iter=1, tol=-np.inf, implementation="log")
+    ref.startprob_, ref.transmat_, ref.weights_, ref.means_, ref.covars_ = [
+        np.array(a, copy=True) for a in params]
+    return ref
+
+
+def ours_vs_peer_after_step(new, ref):
+    pairs = zip((new.startprob, new.transmat, new.weights, new.means, new.covariances),
+                (ref.startprob_, ref.transmat_, ref.weights_, ref.means_, ref.covars_))
+    return [(a, b) for a, b in pairs]
+
+
+@pytest.fixture(scope="module")
+def demos():
+    return kinesthetic_demos(5, seed=0)
+
+
+@pytest.fixture(scope="module")
+def fitted(demos):
+    return HMM(10).fit(demos)
+
+
+# ---------------------------------------------------------------- hmmlearn equivalence
+@pytest.mark.parametrize("topology,S,M", [("ergodic", 4, 2), ("left-right", 5, 3),
+                                          ("left-right", 3, 1), ("cyclic", 4, 2)])
+def test_score_equals_hmmlearn(topology, S, M):
+    rng = np.random.default_rng(S * 10 + M)
+    params = random_params(rng, S, M, 3, topology)
+    ours = HMM.from_params(*params, topology=topology, reg_covar=0.0, time_dim=None)
+    ref = peer(params, S, M)
+    for seed in range(3):
+        X, _ = ours.sample(200 + 50 * seed, random_state=seed)
+        a, b = ours.score(X), ref.score(X)
+        assert abs(a - b) <= 1e-8 * abs(b)
+    # A sequence far from every state (scaled recursion underflows) still matches.
+    far = ours.sample(50, random_state=9)[0] + 40.0
+    assert abs(ours.score(far) - ref.score(far)) <= 1e-8 * abs(ref.score(far))
+
+
+@pytest.mark.parametrize("topology,S,M,reg", [("ergodic", 4, 2, 0.0), ("left-right", 5, 2, 1e-3),
+                                              ("left-right", 4, 1, 0.0)])
+def test_weighted_em_step_one_sequence_equals_hmmlearn(topology, S, M, reg):
+    rng = np.random.default_rng(7 + S)
+    params = random_params(rng, S, M, 3, topology)
+    ours = HMM.from_params(*params, topology=topology, reg_covar=reg, time_dim=None)
+    X, _ = ours.sample(300, random_state=1)
+    new = ours.weighted_em_step([X], [1.0])
+    ref = peer(params, S, M)  # hmmlearn's default priors are flat: the plain ML update
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        ref.fit(X)
+    ref.covars_ = ref.covars_ + reg * np.eye(3)
+    for a, b in ours_vs_peer_after_step(new, ref):
+        np.testing.assert_allclose(a, b, rtol=1e-8, atol=1e-11)
+    # Structural zeros kept, and the old model unchanged (a value).
+    assert np.all(new.transmat[~topology_mask(S, topology)] == 0)
+    np.testing.assert_array_equal(ours.means, params[3])
+
+
+def test_weighted_em_step_weights_equal_repeated_sequences():
+    """Integer weights (2, 1) are the same as the first sequence given twice (hmmlearn)."""
+    rng = np.random.default_rng(3)
+    S, M = 4, 2
+    params = random_params(rng, S, M, 2, "left-right")
+    ours = HMM.from_params(*params, topology="left-right", reg_covar=0.0, time_dim=None)
+    X1 = ours.sample(150, random_state=1)[0]
+    X2 = ours.sample(220, random_state=2)[0]
+    new = ours.weighted_em_step([X1, X2], [2.0, 1.0])
+    ref = peer(params, S, M)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        ref.fit(np.concatenate([X1, X1, X2]), lengths=[150, 150, 220])
+    for a, b in ours_vs_peer_after_step(new, ref):
+        np.testing.assert_allclose(a, b, rtol=1e-8, atol=1e-11)
+    # Scaling every weight leaves the update unchanged.
+    again = ours.weighted_em_step([X1, X2], [0.2, 0.1])
+    np.testing.assert_allclose(again.covariances, new.covariances, rtol=1e-10)
+
+
+def test_covariance_statistics_centred_on_old_means():
+    """Sigma' = ML scatter about the new mean + (mu' - mu)(mu' - mu)^T (report's formula)."""
+    rng = np.random.default_rng(5)
+    params = random_params(rng, 1, 1, 2, "ergodic")
+    ours = HMM.from_params(*params, reg_covar=0.0, time_dim=None)
+    X = rng.normal(size=(400, 2)) + 3.0
+    new = ours.weighted_em_step([X], [1.0])
+    shift = new.means[0, 0] - params[3][0, 0]
+    expected = np.cov(X.T, bias=True) + np.outer(shift, shift)
+    np.testing.assert_allclose(new.means[0, 0], X.mean(axis=0), rtol=1e-12)
+    np.testing.assert_allclose(new.covariances[0, 0], expected, rtol=1e-10)
+
+
+def test_forward_backward_scaled_equals_log_domain():
+    rng = np.random.default_rng(0)
+    log_b = rng.normal(size=(300, 6)) * 4
+    A = rng.uniform(size=(6, 6))
+    A /= A.sum(axis=1, keepdims=True)
+    pi = np.full(6, 1 / 6)
+    a, b = forward_backward(log_b, pi, A), forward_backward_log(log_b, pi, A)
+    assert abs(a.log_likelihood - b.log_likelihood) < 1e-9 * abs(b.log_likelihood)
+    np.testing.assert_allclose(a.gamma, b.gamma, atol=1e-12)
+    np.testing.assert_allclose(a.xi_sum, b.xi_sum, rtol=1e-9)
+
+
+# ---------------------------------------------------------------- fit and generation
+def test_fit_converges_and_keeps_topology(fitted, demos):
+    assert fitted.converged_ and 1 <= fitted.n_iter_ < fitted.max_iter
+    assert np.all(fitted.transmat[~topology_mask(10, "left-right")] == 0)
+    np.testing.assert_array_equal(fitted.startprob, np.eye(10)[0])
+    # Baum-Welch does not lower the likelihood of the demonstrations below the initialisation.
+    init = HMM(10, max_iter=1).fit(demos)
+    assert sum(fitted.score(d) for d in demos) > sum(init.score(d) for d in demos)
+    durations = [d[-1, 0] - d[0, 0] for d in demos]
+    assert fitted.time_span == pytest.approx((0.0, np.mean(durations)))
+    assert fitted.n_samples == pytest.approx(np.mean([len(d) for d in demos]))
+
+
+def _resampled(demos, n):
+    """Demonstrations resampled to n points along their own progress, shape (n_demos, n, 3)."""
+    tau = np.linspace(0.0, 1.0, n)
+    return np.array([[np.interp(tau, np.linspace(0, 1, len(d)), d[:, j]) for j in (1, 2, 3)]
+                     for d in demos]).transpose(0, 2, 1)
+
+
+def test_generated_trajectory_within_spread_smooth_and_timed(fitted, demos):
+    X, cov = fitted.generate(return_cov=True)
+    durations = [d[-1, 0] for d in demos]
+    assert X[-1, 0] - X[0, 0] == pytest.approx(np.mean(durations), rel=1e-12)
+    assert len(X) == int(round(np.mean([len(d) for d in demos])))
+    R = _resampled(demos, len(X))
+    lo, hi = R.min(axis=0), R.max(axis=0)
+    margin = 0.003  # 3 mm: six times the sensor noise (the end extrapolates the last state)
+    assert np.all(X[:, 1:] >= lo - margin) and np.all(X[:, 1:] <= hi + margin)
+    # Starts and ends where the demonstrations do (within 5 mm).
+    assert np.linalg.norm(X[0, 1:] - np.mean([d[0, 1:] for d in demos], axis=0)) < 0.005
+    assert np.linalg.norm(X[-1, 1:] - np.asarray(DEFAULT_GOAL)) < 0.005
+    # Smooth: finite-difference jerk bounded. A 1 mm step at 100 Hz has a third difference of
+    # 3e-3 m / (0.01 s)^3 = 3000 m/s^3; a noiseless minimum-jerk motion peaks near 3 m/s^3.
+    dt = X[1, 0] - X[0, 0]
+    jerk = np.diff(X[:, 1:], 3, axis=0) / dt ** 3
+    assert np.abs(jerk).max() < 150.0
+    # The 2-sigma band is a real covariance and covers most demonstration samples.
+    assert np.all(np.linalg.eigvalsh(cov) > 0)
+    sd = np.sqrt(np.diagonal(cov, axis1=1, axis2=2))
+    inside = np.abs(R - X[None, :, 1:]) <= 2 * sd[None] + 0.001
+    assert inside.mean() > 0.9
+
+
+def test_generate_duration_and_rate(fitted):
+    X = fitted.generate(duration=3.0, rate=50.0)
+    assert X.shape == (151, 4) and X[-1, 0] - X[0, 0] == pytest.approx(3.0)
+    Y = fitted.generate(n_steps=31)
+    assert Y.shape == (31, 4)
+    # The same motion, slower: positions at the same progress agree.
+    Z = fitted.generate(n_steps=31, duration=4.0)
+    np.testing.assert_allclose(Z[:, 1:], Y[:, 1:], atol=1e-12)
+    with pytest.raises(ValueError, match="n_steps or rate"):
+        fitted.generate(n_steps=10, rate=10.0)
+    with pytest.raises(ValueError, match="duration"):
+        fitted.generate(duration=-1.0)
+
+
+def test_generate_without_time_dimension_by_occupancy():
+    rng = np.random.default_rng(2)
+    params = random_params(rng, 3, 2, 2, "left-right")
+    h = HMM.from_params(*params, topology="left-right", time_dim=None, n_samples=60)
+    X, cov = h.generate(return_cov=True)
+    assert X.shape == (60, 2)
+    # Brute force: x(t) = sum_i (pi A^t)_i sum_k c_ik mu_ik.
+    p = params[0].copy()
+    state_means = np.einsum("sm,smd->sd", params[2], params[3])
+    for t in range(60):
+        np.testing.assert_allclose(X[t], p @ state_means, rtol=1e-10, atol=1e-12)
+        p = p @ params[1]
+    assert np.all(np.linalg.eigvalsh(cov) > 0)
+
+
+# ---------------------------------------------------------------- refinement
+def test_refine_four_times_reaches_new_goal_and_keeps_start(fitted):
+    new_goal = np.asarray(DEFAULT_GOAL) + np.array([0.0, 0.0, 0.100])
+    X0 = fitted.generate()
+    m = fitted
+    errors = []
+    for r in range(4):
+        demo = kinesthetic_demos(1, goal=new_goal, seed=100 + r)[0]
+        m = m.refine(demo, forgetting=0.5)
+        G = m.generate()
+        errors.append(np.linalg.norm(G[-1, 1:] - new_goal))
+        assert np.linalg.norm(G[0, 1:] - X0[0, 1:]) < 0.002
+    assert errors[-1] < 0.010
+    # Each refinement halves the remaining offset, (1 - eta)^k of 100 mm, within 5 mm.
+    expected = 0.100 * 0.5 ** np.arange(1, 5)
+    np.testing.assert_allclose(errors, expected, atol=0.005)
+    # The original model is untouched (models are values).
+    np.testing.assert_array_equal(fitted.generate(), X0)
+
+
+def test_refine_joint_alignment_misses_the_far_goal(fitted):
+    """Why refine aligns by time: the joint E-step leaves the end state where it was."""
+    new_goal = np.asarray(DEFAULT_GOAL) + np.array([0.0, 0.0, 0.100])
+    m = fitted
+    for r in range(4):
+        m = m.refine(kinesthetic_demos(1, goal=new_goal, seed=100 + r)[0], 0.5, align="joint")
+    assert np.linalg.norm(m.generate()[-1, 1:] - new_goal) > 0.020
+
+
+def test_refine_eta_one_copies_the_new_demo_statistics(fitted):
+    demo = kinesthetic_demos(1, seed=42)[0]
+    a = fitted.refine(demo, forgetting=1.0)
+    b = fitted.weighted_em_step([demo], [1.0], align="time")
+    np.testing.assert_allclose(a.means, b.means, rtol=1e-12)
+    assert a.time_span == pytest.approx((0.0, demo[-1, 0]))
+
+
+# ---------------------------------------------------------------- bad input
+def test_bad_input_errors(fitted, demos):
+    h = HMM(10)
+    with pytest.raises(ValueError, match=r"sequences\[1\] has 5 frames, fewer than n_states"):
+        h.fit([demos[0], demos[1][:5]])
+    bad = demos[0].copy()
+    bad[7, 2] = np.nan
+    with pytest.raises(ValueError, match=r"sequences\[0\].*row 7, column 2"):
+        h.fit([bad])
+    bad[7, 2] = np.inf
+    with pytest.raises(ValueError, match="non-finite"):
+        fitted.refine(bad, 0.5)
+    with pytest.raises(ValueError, match=r"sequences\[1\] has 3 columns, expected 4"):
+        h.fit([demos[0], demos[1][:, :3]])
+    with pytest.raises(ValueError, match="X has 3 columns"):
+        fitted.score(demos[0][:, :3])
+    for eta in (0.0, -0.1, 1.5, np.nan, "x"):
+        with pytest.raises(ValueError, match="forgetting"):
+            fitted.refine(demos[0], forgetting=eta)
+    backwards = demos[0][::-1].copy()
+    with pytest.raises(ValueError, match="time .* decreases at row 1"):
+        h.fit([backwards])
+    with pytest.raises(ValueError, match="weights"):
+        fitted.weighted_em_step(demos[:2], [1.0, -1.0])
+    with pytest.raises(ValueError, match="topology"):
+        HMM(3, topology="bakis")
+
+
+def test_from_params_validation():
+    rng = np.random.default_rng(0)
+    pi, A, w, mu, cov = random_params(rng, 3, 2, 2, "left-right")
+    A_bad = A.copy()
+    A_bad[1, 1] += 0.1
+    with pytest.raises(ValueError, match="transmat row 1 sums to"):
+        HMM.from_params(pi, A_bad, w, mu, cov)
+    with pytest.raises(ValueError, match="startprob sums to"):
+        HMM.from_params(pi * 0.5, A, w, mu, cov)
+    with pytest.raises(ValueError, match="weights state 2 sums to"):
+        HMM.from_params(pi, A, w * np.array([[1.0], [1.0], [0.5]]), mu, cov)
+    A_cyc = A.copy()
+    A_cyc[2] = [0.5, 0.0, 0.5]
+    with pytest.raises(ValueError, match=r"transmat\[2, 0\].*left-right"):
+        HMM.from_params(pi, A_cyc, w, mu, cov, topology="left-right")
+    HMM.from_params(pi, A_cyc, w, mu, cov, topology="cyclic")  # allowed there
+    cov_bad = cov.copy()
+    cov_bad[1, 0] = -np.eye(2)
+    with pytest.raises(ValueError, match="state 1, mixture 0 is not positive definite"):
+        HMM.from_params(pi, A, w, mu, cov_bad)
+    with pytest.raises(ValueError, match="means must have shape"):
+        HMM.from_params(pi, A, w, mu[:, :1], cov)
+    with pytest.raises(ValueError, match="no parameters"):
+        HMM(3).score(np.zeros((4, 2)))
+
+
+def test_degenerate_demos_robot_standing_still():
+    t = np.arange(200) / 100.0
+    still = [np.column_stack([t, np.tile([0.5, 0.1, 0.3], (200, 1))]) for _ in range(3)]
+    h = HMM(5).fit(still)
+    for a in (h.startprob, h.transmat, h.weights, h.means, h.covariances):
+        assert np.all(np.isfinite(a))
+    assert np.all(np.linalg.eigvalsh(h.covariances) > 0)
+    X, cov = h.generate(return_cov=True)
+    np.testing.assert_allclose(X[:, 1:] - [0.5, 0.1, 0.3], 0.0, atol=1e-9)
+    assert np.isfinite(h.score(still[0]))
+    assert np.all(np.isfinite(h.refine(still[0], 0.5).means))
+
+
+# ---------------------------------------------------------------- invariants (hypothesis)
+@settings(max_examples=25, deadline=None)
+@given(seed=st.integers(0, 10_000), S=st.integers(1, 5), M=st.integers(1, 3),
+       topology=st.sampled_from(["left-right", "cyclic", "ergodic"]),
+       shift=st.floats(0.0, 30.0))
+def test_posteriors_sum_to_one_and_covariances_stay_pd(seed, S, M, topology, shift):
+    rng = np.random.default_rng(seed)
+    params = random_params(rng, S, M, 2, topology)
+    h = HMM.from_params(*params, topology=topology, reg_covar=1e-6, time_dim=None)
+    X = h.sample(40, random_state=seed)[0] + shift
+    gamma = h.posteriors(X)
+    np.testing.assert_allclose(gamma.sum(axis=1), 1.0, atol=1e-10)
+    assert np.all(gamma >= 0)
+    new = h.weighted_em_step([X, X[:S + 3]], [0.7, 0.3])
+    assert np.all(np.linalg.eigvalsh(new.covariances) > 0)
+    np.testing.assert_allclose(new.transmat.sum(axis=1), 1.0, atol=1e-12)
+    assert np.all(new.transmat[params[1] == 0] == 0)
+
+
+# ---------------------------------------------------------------- files
+def test_save_load_round_trip(tmp_path, fitted):
+    path = tmp_path / "model.npz"
+    fitted.save(path)
+    back = HMM.load(path)
+    for a, b in zip((fitted.startprob, fitted.transmat, fitted.weights, fitted.means,
+                     fitted.covariances),
+                    (back.startprob, back.transmat, back.weights, back.means, back.covariances)):
+        np.testing.assert_array_equal(a, b)
+    assert back.time_span == fitted.time_span and back.n_samples == fitted.n_samples
+    assert (back.topology, back.time_dim, back.normalize_time) == ("left-right", 0, True)
+    np.testing.assert_array_equal(back.generate(), fitted.generate())
+    with pytest.raises(ValueError):
+        fitted.means[0, 0, 0] = 1.0  # read-only
+    (tmp_path / "junk.npz").write_bytes(b"not a zip")
+    with pytest.raises(ModelFileError):
+        HMM.load(tmp_path / "junk.npz")
