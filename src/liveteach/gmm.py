@@ -189,7 +189,7 @@ class GMM:
             raise NotPositiveDefiniteError(f"covariance of component {k} is not symmetric")
         self.periodic = check_periodic(self.periodic, D)
         chol = cholesky_factors(covariances)
-        self._params = (_readonly(priors / priors.sum()), _readonly(wrap_values(means,
+        self._params = (_readonly(priors if abs(priors.sum() - 1.0) < 1e-12 else priors / priors.sum()), _readonly(wrap_values(means,
                                                                                self.periodic)),
                         _readonly(covariances))
         self._prec_chol = precision_cholesky(chol)

@@ -27,6 +27,8 @@ import numpy as np
 
 FORMAT = "liveteach-model"
 FORMAT_VERSION = 1
+_UMASK = os.umask(0)
+os.umask(_UMASK)
 
 
 class ModelFileError(ValueError):
@@ -39,6 +41,7 @@ def atomic_write_bytes(path: str | os.PathLike, data: bytes) -> None:
     path.parent.mkdir(parents=True, exist_ok=True)
     fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
     try:
+        os.fchmod(fd, 0o666 & ~_UMASK)  # mkstemp makes 0600; a saved file is a normal file
         with os.fdopen(fd, "wb") as f:
             f.write(data)
             f.flush()

@@ -18,6 +18,13 @@ M-step (DESIGN decision 4), means and covariances only, priors unchanged::
 
 periodic values are seen as ``mu_k + wrap(x_i - mu_k)`` and periodic means are wrapped back.
 
+Locality, measured (``liveteach demo``, ``tests/test_partial.py``): with the seed's alpha = 10 and
+batches of 3000 points, the M-step moves every entry of a mean, the phase included, so a component
+whose phase extent straddles the border of the corrected region is dragged into it, and the replay
+changes by centimetres elsewhere in the cycle. The option ``input_marginal="keep"`` (off by default)
+keeps each component's phase marginal and updates only its regression; it keeps the rest of the
+cycle within a fraction of a millimetre.
+
 Baselines: ``refit_update`` (a new fit to samples of the old model plus the new data) and
 ``direct_update`` (Calinon & Billard 2007, the "direct update" with accumulated responsibilities).
 """
@@ -32,6 +39,7 @@ from .gmm import GMM
 from .quadratic import Design
 
 COVARIANCE_BLENDS = ("seed", "shifted")
+INPUT_MARGINALS = ("update", "keep")
 
 
 def _check_alpha(alpha) -> float:
@@ -95,7 +103,8 @@ def _modified_e_step(model: GMM, design: Design, in_dims: tuple[int, ...]):
 
 
 def partial_update(model: GMM, X_batch, alpha: float = 10.0, in_dims: Sequence[int] = (0,),
-                   reg_covar: float | None = None, covariance: str = "seed") -> GMM:
+                   reg_covar: float | None = None, covariance: str = "seed",
+                   input_marginal: str = "update") -> GMM:
     """One iteration of the seed's modified EM on a mini batch of a partial demonstration.
 
     Parameters
@@ -115,6 +124,17 @@ def partial_update(model: GMM, X_batch, alpha: float = 10.0, in_dims: Sequence[i
         ``"seed"`` (default) blends the old covariance as the seed writes it; ``"shifted"`` also
         adds the shift of the mean, ``alpha (mu_k - mu_k')(mu_k - mu_k')^T``, so that the blend is
         the covariance of the pooled old and new statistics.
+    input_marginal : {"update", "keep"}
+        ``"update"`` (default, the seed) updates every entry of the means and covariances.
+        ``"keep"`` (an option beyond the seed) keeps each component's input marginal
+        ``(mu_k^I, S_k^II)``, for the reason the seed keeps the priors: a partial demonstration
+        says where the motion goes over part of the phase, not how the components divide the
+        phase. The seed-updated regression of each component is kept exactly: with
+        ``A' = S'^OI (S'^II)^-1`` and ``C' = S'^OO - A' S'^II A'^T`` from the seed's update, the
+        new component is ``mu^O = mu'^O + A' (mu^I - mu'^I)``, ``S^OI = A' S^II``,
+        ``S^OO = C' + A' S^II A'^T`` (positive definite by construction). GMR then gates the
+        updated regression lines with the old phase extents, so a batch cannot drag components
+        along the phase away from the parts of the cycle it does not cover.
 
     Returns
     -------
@@ -127,9 +147,13 @@ def partial_update(model: GMM, X_batch, alpha: float = 10.0, in_dims: Sequence[i
     eps = model.reg_covar if reg_covar is None else float(reg_covar)
     if not np.isfinite(eps) or eps < 0:
         raise ValueError(f"reg_covar must be finite and >= 0, got {reg_covar!r}")
+    if input_marginal not in INPUT_MARGINALS:
+        raise ValueError(f"input_marginal must be one of {INPUT_MARGINALS}, got "
+                         f"{input_marginal!r}")
     X = _check_batch(model, X_batch)
     design = Design(X, model.periodic)
-    h, m, masks = _modified_e_step(model, design, tuple(int(d) for d in in_dims))
+    in_dims = tuple(int(d) for d in in_dims)
+    h, m, masks = _modified_e_step(model, design, in_dims)
     S0, S1, S2 = design.moments(h, m, masks)  # moments of d_ik = x_i - mu_k (wrapped)
     D = design.d
     denom = S0 + alpha
@@ -147,8 +171,34 @@ def partial_update(model: GMM, X_batch, alpha: float = 10.0, in_dims: Sequence[i
     cov[:, np.arange(D), np.arange(D)] += eps
     if np.any(keep):
         cov[keep] = model.covariances[keep]
-    means = wrap_values(model.means + shift, model.periodic)
-    return model._new(model.priors, means, cov)
+    means = model.means + shift
+    if input_marginal == "keep":
+        means, cov = _keep_input_marginal(model.means, model.covariances, means, cov, in_dims)
+    return model._new(model.priors, wrap_values(means, model.periodic), cov)
+
+
+def _keep_input_marginal(mu_old, S_old, mu_new, S_new, in_dims):
+    """Components with the old input marginals and the new conditional regressions."""
+    D = mu_old.shape[1]
+    i = np.array(in_dims)
+    o = np.array([d for d in range(D) if d not in in_dims])
+    Sii_new = S_new[:, i[:, None], i[None, :]]
+    Soi_new = S_new[:, o[:, None], i[None, :]]
+    Soo_new = S_new[:, o[:, None], o[None, :]]
+    A = np.swapaxes(np.linalg.solve(Sii_new, np.swapaxes(Soi_new, 1, 2)), 1, 2)  # (K, O, I)
+    C = Soo_new - A @ Sii_new @ np.swapaxes(A, 1, 2)
+    Sii = S_old[:, i[:, None], i[None, :]]
+    mu = mu_new.copy()
+    # periodic inputs: the old minus the new input mean is a small (unwrapped) difference
+    mu[:, o] = mu_new[:, o] + np.einsum("koi,ki->ko", A, mu_old[:, i] - mu_new[:, i])
+    mu[:, i] = mu_old[:, i]
+    S = np.empty_like(S_new)
+    S[:, i[:, None], i[None, :]] = Sii
+    Soi = A @ Sii
+    S[:, o[:, None], i[None, :]] = Soi
+    S[:, i[:, None], o[None, :]] = np.swapaxes(Soi, 1, 2)
+    S[:, o[:, None], o[None, :]] = symmetrize(C) + A @ Sii @ np.swapaxes(A, 1, 2)
+    return mu, symmetrize(S)
 
 
 def refit_update(model: GMM, X_batch, n_samples: int | None = None, random_state=0,
@@ -245,4 +295,4 @@ def direct_update(model: GMM, X_batch, n_old: int | None = None, tol: float | No
 
 
 __all__ = ["partial_update", "modified_responsibilities", "refit_update", "direct_update",
-           "COVARIANCE_BLENDS"]
+           "COVARIANCE_BLENDS", "INPUT_MARGINALS"]

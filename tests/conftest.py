@@ -1,0 +1,28 @@
+"""Shared fixtures: small seeded rhythmic demonstrations."""
+import os
+
+import numpy as np
+import pytest
+
+os.environ.setdefault("MPLBACKEND", "Agg")
+
+TWO_PI = 2 * np.pi
+
+
+def rhythmic_demo(n=1000, noise=1e-4, seed=0, amplitude=0.05):
+    """One cycle of a rhythmic 1-D motion at n samples: columns (phase, y in metres)."""
+    rng = np.random.default_rng(seed)
+    s = np.linspace(0, TWO_PI, n, endpoint=False)
+    y = amplitude * np.sin(s) + 0.3 * amplitude * np.sin(3 * s) + noise * rng.standard_normal(n)
+    return np.c_[s, y]
+
+
+@pytest.fixture
+def demo():
+    return rhythmic_demo()
+
+
+@pytest.fixture
+def rhythmic_model(demo):
+    import liveteach as lt
+    return lt.GMM(12, periodic={0: TWO_PI}).fit(demo)

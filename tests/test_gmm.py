@@ -1,0 +1,240 @@
+"""GMM with EM and GMR against scikit-learn, gmr and closed forms."""
+import warnings
+
+import numpy as np
+import pytest
+from hypothesis import given, settings, strategies as st, HealthCheck
+
+import liveteach as lt
+from liveteach.io import ModelFileError
+
+from conftest import TWO_PI, rhythmic_demo
+
+
+def _blobs(seed=0, n=600, d=3):
+    rng = np.random.default_rng(seed)
+    centres = rng.normal(scale=3.0, size=(4, d))
+    return np.vstack([c + rng.normal(size=(n // 4, d)) @ np.diag(rng.uniform(0.3, 1.0, d))
+                      for c in centres])
+
+
+def _random_model(seed=0, K=4, D=3, periodic=None):
+    rng = np.random.default_rng(seed)
+    A = rng.normal(size=(K, D, D))
+    cov = A @ np.swapaxes(A, 1, 2) + 0.3 * np.eye(D)
+    means = rng.normal(scale=2.0, size=(K, D))
+    if periodic:
+        for d, P in periodic.items():
+            means[:, d] = rng.uniform(0, P, K)
+    pri = rng.uniform(0.5, 1.5, K)
+    return lt.GMM.from_params(pri / pri.sum(), means, cov, periodic=periodic)
+
+
+def test_em_step_equals_sklearn_one_iteration():
+    from sklearn.mixture import GaussianMixture
+    X = _blobs()
+    m = _random_model(1)
+    new = m.em_step(X)
+    sk = GaussianMixture(4, covariance_type="full", reg_covar=m.reg_covar, max_iter=1, tol=0,
+                         weights_init=m.priors, means_init=m.means,
+                         precisions_init=np.linalg.inv(m.covariances))
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        sk.fit(X)
+    np.testing.assert_allclose(new.priors, sk.weights_, rtol=1e-8, atol=1e-12)
+    np.testing.assert_allclose(new.means, sk.means_, rtol=1e-8, atol=1e-10)
+    np.testing.assert_allclose(new.covariances, sk.covariances_, rtol=1e-8, atol=1e-10)
+    # the old model is untouched (models are values)
+    assert not np.allclose(m.means, new.means)
+
+
+def test_score_and_responsibilities_equal_sklearn():
+    from sklearn.mixture import GaussianMixture
+    X = _blobs(2)
+    m = _random_model(3)
+    sk = GaussianMixture(4, covariance_type="full")
+    sk.weights_, sk.means_, sk.covariances_ = m.priors, m.means, m.covariances
+    sk.precisions_cholesky_ = np.linalg.cholesky(np.linalg.inv(m.covariances))
+    assert m.score(X) == pytest.approx(sk.score(X), rel=1e-10)
+    np.testing.assert_allclose(m.responsibilities(X), sk.predict_proba(X), atol=1e-10)
+    np.testing.assert_allclose(m.score_samples(X), sk.score_samples(X), rtol=1e-10)
+
+
+def test_predict_equals_gmr():
+    from gmr import GMM as GmrGMM
+    m = _random_model(4, K=5, D=4)
+    ref = GmrGMM(5, priors=m.priors, means=m.means, covariances=m.covariances)
+    rng = np.random.default_rng(0)
+    for in_dims in [(0,), (1, 3)]:
+        x = rng.normal(size=(50, len(in_dims)))
+        np.testing.assert_allclose(m.predict(x, in_dims=in_dims),
+                                   ref.predict(np.array(in_dims), x), rtol=1e-8, atol=1e-10)
+    # the conditional covariance, against gmr's conditional distribution at one point
+    x = rng.normal(size=(1, 1))
+    mean, cov = m.predict(x, in_dims=(0,), return_cov=True)
+    cond = ref.condition([0], x[0])
+    samples_mean = cond.priors @ cond.means
+    spread = sum(p * (c + np.outer(mu - samples_mean, mu - samples_mean))
+                 for p, mu, c in zip(cond.priors, cond.means, cond.covariances))
+    np.testing.assert_allclose(mean[0], samples_mean, rtol=1e-8)
+    np.testing.assert_allclose(cov[0], spread, rtol=1e-8, atol=1e-12)
+
+
+def test_scalar_fast_path_equals_vector_path(rhythmic_model):
+    s = np.linspace(0, TWO_PI, 37)
+    vec = rhythmic_model.predict(s)
+    for i, si in enumerate(s):
+        np.testing.assert_allclose(rhythmic_model.predict(float(si)), vec[i], rtol=1e-12,
+                                   atol=1e-15)
+
+
+def test_periodic_log_density_uses_wrapped_difference():
+    """A component at phase 0.1 sees a point at 2*pi - 0.1 at distance 0.2, not 2*pi - 0.2."""
+    m = lt.GMM.from_params([1.0], [[0.1, 0.0]], [np.diag([0.04, 1.0])], periodic={0: TWO_PI})
+    from scipy.stats import multivariate_normal
+    expected = multivariate_normal([0.1, 0.0], np.diag([0.04, 1.0])).logpdf([-0.1, 0.0])
+    assert m.score(np.array([[TWO_PI - 0.1, 0.0]])) == pytest.approx(expected, rel=1e-12)
+
+
+def test_periodic_em_step_against_brute_force():
+    """EM step on a periodic model equals an explicit per-point, per-component computation."""
+    rng = np.random.default_rng(5)
+    m = _random_model(6, K=4, D=2, periodic={0: TWO_PI})
+    X = np.c_[rng.uniform(0, TWO_PI, 300), rng.normal(size=300)]
+    new = m.em_step(X)
+    from scipy.stats import multivariate_normal
+    K = 4
+    unwrapped = np.empty((K, 300, 2))
+    logp = np.empty((K, 300))
+    for k in range(K):
+        for i in range(300):
+            d = X[i] - m.means[k]
+            d[0] = (d[0] + np.pi) % TWO_PI - np.pi
+            unwrapped[k, i] = m.means[k] + d
+            logp[k, i] = np.log(m.priors[k]) + multivariate_normal(m.means[k],
+                                                                   m.covariances[k]).logpdf(
+                unwrapped[k, i])
+    r = np.exp(logp - logp.max(0))
+    r /= r.sum(0)
+    for k in range(K):
+        nk = r[k].sum()
+        mu = (r[k, :, None] * unwrapped[k]).sum(0) / nk
+        c = ((r[k, :, None] * (unwrapped[k] - mu)).T @ (unwrapped[k] - mu)) / nk + m.reg_covar * np.eye(2)
+        mu[0] %= TWO_PI
+        np.testing.assert_allclose(new.means[k], mu, rtol=1e-9, atol=1e-10)
+        np.testing.assert_allclose(new.covariances[k], c, rtol=1e-9, atol=1e-11)
+        assert new.priors[k] == pytest.approx(nk / 300, rel=1e-9)
+
+
+def test_fit_replays_rhythmic_demo(demo):
+    m = lt.GMM(12, periodic={0: TWO_PI}).fit(demo)
+    assert m.converged_ and 1 <= m.n_iter_ < m.max_iter
+    rms = np.sqrt(np.mean((m.predict(demo[:, 0])[:, 0] - demo[:, 1]) ** 2))
+    assert rms < 1e-3  # metres, on a 50 mm motion
+    # deterministic initialisation: the same fit twice
+    m2 = lt.GMM(12, periodic={0: TWO_PI}).fit(demo)
+    np.testing.assert_array_equal(m.means, m2.means)
+
+
+def test_fit_kmeanspp_option(demo):
+    m = lt.GMM(8, periodic={0: TWO_PI}, init="kmeans++", random_state=3).fit(demo)
+    assert np.isfinite(m.score(demo)) and m.converged_
+
+
+def test_gmr_continuous_across_phase_origin(rhythmic_model):
+    eps = 1e-7
+    a = rhythmic_model.predict(TWO_PI - eps)
+    b = rhythmic_model.predict(0.0)
+    c = rhythmic_model.predict(eps)
+    assert abs(a[0] - b[0]) < 1e-8 and abs(c[0] - b[0]) < 1e-8
+
+
+@settings(max_examples=40, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
+@given(st.lists(st.floats(-20.0, 20.0), min_size=1, max_size=30),
+       st.integers(-3, 3))
+def test_shift_by_two_pi_changes_nothing(rhythmic_model, phases, k):
+    s = np.array(phases)
+    y = 0.01 * np.cos(s)
+    X = np.c_[s, y]
+    Xs = np.c_[s + k * TWO_PI, y]
+    np.testing.assert_allclose(rhythmic_model.score_samples(X), rhythmic_model.score_samples(Xs),
+                               rtol=1e-9, atol=1e-9)
+    np.testing.assert_allclose(rhythmic_model.predict(s), rhythmic_model.predict(s + k * TWO_PI),
+                               rtol=1e-9, atol=1e-12)
+    r = rhythmic_model.responsibilities(X)
+    np.testing.assert_allclose(r, rhythmic_model.responsibilities(Xs), atol=1e-8)
+    np.testing.assert_allclose(r.sum(axis=1), 1.0, rtol=1e-12)
+
+
+@settings(max_examples=30, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
+@given(st.floats(-1e6, 1e6), st.floats(-1e6, 1e6))
+def test_far_away_data_no_nan(rhythmic_model, s, y):
+    X = np.array([[s, y]])
+    r = rhythmic_model.responsibilities(X)
+    assert np.all(np.isfinite(r)) and r.sum() == pytest.approx(1.0)
+    assert np.isfinite(rhythmic_model.score(X))
+
+
+def test_sample_wraps_phase(rhythmic_model):
+    X = rhythmic_model.sample(2000, random_state=0)
+    assert X.shape == (2000, 2)
+    assert X[:, 0].min() >= 0 and X[:, 0].max() < TWO_PI
+
+
+def test_save_load_bit_for_bit(tmp_path, rhythmic_model):
+    path = tmp_path / "m.npz"
+    rhythmic_model.save(path)
+    back = lt.GMM.load(path)
+    s = np.linspace(0, TWO_PI, 101)
+    np.testing.assert_array_equal(back.predict(s), rhythmic_model.predict(s))
+    assert back.predict(1.234)[0] == rhythmic_model.predict(1.234)[0]
+    assert back.periodic == {0: TWO_PI} and back.reg_covar == rhythmic_model.reg_covar
+    # readable without liveteach
+    with np.load(path, allow_pickle=False) as z:
+        assert set(z.files) >= {"header", "priors", "means", "covariances"}
+
+
+def test_load_refuses_bad_files(tmp_path, rhythmic_model):
+    good = tmp_path / "m.npz"
+    rhythmic_model.save(good)
+    trunc = tmp_path / "t.npz"
+    trunc.write_bytes(good.read_bytes()[:200])
+    with pytest.raises(ModelFileError):
+        lt.GMM.load(trunc)
+    junk = tmp_path / "j.npz"
+    junk.write_bytes(b"not a zip at all")
+    with pytest.raises(ModelFileError):
+        lt.GMM.load(junk)
+    pick = tmp_path / "p.npz"
+    np.savez(pick, header=np.array('{"format": "liveteach-model", "format_version": 1, "class": "GMM"}'),
+             priors=np.array([object()], dtype=object), means=np.zeros((1, 2)),
+             covariances=np.eye(2)[None])
+    with pytest.raises(ModelFileError, match="pickle"):
+        lt.GMM.load(pick)
+    with pytest.raises(OSError):
+        lt.GMM.load(tmp_path / "missing.npz")
+
+
+def test_bad_input_messages():
+    X = rhythmic_demo(100)
+    bad = X.copy()
+    bad[7, 1] = np.nan
+    with pytest.raises(ValueError, match="row 7, column 1"):
+        lt.GMM(3).fit(bad)
+    with pytest.raises(ValueError, match="fewer than n_components"):
+        lt.GMM(200).fit(X)
+    with pytest.raises(ValueError, match="periodic dimension 5"):
+        lt.GMM(3, periodic={5: TWO_PI}).fit(X)
+    m = lt.GMM(3, periodic={0: TWO_PI}).fit(X)
+    with pytest.raises(ValueError, match="3 columns, expected 2"):
+        m.score(np.zeros((4, 3)))
+    with pytest.raises(ValueError, match="priors must sum to 1"):
+        lt.GMM.from_params([0.5, 0.6], np.zeros((2, 2)), np.stack([np.eye(2)] * 2))
+    with pytest.raises(ValueError, match="component 1 is not positive definite"):
+        lt.GMM.from_params([0.5, 0.5], np.zeros((2, 2)), np.stack([np.eye(2), -np.eye(2)]))
+
+
+def test_degenerate_identical_points():
+    X = np.tile([[1.0, 0.02]], (50, 1))
+    m = lt.GMM(3, periodic={0: TWO_PI}).fit(X)
+    assert np.all(np.isfinite(m.means)) and np.all(np.linalg.eigvalsh(m.covariances) > 0)
