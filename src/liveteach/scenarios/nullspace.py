@@ -1,0 +1,209 @@
+"""SAPHARI report section 5.2, second experiment: learn a null-space (elbow) motion.
+
+1. The end-effector primitive is taught kinesthetically exactly as in
+   :mod:`liveteach.scenarios.goal_refinement` (same demonstrations for the same seed).
+2. A nominal execution (nobody touching the robot) gives the elbow path; an obstacle (a sphere,
+   radius 5 cm) is placed where the elbow passes late in the motion, displaced by 3 cm along the
+   elbow's self-motion direction, so that the elbow would run into it:
+   ``obstacle_clearance_mm.before_learning`` (the least signed distance between the upper arm or
+   forearm capsule and the sphere, negative = the elbow would be inside it).
+3. In several executions a simulated person pushes the elbow away from the obstacle whenever it
+   comes within ``ENGAGE`` of it, aiming to keep it ``SAFE`` from the obstacle's centre. They push
+   gently (force limited to 4.5 N, below ``f_M = 6 N``), so Task Transition Control inserts the
+   interaction task at low priority: the elbow moves in the null space of the end-effector task
+   and the end effector keeps its path (``ee_error_max_mm_during_push``,
+   ``elbow_displacement_mm_during_push``: the least, over these executions, of the largest distance
+   between the pushed and the nominal elbow at the same time).
+4. The elbow paths of these executions are the demonstrations of an elbow HMM; its Gaussian
+   regression is inserted in the task stack at low priority (free definition = (ee, elbow)), and
+   an execution with nobody touching the robot gives ``obstacle_clearance_mm.after_learning`` and
+   ``ee_error_max_mm_after_learning``.
+
+Choices where the report is silent: the admittance gain of the elbow interaction is 0.03 m/s per N
+and the person pushes with a soft hand (150 N/m); the elbow task feedback gain is 5 1/s; the elbow
+HMM has 8 left-right states like the end-effector one.
+"""
+from __future__ import annotations
+
+import time
+from dataclasses import replace
+from pathlib import Path
+
+import numpy as np
+import scipy.linalg
+
+from liveteach.io import save_demo_csv, write_json
+from liveteach.scenarios.goal_refinement import (DEMO_DURATION, GOAL, N_DEMOS, N_STATES, SETTLE,
+                                                 START_Q, ControlGains, Hand, Reference, execute,
+                                                 kinesthetic_teaching)
+from liveteach.sim.arm import LWR4Arm, Obstacle
+
+N_PUSH_DEMOS = 3
+OBSTACLE_RADIUS = 0.05
+OBSTACLE_AT = 0.75          # fraction of the motion at which the obstacle stands on the elbow path
+OBSTACLE_SHIFT = 0.03       # m along the elbow's self-motion direction
+SAFE = 0.17                 # m, elbow-to-obstacle-centre distance the person aims for
+ENGAGE = 0.22               # m, the person starts pushing when the elbow comes this close
+NS_GAINS = ControlGains(admittance=0.03)
+
+
+def _push_intent(centre: np.ndarray):
+    def intent(t, x_seen):
+        d = x_seen - centre
+        n = np.linalg.norm(d)
+        if n > ENGAGE or n == 0.0:
+            return None
+        return centre + SAFE * d / n
+    return intent
+
+
+def _clearance(rec_q: np.ndarray, arm: LWR4Arm) -> np.ndarray:
+    """Least distance of the upper arm and forearm to the obstacle along recorded configurations."""
+    out = np.empty(len(rec_q))
+    for i, q in enumerate(rec_q):
+        arm.reset(q)
+        out[i] = min(arm.distance_to_obstacle("obstacle", "link3"),
+                     arm.distance_to_obstacle("obstacle", "link4"))
+    return out
+
+
+def run_nullspace(out_dir, *, seed: int = 0, progress: bool = True) -> dict:
+    """Learn an elbow motion in the null space of the end-effector task, then avoid an obstacle.
+
+    Parameters
+    ----------
+    out_dir : path
+        Receives ``summary.json``, ``demos/elbow_<k>.csv``, ``models/ee_hmm.npz``,
+        ``models/elbow_hmm.npz``, ``executions.npz``, ``nullspace_elbow.png`` (like the report's
+        Fig. 4) and ``nullspace_learning.png`` (like Fig. 5).
+    seed : int
+    progress : bool
+
+    Returns
+    -------
+    dict: the summary (see the module docstring for the fields).
+    """
+    from liveteach.datasets import kinesthetic_demos
+    from liveteach.hmm import HMM
+
+    out = Path(out_dir)
+    (out / "demos").mkdir(parents=True, exist_ok=True)
+    (out / "models").mkdir(parents=True, exist_ok=True)
+    wall0 = time.perf_counter()
+    sim_time = 0.0
+    arm = LWR4Arm(q0=START_Q)
+    start = arm.ee_position()
+    if progress:
+        print(f"null-space learning: kinesthetic teaching of {N_DEMOS} end-effector demonstrations",
+              flush=True)
+    paths = kinesthetic_demos(N_DEMOS, start=start, goal=GOAL, duration=DEMO_DURATION, seed=seed)
+    demos = kinesthetic_teaching(arm, paths, seed=seed, progress=progress)
+    sim_time += sum(float(p[-1, 0]) + SETTLE for p in paths)
+    ee_model = HMM(N_STATES, topology="left-right", reg_covar=1e-5).fit(demos)
+    ee_model.save(out / "models" / "ee_hmm.npz")
+    gen = ee_model.generate()
+    ref = Reference(gen[:, 0] - gen[0, 0], gen[:, 1:])
+    T = ref.duration + SETTLE
+
+    # Nominal execution and the obstacle on the elbow's way.
+    arm.reset(START_Q)
+    nominal = execute(arm, T, ee_ref=ref, gains=NS_GAINS)
+    sim_time += T
+    i_obs = int(round(OBSTACLE_AT * ref.duration / (nominal["t"][1] - nominal["t"][0])))
+    arm.reset(nominal["q"][i_obs])
+    null = scipy.linalg.null_space(arm.ee_jacobian())[:, 0]
+    u = arm.jacobian("link3") @ null
+    u /= np.linalg.norm(u)
+    if np.dot(u, nominal["elbow"][-1] - nominal["elbow"][0]) < 0:
+        u = -u  # on the side the elbow is heading to
+    centre = nominal["elbow"][i_obs] + OBSTACLE_SHIFT * u
+    obstacle = Obstacle("obstacle", "sphere", tuple(centre), (OBSTACLE_RADIUS,))
+    arm = LWR4Arm(obstacles=[obstacle], q0=START_Q)
+    before = _clearance(nominal["q"], arm)
+    if progress:
+        print(f"  nominal execution: least elbow clearance {1000 * before.min():.0f} mm", flush=True)
+
+    # Pushed executions: the elbow demonstrations.
+    pushed, elbow_demos = [], []
+    for k in range(N_PUSH_DEMOS):
+        arm.reset(START_Q)
+        hand = Hand("link3", _push_intent(centre), stiffness=150.0, damping=10.0, f_max=4.5,
+                    integral_gain=0.0, noise=0.15, seed=seed * 1000 + 200 + k)
+        rec = execute(arm, T, ee_ref=ref, hand=hand, gains=NS_GAINS)
+        sim_time += T
+        rec["clearance"] = _clearance(rec["q"], arm)
+        rec["ee_error"] = np.linalg.norm(rec["ee"] - rec["ee_ref"], axis=1)
+        rec["displacement"] = np.linalg.norm(rec["elbow"] - nominal["elbow"], axis=1)
+        pushed.append(rec)
+        X = np.column_stack([rec["t"], rec["elbow"]])
+        elbow_demos.append(X)
+        save_demo_csv(out / "demos" / f"elbow_{k}.csv", X, ["t", "x", "y", "z"])
+        if progress:
+            lv = np.bincount(rec["level"], minlength=3) / len(rec["level"])
+            print(f"  pushed execution {k + 1}: elbow moved {1000 * rec['displacement'].max():.0f} mm, "
+                  f"end-effector error <= {1000 * rec['ee_error'].max():.2f} mm, least clearance "
+                  f"{1000 * rec['clearance'].min():.0f} mm, time in free/low/high {np.round(lv, 2)}",
+                  flush=True)
+
+    # The elbow primitive, inserted at low priority.
+    elbow_model = HMM(N_STATES, topology="left-right", reg_covar=1e-5).fit(elbow_demos)
+    elbow_model.save(out / "models" / "elbow_hmm.npz")
+    egen = elbow_model.generate()
+    elbow_ref = Reference(egen[:, 0] - egen[0, 0], egen[:, 1:])
+    arm.reset(START_Q)
+    learned = execute(arm, T, ee_ref=ref, elbow_ref=elbow_ref, gains=NS_GAINS)
+    sim_time += T
+    after = _clearance(learned["q"], arm)
+    learned["ee_error"] = np.linalg.norm(learned["ee"] - learned["ee_ref"], axis=1)
+    if progress:
+        print(f"  with the learned elbow task: least clearance {1000 * after.min():.0f} mm, "
+              f"end-effector error <= {1000 * learned['ee_error'].max():.2f} mm", flush=True)
+    wall = time.perf_counter() - wall0
+
+    arrays = {"obstacle_centre": centre, "nominal_t": nominal["t"],
+              "nominal_elbow": nominal["elbow"], "nominal_ee": nominal["ee"],
+              "nominal_clearance": before, "elbow_generated": egen, "ee_generated": gen,
+              "learned_elbow": learned["elbow"], "learned_ee": learned["ee"],
+              "learned_clearance": after, "learned_ee_error": learned["ee_error"]}
+    for k, r in enumerate(pushed):
+        for key in ("elbow", "ee", "ee_error", "clearance", "force_true", "force_est", "weights",
+                    "level", "displacement"):
+            arrays[f"pushed_{k}_{key}"] = r[key]
+    np.savez(out / "executions.npz", **arrays)
+    stats = [nominal, learned] + pushed
+    summary = {
+        "ee_error_max_mm_during_push": 1000.0 * max(float(r["ee_error"].max()) for r in pushed),
+        "elbow_displacement_mm_during_push": 1000.0 * min(float(r["displacement"].max())
+                                                          for r in pushed),
+        "elbow_displacement_mm_per_push": [1000.0 * float(r["displacement"].max()) for r in pushed],
+        "obstacle_clearance_mm": {"before_learning": 1000.0 * float(before.min()),
+                                  "after_learning": 1000.0 * float(after.min()),
+                                  "during_push": [1000.0 * float(r["clearance"].min())
+                                                  for r in pushed]},
+        "ee_error_max_mm_after_learning": 1000.0 * float(learned["ee_error"].max()),
+        "ee_error_max_mm_nominal": 1000.0 * float(np.linalg.norm(nominal["ee"] - nominal["ee_ref"],
+                                                                 axis=1).max()),
+        "push_force_max_n": max(float(np.linalg.norm(r["force_true"], axis=1).max())
+                                for r in pushed),
+        "time_in_levels_during_push": [list(np.bincount(r["level"], minlength=3)
+                                            / len(r["level"])) for r in pushed],
+        "obstacle_centre_m": centre, "obstacle_radius_m": OBSTACLE_RADIUS,
+        "n_push_demos": N_PUSH_DEMOS, "seed": seed,
+        "max_qdot_jump_rad_s": max(float(r["max_qdot_jump"]) for r in stats),
+        "max_abs_q_over_limit": max(float(r["max_abs_q_over_limit"]) for r in stats),
+        "simulated_time_s": sim_time, "wall_time_s": wall,
+        "faster_than_real_time": sim_time / wall,
+    }
+    from liveteach.plots.arm import plot_nullspace_elbow, plot_nullspace_learning
+    plot_nullspace_elbow(out / "nullspace_elbow.png", nominal, pushed, learned, centre,
+                         OBSTACLE_RADIUS, before, after)
+    plot_nullspace_learning(out / "nullspace_learning.png", elbow_demos, egen)
+    write_json(out / "summary.json", summary)
+    if progress:
+        print(f"null-space learning: {sim_time:.1f} s simulated in {wall:.1f} s "
+              f"({sim_time / wall:.1f}x real time); results in {out}", flush=True)
+    return summary
+
+
+__all__ = ["run_nullspace"]
+del replace
