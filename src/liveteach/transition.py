@@ -79,8 +79,7 @@ def damped_pinv(A, damping: float = 0.05, threshold: float = 0.1) -> np.ndarray:
         return np.zeros((A.shape[1], A.shape[0]))
     U, s, Vt = np.linalg.svd(A, full_matrices=False)
     lam2 = np.where(s < threshold, damping ** 2 * (1.0 - (s / threshold) ** 2), 0.0)
-    denom = s * s + lam2
-    gain = np.divide(s, denom, out=np.zeros_like(s), where=denom > 0)
+    gain = s / np.maximum(s * s + lam2, 1e-300)   # s = 0 gives 0
     return (Vt.T * gain) @ U.T
 
 

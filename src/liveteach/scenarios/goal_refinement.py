@@ -215,8 +215,9 @@ class ControlGains:
 
 
 def _orientation_error(R, R_des) -> np.ndarray:
-    return 0.5 * (np.cross(R[:, 0], R_des[:, 0]) + np.cross(R[:, 1], R_des[:, 1])
-                  + np.cross(R[:, 2], R_des[:, 2]))
+    """``0.5 sum_i r_i x d_i`` (columns of R and R_des) = ``0.5 vee(R_des R^T - R R_des^T)``."""
+    W = R_des @ R.T
+    return 0.5 * np.array([W[2, 1] - W[1, 2], W[0, 2] - W[2, 0], W[1, 0] - W[0, 1]])
 
 
 def execute(arm: LWR4Arm, duration: float, *, ee_ref: Reference | None = None,

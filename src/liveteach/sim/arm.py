@@ -353,7 +353,9 @@ class LWR4Arm:
         f = self._check_vec(force, "force", 3)
         p = self.link_end(link) if point is None else self._check_vec(point, "point", 3)
         self.data.xfrc_applied[body, :3] = f
-        self.data.xfrc_applied[body, 3:] = np.cross(p - self.data.xipos[body], f)
+        r = p - self.data.xipos[body]
+        self.data.xfrc_applied[body, 3:] = (r[1] * f[2] - r[2] * f[1], r[2] * f[0] - r[0] * f[2],
+                                            r[0] * f[1] - r[1] * f[0])
 
     def apply_wrench(self, link: str, force, torque, point=None) -> None:
         """Like :meth:`apply_force`, plus a pure torque (N m, world frame, shape (3,))."""
