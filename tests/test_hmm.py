@@ -235,6 +235,51 @@ def test_refine_joint_alignment_misses_the_far_goal(fitted):
     assert np.linalg.norm(m.generate()[-1, 1:] - new_goal) > 0.020
 
 
+def test_fit_time_aligned_no_route_splitting_and_smooth_refinements(demos):
+    plain = HMM(10).fit(demos)
+    timed = HMM(10).fit(demos, align="time")
+    assert timed.converged_
+    one_frame = [int((np.array([h.posteriors(d).sum(0) for d in demos]) < 2).sum())
+                 for h in (plain, timed)]
+    assert one_frame[0] >= 5 and one_frame[1] == 0  # plain ML gives states to some demos only
+    assert np.all(np.diff(timed.means[:, 0, 0]) > 0)  # states ordered in time
+    new_goal = np.asarray(DEFAULT_GOAL) + np.array([0.0, 0.0, 0.100])
+    m = timed
+    for r in range(4):
+        m = m.refine(kinesthetic_demos(1, goal=new_goal, seed=100 + r)[0], 0.5)
+        G = m.generate()
+        dt = G[1, 0] - G[0, 0]
+        assert np.abs(np.diff(G[:, 1:], 3, axis=0)).max() / dt ** 3 < 150.0
+    assert np.linalg.norm(G[-1, 1:] - new_goal) < 0.010
+
+
+def test_commands_fit_refine_plot(tmp_path, demos):
+    from liveteach.cli import main
+    from liveteach.datasets import COLUMNS
+    from liveteach.io import save_demo_csv
+    paths = []
+    for i, d in enumerate(demos):
+        paths.append(str(tmp_path / f"demo{i}.csv"))
+        save_demo_csv(paths[-1], d, COLUMNS)
+    new = tmp_path / "new.csv"
+    save_demo_csv(new, kinesthetic_demos(1, goal=(0.55, 0.12, 0.35), seed=5)[0], COLUMNS)
+    model, refined, png = tmp_path / "m.npz", tmp_path / "r.npz", tmp_path / "f.png"
+    assert main(["hmm-fit", *paths, "--states", "6", "-o", str(model)]) == 0
+    h = HMM.load(model)
+    # The command fits exactly what the library fits (CSV keeps 10 significant digits).
+    ref = HMM(6).fit([np.loadtxt(p, delimiter=",", skiprows=1) for p in paths])
+    np.testing.assert_allclose(h.means, ref.means, rtol=1e-9, atol=1e-12)
+    assert main(["hmm-refine", str(model), str(new), "--forgetting", "0.5", "-o",
+                 str(refined)]) == 0
+    r = HMM.load(refined)
+    expected = h.refine(np.loadtxt(new, delimiter=",", skiprows=1), 0.5)
+    np.testing.assert_allclose(r.means, expected.means, rtol=1e-9, atol=1e-12)
+    assert main(["hmm-plot", str(refined), "--demos", *paths, "-o", str(png)]) == 0
+    assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    assert main(["hmm-refine", str(model), str(new), "--forgetting", "2", "-o",
+                 str(refined)]) == 2
+
+
 def test_refine_eta_one_copies_the_new_demo_statistics(fitted):
     demo = kinesthetic_demos(1, seed=42)[0]
     a = fitted.refine(demo, forgetting=1.0)

@@ -37,6 +37,7 @@ from .hmm_numerics import (emission_factors, emissions, forward_backward,
 
 TOPOLOGIES = ("left-right", "cyclic", "ergodic")
 _SUM_TOL = 1e-6  # tolerance on "rows sum to one"
+_VISIT_FLOOR = 1e-10  # share of all weighted frames below which a state/component is unvisited
 
 
 def topology_mask(n_states: int, topology: str) -> np.ndarray:
@@ -447,16 +448,19 @@ class HMM:
         """The SAPHARI re-estimation from weighted statistics (see :meth:`weighted_em_step`)."""
         S, M, D = self.means.shape
         pi_old, A_old, c_old, mu_old, cov_old = self._params
+        # Statistics below `floor` (relative to the total weighted frame count) count as "not
+        # visited": dividing by near-subnormal sums would return noise, not an estimate.
+        floor = _VISIT_FLOOR * st["n"].sum()
         start = np.where(pi_old == 0, 0.0, st["start"])
         pi = start / start.sum()
         trans = np.where(A_old == 0, 0.0, st["trans"])
         rows = trans.sum(axis=1, keepdims=True)
-        A = np.where(rows > 0, trans / np.where(rows > 0, rows, 1.0), A_old)
+        A = np.where(rows > floor, trans / np.where(rows > floor, rows, 1.0), A_old)
         n = st["n"].reshape(S, M)
         n_state = n.sum(axis=1, keepdims=True)
-        c = np.where(n_state > 0, n / np.where(n_state > 0, n_state, 1.0), c_old)
+        c = np.where(n_state > floor, n / np.where(n_state > floor, n_state, 1.0), c_old)
         n_flat = st["n"]
-        seen = n_flat > 0
+        seen = n_flat > floor
         safe = np.where(seen, n_flat, 1.0)
         mu = mu_old.reshape(S * M, D) + np.where(seen[:, None], st["delta"] / safe[:, None], 0.0)
         cov = symmetrize(st["scatter"] / safe[:, None, None])
@@ -495,7 +499,8 @@ class HMM:
         mean plus ``(mu_ik' - mu_ik)(mu_ik' - mu_ik)^T``, so a correction that moves a mean also
         widens that Gaussian. The ``pi`` of the report is normalised by ``sum_d w^d`` so that any
         positive weights give a distribution. Zeros of ``pi`` and ``A`` stay zero (topology). A
-        state or component that no frame visits (zero statistics) keeps its old parameters.
+        state or component that the frames do not visit (statistics below 1e-10 of the total
+        weighted frame count) keeps its old parameters.
         ``time_span`` and ``n_samples`` become the weighted means over the sequences.
 
         ``align`` chooses the observation model of the E-step that yields ``gamma`` and ``xi``:
@@ -526,7 +531,7 @@ class HMM:
         span, n = self._summary(seqs, w)
         return self._new(self._m_step(st), span, n)
 
-    def fit(self, sequences: Sequence[np.ndarray]) -> "HMM":
+    def fit(self, sequences: Sequence[np.ndarray], align: str = "joint") -> "HMM":
         """Baum-Welch over several demonstrations of possibly different lengths.
 
         Initialisation (K-bins, deterministic): every demonstration is cut into ``n_states``
@@ -539,10 +544,22 @@ class HMM:
         spread over all states so that no start is a structural zero). Then Baum-Welch (all
         weights one) until the log-likelihood per frame improves by less than ``tol``.
 
+        ``align="joint"`` (default) is plain Baum-Welch: maximum likelihood of the full model.
+        With few demonstrations that differ in path, maximum likelihood tends to give some states
+        to a subset of the demonstrations, the others passing through them in one frame
+        ("route splitting"; five simulated demonstrations, 10 states: 12-17 such one-frame visits
+        at convergence). The generated mean stays smooth, but those states, broad in time,
+        make later refinements wobble. ``align="time"`` takes the E-step from the time marginals
+        only (see :meth:`weighted_em_step`): every demonstration then visits every state over
+        the same part of its progress, the time parameters follow EM for the time-only HMM (its
+        likelihood is the convergence measure), and the spatial parameters are the weighted
+        statistics of the frames so aligned.
+
         Parameters
         ----------
         sequences : list of arrays, shape (T_d, D), T_d >= n_states; or one (T, D) array.
             With ``time_dim`` set, that column is time and must not decrease (except cyclic).
+        align : {"joint", "time"}
 
         Returns
         -------
@@ -557,7 +574,7 @@ class HMM:
         self.converged_ = False
         self.n_iter_ = 0
         for it in range(1, self.max_iter + 1):
-            st, ll = self._statistics(seqs, w)
+            st, ll = self._statistics(seqs, w, align)
             ll /= n_frames
             if ll - prev < self.tol:
                 self.converged_ = True

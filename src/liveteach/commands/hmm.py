@@ -20,6 +20,9 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--reg-covar", type=float, default=1e-6)
     p.add_argument("--tol", type=float, default=1e-4)
     p.add_argument("--max-iter", type=int, default=100)
+    p.add_argument("--align", choices=("joint", "time"), default="joint",
+                   help="E-step of Baum-Welch: joint (plain maximum likelihood, default) or "
+                        "time (states aligned by the time column)")
     p.add_argument("--no-time", action="store_true",
                    help="the files have no time column (generation by state occupancy)")
     p.add_argument("-o", "--output", required=True, help="model file to write (.npz)")
@@ -53,7 +56,7 @@ def _fit(args) -> int:
     cols = loaded[0][1]
     model = HMM(args.states, n_mix=args.mix, topology=args.topology, reg_covar=args.reg_covar,
                 tol=args.tol, max_iter=args.max_iter, time_dim=None if args.no_time else 0)
-    model.fit([X for X, _ in loaded])
+    model.fit([X for X, _ in loaded], align=args.align)
     model.save(args.output)
     ll = sum(model.score(X) for X, _ in loaded)
     print(f"fitted {args.states} states x {args.mix} Gaussians ({args.topology}) to "
