@@ -89,11 +89,12 @@ def _modified_e_step(model: GMM, design: Design, in_dims: tuple[int, ...]):
     else:
         L = np.vstack([design.log_densities(m, *joint, masks=masks),
                        design.log_densities(m, *marg, masks=design.shift_masks(m, in_dims))])
-    # log pi_k + logaddexp(a, b) == logaddexp(log pi_k + a, log pi_k + b); normalising by the
-    # per-sample max of both terms needs two exps per (k, i) and no log. Differences below
+    # log pi_k + logaddexp(a, b) == logaddexp(log pi_k + a, log pi_k + b). Normalising by the
+    # per-sample max of the input terms b alone is safe: a - b = log N(x^O | x^I) is bounded
+    # above by the conditional density's peak, far below exp's overflow. Differences below
     # -700 are clipped: exp stays out of the subnormal range (100x slower) and changes by
     # less than 1e-304 relative to the largest term.
-    L -= L.max(axis=0)
+    L -= L[K:].max(axis=0)
     np.maximum(L, -700.0, out=L)
     np.exp(L, out=L)
     h = L[:K]

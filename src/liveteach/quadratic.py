@@ -208,10 +208,13 @@ class Design:
         W = np.vstack([self.coefficients(m, p, c, d) for p, c, d in specs])
         L = W @ self.Phi
         for shifts, runs in masks:
-            # the point shifted by +shift is the mean shifted by -shift
-            Ws = np.stack([self.coefficients(m - shifts, p, c, d) for p, c, d in specs], axis=1)
+            # The point shifted by +shift is the mean shifted by -shift. One product for all
+            # components, then plain copies of the runs: small products in a loop would each
+            # wake BLAS's threads.
+            Ws = np.vstack([self.coefficients(m - shifts, p, c, d) for p, c, d in specs])
+            Ls = Ws @ self.Phi
             for k, sel in runs:  # rows k, K + k, ... of L are component k in each set
-                L[k::K, sel] = Ws[k] @ self.Phi[:, sel]
+                L[k::K, sel] = Ls[k::K, sel]
         return L
 
     def moments(self, R: np.ndarray, m: np.ndarray, masks=None):
@@ -242,12 +245,11 @@ class Design:
         S2[:, iu[1], iu[0]] = G[:, 1 + D:]
         for shifts, runs in masks:
             # moments of z + s instead of z over the shifted runs: add the difference
-            g0 = np.zeros(K)
-            g1 = np.zeros((K, D))
+            Rs = np.zeros_like(R)
             for k, sel in runs:
-                r = R[k, sel]
-                g0[k] = r.sum()
-                g1[k] = r @ self.Z[sel]
+                Rs[k, sel] = R[k, sel]
+            g = Rs @ self.Phi[:1 + D].T  # (K, 1 + D): sum r, sum r z over the shifted runs
+            g0, g1 = g[:, 0], g[:, 1:]
             S1 += g0[:, None] * shifts
             S2 += (g1[:, :, None] * shifts[:, None, :] + shifts[:, :, None] * g1[:, None, :]
                    + g0[:, None, None] * shifts[:, :, None] * shifts[:, None, :])

@@ -1,0 +1,136 @@
+"""Benchmarks of the GMM side against scikit-learn and gmr, on identical data in one run.
+
+Rows: the mini-batch partial update (N=3000, K=15, D=2 and D=4; a batch over a fifth of the cycle,
+as an operator's correction is, and a batch over the whole cycle) against scikit-learn's single
+warm-start EM step from the same parameters; the full fit of a 30 s demonstration at 1 kHz (K=15)
+against scikit-learn ``GaussianMixture`` and gmr ``from_samples``, with iterations and scores; one
+scalar GMR query against gmr's ``predict``.
+"""
+from __future__ import annotations
+
+import time
+import warnings
+
+import numpy as np
+
+TWO_PI = 2 * np.pi
+
+
+def median_spread(fn, repeats: int, number: int = 1):
+    """Median and inter-quartile range of the time of ``fn`` in ms (``number`` calls per sample)."""
+    fn()
+    ts = []
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        for _ in range(number):
+            fn()
+        ts.append((time.perf_counter() - t0) / number * 1e3)
+    q1, med, q3 = np.percentile(ts, [25, 50, 75])
+    return float(med), float(q3 - q1)
+
+
+def _row(name, ours, peer_name, peer, note=""):
+    return {"name": name, "ours_ms_median": ours[0], "ours_ms_spread": ours[1], "peer": peer_name,
+            "peer_ms_median": peer[0] if peer else None,
+            "ratio": ours[0] / peer[0] if peer else None, "note": note}
+
+
+def demonstration(seconds: float = 30.0, period: float = 10.0, D: int = 2, seed: int = 0):
+    """A rhythmic demonstration at 1 kHz: (phase, D-1 positions in m)."""
+    rng = np.random.default_rng(seed)
+    t = np.arange(0, seconds, 1e-3)
+    s = (TWO_PI * t / period) % TWO_PI
+    cols = [s]
+    for j in range(D - 1):
+        y = 0.03 * np.ones_like(t)
+        for c in (0.125, 0.375, 0.625, 0.875):
+            y -= 0.04 * np.exp(-0.5 * ((s / TWO_PI - c + 0.02 * j) / 0.035) ** 4)
+        cols.append(y + 5e-4 * rng.standard_normal(len(t)))
+    return np.c_[tuple(cols)]
+
+
+def partial_rows(repeats: int) -> list[dict]:
+    import liveteach as lt
+    from sklearn.mixture import GaussianMixture
+    rows = []
+    for D in (2, 4):
+        X = demonstration(10.0, D=D)
+        model = lt.GMM(15, periodic={0: TWO_PI}).fit(X)
+        model.predict(1.0)  # the control loop has the GMR terms cached already
+        rng = np.random.default_rng(1)
+        for label, lo, hi in (("fifth of the cycle", 0.5, 0.5 + TWO_PI / 5),
+                              ("whole cycle", 0.0, TWO_PI)):
+            s = np.sort(rng.uniform(lo, hi, 3000))
+            batch = np.c_[s, model.predict(s) + 0.01]
+            ours = median_spread(lambda: lt.partial_update(model, batch, alpha=10.0), repeats, 5)
+            sk = GaussianMixture(15, covariance_type="full", reg_covar=model.reg_covar,
+                                 max_iter=1, tol=0, weights_init=model.priors,
+                                 means_init=model.means,
+                                 precisions_init=np.linalg.inv(model.covariances))
+
+            def peer():
+                with warnings.catch_warnings():
+                    warnings.simplefilter("ignore")
+                    sk.fit(batch)
+            rows.append(_row(f"partial_update N=3000 K=15 D={D}, batch over {label}", ours,
+                             "sklearn GaussianMixture one warm EM step", median_spread(peer, repeats)))
+    return rows
+
+
+def fit_rows(repeats: int) -> list[dict]:
+    import liveteach as lt
+    from sklearn.mixture import GaussianMixture
+    from gmr import GMM as GmrGMM
+    X = demonstration(30.0)
+    tol = 1e-3
+    rows = []
+    res = {}
+
+    def ours_fit(periodic):
+        m = lt.GMM(15, periodic=periodic, tol=tol).fit(X)
+        res[bool(periodic)] = m
+    for periodic, label in (({}, "linear phase (as the peers)"), ({0: TWO_PI}, "periodic phase")):
+        t = median_spread(lambda: ours_fit(periodic), max(3, repeats // 4))
+        m = res[bool(periodic)]
+        res[label] = (t, m.n_iter_, m.score(X))
+
+    def sk_fit():
+        res["sk"] = GaussianMixture(15, covariance_type="full", tol=tol, reg_covar=1e-6,
+                                    max_iter=500, random_state=0).fit(X)
+    t_sk = median_spread(sk_fit, max(3, repeats // 4))
+    sk = res["sk"]
+
+    def gmr_fit():
+        res["gmr"] = GmrGMM(15, random_state=0).from_samples(X, n_iter=500)
+    t_gmr = median_spread(gmr_fit, 1)
+    gmr_score = float(np.mean(np.log(np.maximum(res["gmr"].to_probability_density(X), 1e-300))))
+    for label in ("linear phase (as the peers)", "periodic phase"):
+        t, it, score = res[label]
+        rows.append(_row(f"fit 30 s at 1 kHz (30000 x 2), K=15, tol={tol}, {label}", t,
+                         "sklearn GaussianMixture (k-means init)", t_sk,
+                         note=f"ours {it} iterations, score {score:.4f}; sklearn {sk.n_iter_} "
+                              f"iterations, score {sk.score(X):.4f}"))
+    t, it, score = res["linear phase (as the peers)"]
+    rows.append(_row("fit 30 s at 1 kHz (30000 x 2), K=15, linear phase", t,
+                     "gmr GMM.from_samples (its own stopping rule)", t_gmr,
+                     note=f"gmr score {gmr_score:.4f}"))
+    return rows
+
+
+def gmr_rows(repeats: int) -> list[dict]:
+    import liveteach as lt
+    from gmr import GMM as GmrGMM
+    X = demonstration(10.0)
+    model = lt.GMM(15, periodic={0: TWO_PI}).fit(X)
+    ref = GmrGMM(15, priors=model.priors, means=model.means, covariances=model.covariances)
+    idx = np.array([0])
+    q = np.array([[1.234]])
+    ours = median_spread(lambda: model.predict(1.234), repeats, 2000)
+    peer = median_spread(lambda: ref.predict(idx, q), repeats, 200)
+    return [_row("one scalar GMR query (K=15, 1 -> 1)", ours, "gmr GMM.predict", peer)]
+
+
+def run(repeats: int = 15) -> list[dict]:
+    """All GMM rows: list of dicts with name, ours_ms_median, ours_ms_spread, peer,
+    peer_ms_median, ratio (ours / peer, < 1 is faster), note."""
+    return partial_rows(repeats) + fit_rows(repeats) + gmr_rows(repeats)
