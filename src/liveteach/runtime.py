@@ -1,0 +1,397 @@
+"""The control loop: one runner for every scenario, in simulated time or on the wall clock, with
+per-tick timing statistics and learning that never runs inside a tick.
+
+Clocks
+------
+- :class:`SimClock`: simulated time, ticks run back to back as fast as the machine allows; for
+  experiments. Results never depend on the machine's speed (see :class:`UpdateWorker`).
+- :class:`RealClock`: paced at ``1/dt`` on ``time.perf_counter``: sleep coarsely until a margin
+  before the tick's slot, then spin the last fraction (``time.sleep`` overshoots by 50-100 us on
+  Linux; spinning a few hundred microseconds is cheaper than missing the slot).
+
+For every tick the runner records its start lateness (start minus scheduled start), its compute
+time, and whether it missed its deadline (ended after the end of its slot).
+
+Learning off the control thread
+-------------------------------
+:class:`UpdateWorker` takes full batches from the loop and learns them on a worker thread. A
+thread is enough: the update is numpy work (matrix products, exp) that releases the GIL, and a
+thread shares the model without copying or pickling it, which a process would need. Each result
+comes back through a single-slot handoff and is swapped in at the start of a tick by
+:meth:`UpdateWorker.poll`. Batches are chained: each is learned on top of the previous result, so
+none is lost or learned twice, and a failing update is reported and skipped, leaving the last good
+model in use.
+
+In simulated time the worker runs the update at once, in the loop's thread, measures its wall
+time, and publishes the result at a reproducible tick: the tick the batch closed plus
+``latency_ticks`` (default 1, "the next tick"). The measured time is recorded; if it exceeds the
+assumed latency it is flagged in the statistics instead of changing the swap tick, so that runs
+are identical on any machine.
+"""
+from __future__ import annotations
+
+import math
+import queue
+import threading
+import time
+import traceback
+from dataclasses import dataclass, field
+from typing import Any, Callable
+
+import numpy as np
+
+
+class SimClock:
+    """Simulated time: tick k starts at ``k * dt``; nothing waits.
+
+    Parameters
+    ----------
+    dt : float
+        Tick period in seconds (1e-3 for 1 kHz).
+    """
+
+    realtime = False
+
+    def __init__(self, dt: float = 1e-3):
+        if not dt > 0:
+            raise ValueError(f"dt must be > 0 seconds, got {dt!r}")
+        self.dt = float(dt)
+
+    def start(self) -> None:
+        """Start the clock (nothing to do in simulated time)."""
+
+    def wait_for_tick(self, k: int) -> float:
+        """Return the lateness of tick ``k`` in seconds (always 0 in simulated time)."""
+        return 0.0
+
+
+class RealClock:
+    """Wall-clock pacing at ``1/dt`` with coarse sleep and a final spin.
+
+    Parameters
+    ----------
+    dt : float
+        Tick period in seconds.
+    spin_s : float
+        How long before a slot to stop sleeping and spin (seconds).
+    """
+
+    realtime = True
+
+    def __init__(self, dt: float = 1e-3, spin_s: float = 2e-4):
+        if not dt > 0:
+            raise ValueError(f"dt must be > 0 seconds, got {dt!r}")
+        self.dt = float(dt)
+        self.spin_s = float(spin_s)
+        self.t0 = None
+
+    def start(self) -> None:
+        """Start counting slots from now."""
+        self.t0 = time.perf_counter()
+
+    def wait_for_tick(self, k: int) -> float:
+        """Wait until tick ``k``'s slot starts; return how late the tick starts (seconds, >= 0)."""
+        if self.t0 is None:
+            self.start()
+        target = self.t0 + k * self.dt
+        now = time.perf_counter()
+        if target - now > self.spin_s:
+            time.sleep(target - now - self.spin_s)
+        while True:
+            now = time.perf_counter()
+            if now >= target:
+                return now - target
+
+
+@dataclass
+class TickStats:
+    """Per-tick timing of a run.
+
+    Attributes
+    ----------
+    lateness_s, compute_s : arrays, shape (n_ticks,), seconds
+    missed : bool array, shape (n_ticks,): the tick ended after its slot
+    events : dict name -> list of tick indices (for instance "handoff", "swap")
+    """
+
+    dt: float
+    lateness_s: np.ndarray
+    compute_s: np.ndarray
+    missed: np.ndarray
+    realtime: bool
+    events: dict = field(default_factory=dict)
+
+    def mark(self, name: str, tick: int) -> None:
+        """Record that event ``name`` happened at ``tick``."""
+        self.events.setdefault(name, []).append(int(tick))
+
+    def summary(self) -> dict:
+        """p50/p99/max compute time and lateness (ms), misses, and the compute time at event ticks.
+
+        Returns
+        -------
+        dict, JSON-ready.
+        """
+        c = self.compute_s * 1e3
+        late = self.lateness_s * 1e3
+        n = len(c)
+        out = {
+            "clock": "real time" if self.realtime else "simulated time",
+            "ticks": n, "dt_ms": self.dt * 1e3,
+            "compute_ms": _percentiles(c),
+            "lateness_ms": _percentiles(late),
+            "missed_deadlines": int(self.missed.sum()),
+            "missed_fraction": float(self.missed.mean()) if n else 0.0,
+        }
+        for name, ticks in self.events.items():
+            ticks = [t for t in ticks if 0 <= t < n]
+            out[f"compute_ms_at_{name}"] = _percentiles(c[ticks]) if ticks else None
+            out[f"{name}_count"] = len(ticks)
+        return out
+
+    def table(self) -> str:
+        """A plain-text table of :meth:`summary` for the terminal."""
+        s = self.summary()
+        rows = [("compute time (ms)", s["compute_ms"]), ("start lateness (ms)", s["lateness_ms"])]
+        for name in self.events:
+            if s.get(f"compute_ms_at_{name}"):
+                rows.append((f"compute at {name} ticks (ms)", s[f"compute_ms_at_{name}"]))
+        lines = [f"tick timing, {s['clock']}, {s['ticks']} ticks of {s['dt_ms']:g} ms",
+                 f"{'':32s} {'p50':>8s} {'p99':>8s} {'max':>8s}"]
+        for label, p in rows:
+            lines.append(f"{label:32s} {p['p50']:8.4f} {p['p99']:8.4f} {p['max']:8.4f}")
+        lines.append(f"missed deadlines: {s['missed_deadlines']} "
+                     f"({100 * s['missed_fraction']:.3f}% of ticks)")
+        return "\n".join(lines)
+
+
+def _percentiles(x: np.ndarray) -> dict:
+    if len(x) == 0:
+        return {"p50": 0.0, "p99": 0.0, "max": 0.0}
+    p50, p99 = np.percentile(x, [50, 99])
+    return {"p50": float(p50), "p99": float(p99), "max": float(np.max(x))}
+
+
+class ControlLoop:
+    """Runs a tick function at a fixed rate on a clock and records its timing.
+
+    Parameters
+    ----------
+    clock : SimClock or RealClock
+    workers : list of UpdateWorker, optional
+        Polled at the start of every tick, before the tick function, so that a finished model is
+        swapped in at a tick boundary.
+    """
+
+    def __init__(self, clock, workers: list | None = None):
+        self.clock = clock
+        self.workers = list(workers or [])
+
+    def run(self, n_ticks: int, tick: Callable[[int], Any],
+            progress: Callable[[int], None] | None = None) -> TickStats:
+        """Run ``tick(k)`` for ``k = 0 .. n_ticks - 1``.
+
+        Parameters
+        ----------
+        n_ticks : int
+        tick : callable(k) -> anything; returning ``False`` stops the loop early.
+        progress : callable(k), optional, called every 100 ticks (outside the timed part).
+
+        Returns
+        -------
+        TickStats over the ticks that ran.
+        """
+        dt = self.clock.dt
+        late = np.zeros(n_ticks)
+        comp = np.zeros(n_ticks)
+        missed = np.zeros(n_ticks, dtype=bool)
+        stats = TickStats(dt, late, comp, missed, self.clock.realtime)
+        for w in self.workers:
+            w.stats = stats
+        self.clock.start()
+        perf = time.perf_counter
+        ran = n_ticks
+        for k in range(n_ticks):
+            late[k] = self.clock.wait_for_tick(k)
+            t0 = perf()
+            for w in self.workers:
+                w.poll(k)
+            result = tick(k)
+            t1 = perf()
+            comp[k] = t1 - t0
+            missed[k] = late[k] + comp[k] > dt
+            if result is False:
+                ran = k + 1
+                break
+            if progress is not None and k % 100 == 0:
+                progress(k)
+        if ran < n_ticks:
+            stats.lateness_s, stats.compute_s, stats.missed = late[:ran], comp[:ran], missed[:ran]
+        return stats
+
+
+@dataclass
+class UpdateRecord:
+    """One finished (or failed) update.
+
+    Attributes
+    ----------
+    batch_id : int, order of submission (0, 1, ...)
+    submitted_tick, ready_tick, swapped_tick : ticks (``swapped_tick`` None until swapped)
+    update_ms : measured wall time of the update
+    model : the new model (None if it failed)
+    error : str or None
+    info : anything the submitter attached (phase range, axis, ...)
+    exceeded_latency : simulated time only: the measured update took longer than the assumed
+        ``latency_ticks``
+    traceback : str, for a failed update
+    """
+
+    batch_id: int
+    submitted_tick: int
+    update_ms: float
+    model: Any = None
+    error: str | None = None
+    ready_tick: int | None = None
+    swapped_tick: int | None = None
+    info: Any = None
+    exceeded_latency: bool = False
+    traceback: str | None = None
+
+
+class UpdateWorker:
+    """Learns submitted batches off the control thread and hands models back one at a time.
+
+    Parameters
+    ----------
+    update : callable(model, batch) -> model
+        The learning step (for instance ``partial_update`` with its options).
+    model : the initial model
+    threaded : bool
+        True: a daemon worker thread (real time). False: the update runs inside ``submit`` and
+        is published ``latency_ticks`` after the submitting tick (simulated time, deterministic).
+    latency_ticks : int
+        Ticks between submission and publication in simulated time, >= 1.
+    on_swap : callable(record), optional
+        Called in the loop's thread when a model is swapped in.
+    """
+
+    def __init__(self, update: Callable, model, threaded: bool = False, latency_ticks: int = 1,
+                 on_swap: Callable | None = None):
+        if int(latency_ticks) < 1:
+            raise ValueError(f"latency_ticks must be >= 1, got {latency_ticks!r}")
+        self.update = update
+        self.model = model          # the model in use by the loop
+        self._latest = model        # the model the next batch is learned on
+        self.threaded = bool(threaded)
+        self.latency_ticks = int(latency_ticks)
+        self.on_swap = on_swap
+        self.records: list[UpdateRecord] = []
+        self.errors: list[UpdateRecord] = []
+        self.stats: TickStats | None = None
+        self._n_submitted = 0
+        self._pending: list[UpdateRecord] = []   # simulated time: waiting for their tick
+        self._slot: UpdateRecord | None = None   # real time: the single-slot handoff
+        self._slot_lock = threading.Lock()
+        self._jobs: queue.Queue = queue.Queue()
+        self._thread = None
+        self._tick = 0
+        if self.threaded:
+            self._thread = threading.Thread(target=self._run, name="liveteach-learner",
+                                            daemon=True)
+            self._thread.start()
+
+    # -------------------------------------------------------------- loop side
+    def submit(self, batch, tick: int, info=None) -> int:
+        """Hand a full batch to the learner; returns its batch id. Never blocks (threaded)."""
+        bid = self._n_submitted
+        self._n_submitted += 1
+        if self.stats is not None:
+            self.stats.mark("handoff", tick)
+        if self.threaded:
+            self._jobs.put((bid, batch, tick, info))
+        else:
+            rec = self._learn(bid, batch, tick, info)
+            rec.ready_tick = tick + self.latency_ticks
+            dt = self.stats.dt if self.stats is not None else 1e-3
+            rec.exceeded_latency = rec.update_ms > self.latency_ticks * dt * 1e3
+            self._pending.append(rec)
+        return bid
+
+    def poll(self, tick: int) -> UpdateRecord | None:
+        """At the start of a tick: swap in a finished model if one is ready; return its record."""
+        self._tick = tick
+        rec = None
+        if self.threaded:
+            if self._slot is not None:
+                with self._slot_lock:
+                    rec, self._slot = self._slot, None
+        else:
+            while self._pending and self._pending[0].ready_tick <= tick:
+                r = self._pending.pop(0)
+                if r.model is not None:
+                    rec = r
+                else:
+                    self.errors.append(r)
+        if rec is None:
+            return None
+        rec.swapped_tick = tick
+        self.model = rec.model
+        if self.stats is not None:
+            self.stats.mark("swap", tick)
+        if self.on_swap is not None:
+            self.on_swap(rec)
+        return rec
+
+    def drain(self, timeout: float = 10.0) -> None:
+        """Wait until every submitted batch has been learned (threaded mode)."""
+        if not self.threaded:
+            return
+        deadline = time.perf_counter() + timeout
+        while (self._jobs.unfinished_tasks and time.perf_counter() < deadline):
+            time.sleep(1e-3)
+
+    def close(self) -> None:
+        """Stop the worker thread after the queued batches."""
+        if self._thread is not None:
+            self._jobs.put(None)
+            self._thread.join(timeout=10.0)
+            self._thread = None
+
+    # -------------------------------------------------------------- worker side
+    def _learn(self, bid, batch, tick, info) -> UpdateRecord:
+        t0 = time.perf_counter()
+        try:
+            new = self.update(self._latest, batch)
+        except Exception as e:  # reported, and the last good model stays in use
+            rec = UpdateRecord(bid, tick, (time.perf_counter() - t0) * 1e3, None,
+                               f"{type(e).__name__}: {e}", info=info)
+            rec.traceback = traceback.format_exc()
+            self.records.append(rec)
+            return rec
+        rec = UpdateRecord(bid, tick, (time.perf_counter() - t0) * 1e3, new, info=info)
+        self._latest = new
+        self.records.append(rec)
+        return rec
+
+    def _run(self) -> None:
+        while True:
+            job = self._jobs.get()
+            if job is None:
+                self._jobs.task_done()
+                return
+            rec = self._learn(*job)
+            rec.ready_tick = self._tick
+            if rec.model is None:
+                self.errors.append(rec)
+            else:
+                with self._slot_lock:
+                    # A result not yet swapped in is superseded: the new one was learned on top
+                    # of it, so its batch is kept.
+                    self._slot = rec
+            self._jobs.task_done()
+
+
+def ticks_for(seconds: float, dt: float) -> int:
+    """Number of ticks covering ``seconds`` at period ``dt``."""
+    return int(math.ceil(seconds / dt - 1e-9))

@@ -1,0 +1,86 @@
+"""The control loop and the learning handoff (correctness only; timing is benchmarked)."""
+import threading
+import time
+
+import numpy as np
+import pytest
+
+from liveteach.runtime import ControlLoop, RealClock, SimClock, UpdateWorker
+
+
+def add(model, batch):
+    return model + [float(np.sum(batch))]
+
+
+def test_sim_time_swap_is_deterministic_and_in_order():
+    seen = []
+    worker = UpdateWorker(add, [], threaded=False, latency_ticks=3)
+
+    def tick(k):
+        seen.append(list(worker.model))
+        if k in (10, 20):
+            worker.submit(np.array([k]), k)
+
+    stats = ControlLoop(SimClock(1e-3), [worker]).run(40, tick)
+    # the old model until the swap tick, then exactly the worker's result
+    assert seen[12] == [] and seen[13] == [10.0]
+    assert seen[22] == [10.0] and seen[23] == [10.0, 20.0]
+    assert [r.swapped_tick for r in worker.records] == [13, 23]
+    assert stats.events["handoff"] == [10, 20] and stats.events["swap"] == [13, 23]
+    assert worker.records[1].model is worker.model
+
+
+def test_threaded_worker_loses_nothing_and_swaps_at_tick_start():
+    swapped = []
+    worker = UpdateWorker(add, [], threaded=True, on_swap=swapped.append)
+    models_seen = []
+
+    def tick(k):
+        models_seen.append(worker.model)
+        if k % 50 == 0 and k < 500:
+            worker.submit(np.array([k]), k)
+            time.sleep(2e-3)  # let the worker finish, as it would during a real tick gap
+
+    ControlLoop(SimClock(1e-3), [worker]).run(600, tick)
+    worker.drain()
+    worker.close()
+    assert worker._latest == [float(k) for k in range(0, 500, 50)]  # every batch, once, in order
+    assert swapped, "no model was swapped in"
+    for rec in swapped:
+        # the swapped-in model is exactly the worker's result, first seen at its swap tick
+        assert models_seen[rec.swapped_tick] is rec.model
+        assert models_seen[rec.swapped_tick - 1] is not rec.model
+        assert rec.swapped_tick > rec.submitted_tick
+
+
+def test_failed_update_is_reported_and_loop_keeps_last_good_model():
+    def flaky(model, batch):
+        if batch[0] == 2:
+            raise FloatingPointError("covariance not positive definite")
+        return model + [int(batch[0])]
+
+    worker = UpdateWorker(flaky, [], threaded=True)
+    for i in range(4):
+        worker.submit(np.array([i]), i)
+    worker.drain()
+    worker.poll(10)
+    worker.close()
+    assert worker.model == [0, 1, 3]
+    assert len(worker.errors) == 1 and "positive definite" in worker.errors[0].error
+    assert worker.errors[0].traceback and "FloatingPointError" in worker.errors[0].traceback
+
+
+def test_real_clock_paces_ticks():
+    stats = ControlLoop(RealClock(1e-3)).run(50, lambda k: None)
+    s = stats.summary()
+    assert s["ticks"] == 50 and s["clock"] == "real time"
+    assert "missed deadlines" in stats.table()
+
+
+def test_loop_stops_early_and_bad_parameters():
+    stats = ControlLoop(SimClock()).run(100, lambda k: False if k == 9 else None)
+    assert len(stats.compute_s) == 10
+    with pytest.raises(ValueError, match="dt"):
+        SimClock(0)
+    with pytest.raises(ValueError, match="latency_ticks"):
+        UpdateWorker(add, [], latency_ticks=0)
