@@ -21,10 +21,12 @@ The recursion runs in probability space with two scalings that keep every number
    ``c_t`` the sum of the unnormalised vector, ``beta_t = A (b_{t+1} beta_{t+1}) / c_{t+1}``.
 
 Then ``log p(O) = sum_t (log c_t + m_t)``, ``gamma_t = alpha_t * beta_t`` and
-``sum_t xi_t = A * (alpha_{1..T-1}^T (b_{2..T} * beta_{2..T} / c_{2..T}))``. If some ``c_t`` is zero
-(every state the chain can reach at ``t`` has an emission more than ~700 nats below the best one,
-which is reachable only through a structural zero) the same sequence is redone in the log domain,
-which is exact but slower.
+``sum_t xi_t = A * (alpha_{1..T-1}^T (b_{2..T} * beta_{2..T} / c_{2..T}))``. The default path
+renormalises only every 16 frames (the forward vector cannot grow, see
+``_forward_backward_blocked``), which halves the Python work per frame; if a block sum gets small
+enough to lose precision it falls back to per-frame scaling, and if some ``c_t`` is zero (every
+state the chain can reach at ``t`` has an emission more than ~700 nats below the best one) the
+sequence is redone in the log domain, which is exact but slower.
 """
 from __future__ import annotations
 
@@ -141,10 +143,79 @@ def forward_backward(log_b: np.ndarray, startprob: np.ndarray, transmat: np.ndar
     -------
     Posteriors
     """
-    out = _forward_backward_scaled(log_b, startprob, transmat)
+    out = _forward_backward_blocked(log_b, startprob, transmat)
+    if out is None:
+        out = _forward_backward_scaled(log_b, startprob, transmat)
     if out is None:
         out = forward_backward_log(log_b, startprob, transmat)
     return out
+
+
+_BLOCK = 16          # frames between renormalisations in the blocked recursion
+_TINY = 1e-250       # a block sum below this may have lost precision: redo with per-frame scaling
+
+
+def _forward_backward_blocked(log_b, startprob, transmat):
+    """Scaled forward-backward renormalised every ``_BLOCK`` frames instead of every frame.
+
+    With max-shifted emissions (``max_i b_t(i) = 1``) and a stochastic ``A`` the forward vector
+    never grows, so it only needs rescaling when it could underflow; a block whose sum falls
+    below ``_TINY`` sends the sequence to the per-frame version. ``gamma`` is normalised per frame
+    and ``xi`` per frame with ``z_t = alpha_t . (A (b_{t+1} beta_{t+1}))``, so the scaling of
+    ``alpha`` and ``beta`` cancels.
+    """
+    T, S = log_b.shape
+    shift = log_b.max(axis=1)
+    if not np.all(np.isfinite(shift)):
+        return None
+    b = np.exp(log_b - shift[:, None])
+    alphas = [None] * T
+    log_scale = 0.0
+    with np.errstate(divide="ignore", invalid="ignore", over="ignore", under="ignore"):
+        a = startprob * b[0]
+        alphas[0] = a
+        for t in range(1, T):
+            a = a.dot(transmat)
+            a *= b[t]
+            alphas[t] = a
+            if not t % _BLOCK:
+                sc = a.sum()
+                if not (sc > _TINY and sc < np.inf):
+                    return None
+                a = a / sc
+                alphas[t] = a
+                log_scale += np.log(sc)
+        final = a.sum()
+        if not (final > _TINY and final < np.inf):
+            return None
+        log_lik = float(log_scale + np.log(final) + shift.sum())
+        betas = [None] * T
+        nxt = np.ones(S)
+        betas[T - 1] = nxt
+        for t in range(T - 2, -1, -1):
+            nxt = transmat.dot(b[t + 1] * nxt)
+            if not t % _BLOCK:
+                sc = nxt.max()
+                if not (sc > _TINY and sc < np.inf):
+                    return None
+                nxt = nxt / sc
+            betas[t] = nxt
+        alpha = np.array(alphas)
+        beta = np.array(betas)
+        gamma = alpha * beta
+        norm = gamma.sum(axis=1, keepdims=True)
+        if not np.all(norm > 0) or not np.all(np.isfinite(norm)):
+            return None
+        gamma /= norm
+        if T > 1:
+            bb = b[1:] * beta[1:]                                   # (T-1, S)
+            z = np.einsum("ti,ti->t", alpha[:-1], bb @ transmat.T)   # alpha_t . A (b beta)_{t+1}
+            if not np.all(z > 0) or not np.all(np.isfinite(z)):
+                return None
+            xi_sum = transmat * ((alpha[:-1] / z[:, None]).T @ bb)
+        else:
+            xi_sum = np.zeros((S, S))
+    return Posteriors(log_lik, gamma, xi_sum)
 
 
 def _forward_backward_scaled(log_b, startprob, transmat):
