@@ -92,14 +92,13 @@ def run(repeats: int = 20) -> list[dict]:
     # The recursion alone, on the same emission log-likelihoods: ours (numpy, scaled) against
     # hmmlearn's C++ log-domain forward, backward and xi sum (its default implementation).
     from hmmlearn import _hmmc
-    from liveteach.hmm_numerics import forward_backward
+    from liveteach.hmm_numerics import forward_backward_batch
 
     log_b = [ref._compute_log_likelihood(s) for s in seqs]
     pi, A = params[0], params[1]
 
     def ours_fb():
-        for lb in log_b:
-            forward_backward(lb, pi, A)
+        forward_backward_batch(log_b, pi, A)  # both sequences in one pass, as the E-step does
 
     def peer_fb():
         for lb in log_b:

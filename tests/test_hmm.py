@@ -149,6 +149,20 @@ def test_forward_backward_scaled_equals_log_domain(scale):
     np.testing.assert_array_equal(out.gamma, np.tile([1.0, 0.0], (20, 1)))
 
 
+def test_forward_backward_batch_equals_one_by_one():
+    from liveteach.hmm_numerics import forward_backward_batch
+    rng = np.random.default_rng(4)
+    A = rng.uniform(size=(5, 5)) * topology_mask(5, "left-right")
+    A /= A.sum(axis=1, keepdims=True)
+    pi = np.eye(5)[0]
+    log_bs = [rng.normal(size=(n, 5)) * 3 for n in (1, 17, 16, 33, 250)]
+    for lb, post in zip(log_bs, forward_backward_batch(log_bs, pi, A)):
+        ref = forward_backward_log(lb, pi, A)
+        assert post.log_likelihood == pytest.approx(ref.log_likelihood, rel=1e-11)
+        np.testing.assert_allclose(post.gamma, ref.gamma, atol=1e-10)
+        np.testing.assert_allclose(post.xi_sum, ref.xi_sum, rtol=1e-8, atol=1e-10)
+
+
 # ---------------------------------------------------------------- fit and generation
 def test_fit_converges_and_keeps_topology(fitted, demos):
     assert fitted.converged_ and 1 <= fitted.n_iter_ < fitted.max_iter

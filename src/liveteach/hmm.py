@@ -33,7 +33,8 @@ from scipy.special import logsumexp
 
 from .gaussian import LOG_2PI, NotPositiveDefiniteError, check_finite_2d, symmetrize
 from .hmm_numerics import (emission_factors, emissions, forward_backward,
-                           forward_log_likelihood, mixture_responsibilities)
+                           forward_backward_batch, forward_log_likelihood,
+                           mixture_responsibilities)
 
 TOPOLOGIES = ("left-right", "cyclic", "ergodic")
 _SUM_TOL = 1e-6  # tolerance on "rows sum to one"
@@ -428,13 +429,13 @@ class HMM:
         st = dict(start=np.zeros(S), trans=np.zeros((S, S)), n=np.zeros(S * M),
                   delta=np.zeros((S * M, D)), scatter=np.zeros((S * M, D, D)))
         total = 0.0
-        for X, wd in zip(seqs, w):
-            if wd == 0:
-                continue
-            em = self._emissions(X)
-            if align == "time":
-                em = self._time_emissions(X, em)
-            post = forward_backward(em.log_state, self.startprob, self.transmat)
+        active = [(X, wd) for X, wd in zip(seqs, w) if wd != 0]
+        ems = [self._emissions(X) for X, _ in active]
+        if align == "time":
+            ems = [self._time_emissions(X, em) for (X, _), em in zip(active, ems)]
+        posts = forward_backward_batch([em.log_state for em in ems], self.startprob,
+                                       self.transmat)
+        for (X, wd), em, post in zip(active, ems, posts):
             total += wd * post.log_likelihood
             r = (wd * mixture_responsibilities(em, post.gamma)).reshape(S * M, -1)  # (SM, T)
             st["start"] += wd * post.gamma[0]

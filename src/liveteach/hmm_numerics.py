@@ -218,6 +218,102 @@ def _forward_backward_blocked(log_b, startprob, transmat):
     return Posteriors(log_lik, gamma, xi_sum)
 
 
+def forward_backward_batch(log_bs: list[np.ndarray], startprob: np.ndarray,
+                           transmat: np.ndarray) -> list[Posteriors]:
+    """Posteriors of several sequences at once: one Python loop over frames for all of them.
+
+    The sequences are padded to the longest with ``log b = 0`` (``b = 1``): past its end a
+    sequence's forward vector is ignored and its backward vector stays ``A 1 = 1`` (rows of ``A``
+    sum to one), so padding changes nothing but rounding (relative 1e-16 per padded frame, which
+    cancels in the per-frame normalisation of ``gamma`` and ``xi``). Falls back to
+    :func:`forward_backward` per sequence if any block sum underflows.
+
+    Parameters
+    ----------
+    log_bs : list of arrays, shape (T_d, S)
+    startprob : array, shape (S,)
+    transmat : array, shape (S, S)
+
+    Returns
+    -------
+    list of Posteriors, one per sequence, in order
+    """
+    if len(log_bs) == 1:
+        return [forward_backward(log_bs[0], startprob, transmat)]
+    out = _forward_backward_blocked_batch(log_bs, startprob, transmat)
+    if out is None:
+        out = [forward_backward(lb, startprob, transmat) for lb in log_bs]
+    return out
+
+
+def _forward_backward_blocked_batch(log_bs, startprob, transmat):
+    lengths = np.array([len(lb) for lb in log_bs])
+    N, S, T = len(log_bs), transmat.shape[0], int(lengths.max())
+    shifts = [lb.max(axis=1) for lb in log_bs]
+    if not all(np.all(np.isfinite(sh)) for sh in shifts):
+        return None
+    b = np.ones((T, N, S))
+    for d, (lb, sh) in enumerate(zip(log_bs, shifts)):
+        b[:len(lb), d] = np.exp(lb - sh[:, None])
+    last = lengths - 1
+    finals = np.zeros(N)
+    log_scale = np.zeros(N)
+    log_final_scale = np.zeros(N)
+    alphas = [None] * T
+    with np.errstate(divide="ignore", invalid="ignore", over="ignore", under="ignore"):
+        a = startprob * b[0]
+        alphas[0] = a
+        for t in range(1, T):
+            a = a.dot(transmat)
+            a *= b[t]
+            alphas[t] = a
+            if not t % _BLOCK:
+                sc = a.sum(axis=1)
+                if not (np.all(sc > _TINY) and np.all(sc < np.inf)):
+                    return None
+                a = a / sc[:, None]
+                alphas[t] = a
+                # Only blocks that end inside a sequence count toward its likelihood.
+                log_scale += np.where(t <= last, np.log(sc), 0.0)
+        alpha = np.array(alphas)                                        # (T, N, S)
+        finals = alpha[last, np.arange(N)].sum(axis=1)
+        if not (np.all(finals > _TINY) and np.all(finals < np.inf)):
+            return None
+        betas = [None] * T
+        nxt = np.ones((N, S))
+        betas[T - 1] = nxt
+        At = transmat.T
+        for t in range(T - 2, -1, -1):
+            nxt = (b[t + 1] * nxt).dot(At)
+            if not t % _BLOCK:
+                sc = nxt.max(axis=1)
+                if not (np.all(sc > _TINY) and np.all(sc < np.inf)):
+                    return None
+                nxt = nxt / sc[:, None]
+            betas[t] = nxt
+        beta = np.array(betas)
+    results = []
+    for d in range(N):
+        Td = lengths[d]
+        al, be, bd = alpha[:Td, d], beta[:Td, d], b[:Td, d]
+        gamma = al * be
+        norm = gamma.sum(axis=1, keepdims=True)
+        if not (np.all(norm > 0) and np.all(np.isfinite(norm))):
+            return None
+        gamma /= norm
+        if Td > 1:
+            bb = bd[1:] * be[1:]
+            z = np.einsum("ti,ti->t", al[:-1], bb @ At)
+            if not (np.all(z > 0) and np.all(np.isfinite(z))):
+                return None
+            xi_sum = transmat * ((al[:-1] / z[:, None]).T @ bb)
+        else:
+            xi_sum = np.zeros((S, S))
+        log_lik = float(log_scale[d] + np.log(finals[d]) + shifts[d].sum())
+        results.append(Posteriors(log_lik, gamma, xi_sum))
+    return results
+
+
 def _forward_backward_scaled(log_b, startprob, transmat):
     T, S = log_b.shape
     shift = log_b.max(axis=1)
