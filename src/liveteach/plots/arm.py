@@ -119,7 +119,7 @@ def plot_nullspace_elbow(path, nominal, pushed, learned, centre, radius, clearan
         d.plot(r["t"], 1000 * r["ee_error"], "m--", lw=0.8, label="while pushed" if k == 0 else None)
     d.plot(learned["t"], 1000 * learned["ee_error"], "g", label="learned elbow task")
     d.set_xlabel("t [s]")
-    d.set_ylabel("end-effector error [mm]")
+    d.set_ylabel("end-effector deviation from nominal path [mm]")
     d.legend(fontsize=7)
     fig.suptitle("Null-space elbow motion around an obstacle (cf. SAPHARI D5.2.1 Fig. 4)")
     fig.tight_layout()

@@ -21,9 +21,12 @@ The experiment
 Choices where the report is silent (documented here)
 ----------------------------------------------------
 * While the interaction task has the first priority, the end-effector task's position reference is
-  re-anchored to where the person has put the end effector (an offset added to the primitive), so
-  that after the person lets go the arm stays where it was left instead of springing back; the
-  offset is cleared at the start of every execution.
+  re-anchored to where the person has put the end effector (an offset added to the primitive,
+  relaxing toward the current position at ``RELAX_RATE * lambda_high``, so it changes
+  continuously), and in the guided executions the primitive's clock stops once the person has
+  taken the lead (``REANCHOR = "pause"``): after the person lets go the arm stays where it was
+  left instead of springing back or carrying on with the rest of the old motion. Both are reset
+  at the start of every execution.
 * The person is a delayed hand impedance (stiffness, damping, reaction delay, force limit,
   low-pass noise) with slow integral action: they keep pushing until the hand is where they want
   it. They grab the end effector at 40 % of the motion and move their intended hand position from
@@ -223,7 +226,7 @@ def _orientation_error(R, R_des) -> np.ndarray:
 def execute(arm: LWR4Arm, duration: float, *, ee_ref: Reference | None = None,
             elbow_ref: Reference | None = None, hand: Hand | None = None,
             gains: ControlGains | None = None, mode: str = "execute",
-            reanchor: bool = True) -> dict:
+            reanchor: str | None = "offset") -> dict:
     """Run the arm for ``duration`` seconds under Task Transition Control.
 
     Task definitions: free = (ee[, elbow]), low = (ee, interaction), high = (interaction, ee),
@@ -245,8 +248,12 @@ def execute(arm: LWR4Arm, duration: float, *, ee_ref: Reference | None = None,
         The person; None for nobody touching the robot.
     gains : ControlGains
     mode : {"execute", "teach"}
-    reanchor : bool
-        Re-anchor the end-effector reference while the interaction task is first (see module doc).
+    reanchor : {"offset", "pause", None}
+        What the end-effector reference does while and after the interaction task is first (see
+        the module docstring): ``"offset"`` continues the primitive shifted by where the person
+        left the end effector; ``"pause"`` also stops the primitive's clock (its time advances at
+        the rate ``1 - max lambda_high`` so far), so the end effector stays where the person
+        leaves it; None springs back to the primitive.
 
     Returns
     -------
@@ -273,7 +280,10 @@ def execute(arm: LWR4Arm, duration: float, *, ee_ref: Reference | None = None,
     obs = MomentumObserver(N_DOF, g.observer_gain, DT)
     obs.reset(arm.qvel, arm.mass_matrix())
     R0 = arm.ee_rotation()
+    if reanchor not in ("offset", "pause", None):
+        raise ValueError(f"reanchor must be 'offset', 'pause' or None, got {reanchor!r}")
     offset = np.zeros(3)
+    lead, clock = 0.0, 0.0
     n_ticks = int(round(duration / DT))
     rec = {k: [] for k in ("t", "q", "qdot_cmd", "ee", "ee_ref", "elbow", "force_true",
                            "force_est", "weights", "level")}
@@ -298,9 +308,16 @@ def execute(arm: LWR4Arm, duration: float, *, ee_ref: Reference | None = None,
             v_pos = np.zeros(3)
             ee_task = Task(J_ee[3:], v_ori)
         else:
-            x_d, xd_d = ee_ref(t)
-            if reanchor and ttc.weights[2] > 0.5:
-                offset = x - x_d
+            w_lead = ttc.weights[2]
+            if reanchor == "pause":
+                lead = max(lead, w_lead)
+            x_d, xd_d = ee_ref(clock)
+            xd_d = (1.0 - lead) * xd_d
+            clock += (1.0 - lead) * DT
+            if reanchor is not None:
+                # The offset relaxes toward where the person holds the end effector, at a rate
+                # that grows with the weight of the interaction-first definition (continuous).
+                offset += DT * RELAX_RATE * w_lead * ((x - x_d) - offset)
             x_d = x_d + offset
             v_pos = xd_d + g.k_pos * (x_d - x)
             ee_task = Task(J_ee, np.concatenate([v_pos, v_ori]))
@@ -351,6 +368,8 @@ NEW_GOAL_OFFSET = np.array([0.0, 0.06, -0.08])   # 100 mm from the old goal
 GOAL = np.array([0.45, 0.30, 0.30])
 DEMO_DURATION = 3.0        # nominal duration of the person's intended motion, s
 SETTLE = 0.5               # extra execution time after the primitive's end, s
+REANCHOR = "pause"         # the guided end effector stays where the person leaves it
+RELAX_RATE = 50.0          # 1/s, re-anchoring rate of the end-effector offset at full lead
 
 
 def _demo_array(rec: dict, t_end: float | None = None) -> np.ndarray:
@@ -479,7 +498,7 @@ def run_goal_refinement(out_dir, *, seed: int = 0, refinements: int = 4,
         arm.reset(START_Q)
         hand = Hand("link7", _guide_intent(new_goal, 0.4 * ref.duration, 0.8 * ref.duration),
                     seed=seed * 1000 + 100 + k)
-        rec = execute(arm, ref.duration + SETTLE, ee_ref=ref, hand=hand)
+        rec = execute(arm, ref.duration + SETTLE, ee_ref=ref, hand=hand, reanchor=REANCHOR)
         sim_time += ref.duration + SETTLE
         for key in stats:
             stats[key] = max(stats[key], float(rec[key]))

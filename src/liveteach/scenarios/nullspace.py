@@ -11,13 +11,18 @@
    comes within ``ENGAGE`` of it, aiming to keep it ``SAFE`` from the obstacle's centre. They push
    gently (force limited to 4.5 N, below ``f_M = 6 N``), so Task Transition Control inserts the
    interaction task at low priority: the elbow moves in the null space of the end-effector task
-   and the end effector keeps its path (``ee_error_max_mm_during_push``,
+   and the end effector keeps its path (``ee_error_max_mm_during_push``: the largest distance
+   between the end effector and where it was at the same time in the nominal execution;
    ``elbow_displacement_mm_during_push``: the least, over these executions, of the largest distance
    between the pushed and the nominal elbow at the same time).
 4. The elbow paths of these executions are the demonstrations of an elbow HMM; its Gaussian
    regression is inserted in the task stack at low priority (free definition = (ee, elbow)), and
    an execution with nobody touching the robot gives ``obstacle_clearance_mm.after_learning`` and
-   ``ee_error_max_mm_after_learning``.
+   ``ee_error_max_mm_after_learning`` (again against the nominal path).
+
+``ee_reference_error_max_mm`` gives, for comparison, the largest distance to the primitive's
+reference; it includes the few millimetres between the arm's start and the first point the HMM
+generates (the mean of the demonstrations' starts), which the arm closes in the first ~0.3 s.
 
 Choices where the report is silent: the admittance gain of the elbow interaction is 0.03 m/s per N
 and the person pushes with a soft hand (150 N/m); the elbow task feedback gain is 5 1/s; the elbow
@@ -132,7 +137,8 @@ def run_nullspace(out_dir, *, seed: int = 0, progress: bool = True) -> dict:
         rec = execute(arm, T, ee_ref=ref, hand=hand, gains=NS_GAINS)
         sim_time += T
         rec["clearance"] = _clearance(rec["q"], arm)
-        rec["ee_error"] = np.linalg.norm(rec["ee"] - rec["ee_ref"], axis=1)
+        rec["ee_error"] = np.linalg.norm(rec["ee"] - nominal["ee"], axis=1)
+        rec["ee_ref_error"] = np.linalg.norm(rec["ee"] - rec["ee_ref"], axis=1)
         rec["displacement"] = np.linalg.norm(rec["elbow"] - nominal["elbow"], axis=1)
         pushed.append(rec)
         X = np.column_stack([rec["t"], rec["elbow"]])
@@ -154,7 +160,8 @@ def run_nullspace(out_dir, *, seed: int = 0, progress: bool = True) -> dict:
     learned = execute(arm, T, ee_ref=ref, elbow_ref=elbow_ref, gains=NS_GAINS)
     sim_time += T
     after = _clearance(learned["q"], arm)
-    learned["ee_error"] = np.linalg.norm(learned["ee"] - learned["ee_ref"], axis=1)
+    learned["ee_error"] = np.linalg.norm(learned["ee"] - nominal["ee"], axis=1)
+    learned["ee_ref_error"] = np.linalg.norm(learned["ee"] - learned["ee_ref"], axis=1)
     if progress:
         print(f"  with the learned elbow task: least clearance {1000 * after.min():.0f} mm, "
               f"end-effector error <= {1000 * learned['ee_error'].max():.2f} mm", flush=True)
@@ -166,7 +173,7 @@ def run_nullspace(out_dir, *, seed: int = 0, progress: bool = True) -> dict:
               "learned_elbow": learned["elbow"], "learned_ee": learned["ee"],
               "learned_clearance": after, "learned_ee_error": learned["ee_error"]}
     for k, r in enumerate(pushed):
-        for key in ("elbow", "ee", "ee_error", "clearance", "force_true", "force_est", "weights",
+        for key in ("elbow", "ee", "ee_error", "ee_ref_error", "clearance", "force_true", "force_est", "weights",
                     "level", "displacement"):
             arrays[f"pushed_{k}_{key}"] = r[key]
     np.savez(out / "executions.npz", **arrays)
@@ -181,8 +188,10 @@ def run_nullspace(out_dir, *, seed: int = 0, progress: bool = True) -> dict:
                                   "during_push": [1000.0 * float(r["clearance"].min())
                                                   for r in pushed]},
         "ee_error_max_mm_after_learning": 1000.0 * float(learned["ee_error"].max()),
-        "ee_error_max_mm_nominal": 1000.0 * float(np.linalg.norm(nominal["ee"] - nominal["ee_ref"],
-                                                                 axis=1).max()),
+        "ee_reference_error_max_mm": {
+            "nominal": 1000.0 * float(np.linalg.norm(nominal["ee"] - nominal["ee_ref"], axis=1).max()),
+            "during_push": 1000.0 * max(float(r["ee_ref_error"].max()) for r in pushed),
+            "after_learning": 1000.0 * float(learned["ee_ref_error"].max())},
         "push_force_max_n": max(float(np.linalg.norm(r["force_true"], axis=1).max())
                                 for r in pushed),
         "time_in_levels_during_push": [list(np.bincount(r["level"], minlength=3)
