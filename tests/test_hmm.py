@@ -63,6 +63,13 @@ def test_score_equals_hmmlearn(topology, S, M):
         X, _ = ours.sample(200 + 50 * seed, random_state=seed)
         a, b = ours.score(X), ref.score(X)
         assert abs(a - b) <= 1e-8 * abs(b)
+    # With a time column the model normalises time to progress first: hmmlearn on that data.
+    timed = HMM.from_params(*params, topology=topology, reg_covar=0.0, time_dim=0)
+    X, _ = ours.sample(120, random_state=5)
+    X[:, 0] = np.linspace(0.3, 2.7, len(X))
+    Xn = X.copy()
+    Xn[:, 0] = np.linspace(0.0, 1.0, len(X))
+    assert abs(timed.score(X) - ref.score(Xn)) <= 1e-8 * abs(ref.score(Xn))
     # A sequence far from every state (scaled recursion underflows) still matches.
     far = ours.sample(50, random_state=9)[0] + 40.0
     assert abs(ours.score(far) - ref.score(far)) <= 1e-8 * abs(ref.score(far))

@@ -8,15 +8,18 @@ new demonstration with a forgetting factor (report, section 3; DESIGN decisions 
 Observation space and time
 --------------------------
 Every observation row is ``o_t`` of dimension D and, by default, **column** ``time_dim = 0`` **is
-time** in seconds (demonstrations recorded as ``t, x, y, z``), exactly like the phase column of the
-GMM. The HMM treats that column as an ordinary observation dimension: each state's Gaussians learn
-where in time they live, which ties the states to the progress of the motion. Because the time
-column is part of the observation, ``score``, ``fit`` and ``weighted_em_step`` are plain GMM-HMM
-computations (they match hmmlearn's ``GMMHMM`` with full covariances on the same D columns) and
-the output of :meth:`HMM.generate` lives in the same space as a demonstration (time column
-included), so :meth:`HMM.refine` can feed it straight back into a re-estimation.
-With ``time_dim=None`` the observations carry no time; generation then propagates the state
-occupancy through ``A`` (see :meth:`HMM.generate`).
+time** in seconds (demonstrations recorded as ``t, x, y, z``), like the phase column of the GMM.
+With ``normalize_time=True`` (default) each sequence's time column is first mapped to its progress
+``tau = (t - t_0) / (t_end - t_0)`` in [0, 1], so demonstrations of different durations align
+start to start and end to end; the mean start time, end time and length of the demonstrations are
+kept (``time_span``, ``n_samples``) to play the motion back in seconds. The HMM then treats the
+time column as an ordinary observation dimension: each state's Gaussians learn where in the
+motion they live. ``score``, ``posteriors``, ``fit`` and ``weighted_em_step`` are therefore plain
+GMM-HMM computations on the (time-normalised) D columns; they match hmmlearn's ``GMMHMM`` with
+full covariances on the same data (``tests/test_hmm.py``). :meth:`HMM.generate` returns rows in
+the same space as a demonstration (time column in seconds), so :meth:`HMM.refine` feeds it
+straight back into a re-estimation. With ``time_dim=None`` the observations carry no time and
+nothing is converted; generation then propagates the state occupancy through ``A``.
 
 Parameters have exactly the shapes of hmmlearn's ``GMMHMM(covariance_type="full")``:
 ``startprob (S,)``, ``transmat (S, S)``, ``weights (S, M)``, ``means (S, M, D)``,
@@ -28,9 +31,9 @@ from typing import Sequence
 
 import numpy as np
 
-from . import io as _io
 from scipy.special import logsumexp
 
+from . import io as _io
 from .gaussian import LOG_2PI, NotPositiveDefiniteError, check_finite_2d, symmetrize
 from .hmm_numerics import (emission_factors, emissions, forward_backward,
                            forward_backward_batch, forward_log_likelihood,
@@ -90,7 +93,8 @@ class HMM:
         ``transmat`` (every zero, as in hmmlearn) are kept by every re-estimation.
     reg_covar : float
         Added to the diagonal of every covariance in every M-step (and the initialisation), >= 0.
-        In the unit of the observations squared (m^2 for positions in metres, s^2 for time).
+        In the unit of the observations squared (m^2 for positions in metres; the time column is
+        progress, unitless, with ``normalize_time``).
     tol : float
         ``fit`` stops when the log-likelihood per frame (all sequences) improves by less than
         ``tol`` nats.
@@ -108,6 +112,9 @@ class HMM:
         column (``means[..., time_dim]``) is progress, demonstrations of different durations
         align start to start and end to end, and the durations in seconds are kept in
         ``time_span``; :meth:`generate` maps progress back to seconds. ``False`` keeps seconds.
+        A rhythmic (``"cyclic"``) model revisits its states, so a monotone time column does not
+        suit it: give it ``time_dim=None`` (generation by occupancy) or a phase column with
+        ``normalize_time=False``.
 
     Attributes
     ----------
@@ -201,8 +208,8 @@ class HMM:
         model.time_span = None if time_span is None else _check_span(time_span)
         if n_samples is not None:
             n_samples = float(n_samples)
-            if not np.isfinite(n_samples) or n_samples < 2:
-                raise ValueError(f"n_samples must be a finite number >= 2, got {n_samples!r}")
+            if not np.isfinite(n_samples) or n_samples < 1:
+                raise ValueError(f"n_samples must be a finite number >= 1, got {n_samples!r}")
         model.n_samples = n_samples
         return model
 
@@ -657,9 +664,8 @@ class HMM:
         slope = cov[:, out, td] / var_t[:, None]  # Sigma_ot / sigma_tt, (SM, O)
         cond = symmetrize(cov[:, out[:, None], out[None, :]]
                           - slope[:, :, None] * cov[:, td, out][:, None, :])
-        n_ref = int(round(self.n_samples)) if self.n_samples else None
         self._gmr = dict(out=out, mu_t=mu[:, td].copy(), var_t=var_t, mu_o=mu[:, out], slope=slope,
-                         cond=cond, n_ref=n_ref)
+                         cond=cond)
         return self._gmr
 
     def state_weights(self, n_steps: int | None = None) -> np.ndarray:
@@ -694,6 +700,16 @@ class HMM:
         Without a stored ``time_span`` (a model built by ``from_params`` without one) the span is
         estimated from the time marginals as ``[min(mu_t - sqrt(3) sigma_t),
         max(mu_t + sqrt(3) sigma_t)]`` (exact for states covering uniform time segments).
+
+        Parameters
+        ----------
+        n_steps : int, optional, >= 2
+        duration : float, optional, seconds
+        rate : float, optional, Hz (not together with ``n_steps``)
+
+        Returns
+        -------
+        times : array, shape (n_steps,), seconds
         """
         self._require_fitted()
         if self.time_dim is None:
@@ -716,6 +732,9 @@ class HMM:
                 if not self.n_samples:
                     raise ValueError("the model has no sampling information; pass n_steps or "
                                      "rate")
+                if self.n_samples < 2:
+                    raise ValueError("the model's demonstrations had a single frame; pass "
+                                     "n_steps or rate")
                 rate = (self.n_samples - 1.0) / full
             rate = float(rate)
             if not np.isfinite(rate) or rate <= 0:
