@@ -51,7 +51,6 @@ def test_constant_wrench_at_end_effector():
 
 def test_constant_force_at_elbow():
     arm = LWR4Arm()
-    J = arm.jacobian("link3")
     # A push along the upper arm gives no joint torque; push across it (the observable part).
     upper = arm.link_end("link3") - arm.link_end("link1")
     f = np.cross(upper, [0.0, 1.0, 0.0])
@@ -66,7 +65,6 @@ def test_constant_force_at_elbow():
     arm.reset(HOME)
     r2 = run(arm, 200, push=lambda a: a.apply_force("link3", f_along))
     assert np.linalg.norm(contact_wrench(r2[-1], arm.jacobian("link3")) - f) < 0.05 * np.linalg.norm(f)
-    del J
 
 
 def test_zero_when_nothing_touches_moving_robot():

@@ -180,3 +180,27 @@ def test_bad_input():
         ttc.step(tasks, -1.0)
     with pytest.raises(ValueError, match="damping"):
         damped_pinv(np.eye(3), 0.2, 0.1)
+
+
+def test_on_the_arm_ee_exact_and_joint_limits_respected():
+    """LWR4 Jacobians: the 6-D end-effector task is met exactly with an elbow task below it;
+    a task driving joint 1 past its limit stops at the damper's margin."""
+    from liveteach.sim.arm import JOINT_LIMITS, VELOCITY_LIMITS, LWR4Arm
+    arm = LWR4Arm()
+    J_ee, J_el = arm.ee_jacobian(), arm.jacobian("link3")
+    v_ee, v_el = np.array([0.05, -0.02, 0.03, 0.1, 0.0, -0.1]), np.array([0.0, 0.1, 0.0])
+    qd = prioritized_solution([(J_ee, v_ee), (J_el, v_el)], 7)
+    np.testing.assert_allclose(J_ee @ qd, v_ee, atol=1e-12)
+    assert np.dot(J_el @ qd, v_el) > 0          # the elbow moves the wanted way in the null space
+
+    ttc = TaskTransitionController(7, 3.0, 6.0, 1.0, definitions={
+        "free": ("j1",), "low": ("j1",), "high": ("j1",)}, qdot_max=0.9 * VELOCITY_LIMITS,
+        q_limits=(-JOINT_LIMITS, JOINT_LIMITS))
+    task = Task(np.eye(7)[:1], np.array([1.5]))
+    q_max = -np.inf
+    for _ in range(3000):
+        arm.command_velocity(ttc.step({"j1": task}, 0.0, arm.q))
+        arm.step()
+        q_max = max(q_max, arm.q[0])
+    assert q_max < JOINT_LIMITS[0]
+    assert q_max == pytest.approx(JOINT_LIMITS[0] - np.deg2rad(5.0), abs=np.deg2rad(0.5))

@@ -31,7 +31,6 @@ HMM has 8 left-right states like the end-effector one.
 from __future__ import annotations
 
 import time
-from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -215,4 +214,3 @@ def run_nullspace(out_dir, *, seed: int = 0, progress: bool = True) -> dict:
 
 
 __all__ = ["run_nullspace"]
-del replace
