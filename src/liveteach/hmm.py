@@ -549,7 +549,9 @@ class HMM:
         frames, and ``A`` from the mean segment length ``d_i``: ``a_ii = 1 - 1/max(d_i, 2)``, the
         rest to ``i+1`` (left-right, cyclic; ergodic: 90 % to ``i+1 mod S`` and 10 % spread over
         the others). ``pi`` starts in state 0 (left-right: exactly; otherwise with one pseudo-count
-        spread over all states so that no start is a structural zero). Then Baum-Welch (all
+        spread over all states so that no start is a structural zero). K-bins reads every
+        demonstration as one pass through the states (for ``"cyclic"``: one cycle, so the
+        ``last -> first`` transition is learned only if the data show it). Then Baum-Welch (all
         weights one) until the log-likelihood per frame improves by less than ``tol``.
 
         ``align="joint"`` (default) is plain Baum-Welch: maximum likelihood of the full model.
@@ -767,7 +769,10 @@ class HMM:
         Without a time column (``time_dim=None``) the state occupancy is propagated through the
         transition matrix, one step per frame, ``p_t = pi A^t``, and
         ``x(t) = sum_ik p_t(i) c_ik mu_ik`` with the matching mixture covariance;
-        ``duration`` and ``rate`` do not apply and ``n_steps`` defaults to ``n_samples``.
+        ``duration`` and ``rate`` do not apply and ``n_steps`` defaults to ``n_samples``. The
+        geometric state durations spread ``p_t`` as ``t`` grows, so this mean is smoother and
+        lags the demonstrations toward the end (and, for a cyclic model, fades to the stationary
+        mean over a few cycles); the time-driven regression has no such drift.
 
         Parameters
         ----------
