@@ -38,6 +38,9 @@ def test_files_and_limits(result):
     end = models[-1].generate()[-1, 1:]
     assert 1000 * np.linalg.norm(end - np.asarray(s["new_goal_m"])) < 15.0
     assert s["max_abs_q_over_limit"] < 1.0            # joint limits never reached
+    # Per-tick change of the joint-velocity command, transitions included, within the blend's
+    # documented bound 2 omega dt max(qdot_max) (measured: ~0.07 rad/s for 0.096).
+    assert s["max_qdot_jump_rad_s"] <= s["qdot_jump_bound_rad_s"]
     assert s["faster_than_real_time"] > 1.0
     assert (out / "demos" / "guided_3.csv").exists()
 

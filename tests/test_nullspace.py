@@ -31,6 +31,7 @@ def test_learned_elbow_task_avoids_obstacle(result):
     assert c["after_learning"] > 0.0
     assert s["ee_error_max_mm_after_learning"] <= 5.0
     assert s["max_abs_q_over_limit"] < 1.0
+    assert s["max_qdot_jump_rad_s"] <= s["qdot_jump_bound_rad_s"]
 
 
 def test_outputs(result):

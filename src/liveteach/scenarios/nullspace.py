@@ -198,6 +198,7 @@ def run_nullspace(out_dir, *, seed: int = 0, progress: bool = True) -> dict:
         "obstacle_centre_m": centre, "obstacle_radius_m": OBSTACLE_RADIUS,
         "n_push_demos": N_PUSH_DEMOS, "seed": seed,
         "max_qdot_jump_rad_s": max(float(r["max_qdot_jump"]) for r in stats),
+        "qdot_jump_bound_rad_s": float(nominal["jump_bound"]),
         "max_abs_q_over_limit": max(float(r["max_abs_q_over_limit"]) for r in stats),
         "simulated_time_s": sim_time, "wall_time_s": wall,
         "faster_than_real_time": sim_time / wall,
