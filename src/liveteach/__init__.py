@@ -5,10 +5,17 @@ Gaussian-mixture emissions), shared-control laws, and MuJoCo worlds for the expe
 teleoperation paper and the SAPHARI report. See the README for a tour.
 """
 from .gmm import GMM
+from .hmm import HMM
+from .observer import MomentumObserver, contact_wrench
 from .partial import direct_update, partial_update, refit_update
 from .phase import DiscretePhase, RhythmicPhase, wrap, wrap_centered
+from .transition import Task, TaskTransitionController, damped_pinv, prioritized_solution
+
+# Worlds and scenarios (liveteach.sim, liveteach.scenarios) import MuJoCo and are not imported here.
 
 __version__ = "0.1.0"
 
-__all__ = ["GMM", "partial_update", "refit_update", "direct_update", "RhythmicPhase",
-           "DiscretePhase", "wrap", "wrap_centered", "__version__"]
+__all__ = ["GMM", "HMM", "partial_update", "refit_update", "direct_update", "RhythmicPhase",
+           "DiscretePhase", "wrap", "wrap_centered", "MomentumObserver", "contact_wrench",
+           "Task", "TaskTransitionController", "damped_pinv", "prioritized_solution",
+           "__version__"]

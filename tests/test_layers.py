@@ -1,0 +1,53 @@
+"""The layer rules of DESIGN.md, checked on the source: models and control laws never reach into
+worlds, scenarios or the command line."""
+import ast
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+SRC = Path(__file__).resolve().parents[1] / "src" / "liveteach"
+
+NUMERICS_AND_MODELS = ["phase", "gaussian", "quadratic", "gmm", "partial", "hmm", "hmm_numerics",
+                       "datasets"]
+CONTROL_LAWS = ["authority", "coupling", "observer", "transition"]
+FORBIDDEN_FOR_MODELS = ("mujoco", "liveteach.sim", "liveteach.scenarios", "liveteach.cli",
+                        "liveteach.commands", "liveteach.learner", "liveteach.runtime")
+
+
+def _imports(module: str) -> set[str]:
+    path = SRC / f"{module}.py"
+    if not path.exists():
+        pytest.skip(f"{module}.py not present")
+    names = set()
+    for node in ast.walk(ast.parse(path.read_text())):
+        if isinstance(node, ast.Import):
+            names.update(a.name for a in node.names)
+        elif isinstance(node, ast.ImportFrom):
+            base = node.module or ""
+            if node.level:  # relative: resolve against the package
+                base = "liveteach" + ("." + base if base else "")
+            names.add(base)
+            names.update(f"{base}.{a.name}" for a in node.names)
+    return names
+
+
+@pytest.mark.parametrize("module", NUMERICS_AND_MODELS)
+def test_models_do_not_import_worlds(module):
+    bad = [n for n in _imports(module) if n.startswith(FORBIDDEN_FOR_MODELS)]
+    assert not bad, f"{module} imports {bad}"
+
+
+@pytest.mark.parametrize("module", CONTROL_LAWS)
+def test_control_laws_take_arrays(module):
+    allowed = ("numpy", "math", "__future__", "dataclasses", "typing", "liveteach.transition",
+               "liveteach.transition.damped_pinv")
+    bad = [n for n in _imports(module) if not n.startswith(allowed)]
+    assert not bad, f"{module} imports {bad}"
+
+
+def test_import_liveteach_does_not_load_mujoco():
+    code = "import sys, liveteach; print('mujoco' in sys.modules)"
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    assert out.stdout.strip() == "False"
