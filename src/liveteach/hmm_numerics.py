@@ -160,62 +160,13 @@ def _forward_backward_blocked(log_b, startprob, transmat):
 
     With max-shifted emissions (``max_i b_t(i) = 1``) and a stochastic ``A`` the forward vector
     never grows, so it only needs rescaling when it could underflow; a block whose sum falls
-    below ``_TINY`` sends the sequence to the per-frame version. ``gamma`` is normalised per frame
-    and ``xi`` per frame with ``z_t = alpha_t . (A (b_{t+1} beta_{t+1}))``, so the scaling of
-    ``alpha`` and ``beta`` cancels.
+    below ``_TINY`` returns ``None`` (the caller then scales every frame). ``gamma`` is normalised
+    per frame and ``xi`` per frame with ``z_t = alpha_t . (A (b_{t+1} beta_{t+1}))``, so the
+    scaling of ``alpha`` and ``beta`` cancels. One sequence of
+    :func:`_forward_backward_blocked_batch`.
     """
-    T, S = log_b.shape
-    shift = log_b.max(axis=1)
-    if not np.all(np.isfinite(shift)):
-        return None
-    b = np.exp(log_b - shift[:, None])
-    alphas = [None] * T
-    log_scale = 0.0
-    with np.errstate(divide="ignore", invalid="ignore", over="ignore", under="ignore"):
-        a = startprob * b[0]
-        alphas[0] = a
-        for t in range(1, T):
-            a = a.dot(transmat)
-            a *= b[t]
-            alphas[t] = a
-            if not t % _BLOCK:
-                sc = a.sum()
-                if not (sc > _TINY and sc < np.inf):
-                    return None
-                a = a / sc
-                alphas[t] = a
-                log_scale += np.log(sc)
-        final = a.sum()
-        if not (final > _TINY and final < np.inf):
-            return None
-        log_lik = float(log_scale + np.log(final) + shift.sum())
-        betas = [None] * T
-        nxt = np.ones(S)
-        betas[T - 1] = nxt
-        for t in range(T - 2, -1, -1):
-            nxt = transmat.dot(b[t + 1] * nxt)
-            if not t % _BLOCK:
-                sc = nxt.max()
-                if not (sc > _TINY and sc < np.inf):
-                    return None
-                nxt = nxt / sc
-            betas[t] = nxt
-        alpha = np.array(alphas)
-        beta = np.array(betas)
-        gamma = alpha * beta
-        norm = gamma.sum(axis=1, keepdims=True)
-        if not np.all(norm > 0) or not np.all(np.isfinite(norm)):
-            return None
-        gamma /= norm
-        if T > 1:
-            bb = b[1:] * beta[1:]                                   # (T-1, S)
-            z = np.einsum("ti,ti->t", alpha[:-1], bb @ transmat.T)   # alpha_t . A (b beta)_{t+1}
-            if not np.all(z > 0) or not np.all(np.isfinite(z)):
-                return None
-            xi_sum = transmat * ((alpha[:-1] / z[:, None]).T @ bb)
-        else:
-            xi_sum = np.zeros((S, S))
-    return Posteriors(log_lik, gamma, xi_sum)
+    out = _forward_backward_blocked_batch([log_b], startprob, transmat)
+    return None if out is None else out[0]
 
 
 def forward_backward_batch(log_bs: list[np.ndarray], startprob: np.ndarray,
@@ -256,25 +207,31 @@ def _forward_backward_blocked_batch(log_bs, startprob, transmat):
     for d, (lb, sh) in enumerate(zip(log_bs, shifts)):
         b[:len(lb), d] = np.exp(lb - sh[:, None])
     last = lengths - 1
-    finals = np.zeros(N)
     log_scale = np.zeros(N)
-    log_final_scale = np.zeros(N)
+    rows = list(b)
     alphas = [None] * T
     with np.errstate(divide="ignore", invalid="ignore", over="ignore", under="ignore"):
-        a = startprob * b[0]
+        a = startprob * rows[0]
         alphas[0] = a
-        for t in range(1, T):
-            a = a.dot(transmat)
-            a *= b[t]
-            alphas[t] = a
-            if not t % _BLOCK:
-                sc = a.sum(axis=1)
-                if not (np.all(sc > _TINY) and np.all(sc < np.inf)):
-                    return None
-                a = a / sc[:, None]
+        scales, ends = [], []
+        for start in range(1, T, _BLOCK):
+            stop = min(start + _BLOCK, T)
+            for t in range(start, stop):
+                a = a.dot(transmat)
+                a *= rows[t]
                 alphas[t] = a
-                # Only blocks that end inside a sequence count toward its likelihood.
-                log_scale += np.where(t <= last, np.log(sc), 0.0)
+            sc = a.sum(axis=1)
+            a = a / sc[:, None]
+            alphas[stop - 1] = a
+            scales.append(sc)
+            ends.append(stop - 1)
+        if scales:
+            scales = np.array(scales)                                   # (n_blocks, N)
+            if not (np.all(scales > _TINY) and np.all(scales < np.inf)):
+                return None
+            # Only blocks that end inside a sequence count toward its likelihood.
+            inside = np.array(ends)[:, None] <= last[None, :]
+            log_scale = np.where(inside, np.log(scales), 0.0).sum(axis=0)
         alpha = np.array(alphas)                                        # (T, N, S)
         finals = alpha[last, np.arange(N)].sum(axis=1)
         if not (np.all(finals > _TINY) and np.all(finals < np.inf)):
@@ -283,14 +240,17 @@ def _forward_backward_blocked_batch(log_bs, startprob, transmat):
         nxt = np.ones((N, S))
         betas[T - 1] = nxt
         At = transmat.T
-        for t in range(T - 2, -1, -1):
-            nxt = (b[t + 1] * nxt).dot(At)
-            if not t % _BLOCK:
-                sc = nxt.max(axis=1)
-                if not (np.all(sc > _TINY) and np.all(sc < np.inf)):
-                    return None
-                nxt = nxt / sc[:, None]
+        scales = []
+        for stop in range(T - 2, -1, -_BLOCK):
+            for t in range(stop, max(stop - _BLOCK, -1), -1):
+                nxt = (rows[t + 1] * nxt).dot(At)
+                betas[t] = nxt
+            sc = nxt.max(axis=1)
+            nxt = nxt / sc[:, None]
             betas[t] = nxt
+            scales.append(sc)
+        if scales and not (np.all(np.array(scales) > _TINY) and np.all(np.array(scales) < np.inf)):
+            return None
         beta = np.array(betas)
     results = []
     for d in range(N):
