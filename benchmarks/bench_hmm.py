@@ -119,5 +119,6 @@ def run(repeats: int = 20) -> list[dict]:
 
 if __name__ == "__main__":
     for row in run():
-        print(f"{row['name']}: ours {row['ours_ms_median']:.2f} ms (IQR {row['ours_ms_spread']:.2f})"
-              f" | {row['peer']} {row['peer_ms_median']:.2f} ms | ratio {row['ratio']:.2f}")
+        print(f"{row['name']}: ours {row['ours_ms_median']:.2f} ms "
+              f"(IQR {row['ours_ms_spread']:.2f}) | {row['peer']} {row['peer_ms_median']:.2f} ms "
+              f"| ratio {row['ratio']:.2f}")

@@ -761,9 +761,13 @@ class HMM:
                                       + m_ik m_ik^T) - x x^T
 
         with ``w_i`` the state's expected share of the motion (:meth:`state_weights`). The
-        trajectory is smooth (a ratio of Gaussians in ``t``) and spans the demonstrations'
-        mean duration unless told otherwise. With ``normalize_time`` the regression input is the
-        progress ``tau = linspace(0, 1, n_steps)`` and the returned time column is
+        trajectory is infinitely differentiable (ratios of Gaussians in ``t``) and spans the
+        demonstrations' mean duration unless told otherwise. Where neighbouring states have narrow
+        time Gaussians the hand-over between their regression lines is quick: for five simulated
+        2 s, 0.36 m demonstrations and 10 states the largest finite-difference jerk is 35-93
+        m/s^3 (a minimum-jerk motion peaks near 3 m/s^3; a 1 mm step at 100 Hz gives ~3000).
+        With ``normalize_time`` the regression input is the progress
+        ``tau = linspace(0, 1, n_steps)`` and the returned time column is
         ``t_start + tau * duration`` (seconds), so the whole motion is played in ``duration``.
 
         Without a time column (``time_dim=None``) the state occupancy is propagated through the
@@ -847,8 +851,9 @@ class HMM:
         correction (five simulated demonstrations, 10 states, goal moved 100 mm, eta = 0.5: after
         four joint refinements the end point is still 14-57 mm off over three seeds, against
         6-8 mm, i.e. (1 - eta)^4 of the offset plus the demonstrations' scatter, with time
-        alignment; ``tests/test_hmm.py``). Aligning by time attributes every corrected frame to the state active at
-        that time, and the report's M-step moves that state by ``eta`` of the correction.
+        alignment; ``tests/test_hmm.py``). Aligning by time attributes every corrected frame to
+        the state active at that time, and the report's M-step moves that state by ``eta`` of
+        the correction.
         ``align="joint"`` gives the E-step of plain Baum-Welch.
 
         Parameters
