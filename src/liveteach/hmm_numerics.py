@@ -18,7 +18,8 @@ The recursion runs in probability space with two scalings that keep every number
 1. per frame, the emission log-likelihoods are shifted by their maximum over states,
    ``b_t(i) = exp(log B_t(i) - m_t)`` with ``m_t = max_i log B_t(i)``, so that ``max_i b_t(i) = 1``;
 2. the classic per-frame normalisation (Rabiner 1989):
-   ``alpha_t = (alpha_{t-1} A) * b_t / c_t`` with ``c_t`` the sum of the unnormalised vector, ``beta_t = A (b_{t+1} beta_{t+1}) / c_{t+1}``.
+   ``alpha_t = (alpha_{t-1} A) * b_t / c_t`` with ``c_t`` the sum of the unnormalised vector,
+   ``beta_t = A (b_{t+1} beta_{t+1}) / c_{t+1}``.
 
 Then ``log p(O) = sum_t (log c_t + m_t)``, ``gamma_t = alpha_t * beta_t`` and
 ``sum_t xi_t = A * (alpha_{1..T-1}^T (b_{2..T} * beta_{2..T} / c_{2..T}))``. The default path
