@@ -115,6 +115,49 @@ def test_weighted_em_step_weights_equal_repeated_sequences():
     np.testing.assert_allclose(again.covariances, new.covariances, rtol=1e-10)
 
 
+def test_time_aligned_step_equals_brute_force_with_hmmlearn_posteriors():
+    """align="time": posteriors of the time-only HMM (hmmlearn), then the SAPHARI M-step."""
+    from scipy.stats import norm
+    rng = np.random.default_rng(11)
+    S, M, D = 4, 2, 3
+    params = random_params(rng, S, M, D, "left-right")
+    ours = HMM.from_params(*params, topology="left-right", reg_covar=1e-4, time_dim=0,
+                           normalize_time=False)
+    seqs = [ours.sample(n, random_state=n)[0] for n in (120, 90)]
+    for X in seqs:
+        X[:, 0] = np.sort(X[:, 0])  # a time column must not decrease
+    w = np.array([0.3, 0.7])
+    new = ours.weighted_em_step(seqs, w, align="time")
+
+    pi, A, c, mu, cov = params
+    t_only = peer((pi, A, c, mu[:, :, :1], cov[:, :, :1, :1]), S, M)
+    t_only.n_features = 1
+    t_only._check()  # sets hmmlearn's (flat) prior arrays used by its E-step statistics
+    start, trans = np.zeros(S), np.zeros((S, S))
+    n_ik = np.zeros((S, M))
+    sum_x = np.zeros((S, M, D))
+    scatter = np.zeros((S, M, D, D))
+    for X, wd in zip(seqs, w):
+        stats, _ = t_only._do_estep(X[:, :1], None)
+        gamma = t_only.predict_proba(X[:, :1])                        # (T, S)
+        dens = c[None] * norm.pdf(X[:, None, None, 0], mu[None, :, :, 0],
+                                  np.sqrt(cov[None, :, :, 0, 0]))     # (T, S, M)
+        g_ik = gamma[:, :, None] * dens / dens.sum(axis=2, keepdims=True)
+        start += wd * stats["start"]
+        trans += wd * stats["trans"]
+        n_ik += wd * g_ik.sum(axis=0)
+        sum_x += wd * np.einsum("tsm,td->smd", g_ik, X)
+        dev = X[:, None, None, :] - mu[None]                          # old means
+        scatter += wd * np.einsum("tsm,tsmd,tsme->smde", g_ik, dev, dev)
+    np.testing.assert_allclose(new.startprob, start / start.sum(), atol=1e-12)
+    np.testing.assert_allclose(new.transmat, trans / trans.sum(axis=1, keepdims=True),
+                               rtol=1e-8, atol=1e-12)
+    np.testing.assert_allclose(new.weights, n_ik / n_ik.sum(axis=1, keepdims=True), rtol=1e-8)
+    np.testing.assert_allclose(new.means, sum_x / n_ik[:, :, None], rtol=1e-8, atol=1e-10)
+    expected = scatter / n_ik[:, :, None, None] + 1e-4 * np.eye(D)
+    np.testing.assert_allclose(new.covariances, expected, rtol=1e-8, atol=1e-10)
+
+
 def test_covariance_statistics_centred_on_old_means():
     """Sigma' = ML scatter about the new mean + (mu' - mu)(mu' - mu)^T (report's formula)."""
     rng = np.random.default_rng(5)
