@@ -257,6 +257,29 @@ def test_generated_trajectory_within_spread_smooth_and_timed(fitted, demos):
     assert inside.mean() > 0.9
 
 
+def test_generation_equals_gmr_package(fitted):
+    """The time-driven regression is GMR with priors w_i c_ik (peer: the gmr package)."""
+    gmr = pytest.importorskip("gmr")
+    S, M, D = fitted.means.shape
+    priors = (fitted.state_weights()[:, None] * fitted.weights).reshape(-1)
+    peer_gmm = gmr.GMM(S * M, priors=priors, means=fitted.means.reshape(-1, D),
+                       covariances=fitted.covariances.reshape(-1, D, D))
+    X, cov = fitted.generate(n_steps=41, return_cov=True)
+    tau = np.linspace(0.0, 1.0, 41)
+    np.testing.assert_allclose(X[:, 1:], peer_gmm.predict([0], tau[:, None]), rtol=1e-9,
+                               atol=1e-12)
+    for i in (0, 13, 27, 40):
+        mvn = peer_gmm.condition([0], tau[i:i + 1]).to_mvn()
+        np.testing.assert_allclose(cov[i], mvn.covariance, rtol=1e-7, atol=1e-14)
+    # The state weights are the expected share of frames under the chain (brute force).
+    n = int(round(fitted.n_samples))
+    p, occ = fitted.startprob.copy(), np.zeros(S)
+    for _ in range(n):
+        occ += p / n
+        p = p @ fitted.transmat
+    np.testing.assert_allclose(fitted.state_weights(), occ, rtol=1e-12)
+
+
 def test_generate_duration_and_rate(fitted):
     X = fitted.generate(duration=3.0, rate=50.0)
     assert X.shape == (151, 4) and X[-1, 0] - X[0, 0] == pytest.approx(3.0)
