@@ -357,7 +357,8 @@ class HMM:
                         r = int(back[0]) + 1
                         raise ValueError(f"{name}[{d}]: time (column {self.time_dim}) decreases "
                                          f"at row {r} ({X[r - 1, self.time_dim]:.6g} -> "
-                                         f"{X[r, self.time_dim]:.6g})")
+                                         f"{X[r, self.time_dim]:.6g}); for observations "
+                                         f"without a time column pass time_dim=None")
                 if self.normalize_time and not X[-1, self.time_dim] > X[0, self.time_dim]:
                     raise ValueError(f"{name}[{d}]: time (column {self.time_dim}) must end later "
                                      f"than it starts to be normalised, got "
