@@ -56,7 +56,7 @@ def run(repeats: int = 20) -> list[dict]:
     Returns
     -------
     list of dict with keys ``name``, ``ours_ms_median``, ``ours_ms_spread`` (inter-quartile
-    range), ``peer``, ``peer_ms_median``, ``ratio`` (ours / peer; < 1 means faster).
+    range), ``peer``, ``peer_ms_median``, ``ratio`` (ours / peer; < 1 means faster), ``note``.
     """
     from hmmlearn.hmm import GMMHMM
 
@@ -87,7 +87,8 @@ def run(repeats: int = 20) -> list[dict]:
     rows = [{"name": "HMM Baum-Welch iteration (S=10, full cov, 2 x 1000 x 3)",
              "ours_ms_median": ours_med, "ours_ms_spread": ours_spread,
              "peer": "hmmlearn GMMHMM _do_estep+_do_mstep", "peer_ms_median": peer_med,
-             "ratio": ours_med / peer_med}]
+             "ratio": ours_med / peer_med,
+             "note": "same data and parameters; updates agree to 1e-8 (tests/test_hmm.py)"}]
 
     # The recursion alone, on the same emission log-likelihoods: ours (numpy, scaled) against
     # hmmlearn's C++ log-domain forward, backward and xi sum (its default implementation).
@@ -113,7 +114,8 @@ def run(repeats: int = 20) -> list[dict]:
     rows.append({"name": "HMM forward-backward + xi only (S=10, 2 x 1000)",
                  "ours_ms_median": o_med, "ours_ms_spread": o_spread,
                  "peer": "hmmlearn _hmmc forward_log+backward_log+xi (C++)",
-                 "peer_ms_median": p_med, "ratio": o_med / p_med})
+                 "peer_ms_median": p_med, "ratio": o_med / p_med,
+                 "note": "numpy loop over frames, both sequences per step, rescaled every 16"})
     return rows
 
 
