@@ -477,6 +477,21 @@ def test_posteriors_sum_to_one_and_covariances_stay_pd(seed, S, M, topology, shi
     assert np.all(new.transmat[params[1] == 0] == 0)
 
 
+@settings(max_examples=15, deadline=None)
+@given(eta=st.floats(0.01, 1.0), seed=st.integers(0, 10_000),
+       dz=st.floats(-0.1, 0.1))
+def test_refine_invariants(fitted, eta, seed, dz):
+    goal = np.asarray(DEFAULT_GOAL) + np.array([0.0, 0.0, dz])
+    demo = kinesthetic_demos(1, goal=goal, seed=seed)[0]
+    new = fitted.refine(demo, forgetting=eta)
+    assert np.all(np.linalg.eigvalsh(new.covariances) > 0)
+    np.testing.assert_allclose(new.transmat.sum(axis=1), 1.0, atol=1e-12)
+    assert np.all(new.transmat[~topology_mask(10, "left-right")] == 0)
+    old_end, new_end = fitted.generate()[-1, 1:], new.generate()[-1, 1:]
+    # The end point moves toward the demonstrated goal, never past the old distance (+3 mm).
+    assert np.linalg.norm(new_end - goal) <= np.linalg.norm(old_end - goal) + 0.003
+
+
 # ---------------------------------------------------------------- files
 def test_save_load_round_trip(tmp_path, fitted):
     path = tmp_path / "model.npz"
