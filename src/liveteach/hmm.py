@@ -265,7 +265,7 @@ class HMM:
             raise NotPositiveDefiniteError(f"covariance of state {i}, mixture {k} is not "
                                            f"symmetric or not finite")
         try:
-            prec, log_norm = emission_factors(covariances)
+            prec = emission_factors(covariances)
         except NotPositiveDefiniteError:
             for i in range(S):
                 for k in range(M):
@@ -279,7 +279,7 @@ class HMM:
             raise
         self._params = tuple(_readonly(a) for a in (startprob, transmat, weights, means,
                                                     covariances))
-        self._prec, self._log_norm = prec, log_norm
+        self._prec = prec
         with np.errstate(divide="ignore"):
             self._log_weights = np.log(self._params[2])
         self._gmr = None
@@ -381,7 +381,7 @@ class HMM:
 
     # ------------------------------------------------------------------ inference
     def _emissions(self, X):
-        return emissions(X, self._log_weights, self.means, self._prec, self._log_norm)
+        return emissions(X, self._log_weights, self.means, self._prec)
 
     def score(self, X) -> float:
         """Total log-likelihood ``log p(X | lambda)`` of one sequence (as hmmlearn's ``score``).

@@ -36,7 +36,7 @@ from typing import NamedTuple
 import numpy as np
 from scipy.special import logsumexp
 
-from .gaussian import LOG_2PI, cholesky_factors, precision_cholesky
+from .gaussian import cholesky_factors, differences, log_gaussian, precision_cholesky
 
 
 class Emissions(NamedTuple):
@@ -75,8 +75,8 @@ class Posteriors(NamedTuple):
     xi_sum: np.ndarray
 
 
-def emission_factors(covariances: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Precision Cholesky factors of all components and their log-normalisers.
+def emission_factors(covariances: np.ndarray) -> np.ndarray:
+    """Precision Cholesky factors of all components, flattened state-major.
 
     Parameters
     ----------
@@ -86,8 +86,6 @@ def emission_factors(covariances: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     -------
     prec_chol : array, shape (S*M, D, D)
         Upper factors with ``inv(Sigma) = P P^T`` (see :mod:`liveteach.gaussian`).
-    log_norm : array, shape (S*M,)
-        ``-D/2 log(2 pi) - 1/2 log det Sigma``.
 
     Raises
     ------
@@ -95,15 +93,15 @@ def emission_factors(covariances: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         Naming the first flattened component (``state * M + mix``) that is not PD.
     """
     S, M, D, _ = covariances.shape
-    prec = precision_cholesky(cholesky_factors(covariances.reshape(S * M, D, D),
+    return precision_cholesky(cholesky_factors(covariances.reshape(S * M, D, D),
                                                what="covariance (state*n_mix + mix)"))
-    log_norm = np.log(np.diagonal(prec, axis1=1, axis2=2)).sum(axis=1) - 0.5 * D * LOG_2PI
-    return prec, log_norm
 
 
-def emissions(X: np.ndarray, log_weights: np.ndarray, means: np.ndarray, prec_chol: np.ndarray,
-              log_norm: np.ndarray) -> Emissions:
+def emissions(X: np.ndarray, log_weights: np.ndarray, means: np.ndarray,
+              prec_chol: np.ndarray) -> Emissions:
     """Emission log-densities of all frames under all states and mixture components at once.
+
+    One batched product over the ``S*M`` components (:func:`liveteach.gaussian.log_gaussian`).
 
     Parameters
     ----------
@@ -111,18 +109,16 @@ def emissions(X: np.ndarray, log_weights: np.ndarray, means: np.ndarray, prec_ch
     log_weights : array, shape (S, M)
         ``log c_ik`` (``-inf`` allowed for a zero weight).
     means : array, shape (S, M, D)
-    prec_chol, log_norm : from :func:`emission_factors`
+    prec_chol : array, shape (S*M, D, D), from :func:`emission_factors`
 
     Returns
     -------
     Emissions
     """
     S, M, D = means.shape
-    diff = X[None, :, :] - means.reshape(S * M, 1, D)
-    y = np.matmul(diff, prec_chol)
-    maha = np.einsum("knd,knd->kn", y, y)
+    diff = differences(X, means.reshape(S * M, D), {})
     with np.errstate(divide="ignore"):
-        log_comp = (log_norm[:, None] - 0.5 * maha).reshape(S, M, -1) + log_weights[:, :, None]
+        log_comp = log_gaussian(diff, prec_chol).reshape(S, M, -1) + log_weights[:, :, None]
     if M == 1:
         log_state = log_comp[:, 0, :].T.copy()
     else:
