@@ -164,38 +164,51 @@ class GMM:
         model._set_params(priors, means, covariances)
         return model
 
-    def _new(self, priors, means, covariances) -> "GMM":
-        """A model with the same settings and new parameters."""
-        m = GMM(self.n_components, self.periodic, self.reg_covar, self.tol, self.max_iter,
-                self.init, self.init_dim, self.random_state)
-        m.n_samples_ = self.n_samples_
-        m._set_params(priors, means, covariances)
+    def _new(self, priors, means, covariances, trusted: bool = False) -> "GMM":
+        """A model with the same settings and new parameters.
+
+        ``trusted=True`` is for parameters computed here (an M-step): covariances symmetric by
+        construction, finite priors summing to one. It skips those checks but still factorises
+        every covariance, so a matrix that is not positive definite still raises.
+        """
+        m = GMM.__new__(GMM)
+        m.__dict__.update(n_components=self.n_components, periodic=dict(self.periodic),
+                          reg_covar=self.reg_covar, tol=self.tol, max_iter=self.max_iter,
+                          init=self.init, init_dim=self.init_dim, random_state=self.random_state,
+                          n_iter_=0, converged_=False, n_samples_=self.n_samples_, _params=None)
+        same_priors = trusted and self._params is not None and priors is self._params[0]
+        m._set_params(priors, means, covariances, trusted=trusted,
+                      log_priors=self._log_priors if same_priors else None)
         return m
 
-    def _set_params(self, priors, means, covariances) -> None:
-        priors = np.asarray(priors, dtype=float)
+    def _set_params(self, priors, means, covariances, trusted: bool = False,
+                    log_priors=None) -> None:
         means = np.asarray(means, dtype=float)
         covariances = np.asarray(covariances, dtype=float)
         K, D = means.shape
-        if not np.all(np.isfinite(priors)) or np.any(priors <= 0):
-            raise ValueError(f"priors must be finite and > 0, got {priors}")
-        if abs(priors.sum() - 1.0) > 1e-6:
-            raise ValueError(f"priors must sum to 1, they sum to {priors.sum():.9g}")
+        if log_priors is None:
+            priors = np.asarray(priors, dtype=float)
+            if not np.all(np.isfinite(priors)) or np.any(priors <= 0):
+                raise ValueError(f"priors must be finite and > 0, got {priors}")
+            if abs(priors.sum() - 1.0) > 1e-6:
+                raise ValueError(f"priors must sum to 1, they sum to {priors.sum():.9g}")
+            priors = _readonly(priors if abs(priors.sum() - 1.0) < 1e-12 else priors / priors.sum())
         if not np.all(np.isfinite(means)):
             k = int(np.argwhere(~np.isfinite(means))[0][0])
             raise ValueError(f"means of component {k} are not finite")
-        if not np.allclose(covariances, np.swapaxes(covariances, 1, 2), rtol=1e-8, atol=1e-12):
+        if not trusted and not np.allclose(covariances, np.swapaxes(covariances, 1, 2),
+                                           rtol=1e-8, atol=1e-12):
             k = int(np.argmax(np.abs(covariances - np.swapaxes(covariances, 1, 2)).max(axis=(1, 2))))
             raise NotPositiveDefiniteError(f"covariance of component {k} is not symmetric")
-        self.periodic = check_periodic(self.periodic, D)
+        if not trusted:
+            self.periodic = check_periodic(self.periodic, D)
         chol = cholesky_factors(covariances)
-        self._params = (_readonly(priors if abs(priors.sum() - 1.0) < 1e-12 else priors / priors.sum()), _readonly(wrap_values(means,
-                                                                               self.periodic)),
+        self._params = (priors, _readonly(wrap_values(means, self.periodic)),
                         _readonly(covariances))
         self._prec_chol = precision_cholesky(chol)
         self._prec_chol.flags.writeable = False
         self._precisions = np.matmul(self._prec_chol, np.swapaxes(self._prec_chol, 1, 2))
-        self._log_priors = np.log(self._params[0])
+        self._log_priors = np.log(priors) if log_priors is None else log_priors
         log_det_half = np.log(np.diagonal(self._prec_chol, axis1=1, axis2=2)).sum(axis=1)
         self._log_const = self._log_priors + log_det_half - 0.5 * D * LOG_2PI
         self._gmr_cache: dict = {}
@@ -257,7 +270,7 @@ class GMM:
         self._require_fitted()
         design = Design(self._check_X(X), self.periodic)
         resp, _, m, masks = self._e_step(design)
-        return self._new(*m_step(design, resp, m, masks, self.reg_covar))
+        return self._new(*m_step(design, resp, m, masks, self.reg_covar), trusted=True)
 
     def fit(self, X) -> "GMM":
         """Fit by EM until the mean log-likelihood changes by less than ``tol``.
@@ -290,7 +303,7 @@ class GMM:
                 self.converged_ = True
                 break
             prev = ll
-            self._set_params(*m_step(design, resp, m, masks, self.reg_covar))
+            self._set_params(*m_step(design, resp, m, masks, self.reg_covar), trusted=True)
             self.n_iter_ = it
         self.n_samples_ = N
         return self

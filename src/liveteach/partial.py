@@ -103,6 +103,60 @@ def _modified_e_step(model: GMM, design: Design, in_dims: tuple[int, ...]):
     return h, m, masks
 
 
+def _modified_e_moments(model: GMM, design: Design, in_dims: tuple[int, ...]):
+    """Moments (S0, S1, S2) about the local means of the responsibilities of eq. (3).
+
+    The same numbers as ``design.moments(_modified_e_step(...)[0], m, masks)`` (to rounding) in
+    fewer passes over (K, N) arrays, for models whose periodic dimensions (at most one) are all
+    inputs:
+
+    - the two sets of log-densities come from one product; for the points a component sees
+      shifted by +-P (a run of the sorted batch) the shift changes only the constant and linear
+      coefficients, so each run gets one small correction product;
+    - the normalisation ``h = c / Z`` is applied to the F feature rows (``c @ (Phi / Z)^T``)
+      instead of the K rows of ``c``.
+
+    Returns
+    -------
+    S0 (K,), S1 (K, D), S2 (K, D, D), m (K, D) local means
+    """
+    K, D = model.n_components, design.d
+    m = design.local_means(model.means)
+    masks = design.shift_masks(m)
+    t = model._gmr_terms(in_dims)
+    Phi = design.Phi
+    W = np.vstack([design.coefficients(m, model._precisions, model._log_const),
+                   design.coefficients(m, t["prec_in"], t["log_norm"], in_dims)])
+    E = W @ Phi  # rows k: log pi_k N(x; ...), rows K + k: log pi_k N(x^I; ...)
+    i = list(in_dims)
+    for shifts, runs in masks:
+        ks = np.array([k for k, _ in runs])
+        sh = shifts[ks]
+        # log-densities of the point shifted by sh minus the unshifted ones: linear in z, with
+        # coefficients -P sh (linear) and sh^T (P m) - sh^T P sh / 2 (constant), per set
+        delta = np.zeros((len(ks), 2, 1 + D))
+        P_sh = np.einsum("kij,kj->ki", model._precisions[ks], sh)
+        delta[:, 0, 1:] = -P_sh
+        delta[:, 0, 0] = np.einsum("ki,ki->k", sh, W[ks, 1:1 + D] - 0.5 * P_sh)
+        Pi_sh = np.einsum("kij,kj->ki", t["prec_in"][ks], sh[:, i])
+        delta[:, 1, [1 + d for d in i]] = -Pi_sh
+        delta[:, 1, 0] = np.einsum("ki,ki->k", sh[:, i],
+                                   W[K + ks][:, [1 + d for d in i]] - 0.5 * Pi_sh)
+        Phi1 = Phi[:1 + D]
+        for r, (k, sel) in enumerate(runs):
+            E[k::K, sel] += delta[r] @ Phi1[:, sel]
+    # as in _modified_e_step: normalised by the per-sample max of the input terms, clipped so
+    # that exp stays out of the subnormal range
+    E -= E[K:].max(axis=0)
+    np.maximum(E, -700.0, out=E)
+    np.exp(E, out=E)
+    c = E[:K]
+    c += E[K:]
+    Phi_z = Phi / c.sum(axis=0)
+    G = c @ Phi_z.T
+    return (*design.moments_from_features(G, design.run_sums(c, masks, phi=Phi_z), m), m)
+
+
 def partial_update(model: GMM, X_batch, alpha: float = 10.0, in_dims: Sequence[int] = (0,),
                    reg_covar: float | None = None, covariance: str = "seed",
                    input_marginal: str = "update") -> GMM:
@@ -154,8 +208,11 @@ def partial_update(model: GMM, X_batch, alpha: float = 10.0, in_dims: Sequence[i
     X = _check_batch(model, X_batch)
     design = Design(X, model.periodic)
     in_dims = tuple(int(d) for d in in_dims)
-    h, m, masks = _modified_e_step(model, design, in_dims)
-    S0, S1, S2 = design.moments(h, m, masks)  # moments of d_ik = x_i - mu_k (wrapped)
+    if len(model.periodic) <= 1 and set(model.periodic) <= set(in_dims):
+        S0, S1, S2, m = _modified_e_moments(model, design, in_dims)
+    else:
+        h, m, masks = _modified_e_step(model, design, in_dims)
+        S0, S1, S2 = design.moments(h, m, masks)  # moments of d_ik = x_i - mu_k (wrapped)
     D = design.d
     denom = S0 + alpha
     keep = denom <= 0  # alpha = 0 and a component with no responsibility: keeps its parameters
@@ -175,7 +232,8 @@ def partial_update(model: GMM, X_batch, alpha: float = 10.0, in_dims: Sequence[i
     means = model.means + shift
     if input_marginal == "keep":
         means, cov = _keep_input_marginal(model.means, model.covariances, means, cov, in_dims)
-    return model._new(model.priors, wrap_values(means, model.periodic), cov)
+    # trusted: cov is symmetrised above and the priors are the model's own (still factorised)
+    return model._new(model.priors, means, cov, trusted=True)
 
 
 def _keep_input_marginal(mu_old, S_old, mu_new, S_new, in_dims):
@@ -289,7 +347,7 @@ def direct_update(model: GMM, X_batch, n_old: int | None = None, tol: float | No
         cov = symmetrize((scatter + old_part) / E_new[:, None, None])
         cov[:, np.arange(D), np.arange(D)] += model.reg_covar
         priors = E_new / E_new.sum()
-        cur = model._new(priors, wrap_values(mu_old + shift, model.periodic), cov)
+        cur = model._new(priors, mu_old + shift, cov, trusted=True)
     cur.n_samples_ = n_old + len(X)
     cur.n_iter_ = it
     return cur

@@ -50,30 +50,42 @@ class Design:
         N, D = X.shape
         self.periodic = dict(periodic)
         self.n, self.d = N, D
-        centre = X.mean(axis=0) if N else np.zeros(D)
+        # Everything is built from contiguous rows of Z^T, shape (D, N): reductions and products
+        # along contiguous rows are several times faster than along the columns of X.
+        ZT = np.array(X.T, order="C", copy=True)
+        centre = ZT.mean(axis=1) if N else np.zeros(D)
         for dim, P in self.periodic.items():
             centre[dim] = 0.5 * P
         self.centre = centre
-        Z = X - centre
+        ZT -= centre[:, None]
         for dim, P in self.periodic.items():
             # into [-P/2, P/2): the wrapped data, relative to the centre of the period
-            Z[:, dim] -= P * np.floor(Z[:, dim] / P + 0.5)
+            ZT[dim] -= P * np.floor(ZT[dim] / P + 0.5)
         # With one periodic dimension the rows are sorted along it, so that the points a
-        # component sees shifted by +-P form one contiguous run (see shift_masks).
+        # component sees shifted by +-P form one contiguous run (see shift_masks). ``order`` is
+        # None when the data come sorted already (the stable sort is then the identity).
         self.order = None
+        self.sorted_dim = None
         if len(self.periodic) == 1:
             (pdim,) = self.periodic
-            self.order = np.argsort(Z[:, pdim], kind="stable")
-            Z = Z[self.order]
-        self.Z = Z
+            self.sorted_dim = pdim
+            col = ZT[pdim]
+            if not bool(np.all(col[1:] >= col[:-1])):
+                self.order = np.argsort(col, kind="stable")
+                ZT = ZT[:, self.order]
         self.pairs = [(i, j) for i in range(D) for j in range(i, D)]
         F = 1 + D + len(self.pairs)
         Phi = np.empty((F, N))
         Phi[0] = 1.0
-        Phi[1:1 + D] = Z.T
+        Phi[1:1 + D] = ZT
         for r, (i, j) in enumerate(self.pairs):
-            np.multiply(Z[:, i], Z[:, j], out=Phi[1 + D + r])
+            np.multiply(Phi[1 + i], Phi[1 + j], out=Phi[1 + D + r])
         self.Phi = Phi
+        self.Z = Phi[1:1 + D].T  # (N, D) view
+        iu = np.array(self.pairs).reshape(-1, 2).T
+        self._iu = (iu[0], iu[1])
+        # coefficient of a precision entry in the quadratic rows: -1/2 on the diagonal, -1 off it
+        self._pair_factor = np.where(iu[0] == iu[1], -0.5, -1.0)
 
     def local_means(self, means: np.ndarray) -> np.ndarray:
         """Means in the centred frame, periodic ones in ``[-P/2, P/2)``; shape (K, D)."""
@@ -101,7 +113,7 @@ class Design:
         if not per:
             return []
         K = m.shape[0]
-        if self.order is not None:
+        if self.sorted_dim is not None:
             (d,) = per
             P = self.periodic[d]
             col = self.Z[:, d]
@@ -163,11 +175,17 @@ class Design:
         W : array, shape (K, F)
         """
         D = self.d
-        dims = list(range(D)) if dims is None else list(dims)
         K = m.shape[0]
+        W = np.zeros((K, 1 + D + len(self.pairs)))
+        if dims is None or len(dims) == D and all(a == d for a, d in enumerate(dims)):
+            Lm = np.einsum("kij,kj->ki", precisions, m)
+            W[:, 0] = const - 0.5 * np.einsum("ki,ki->k", m, Lm)
+            W[:, 1:1 + D] = Lm
+            W[:, 1 + D:] = precisions[:, self._iu[0], self._iu[1]] * self._pair_factor
+            return W
+        dims = list(dims)
         mi = m[:, dims]
         Lm = np.einsum("kij,kj->ki", precisions, mi)
-        W = np.zeros((K, 1 + D + len(self.pairs)))
         W[:, 0] = const - 0.5 * np.einsum("ki,ki->k", mi, Lm)
         W[:, [1 + d for d in dims]] = Lm
         pos = {d: a for a, d in enumerate(dims)}
@@ -232,27 +250,76 @@ class Design:
         S1 : array (K, D), ``sum_n r_kn d_kn``
         S2 : array (K, D, D), ``sum_n r_kn d_kn d_kn^T``
         """
-        D = self.d
         if masks is None:
             masks = self.shift_masks(m)
-        K = R.shape[0]
         G = R @ self.Phi.T  # (K, F): sum r, sum r z, sum r z_i z_j
+        return self.moments_from_features(G, self.run_sums(R, masks), m)
+
+    def run_sums(self, R: np.ndarray, masks, rows=None, phi=None):
+        """Weighted sums of the features ``[1, z]`` over the shifted runs.
+
+        Parameters
+        ----------
+        R : array, shape (K', N), weights of the components in ``rows``
+        masks : output of :meth:`shift_masks`
+        rows : array of int (K,), optional
+            Row of ``R`` holding component k, or -1 for a component not in ``R`` (default: row k).
+        phi : array, shape (>= 1 + D, N), optional
+            Features to sum instead of ``Phi`` (for instance ``Phi`` with columns scaled).
+
+        Returns
+        -------
+        list of ``(shifts, ks, g)``: components ``ks`` (array), their shifts (len(ks), D) and
+        ``g`` (len(ks), 1 + D), ``sum_n r_kn [1, z_n]`` over the points shifted for component k.
+        """
+        D = self.d
+        Phi1 = (self.Phi if phi is None else phi)[:1 + D]
+        out = []
+        for shifts, runs in masks:
+            if rows is not None:
+                runs = [(k, sel) for k, sel in runs if rows[k] >= 0]
+            if not runs:
+                continue
+            ks = np.array([k for k, _ in runs])
+            g = np.empty((len(runs), 1 + D))
+            if isinstance(runs[0][1], slice):
+                for r, (k, sel) in enumerate(runs):
+                    np.dot(Phi1[:, sel], R[k if rows is None else rows[k], sel], out=g[r])
+            else:
+                Rs = np.zeros((len(runs), R.shape[1]))
+                for r, (k, sel) in enumerate(runs):
+                    Rs[r, sel] = R[k if rows is None else rows[k], sel]
+                g = Rs @ Phi1.T
+            out.append((shifts[ks], ks, g))
+        return out
+
+    def moments_from_features(self, G: np.ndarray, run_sums, m: np.ndarray):
+        """Moments about the local means from the feature sums (see :meth:`moments`).
+
+        Parameters
+        ----------
+        G : array, shape (K, F), ``sum_n r_kn phi(z_n)`` (unshifted)
+        run_sums : output of :meth:`run_sums`
+        m : array, shape (K, D), local means
+
+        Returns
+        -------
+        S0 (K,), S1 (K, D), S2 (K, D, D)
+        """
+        D = self.d
+        K = G.shape[0]
         S0 = G[:, 0].copy()
         S1 = G[:, 1:1 + D].copy()
-        iu = tuple(np.array(self.pairs).T)
+        iu = self._iu
         S2 = np.zeros((K, D, D))
         S2[:, iu[0], iu[1]] = G[:, 1 + D:]
         S2[:, iu[1], iu[0]] = G[:, 1 + D:]
-        for shifts, runs in masks:
+        for shifts, ks, g in run_sums:
             # moments of z + s instead of z over the shifted runs: add the difference
-            Rs = np.zeros_like(R)
-            for k, sel in runs:
-                Rs[k, sel] = R[k, sel]
-            g = Rs @ self.Phi[:1 + D].T  # (K, 1 + D): sum r, sum r z over the shifted runs
             g0, g1 = g[:, 0], g[:, 1:]
-            S1 += g0[:, None] * shifts
-            S2 += (g1[:, :, None] * shifts[:, None, :] + shifts[:, :, None] * g1[:, None, :]
-                   + g0[:, None, None] * shifts[:, :, None] * shifts[:, None, :])
+            S1[ks] += g0[:, None] * shifts
+            S2[ks] += (g1[:, :, None] * shifts[:, None, :] + shifts[:, :, None] * g1[:, None, :]
+                       + g0[:, None, None] * shifts[:, :, None] * shifts[:, None, :])
         # re-centre on each component's mean: sum r (z - m)(z - m)^T
         S2 = (S2 - S1[:, :, None] * m[:, None, :] - m[:, :, None] * S1[:, None, :]
               + S0[:, None, None] * m[:, :, None] * m[:, None, :])
