@@ -20,9 +20,12 @@ Choices where the seed is silent
 - **Start.** ``n`` starts at ``-n_max`` (the agent in authority) unless ``n0`` is given.
 - **Axes without DAD** (the enable mask) have ``gamma = 0``: the agent alone drives them, as in
   the seed's experiment where only the vertical axis y has DAD. Their counters are not updated.
-- **Deadband.** ``power_deadband`` (W, default 0, i.e. exactly the seed) treats
-  ``|F V| <= power_deadband`` as "otherwise" (no change), so that sensor noise of a hand resting
-  on a still handle does not random-walk the counter.
+- **Deadband.** ``power_deadband`` (W, default 0, i.e. exactly the seed) treats an inflow
+  ``0 < F V <= power_deadband`` as "otherwise" (no change), and ``outflow_deadband`` (default the
+  same) does so for outflows, so that the tremor of a hand resting on a still handle does not
+  random-walk the counter. With a zero outflow deadband any energy flowing back to the operator
+  counts as yielding: authority then drifts back to the agent unless the operator keeps putting
+  energy in.
 """
 from __future__ import annotations
 
@@ -128,7 +131,9 @@ class DynamicAuthority:
     n0 : float or array, optional
         Initial counters; default ``-n_max`` (the agent in authority).
     power_deadband : float
-        Power (W) at or below which an increment counts as zero; 0 is exactly the seed.
+        Inflow power (W) at or below which an increment counts as zero; 0 is exactly the seed.
+    outflow_deadband : float, optional
+        The same for outflow (``F V < 0``); default equal to ``power_deadband``.
 
     Attributes
     ----------
@@ -139,7 +144,8 @@ class DynamicAuthority:
     """
 
     def __init__(self, enabled=(False, True, False), dt: float = 0.001, step: float = STEP,
-                 n_max: float = 2.0, n0=None, power_deadband: float = 0.0):
+                 n_max: float = 2.0, n0=None, power_deadband: float = 0.0,
+                 outflow_deadband: float | None = None):
         self.enabled = np.array([bool(e) for e in enabled])
         if self.enabled.ndim != 1 or self.enabled.size == 0:
             raise ValueError(f"enabled must be a non-empty sequence of booleans, got {enabled!r}")
@@ -148,6 +154,12 @@ class DynamicAuthority:
                 raise ValueError(f"{name} must be finite and > 0, got {v!r}")
         if not (np.isfinite(power_deadband) and power_deadband >= 0):
             raise ValueError(f"power_deadband must be finite and >= 0 (W), got {power_deadband!r}")
+        if outflow_deadband is None:
+            outflow_deadband = power_deadband
+        if not (np.isfinite(outflow_deadband) and outflow_deadband >= 0):
+            raise ValueError(f"outflow_deadband must be finite and >= 0 (W), got "
+                             f"{outflow_deadband!r}")
+        self.outflow_deadband = float(outflow_deadband)
         self.dt, self.step, self.n_max = float(dt), float(step), float(n_max)
         self.power_deadband = float(power_deadband)
         self._n0 = n0
@@ -181,13 +193,14 @@ class DynamicAuthority:
         unchanged for that tick.
         """
         # scalar loop over the DAD axes: this runs every 1 ms tick (same law as update_counter)
-        db = self.power_deadband * self.dt
+        db_in = self.power_deadband * self.dt
+        db_out = self.outflow_deadband * self.dt
         for i in self._axes:
             dE = float(hand_force[i]) * float(master_velocity[i]) * self.dt
             n = self.n[i]
-            if dE > db:  # NaN compares False: no change
+            if dE > db_in:  # NaN compares False: no change
                 n = min(n + self.step, self.n_max)
-            elif dE < -db:
+            elif dE < -db_out:
                 n = max(n - self.step, -self.n_max)
             self.n[i] = n
             self.gamma[i] = GAMMA_MID + GAMMA_SPAN * math.tanh(n)

@@ -1,0 +1,306 @@
+"""The agent that replays the current model, and the online learner that updates it in mini batches.
+
+Agent (:class:`GMRAgent`)
+-------------------------
+One model per degree of freedom (the seed's default), each a GMM over (phase, position). The
+agent's reference is the GMR mean ``r_i(s)``; its velocity (DESIGN decision 7) is the phase
+derivative plus position feedback, ``v_i = r_i'(s) ds/dt + k_p (r_i(s) - x_i)`` with
+``k_p = 10 1/s`` by default, the feedback saturated at 40 mm/s (see ``v_fb_max``). To keep the 1 kHz tick lean the GMR of each model is evaluated once,
+when the model is swapped in, on a grid of 2048 phases (vectorised ``predict``); the tick
+interpolates linearly in that table (the interpolation error of a smooth GMR on a 3 mrad grid is
+far below a micrometre) and takes ``r'`` from periodic central differences of the table.
+
+Learner (:class:`OnlineLearner`)
+--------------------------------
+Per-axis buffers fill with ``(s, x_i)`` while axis ``i``'s dominance exceeds the threshold (0.7);
+a sample with a non-finite phase or position is never buffered (it is counted in ``rejected``).
+Each full buffer of ``batch_size`` points is one batch: it is handed to :meth:`submit`, which runs
+the update (``partial_update(model, batch, alpha)`` by default, one modified-EM iteration). The
+result is not used until :meth:`poll` swaps it in at a tick boundary, so the control loop always
+works with a complete model. Every model version is kept (:class:`ModelVersion`) with its batch's
+phase range and the times it was recorded, learned and swapped in.
+
+In simulated time the update runs synchronously inside ``submit`` (its wall-clock duration is
+measured and recorded); a worker thread only has to replace :meth:`submit` (queue the batch) and
+:meth:`poll` (collect finished updates), the bookkeeping stays the same.
+"""
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass
+from typing import Callable, Sequence
+
+import numpy as np
+
+TWO_PI = 2.0 * np.pi
+
+
+def phase_arc(phases: np.ndarray) -> tuple[float, float]:
+    """Smallest arc of the circle [0, 2*pi) that holds every phase.
+
+    Parameters
+    ----------
+    phases : array, shape (N,), radians
+
+    Returns
+    -------
+    (start, end) : floats with ``0 <= start < 2*pi`` and ``start <= end < start + 2*pi``; the arc
+    runs counter-clockwise from ``start`` to ``end`` (``end`` may exceed ``2*pi`` when it wraps).
+    """
+    p = np.sort(np.mod(np.asarray(phases, dtype=float), TWO_PI))
+    if p.size == 0:
+        raise ValueError("phases is empty")
+    gaps = np.diff(np.concatenate([p, [p[0] + TWO_PI]]))
+    j = int(np.argmax(gaps))  # the largest gap is outside the arc
+    start = p[(j + 1) % p.size]
+    end = p[j] if j + 1 < p.size else p[j]
+    if end < start:
+        end += TWO_PI
+    return float(start), float(end)
+
+
+def in_arcs(phases, arcs) -> np.ndarray:
+    """Boolean mask of the phases (radians, any shape) that lie in any of the ``(start, end)`` arcs."""
+    s = np.mod(np.asarray(phases, dtype=float), TWO_PI)
+    out = np.zeros(s.shape, dtype=bool)
+    for a, b in arcs:
+        out |= np.mod(s - a, TWO_PI) <= (b - a)
+    return out
+
+
+@dataclass(frozen=True)
+class ModelVersion:
+    """One model version of one axis.
+
+    Attributes
+    ----------
+    version : int
+        0 for the original model, then 1, 2, ... per axis.
+    axis : int
+    model : object
+        The model (a GMM), immutable.
+    phase_range : tuple of float or None
+        Arc ``(start, end)`` (radians, see :func:`phase_arc`) of the batch that produced it.
+    t_first, t_closed : float or None
+        Control-loop time (s) of the batch's first sample and of the sample that filled it.
+    t_swapped : float or None
+        Control-loop time (s) at which the model was swapped in.
+    update_ms : float or None
+        Wall-clock duration of the update, ms.
+    n_points : int
+    """
+
+    version: int
+    axis: int
+    model: object
+    phase_range: tuple | None = None
+    t_first: float | None = None
+    t_closed: float | None = None
+    t_swapped: float | None = None
+    update_ms: float | None = None
+    n_points: int = 0
+
+
+class OnlineLearner:
+    """Per-axis mini-batch learner.
+
+    Parameters
+    ----------
+    models : mapping axis -> model
+        The original model of each axis that learns (e.g. ``{1: gmm_y}``).
+    batch_size : int
+        Points per batch (3000 in the seed); must be >= the models' number of components.
+    alpha : float
+        Weight of the old model in the update (10 in the seed), >= 0.
+    threshold : float
+        Dominance above which samples are buffered, in (0.1, 0.9) (0.7 in the seed).
+    update : callable, optional
+        ``update(model, X_batch, alpha) -> model``; default ``liveteach.partial.partial_update``.
+    clock : callable
+        Wall clock for the update timing (``time.perf_counter``).
+
+    Attributes
+    ----------
+    models : dict axis -> model
+        The models in use now.
+    versions : list of ModelVersion
+        Every version, originals first, in the order they were swapped in.
+    rejected : int
+        Samples not buffered because they were not finite.
+    """
+
+    def __init__(self, models, batch_size: int = 3000, alpha: float = 10.0,
+                 threshold: float = 0.7, update: Callable | None = None,
+                 clock: Callable[[], float] = time.perf_counter):
+        check_learning_params(batch_size, alpha, threshold,
+                              max(getattr(m, "n_components", 1) for m in dict(models).values()))
+        if update is None:
+            from .partial import partial_update as update
+        self.models = dict(models)
+        self.batch_size = int(batch_size)
+        self.alpha = float(alpha)
+        self.threshold = float(threshold)
+        self._update = update
+        self._clock = clock
+        self._buf = {a: np.empty((self.batch_size, 2)) for a in self.models}
+        self._fill = {a: 0 for a in self.models}
+        self._t_first = {a: None for a in self.models}
+        self._pending: list[ModelVersion] = []
+        self._count = {a: 0 for a in self.models}
+        self.versions = [ModelVersion(0, a, m) for a, m in self.models.items()]
+        self.rejected = 0
+
+    def offer(self, t: float, s: float, x: Sequence[float], gamma: Sequence[float]) -> None:
+        """Offer one control tick's sample.
+
+        Parameters
+        ----------
+        t : float
+            Control-loop time, s.
+        s : float
+            Phase, radians.
+        x : sequence, shape (n_axes,)
+            Slave position, m.
+        gamma : sequence, shape (n_axes,)
+            Operator dominance.
+        """
+        thr = self.threshold
+        for a in self._buf:
+            if gamma[a] > thr:
+                xa = x[a]
+                if not (math.isfinite(s) and math.isfinite(xa)):
+                    self.rejected += 1
+                    continue
+                i = self._fill[a]
+                if i == 0:
+                    self._t_first[a] = t
+                buf = self._buf[a]
+                buf[i, 0] = s
+                buf[i, 1] = xa
+                i += 1
+                if i == self.batch_size:
+                    self._fill[a] = 0
+                    self.submit(a, buf.copy(), self._t_first[a], t)
+                else:
+                    self._fill[a] = i
+
+    def buffered(self, axis: int) -> int:
+        """Points waiting in ``axis``'s buffer."""
+        return self._fill[axis]
+
+    def submit(self, axis: int, batch: np.ndarray, t_first: float, t_closed: float) -> None:
+        """Learn one full batch; the result waits for :meth:`poll`.
+
+        Parameters
+        ----------
+        axis : int
+        batch : array, shape (batch_size, 2)
+            Columns: phase (rad), position (m).
+        t_first, t_closed : float
+            Control-loop times of the batch's first and last samples, s.
+        """
+        t0 = self._clock()
+        new = self._update(self.models[axis], batch, alpha=self.alpha)
+        ms = (self._clock() - t0) * 1e3
+        self._pending.append(ModelVersion(0, axis, new, phase_arc(batch[:, 0]), t_first, t_closed,
+                                          None, ms, len(batch)))
+
+    def poll(self, t: float) -> list[ModelVersion]:
+        """Swap finished updates in (call at a tick boundary); returns the new versions."""
+        if not self._pending:
+            return []
+        out = []
+        for v in self._pending:
+            self._count[v.axis] += 1
+            v = ModelVersion(self._count[v.axis], v.axis, v.model, v.phase_range, v.t_first,
+                             v.t_closed, float(t), v.update_ms, v.n_points)
+            self.models[v.axis] = v.model
+            self.versions.append(v)
+            out.append(v)
+        self._pending = []
+        return out
+
+    def updates(self, axis: int | None = None) -> list[ModelVersion]:
+        """The versions produced by updates (not the originals), optionally of one axis."""
+        return [v for v in self.versions if v.version > 0 and (axis is None or v.axis == axis)]
+
+
+def check_learning_params(batch_size, alpha, threshold, n_components: int = 1) -> None:
+    """Validate the learner's meta-parameters; ``ValueError`` naming the bad one."""
+    if isinstance(batch_size, bool) or not isinstance(batch_size, (int, np.integer)):
+        raise ValueError(f"batch_size must be an integer, got {batch_size!r}")
+    if batch_size < n_components:
+        raise ValueError(f"batch_size={batch_size} is below the number of model components "
+                         f"({n_components}); a batch must hold at least one point per component")
+    if not (np.isfinite(alpha) and alpha >= 0):
+        raise ValueError(f"alpha must be finite and >= 0, got {alpha!r}")
+    if not (np.isfinite(threshold) and 0.1 < threshold < 0.9):
+        raise ValueError(f"threshold must lie in (0.1, 0.9), the range of the dominance, got "
+                         f"{threshold!r}")
+
+
+class GMRAgent:
+    """The agent: replays one GMM per axis along the phase (see the module docstring).
+
+    Parameters
+    ----------
+    models : sequence of models, one per axis
+        Each a GMM over (phase, position) with the phase in column 0.
+    kp : float
+        Position feedback gain, 1/s.
+    v_fb_max : float
+        Saturation of the feedback term, m/s. While the operator holds the slave away from the
+        reference with dominance gamma, the agent's share ``(1 - gamma)`` of an unsaturated
+        feedback ``kp * error`` would drag the slave (and, through the coupling, the handle)
+        toward the reference; saturated, it drifts by at most ``(1 - gamma) v_fb_max``.
+    grid : int
+        Number of phases in the reference table.
+    """
+
+    def __init__(self, models, kp: float = 10.0, v_fb_max: float = 0.04, grid: int = 2048):
+        if not (np.isfinite(kp) and kp >= 0):
+            raise ValueError(f"kp must be finite and >= 0 (1/s), got {kp!r}")
+        if not (np.isfinite(v_fb_max) and v_fb_max > 0):
+            raise ValueError(f"v_fb_max must be finite and > 0 (m/s), got {v_fb_max!r}")
+        self.kp = float(kp)
+        self.v_fb_max = float(v_fb_max)
+        self.n_grid = int(grid)
+        self.phases = np.linspace(0.0, TWO_PI, self.n_grid, endpoint=False)
+        self.models = list(models)
+        self._ref = np.empty((self.n_grid + 1, len(self.models)))
+        self._dref = np.empty_like(self._ref)
+        for a, m in enumerate(self.models):
+            self.set_model(a, m)
+
+    def set_model(self, axis: int, model) -> None:
+        """Swap in a new model for ``axis`` (tabulates its GMR)."""
+        r = np.asarray(model.predict(self.phases), dtype=float).reshape(self.n_grid, -1)[:, 0]
+        if not np.all(np.isfinite(r)):
+            raise ValueError(f"model for axis {axis} gives a non-finite reference")
+        h = TWO_PI / self.n_grid
+        d = (np.roll(r, -1) - np.roll(r, 1)) / (2 * h)
+        self.models[axis] = model
+        self._ref[:-1, axis], self._ref[-1, axis] = r, r[0]
+        self._dref[:-1, axis], self._dref[-1, axis] = d, d[0]
+
+    def reference(self, s: float):
+        """Reference position (m) and its phase derivative (m/rad), arrays shape (n_axes,)."""
+        u = (s % TWO_PI) * (self.n_grid / TWO_PI)
+        j = int(u)
+        if j >= self.n_grid:
+            j = self.n_grid - 1
+        f = u - j
+        r0, d0 = self._ref[j], self._dref[j]
+        return r0 + f * (self._ref[j + 1] - r0), d0 + f * (self._dref[j + 1] - d0)
+
+    def velocity(self, s: float, ds_dt: float, x) -> tuple[np.ndarray, np.ndarray]:
+        """Agent velocity ``r'(s) ds/dt + sat(kp (r(s) - x))`` (m/s) and the reference (m), (n_axes,)."""
+        r, d = self.reference(s)
+        fb = self.kp * (r - np.asarray(x, dtype=float))
+        vm = self.v_fb_max
+        return d * ds_dt + np.minimum(np.maximum(fb, -vm), vm), r
+
+    def table(self, axis: int) -> np.ndarray:
+        """The tabulated reference of ``axis`` on :attr:`phases`, shape (grid,), m."""
+        return self._ref[:-1, axis].copy()

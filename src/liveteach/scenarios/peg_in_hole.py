@@ -1,0 +1,517 @@
+"""The teleoperation paper's experiment end to end: rhythmic peg-in-hole with online correction.
+
+1. **Demonstration.** The simulated operator performs one teleoperated cycle of the original task
+   (four holes, clockwise) on the MuJoCo rig; the slave's peg-tip positions are recorded at 1 kHz.
+2. **Fit.** One GMM per degree of freedom over (phase, position), rhythmic phase
+   ``s = 2 pi t / T`` with ``T`` the demonstration's duration, 15 components each.
+3. **Supervised execution.** The agent replays the models (GMR); DAD on the vertical axis y only
+   (the insertion direction, as the seed's y), the other axes are the agent's alone; kinesthetic
+   coupling on the master (unless switched off). Cycle 1 runs the original task; the caps go on
+   right after the agent's last insertion of cycle 1 (``cap_margin`` after the agent's reference
+   is back near the transit height after hole 4); in cycle 2 the operator corrects the agent over
+   the blocked holes; later cycles show what the agent learned. While the operator's dominance
+   on y exceeds the threshold, (phase, slave y) fill mini batches of ``batch_size`` points, each
+   learned with one ``partial_update`` and swapped in at a tick boundary.
+4. **Workload.** The seed's three conditions, ``shared_teleoperation`` (DAD and coupling, no
+   learning), ``incremental_no_coupling`` and ``incremental_coupling``, each run by several seeded
+   simulated operators (each a person drawn by :meth:`OperatorParams.sample`) on the modified
+   task (caps on from the start) for ``workload_cycles`` cycles from the original model; measured:
+   the operator's positive mechanical work on the handle, the time its dominance exceeds 0.5, the
+   peak hand force and the number of its interventions (pushes it decided on). These physical
+   measures replace the seed's NASA-TLX questionnaire.
+
+Choices where the seed is silent are documented where they are made: the rig
+(:mod:`liveteach.sim.rig`), the person (:mod:`liveteach.sim.operator`), the control laws
+(:mod:`liveteach.authority`: ``n_max = 2``; here also a 0.5 mW power deadband, see
+``POWER_DEADBAND``), the agent (:class:`liveteach.learner.GMRAgent`, ``k_p = 10 1/s`` saturated at 40 mm/s).
+"""
+from __future__ import annotations
+
+import sys
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from .. import io as lio
+from ..authority import DynamicAuthority
+from ..coupling import KinestheticCoupling
+from ..gmm import GMM
+from ..learner import GMRAgent, OnlineLearner, check_learning_params, in_arcs
+from ..sim.operator import OperatorParams, SimulatedOperator, TaskPlan, demonstrate
+from ..sim.rig import HOLE_CENTERS, MASTER_MAX_FORCE, TIMESTEP, SimulatedRig, check_hole
+
+AXES = "xyz"
+DAD_AXIS = 1  #: y, vertical: the insertion direction
+N_COMPONENTS = 20
+#: Power (W) at or below which the energy monitor counts no change. A hand resting on a still
+#: handle injects tremor power of order 1e-5 to 2e-4 W whose sign is biased positive (the device
+#: and the coupling damp the tremor); deliberate pushes are ~1e-2 W and a hand yielding to the
+#: coupling's pull ~1e-3 W. 0.5 mW separates them.
+POWER_DEADBAND = 5e-4
+OUTFLOW_DEADBAND = POWER_DEADBAND
+#: counter clamp (see liveteach.authority): gamma in [0.138, 0.862]
+N_MAX = 1.5
+CONTROL_RADIUS_MM = 2.0  #: lateral distance from a hole centre that counts as "at the hole"
+CONDITIONS = ("shared_teleoperation", "incremental_no_coupling", "incremental_coupling")
+
+
+class Progress:
+    """A one-line progress bar on stderr (silent when ``enabled`` is False)."""
+
+    def __init__(self, total: int, enabled: bool = True, stream=None):
+        self.total = max(int(total), 1)
+        self.done = 0
+        self.enabled = enabled
+        self.stream = stream or sys.stderr
+        self._last = -1
+        self.label = ""
+
+    def advance(self, n: int, label: str | None = None) -> None:
+        """Add ``n`` units of work; redraw when the percentage changes."""
+        self.done += n
+        if label is not None:
+            self.label = label
+        pct = int(100 * self.done / self.total)
+        if self.enabled and pct != self._last:
+            self._last = pct
+            bar = "#" * (pct // 4) + "." * (25 - pct // 4)
+            self.stream.write(f"\r[{bar}] {min(pct, 100):3d}% {self.label:<40s}")
+            self.stream.flush()
+
+    def close(self) -> None:
+        """End the line."""
+        if self.enabled:
+            self.stream.write("\n")
+            self.stream.flush()
+
+
+def parse_blocked(blocked) -> tuple[int, ...]:
+    """Blocked holes from a comma-separated string or a sequence; ``ValueError`` on bad holes."""
+    if isinstance(blocked, str):
+        items = [b.strip() for b in blocked.split(",") if b.strip()]
+        try:
+            blocked = [int(b) for b in items]
+        except ValueError:
+            raise ValueError(f"blocked must be hole numbers 1-4 separated by commas, got "
+                             f"{','.join(items)!r}") from None
+    elif isinstance(blocked, (int, np.integer)):
+        blocked = [blocked]
+    out = tuple(sorted({check_hole(b) for b in blocked}))
+    if len(out) == 4:
+        raise ValueError("blocked: at least one hole must stay open")
+    return out
+
+
+@dataclass
+class RunLog:
+    """Per-tick record of one supervised run (arrays of length N = ticks).
+
+    Attributes (SI units; positions of the peg tip and of the handle mapped into slave
+    coordinates by its start offset)
+    """
+
+    t: np.ndarray
+    phase: np.ndarray
+    gamma: np.ndarray  #: (N, 3)
+    master: np.ndarray  #: (N, 3) handle position + (slave start - master start)
+    slave: np.ndarray  #: (N, 3)
+    ref: np.ndarray  #: (N, 3) agent reference
+    hand: np.ndarray  #: (N, 3) hand force
+    master_vel: np.ndarray  #: (N, 3)
+    display: np.ndarray  #: (N, 3)
+    contact: np.ndarray  #: (N, 3)
+    period: float
+    learner: OnlineLearner | None = None
+    operator: SimulatedOperator | None = None
+    cap_time: float | None = None
+    wall_s: float = 0.0
+    extra: dict = field(default_factory=dict)
+
+    def cycle_mask(self, c: int) -> np.ndarray:
+        """Ticks of cycle ``c`` (0-based)."""
+        return (self.t >= c * self.period - 1e-9) & (self.t < (c + 1) * self.period - 1e-9)
+
+
+def record_demonstration(seed: int, plan: TaskPlan):
+    """The operator's single teleoperated demonstration; see :func:`demonstrate`."""
+    rng = np.random.default_rng([seed, 1])
+    rig = SimulatedRig()
+    return demonstrate(rig, plan, OperatorParams(), rng)
+
+
+def fit_models(t, X, period, n_components=N_COMPONENTS):
+    """One GMM per DOF over (phase, position).
+
+    Returns
+    -------
+    models : list of GMM (x, y, z)
+    info : list of dict per axis with ``fit_s`` (wall) and ``em_iterations``
+    """
+    s = np.mod(2 * np.pi * np.asarray(t) / period, 2 * np.pi)
+    models, info = [], []
+    for d in range(X.shape[1]):
+        t0 = time.perf_counter()
+        g = GMM(n_components, periodic={0: 2 * np.pi}).fit(np.column_stack([s, X[:, d]]))
+        info.append({"fit_s": time.perf_counter() - t0, "em_iterations": int(g.n_iter_),
+                     "converged": bool(g.converged_)})
+        models.append(g)
+    return models, info
+
+
+def cap_time_after_last_insertion(agent: GMRAgent, period: float, plan: TaskPlan,
+                                  margin: float = 0.1) -> float:
+    """Time in cycle 1 just after the agent's last insertion (its reference back near transit)."""
+    y = agent.table(DAD_AXIS)
+    below = np.flatnonzero(y < 0.0)
+    if below.size == 0:
+        raise ValueError("the original model never goes below the plate: no insertion to cap after")
+    last = below[-1]
+    after = np.flatnonzero(y[last:] > plan.transit_height - 0.003)
+    j = last + (after[0] if after.size else 0)
+    return float(agent.phases[j] / (2 * np.pi) * period + margin)
+
+
+def supervise(models, period: float, *, cycles: int, blocked=(), cap_time: float | None = 0.0,
+              coupling: bool = True, learning: bool = True, batch_size: int = 3000,
+              alpha: float = 10.0, threshold: float = 0.7, op_params: OperatorParams | None = None,
+              seed: int = 0, plan: TaskPlan | None = None, progress: Progress | None = None,
+              label: str = "") -> RunLog:
+    """Supervised execution on the rig: agent, DAD, coupling, simulated operator, learner.
+
+    Parameters
+    ----------
+    models : list of 3 GMM
+        The agent's models (x, y, z).
+    period : float
+        Cycle duration, s.
+    cycles : int
+    blocked : tuple of int
+        Holes the caps block.
+    cap_time : float or None
+        When the caps go on (s); 0 for blocked from the start (the operator knowing it).
+    coupling, learning : bool
+    batch_size, alpha, threshold : learner settings
+    op_params : OperatorParams
+    seed : int
+        Seed of the operator's noise.
+
+    Returns
+    -------
+    RunLog
+    """
+    plan = plan or TaskPlan()
+    op_params = op_params or OperatorParams()
+    rng = np.random.default_rng([seed, 2])
+    agent = GMRAgent(models)
+    r0, _ = agent.reference(0.0)
+    rig = SimulatedRig(slave_start=r0, master_start=r0)
+    offset = r0 - rig.read().master_pos
+    auth = DynamicAuthority(enabled=[i == DAD_AXIS for i in range(3)], dt=TIMESTEP,
+                            n_max=N_MAX, power_deadband=POWER_DEADBAND,
+                            outflow_deadband=OUTFLOW_DEADBAND)
+    coup = KinestheticCoupling(enabled=coupling)
+    op = SimulatedOperator(op_params, coupling, rng, plan, learning_expected=learning)
+    learner = OnlineLearner({DAD_AXIS: models[DAD_AXIS]}, batch_size, alpha, threshold) \
+        if learning else None
+    rate = 2 * np.pi / period
+    n = int(round(cycles * period / TIMESTEP))
+    L = {k: np.empty((n, 3)) for k in ("gamma", "master", "slave", "ref", "hand", "mvel",
+                                       "display", "contact")}
+    ts, ph = np.empty(n), np.empty(n)
+    caps_pending = bool(blocked) and cap_time is not None
+    if caps_pending and cap_time <= 0:
+        for h in blocked:
+            rig.set_cap(h)
+            op.cap_placed(h, -op_params.cap_reaction)
+        caps_pending = False
+    fmax = MASTER_MAX_FORCE
+    chunk = max(n // 50, 1)
+    wall0 = time.perf_counter()
+    for k in range(n):
+        st = rig.read()
+        t = st.t
+        if caps_pending and t >= cap_time:
+            for h in blocked:
+                rig.set_cap(h)
+                op.cap_placed(h, t)
+            caps_pending = False
+        s = (rate * t) % (2 * np.pi)
+        v_a, ref = agent.velocity(s, rate, st.slave_pos)
+        gamma = auth.update(st.hand_force, st.master_vel)
+        v_cmd = gamma * st.master_vel + (1.0 - gamma) * v_a
+        f_m = np.minimum(np.maximum(coup(gamma, v_a, st.master_vel, st.contact_force), -fmax),
+                         fmax)
+        rig.command(v_cmd, f_m)
+        f_h = op.act(st, f_m)
+        rig.apply_hand_force(f_h)
+        rig.step()
+        if learner is not None:
+            learner.offer(t, s, st.slave_pos, gamma)
+            for v in learner.poll(t):
+                agent.set_model(v.axis, v.model)
+        ts[k], ph[k] = t, s
+        L["gamma"][k], L["master"][k], L["slave"][k], L["ref"][k] = gamma, st.master_pos, \
+            st.slave_pos, ref
+        L["hand"][k], L["mvel"][k], L["display"][k], L["contact"][k] = f_h, st.master_vel, f_m, \
+            st.contact_force
+        if progress is not None and (k + 1) % chunk == 0:
+            progress.advance(chunk, label)
+    if progress is not None:
+        progress.advance(n % chunk, label)
+    return RunLog(ts, ph, L["gamma"], L["master"] + offset, L["slave"], L["ref"], L["hand"],
+                  L["mvel"], L["display"], L["contact"], period, learner, op,
+                  cap_time if blocked else None, time.perf_counter() - wall0)
+
+
+# ---------------------------------------------------------------------- measures
+def hole_depths_mm(ref: np.ndarray) -> list[float | None]:
+    """How far the reference goes below the plate top at each hole (mm, + = into the hole).
+
+    Parameters
+    ----------
+    ref : array, shape (N, 3)
+        Reference positions over the ticks considered, m.
+
+    Returns
+    -------
+    list of 4 floats (None where the reference never comes within 2 mm of the hole centre).
+    """
+    out = []
+    r2 = (CONTROL_RADIUS_MM / 1000) ** 2
+    for cx, cz in HOLE_CENTERS:
+        m = (ref[:, 0] - cx) ** 2 + (ref[:, 2] - cz) ** 2 < r2
+        out.append(float(-ref[m, 1].min() * 1000) if m.any() else None)
+    return out
+
+
+def workload_measures(log: RunLog) -> dict:
+    """The operator's effort in one run: positive work, time in control, peak force, interventions."""
+    power = np.sum(log.hand * log.master_vel, axis=1)
+    return {"operator_work_J": float(np.sum(np.maximum(power, 0.0)) * TIMESTEP),
+            "time_in_control_s": float(np.sum(log.gamma[:, DAD_AXIS] > 0.5) * TIMESTEP),
+            "peak_force_N": float(np.max(np.linalg.norm(log.hand, axis=1))),
+            "interventions": int(len(log.operator.log.interventions))}
+
+
+def _stats(values) -> dict:
+    v = np.asarray(values, dtype=float)
+    return {"mean": float(v.mean()), "min": float(v.min()), "max": float(v.max()),
+            "values": [float(x) for x in v]}
+
+
+def run_workload(models, period, blocked, *, operators: int, cycles: int, batch_size, alpha,
+                 threshold, seed, plan, progress=None) -> dict:
+    """The three conditions x ``operators`` seeded persons; mean, min, max of each measure."""
+    out = {}
+    for cond in CONDITIONS:
+        per = []
+        for j in range(operators):
+            params = OperatorParams.sample(np.random.default_rng([seed, 100 + j]))
+            log = supervise(models, period, cycles=cycles, blocked=blocked, cap_time=0.0,
+                            coupling=cond != "incremental_no_coupling",
+                            learning=cond != "shared_teleoperation", batch_size=batch_size,
+                            alpha=alpha, threshold=threshold, op_params=params,
+                            seed=seed * 1000 + 100 + j, plan=plan, progress=progress,
+                            label=f"workload {cond} #{j + 1}")
+            m = workload_measures(log)
+            m["updates"] = len(log.learner.updates()) if log.learner else 0
+            per.append(m)
+        out[cond] = {key: _stats([p[key] for p in per]) for key in per[0]}
+    return out
+
+
+# ---------------------------------------------------------------------- the experiment
+def run_peg_in_hole(out_dir, *, blocked=(1,), cycles: int = 3, batch_size: int = 3000,
+                    alpha: float = 10.0, threshold: float = 0.7, coupling: bool = True,
+                    seed: int = 0, workload: bool = True, progress: bool = True,
+                    workload_operators: int = 3, workload_cycles: int = 3,
+                    time_scale: float = 1.0, figures: bool = True,
+                    n_components: int = N_COMPONENTS) -> dict:
+    """Run the experiment and write its outputs; returns the summary (also ``summary.json``).
+
+    Parameters
+    ----------
+    out_dir : path
+        Output folder (created): fig3.png, fig4.png, fig5.png, table1.md, models/*.npz,
+        summary.json.
+    blocked : int, str or sequence of int
+        Holes blocked near the end of cycle 1 (1-4, visiting order).
+    cycles : int
+        Supervised cycles, >= 3 (original, correction, learned).
+    batch_size, alpha, threshold :
+        Learner settings (3000, 10, 0.7 in the seed).
+    coupling : bool
+        Kinesthetic coupling in the main run.
+    seed : int
+    workload : bool
+        Run the three-condition workload comparison (fig5.png, ``workload`` in the summary).
+    progress : bool
+        Progress bar on stderr.
+    workload_operators, workload_cycles : int
+        Simulated persons per condition and cycles per workload run.
+    time_scale : float
+        Multiplies the task's durations (1 = the default 20.8 s cycle); shorter runs for tests.
+    figures : bool
+        Write the PNG figures.
+    n_components : int
+        Components of each axis's GMM.
+
+    Returns
+    -------
+    dict, the summary.
+    """
+    blocked = parse_blocked(blocked)
+    if isinstance(cycles, bool) or not isinstance(cycles, (int, np.integer)) or cycles < 3:
+        raise ValueError(f"cycles must be an integer >= 3 (original, correction, learned), got "
+                         f"{cycles!r}")
+    check_learning_params(batch_size, alpha, threshold, n_components)
+    for name, v in (("workload_operators", workload_operators), ("workload_cycles",
+                                                                 workload_cycles)):
+        if isinstance(v, bool) or not isinstance(v, (int, np.integer)) or v < 1:
+            raise ValueError(f"{name} must be an integer >= 1, got {v!r}")
+    plan = TaskPlan().scaled(time_scale)
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    wall0 = time.perf_counter()
+
+    demo_ticks = int(round(plan.period * 1.1 / TIMESTEP))
+    main_ticks = int(round(cycles * plan.period / TIMESTEP))
+    wl_ticks = (len(CONDITIONS) * workload_operators * int(round(
+        workload_cycles * plan.period / TIMESTEP))) if workload else 0
+    bar = Progress(demo_ticks + main_ticks + wl_ticks, enabled=progress)
+
+    bar.advance(0, "demonstration")
+    t_demo, X_demo, period = record_demonstration(seed, plan)
+    bar.advance(demo_ticks, "fitting the original models")
+    models, fit_info = fit_models(t_demo, X_demo, period, n_components)
+    agent0 = GMRAgent(models)
+    cap_t = cap_time_after_last_insertion(agent0, period, plan)
+    if cap_t >= period:
+        raise ValueError("internal: the last insertion ends too late in the cycle to cap in cycle 1")
+
+    log = supervise(models, period, cycles=cycles, blocked=blocked, cap_time=cap_t,
+                    coupling=coupling, learning=True, batch_size=batch_size, alpha=alpha,
+                    threshold=threshold, seed=seed, plan=plan, progress=bar,
+                    label="supervised execution")
+    learner = log.learner
+    ups = learner.updates(DAD_AXIS)
+    final = learner.models[DAD_AXIS]
+
+    # ---- measures
+    first, last = log.cycle_mask(0), log.cycle_mask(cycles - 1)
+    d_first, d_last = hole_depths_mm(log.ref[first]), hole_depths_mm(log.ref[last])
+    holes = [{"hole": h + 1, "blocked": (h + 1) in blocked, "depth_first_cycle_mm": d_first[h],
+              "depth_last_cycle_mm": d_last[h]} for h in range(4)]
+    arcs = [v.phase_range for v in ups]
+    grid = agent0.phases
+    y0 = agent0.table(DAD_AXIS)
+    y1 = GMRAgent([final]).table(0)
+    outside = ~in_arcs(grid, arcs) if arcs else np.ones(grid.shape, bool)
+    locality = float(np.sqrt(np.mean((y1[outside] - y0[outside]) ** 2)) * 1000) if outside.any() \
+        else None
+    ums = [v.update_ms for v in ups]
+
+    # ---- latency: full-demonstration refit vs mini batch (all measured here)
+    c2 = log.cycle_mask(1)
+    X_full = np.column_stack([log.phase[c2], log.slave[c2, DAD_AXIS]])
+    t0 = time.perf_counter()
+    refit = GMM(n_components, periodic={0: 2 * np.pi}).fit(X_full)
+    refit_s = time.perf_counter() - t0
+    latency = {"full_demo": {"total_s": float(period + refit_s),
+                             "em_iterations": int(refit.n_iter_), "idle_s": float(refit_s),
+                             "recording_s": float(period)}}
+    if ups:
+        u = ups[0]
+        rec = float(u.t_closed - u.t_first)
+        latency["mini_batch"] = {"total_s": rec + u.update_ms / 1000, "em_iterations": 1,
+                                 "idle_s": u.update_ms / 1000, "recording_s": rec}
+    else:
+        latency["mini_batch"] = None
+
+    wl = None
+    if workload:
+        wl = run_workload(models, period, blocked, operators=workload_operators,
+                          cycles=workload_cycles, batch_size=batch_size, alpha=alpha,
+                          threshold=threshold, seed=seed, plan=plan, progress=bar)
+    bar.close()
+
+    # ---- files
+    mdir = out / "models"
+    for i, m in enumerate(models):
+        m.save(mdir / f"original_{AXES[i]}.npz")
+    for v in ups:
+        v.model.save(mdir / f"{AXES[v.axis]}_update_{v.version:02d}.npz")
+    final.save(mdir / f"final_{AXES[DAD_AXIS]}.npz")
+    refit.save(mdir / f"full_demo_refit_{AXES[DAD_AXIS]}.npz")
+    lio.atomic_write_text(out / "table1.md", table1_markdown(latency, batch_size))
+
+    sim_s = float(period * (1.1 + cycles + (len(CONDITIONS) * workload_operators *
+                                             workload_cycles if workload else 0)))
+    summary = {
+        "config": {"blocked": list(blocked), "cycles": cycles, "batch_size": batch_size,
+                   "alpha": alpha, "threshold": threshold, "coupling": coupling, "seed": seed,
+                   "n_components": n_components, "period_s": period, "dad_axis": "y",
+                   "cap_time_s": cap_t, "power_deadband_W": POWER_DEADBAND,
+                   "workload_operators": workload_operators if workload else 0,
+                   "workload_cycles": workload_cycles if workload else 0},
+        "demonstration": {"duration_s": period, "samples": int(len(t_demo)),
+                          "fit": {AXES[i]: fit_info[i] for i in range(3)}},
+        "holes": holes,
+        "locality_rms_mm": locality,
+        "updates": len(ups),
+        "update_versions": [{"version": v.version, "phase_range": list(v.phase_range),
+                             "t_first_s": v.t_first, "t_closed_s": v.t_closed,
+                             "t_swapped_s": v.t_swapped, "update_ms": v.update_ms,
+                             "n_points": v.n_points} for v in ups],
+        "update_ms": {"median": float(np.median(ums)) if ums else None,
+                      "max": float(np.max(ums)) if ums else None},
+        "dominance_max": {"first_cycle": float(log.gamma[first, DAD_AXIS].max()),
+                          "last_cycle": float(log.gamma[last, DAD_AXIS].max()),
+                          "per_cycle": [float(log.gamma[log.cycle_mask(c), DAD_AXIS].max())
+                                        for c in range(cycles)]},
+        "latency": latency,
+        "workload": wl,
+        "operator": {"interventions": [
+            [float(a), None if b is None else float(b), int(h), kind]
+            for a, b, h, kind in log.operator.log.interventions]},
+        "buffered_unlearned": learner.buffered(DAD_AXIS),
+        "rejected_samples": learner.rejected,
+    }
+    if figures:
+        from ..plots import teleop as tplots
+        tplots.fig3(out / "fig3.png", t_demo, X_demo[:, DAD_AXIS], period, models[DAD_AXIS],
+                    agent0.phases, y0, [GMRAgent([v.model]).table(0) for v in ups])
+        tplots.fig4(out / "fig4.png", log.t, log.gamma[:, DAD_AXIS], log.master[:, DAD_AXIS],
+                    log.ref[:, DAD_AXIS], log.slave[:, DAD_AXIS], period, cycles, threshold,
+                    arcs, cap_t if blocked else None)
+        if wl is not None:
+            tplots.fig5(out / "fig5.png", wl, workload_operators, workload_cycles)
+    wall = time.perf_counter() - wall0
+    summary["timing"] = {"wall_s": wall, "simulated_s": sim_s,
+                         "faster_than_real_time": sim_s / wall}
+    lio.write_json(out / "summary.json", summary)
+    return summary
+
+
+def table1_markdown(latency: dict, batch_size: int) -> str:
+    """Table I of the seed from the measured latencies (markdown)."""
+    rows = ["| | Total time (s) | EM iteration(s) | Idle time (s) |", "|---|---:|---:|---:|"]
+    f = latency["full_demo"]
+    rows.append(f"| Full demo. | {f['total_s']:.3f} | {f['em_iterations']} | {f['idle_s']:.4f} |")
+    m = latency.get("mini_batch")
+    if m:
+        rows.append(f"| Mini-batch | {m['total_s']:.3f} | {m['em_iterations']} | "
+                    f"{m['idle_s']:.4f} |")
+    else:
+        rows.append("| Mini-batch | (no batch filled in this run) | | |")
+    note = (f"\nTable I: latency, full demonstration vs. mini-batched incremental learning, "
+            f"measured in this run. Total time: from the first modified sample recorded until the "
+            f"updated model is available (recording in control-loop time, {f['recording_s']:.3f} s "
+            f"for the full cycle" + (f", {m['recording_s']:.3f} s for one batch of {batch_size}"
+                                     if m else "") +
+            ", plus the wall-clock update). Idle time: wall-clock time of the EM itself. The full "
+            "demonstration is the slave's trajectory over the correction cycle, refitted from "
+            "scratch with standard EM (same number of components).\n")
+    return "\n".join(rows) + "\n" + note

@@ -1,0 +1,531 @@
+"""The simulated human operator of the peg-in-hole rig.
+
+The operator is a human model, not a replay of the answer:
+
+- **Hand.** It holds the master handle through a hand impedance,
+  ``F = clip(K (x_h - x_m) + B (v_h - v_m) + tremor, +-F_max)``, where ``x_h`` is where the hand
+  "wants" the handle (the equilibrium its muscles set), ``K``/``B`` switch between a compliant
+  grip (yielding) and a stiff one (pushing), and the tremor is low-pass filtered (10 Hz) Gaussian
+  noise. ``F_max`` is the force the person is willing to apply.
+- **Perception.** It sees the slave through a camera with a delay (``vision_delay``), and feels
+  the handle (its motion and the force displayed on it) with a shorter haptic delay. It reacts
+  to what it perceives after a reaction time; it notices a cap ``cap_reaction`` seconds after the
+  cap is put on.
+- **Intention: the task as it currently is.** The operator knows the task (insert the peg in every
+  open hole, clockwise) and which holes it has seen blocked. It does not replay a trajectory of
+  the answer: while supervising it yields to the agent and only watches for a conflict with the
+  task, namely the slave being over a hole it knows is blocked and (as perceived) about to go
+  down. It then pushes: its hand drives the handle so that the slave rises ``raise_height`` above
+  the transit height and stays there, correcting from delayed vision (feed-forward from the
+  handle, plus an integral of the seen error).
+- **Handing back.** The person hands back once the agent has moved on from the blocked hole:
+  with coupling it feels the handle being carried sideways (the agent alone drives x and z, and
+  the coupling makes the handle follow), without coupling it must see the slave move away. With
+  coupling it then relaxes: the coupling pulls the handle toward the agent's motion and the
+  compliant hand brakes that pull, which is negative power and returns the authority (as soon as
+  the agent moves in y: the transit arc between holes gives it motion to yield to).
+  Without coupling there is no pull to feel: it tries to give the handle back by the only means
+  the energy monitor understands, brief pushes braked slowly (negative power while braking),
+  alternating in direction, until it sees the slave back near the transit height: the "abrupt
+  jerks and oscillations" the seed's subjects report.
+- **Demonstration.** :func:`demonstrate` is the single original teleoperated demonstration: pure
+  teleoperation (slave velocity = master velocity, the slave's contact force displayed), one
+  cycle, the hand tracking the person's own plan of the task with human timing (each segment's
+  duration jittered) and spatial noise (heights and depths vary hole to hole), corrected from
+  delayed vision.
+
+Coordinates are the rig's (:mod:`liveteach.sim.rig`): y vertical, plate top at y = 0.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass, field, replace
+
+import numpy as np
+
+from .rig import HOLE_CENTERS, RigState, TIMESTEP, check_hole
+
+#: nominal durations (s) of one hole's slot: hover, descend, dwell, ascend, transit to the next
+NOMINAL_SEGMENTS = (0.9, 0.85, 0.9, 0.85, 1.2)
+
+
+def min_jerk(tau):
+    """Minimum-jerk profile ``10 tau^3 - 15 tau^4 + 6 tau^5`` and its derivative, tau clipped to [0, 1]."""
+    tau = min(max(tau, 0.0), 1.0)
+    t2 = tau * tau
+    return t2 * tau * (10.0 - 15.0 * tau + 6.0 * t2), 30.0 * t2 * (1.0 - tau) ** 2
+
+
+@dataclass(frozen=True)
+class TaskPlan:
+    """The task as the person understands it: where the holes are and how to visit them.
+
+    Parameters
+    ----------
+    transit_height : float
+        Peg-tip height above the plate top while moving between holes, m.
+    depth : float
+        Insertion depth below the plate top, m (the holes are 15 mm deep).
+    segments : tuple of 5 float
+        Durations (s) of hover, descend, dwell, ascend and transit in one hole's slot; the cycle
+        lasts four slots, starting with the hover above hole 1.
+    arc : float
+        Extra height (m) at the middle of each transit: a person lifts the peg in an arc when
+        moving between holes.
+    """
+
+    transit_height: float = 0.015
+    depth: float = 0.011
+    segments: tuple = NOMINAL_SEGMENTS
+    arc: float = 0.008
+
+    def __post_init__(self):
+        if len(self.segments) != 5 or any(not (np.isfinite(s) and s > 0) for s in self.segments):
+            raise ValueError(f"segments must be 5 durations > 0 (s), got {self.segments!r}")
+        if not 0 < self.depth < 0.015:
+            raise ValueError(f"depth must be in (0, 15 mm) (hole depth), got {self.depth!r} m")
+        if not self.transit_height > 0.004:
+            raise ValueError(f"transit_height must be > 4 mm (cap height), got "
+                             f"{self.transit_height!r} m")
+
+    @property
+    def period(self) -> float:
+        """Nominal duration of one cycle, s."""
+        return 4.0 * float(sum(self.segments))
+
+    def scaled(self, factor: float) -> "TaskPlan":
+        """The same plan with every duration multiplied by ``factor`` (> 0)."""
+        if not (np.isfinite(factor) and factor > 0):
+            raise ValueError(f"factor must be finite and > 0, got {factor!r}")
+        return replace(self, segments=tuple(factor * s for s in self.segments))
+
+    def waypoints(self, rng: np.random.Generator | None = None, timing_jitter: float = 0.0,
+                  height_jitter: float = 0.0):
+        """Piecewise minimum-jerk segments of one cycle (a person's rendition if jittered).
+
+        Parameters
+        ----------
+        rng : Generator, optional
+            Needed when a jitter is > 0.
+        timing_jitter : float
+            Relative standard deviation of each segment's duration.
+        height_jitter : float
+            Standard deviation (m) of each hover height and insertion depth.
+
+        Returns
+        -------
+        list of (t0, duration, p0 (3,), p1 (3,), arc) covering [0, period), and the period (s).
+        """
+        segs, t, = [], 0.0
+        h = self.transit_height
+        for k in range(4):
+            cx, cz = HOLE_CENTERS[k]
+            nx, nz = HOLE_CENTERS[(k + 1) % 4]
+            durs = np.array(self.segments, dtype=float)
+            if timing_jitter > 0:
+                durs = durs * np.clip(1.0 + timing_jitter * rng.standard_normal(5), 0.6, 1.4)
+            hj = (lambda: height_jitter * rng.standard_normal()) if height_jitter > 0 else (
+                lambda: 0.0)
+            top = np.array([cx, h + hj() if k else h, cz])
+            bottom = np.array([cx, -self.depth + hj(), cz])
+            nxt = np.array([nx, h + (hj() if k < 3 else 0.0), nz])
+            pts = [top, top, bottom, bottom, top, nxt]
+            for j in range(5):
+                arc = 0.0
+                if j == 4:
+                    arc = self.arc + (hj() if height_jitter > 0 else 0.0)
+                segs.append((t, float(durs[j]), pts[j], pts[j + 1], arc))
+                t += float(durs[j])
+        return segs, t
+
+
+class PlanTrajectory:
+    """Evaluate a list of minimum-jerk segments (from :meth:`TaskPlan.waypoints`) at a time.
+
+    Parameters
+    ----------
+    segments : list of (t0, duration, p0, p1, arc)
+    period : float
+        Cycle duration, s; times wrap around it.
+    """
+
+    def __init__(self, segments, period: float):
+        self.segments = segments
+        self.period = float(period)
+        self._starts = np.array([s[0] for s in segments])
+
+    def __call__(self, t: float):
+        """Position (3,) in m and velocity (3,) in m/s at time ``t`` (s)."""
+        tau = t % self.period
+        i = int(np.searchsorted(self._starts, tau, side="right")) - 1
+        t0, d, p0, p1, arc = self.segments[max(i, 0)]
+        u = min(max((tau - t0) / d, 0.0), 1.0)
+        f, df = min_jerk(u)
+        pos, vel = p0 + (p1 - p0) * f, (p1 - p0) * (df / d)
+        if arc:
+            # smooth bump in y, zero velocity at both ends, ``arc`` at mid-segment
+            pos[1] += arc * 16.0 * u * u * (1 - u) ** 2
+            vel[1] += arc * 32.0 * u * (1 - u) * (1 - 2 * u) / d
+        return pos, vel
+
+
+@dataclass(frozen=True)
+class OperatorParams:
+    """One person's characteristics (SI units). :meth:`sample` draws a plausible person.
+
+    Attributes
+    ----------
+    push_stiffness, push_damping : float
+        Hand impedance while pushing or teleoperating, N/m and N s/m.
+    yield_stiffness, yield_damping : float
+        Compliant grip while yielding, N/m and N s/m.
+    yield_lag : float
+        Time constant (s) with which a yielding hand follows the handle.
+    force_limit : float
+        Largest hand force the person applies, N.
+    tremor : float
+        Standard deviation of the hand-force tremor, N.
+    vision_delay, haptic_delay : float
+        Perception delays, s (camera stream; handle).
+    reaction_time : float
+        Time from a perceived cue to the start of the response, s (1.5x for visual-only cues).
+    cap_reaction : float
+        Time from a cap being put on to the person knowing the hole is blocked, s.
+    vision_gain : float
+        Integral gain (1/s) of the correction from the seen slave error.
+    raise_height : float
+        How far above the transit height the person lifts the slave over a blocked hole, m.
+    conflict_height : float
+        Height above the plate (m) below which the perceived agent motion must head, over a
+        blocked hole, before a watching person intervenes (the cap is 3 mm high; the person
+        tolerates small dips). Without coupling the person judges from the image alone, which has
+        no depth: it needs the slave to head 1.5x as far below the transit height.
+    departure : float
+        How far (m) the agent must have carried the slave (or, felt, the handle) sideways away
+        from the blocked hole before the person judges the agent has moved on and hands back.
+    """
+
+    push_stiffness: float = 300.0
+    push_damping: float = 6.0
+    yield_stiffness: float = 40.0
+    yield_damping: float = 0.5
+    yield_lag: float = 0.15
+    force_limit: float = 6.0
+    tremor: float = 0.03
+    vision_delay: float = 0.10
+    haptic_delay: float = 0.05
+    reaction_time: float = 0.15
+    cap_reaction: float = 0.5
+    vision_gain: float = 3.0
+    raise_height: float = 0.006
+    conflict_height: float = 0.008
+    departure: float = 0.015
+
+    @classmethod
+    def sample(cls, rng: np.random.Generator) -> "OperatorParams":
+        """A person drawn around the defaults (each parameter within +-25 %, sd 12 %)."""
+        base = cls()
+        kw = {}
+        for name in base.__dataclass_fields__:
+            v = getattr(base, name)
+            kw[name] = float(v * np.clip(1.0 + 0.12 * rng.standard_normal(), 0.75, 1.25))
+        return cls(**kw)
+
+
+@dataclass
+class OperatorLog:
+    """What the operator did (appended by :class:`SimulatedOperator`).
+
+    Attributes
+    ----------
+    interventions : list of [t_start, t_end, hole, kind]
+        Each push the person decided on; ``kind`` is ``"anticipated"`` (it expected the agent to
+        insert into the blocked hole) or ``"reactive"`` (it perceived the agent going down).
+    """
+
+    interventions: list = field(default_factory=list)
+
+
+def _lateral2(pos, hole) -> float:
+    cx, cz = HOLE_CENTERS[hole - 1]
+    return (pos[0] - cx) ** 2 + (pos[2] - cz) ** 2
+
+
+class SimulatedOperator:
+    """A person supervising the agent through the master handle.
+
+    Parameters
+    ----------
+    params : OperatorParams
+    coupling : bool
+        Whether the master displays the kinesthetic coupling (the person then feels the agent).
+    rng : Generator
+        Noise source (tremor).
+    plan : TaskPlan
+        The person's knowledge of the task (transit height).
+    learning_expected : bool
+        Whether the person knows the agent learns from corrections. Over a hole it knows is
+        blocked it anticipates an insertion (pushes as soon as the slave has arrived) while it
+        expects one; after correcting the agent there it expects the agent to have learned and
+        only watches on the next visit (pushing if it perceives the agent going down). Without
+        learning it anticipates on every visit.
+    dad_axes : sequence of bool
+        Axes on which the person may take authority (only y by default).
+    dt : float
+        Control period, s.
+
+    Notes
+    -----
+    Call :meth:`act` once per tick with the rig state and the force displayed on the master; it
+    returns the hand force to apply. :meth:`cap_placed` tells the world's events to the person's
+    eyes (the person knows after ``cap_reaction``).
+    """
+
+    SUPERVISE, PUSH, JERKS = "supervise", "push", "jerks"
+
+    def __init__(self, params: OperatorParams, coupling: bool, rng: np.random.Generator,
+                 plan: TaskPlan | None = None, learning_expected: bool = True,
+                 dad_axes=(False, True, False), dt: float = TIMESTEP):
+        self.p = params
+        self.coupling = bool(coupling)
+        self.rng = rng
+        self.plan = plan or TaskPlan()
+        self.learning_expected = bool(learning_expected)
+        self.dad = np.array([bool(a) for a in dad_axes])
+        self.dt = float(dt)
+        nv = max(1, int(round(params.vision_delay / dt)))
+        nh = max(1, int(round(params.haptic_delay / dt)))
+        self._vis = np.zeros((nv, 6))  # seen slave (pos, vel), ring buffer
+        self._hap = np.zeros((nh, 6))  # felt handle (pos, vel)
+        self._k = 0
+        self._primed = False
+        self._cap_events: list[tuple[float, int]] = []
+        self.known_blocked: set[int] = set()
+        self._expect_insert = {h: True for h in range(1, 5)}
+        self._done_hole = None
+        self.mode = self.SUPERVISE
+        self._xh = None
+        self._tremor = np.zeros(3)
+        self._cue_since = None
+        self._t_mode = 0.0
+        self._push = None
+        self._hb_pos = None
+        self.log = OperatorLog()
+        self._tremor_a = np.exp(-2 * np.pi * 10.0 * dt)
+
+    # ------------------------------------------------------------------ perception
+    def cap_placed(self, hole: int, t: float) -> None:
+        """A cap was put on ``hole`` at time ``t`` (s); the person will know after cap_reaction."""
+        self._cap_events.append((float(t) + self.p.cap_reaction, check_hole(hole)))
+
+    def _perceive(self, st: RigState):
+        k = self._k
+        if not self._primed:
+            self._vis[:, :3], self._vis[:, 3:] = st.slave_pos, st.slave_vel
+            self._hap[:, :3], self._hap[:, 3:] = st.master_pos, st.master_vel
+            self._primed = True
+        iv, ih = k % len(self._vis), k % len(self._hap)
+        seen, felt = self._vis[iv].copy(), self._hap[ih].copy()  # oldest entries = delayed
+        self._vis[iv, :3], self._vis[iv, 3:] = st.slave_pos, st.slave_vel
+        self._hap[ih, :3], self._hap[ih, 3:] = st.master_pos, st.master_vel
+        self._k += 1
+        if self._cap_events:
+            for tk, hole in list(self._cap_events):
+                if st.t >= tk:
+                    self.known_blocked.add(hole)
+                    self._cap_events.remove((tk, hole))
+        return seen[:3], seen[3:], felt[:3], felt[3:]
+
+    def _near_blocked(self, pos, radius=0.006):
+        for h in self.known_blocked:
+            if _lateral2(pos, h) < radius * radius:
+                return h
+        return None
+
+    def _cue(self, present: bool, t: float, delay: float) -> bool:
+        """True once a cue has been present continuously for the reaction ``delay``."""
+        if not present:
+            self._cue_since = None
+            return False
+        if self._cue_since is None:
+            self._cue_since = t
+        return t - self._cue_since >= delay
+
+    # ------------------------------------------------------------------ acting
+    def act(self, st: RigState, f_display=None) -> np.ndarray:
+        """Hand force on the handle for this tick.
+
+        Parameters
+        ----------
+        st : RigState
+            The rig now (the person perceives it through its delays).
+        f_display : array, shape (3,), optional
+            Force the master displays this tick, N (felt through the handle's motion, which the
+            simulation already contains; accepted for the interface of a richer hand model).
+
+        Returns
+        -------
+        array, shape (3,), N.
+        """
+        p, dt, t = self.p, self.dt, st.t
+        seen_pos, seen_vel, felt_pos, felt_vel = self._perceive(st)
+        xm, vm = st.master_pos, st.master_vel
+        if self._xh is None:
+            self._xh = xm.copy()
+        # a yielding hand follows the handle with a lag
+        self._xh += (xm - self._xh) * (dt / p.yield_lag)
+        K = [p.yield_stiffness] * 3
+        B = [p.yield_damping] * 3
+        target, tvel = self._xh.copy(), np.zeros(3)
+        y = 1
+        if self.dad[y]:
+            slow = 1.0 if self.coupling else 1.5  # visual-only cues take longer
+            if self.mode == self.SUPERVISE:
+                if self._done_hole is not None and _lateral2(seen_pos, self._done_hole) > 0.015 ** 2:
+                    self._done_hole = None
+                hole = self._near_blocked(seen_pos)
+                cue, kind = False, None
+                if hole is not None and hole != self._done_hole:
+                    if self._expect_insert[hole]:
+                        cue, kind = seen_vel[0] ** 2 + seen_vel[2] ** 2 < 0.005 ** 2, "anticipated"
+                    else:
+                        v_pred = felt_vel[y] if self.coupling else seen_vel[y]
+                        h_t = self.plan.transit_height
+                        cue = (seen_pos[y] + 0.2 * v_pred
+                               < h_t - (h_t - p.conflict_height) * slow)
+                        kind = "reactive"
+                if self._cue(cue, t, p.reaction_time * slow):
+                    self._start_push(t, xm, seen_pos, felt_pos, hole, kind)
+            elif self.mode == self.PUSH:
+                target[y], tvel[y] = self._push_target(t, seen_pos)
+                K[y], B[y] = p.push_stiffness, p.push_damping
+                self._xh[y] = xm[y]
+                if self._cue(self._departed(seen_pos, felt_pos), t, p.reaction_time * slow):
+                    self._end_push(t)
+            elif self.mode == self.JERKS:
+                # no coupling to yield to: brief pushes braked slowly, alternating in direction
+                # (negative power while braking), until the slave is seen back near the transit
+                # height on its own
+                if self._hb_pos is None:
+                    self._hb_pos = float(xm[y])
+                period = 0.25
+                ph = (t - self._t_mode) % (2 * period)
+                sign = 1.0 if ph < period else -1.0
+                ph = ph % period
+                vj = 0.08
+                if ph < 0.02:
+                    v = vj * ph / 0.02
+                elif ph < 0.14:
+                    v = vj * (1.0 - (ph - 0.02) / 0.12)
+                else:
+                    v = 0.0
+                self._hb_pos += sign * v * dt
+                target[y], tvel[y] = self._hb_pos, sign * v
+                K[y], B[y] = p.push_stiffness, p.push_damping
+                self._xh[y] = xm[y]
+                if (abs(seen_pos[y] - self.plan.transit_height) < p.raise_height / 3
+                        or t - self._t_mode > 3.0):
+                    self.mode = self.SUPERVISE
+                    self._xh = xm.copy()
+        a = self._tremor_a
+        self._tremor = a * self._tremor + np.sqrt(1 - a * a) * p.tremor * self.rng.standard_normal(3)
+        f = np.asarray(K) * (target - xm) + np.asarray(B) * (tvel - vm) + self._tremor
+        lim = p.force_limit
+        return np.minimum(np.maximum(f, -lim), lim)
+
+    def _start_push(self, t, xm, seen_pos, felt_pos, hole, kind):
+        self.mode = self.PUSH
+        self._t_mode = t
+        self._cue_since = None
+        self._push = dict(hole=hole, anchor_m=float(xm[1]), start=float(seen_pos[1]), c=0.0,
+                          felt0=(float(felt_pos[0]), float(felt_pos[2])))
+        self.log.interventions.append([t, None, hole, kind])
+
+    def _push_target(self, t, seen_pos):
+        p, s = self.p, self._push
+        goal = self.plan.transit_height + p.raise_height
+        f, df = min_jerk((t - self._t_mode) / 0.4)
+        want = s["start"] + (goal - s["start"]) * f
+        want_seen = s["start"] + (goal - s["start"]) * min_jerk(
+            (t - p.vision_delay - self._t_mode) / 0.4)[0]
+        s["c"] = float(min(max(s["c"] + p.vision_gain * (want_seen - seen_pos[1]) * self.dt,
+                               -0.03), 0.03))
+        return s["anchor_m"] + (want - s["start"]) + s["c"], (goal - s["start"]) * df / 0.4
+
+    def _departed(self, seen_pos, felt_pos) -> bool:
+        """Has the agent moved on from the blocked hole (felt with coupling, else seen)?"""
+        d2 = self.p.departure ** 2
+        if self.coupling:
+            x0, z0 = self._push["felt0"]
+            return (felt_pos[0] - x0) ** 2 + (felt_pos[2] - z0) ** 2 > d2
+        return _lateral2(seen_pos, self._push["hole"]) > d2
+
+    def _end_push(self, t):
+        hole = self._push["hole"]
+        self.log.interventions[-1][1] = t
+        self._done_hole = hole
+        self._expect_insert[hole] = not self.learning_expected
+        self._t_mode = t
+        self._cue_since = None
+        self.mode = self.SUPERVISE if self.coupling else self.JERKS
+        self._hb_pos = None
+
+
+def demonstrate(rig, plan: TaskPlan, params: OperatorParams, rng: np.random.Generator,
+                timing_jitter: float = 0.06, height_jitter: float = 0.0007):
+    """The single original teleoperated demonstration: pure teleoperation, one cycle.
+
+    The slave follows the master's velocity (``V_sd = V_op``), the master displays the slave's
+    contact force; the person's hand tracks its own rendition of the task (durations and heights
+    jittered) through the push impedance, from feed-forward on the handle plus an integral of the
+    error it sees in the delayed camera image.
+
+    Parameters
+    ----------
+    rig : SimulatedRig
+        Reset by this function to the start of the task (peg above hole 1 at transit height).
+    plan : TaskPlan
+    params : OperatorParams
+    rng : Generator
+    timing_jitter, height_jitter : float
+        See :meth:`TaskPlan.waypoints`.
+
+    Returns
+    -------
+    t : array, shape (N,)
+        Time since the start, s (N = demonstration duration / 1 ms).
+    slave_pos : array, shape (N, 3)
+        Peg tip positions, m.
+    period : float
+        Duration of the demonstrated cycle, s.
+    """
+    segs, period = plan.waypoints(rng, timing_jitter, height_jitter)
+    traj = PlanTrajectory(segs, period)
+    start, _ = traj(0.0)
+    # the person holds the handle where the slave's start maps (task centre -> workspace centre)
+    rig.reset(slave_start=start, master_start=start)
+    n = int(round(period / TIMESTEP))
+    nv = max(1, int(round(params.vision_delay / TIMESTEP)))
+    seen = np.tile(start, (nv, 1))
+    st = rig.read()
+    anchor = st.master_pos - start
+    c = np.zeros(3)
+    tremor = np.zeros(3)
+    a = np.exp(-2 * np.pi * 10.0 * TIMESTEP)
+    ts = np.empty(n)
+    xs = np.empty((n, 3))
+    for k in range(n):
+        st = rig.read()
+        ts[k], xs[k] = st.t, st.slave_pos
+        want, vwant = traj(st.t)
+        want_seen, _ = traj(max(st.t - params.vision_delay, 0.0))
+        i = k % nv
+        delayed = seen[i].copy()
+        seen[i] = st.slave_pos
+        c = np.clip(c + params.vision_gain * (want_seen - delayed) * TIMESTEP, -0.02, 0.02)
+        tremor = a * tremor + np.sqrt(1 - a * a) * params.tremor * rng.standard_normal(3)
+        f = (params.push_stiffness * (anchor + want + c - st.master_pos)
+             + params.push_damping * (vwant - st.master_vel) + tremor)
+        rig.apply_hand_force(np.clip(f, -params.force_limit, params.force_limit))
+        rig.command(st.master_vel, st.contact_force)
+        rig.step()
+    return ts - ts[0], xs, period
