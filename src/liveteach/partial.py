@@ -103,16 +103,43 @@ def _modified_e_step(model: GMM, design: Design, in_dims: tuple[int, ...]):
     return h, m, masks
 
 
-def _modified_e_moments(model: GMM, design: Design, in_dims: tuple[int, ...]):
+def _stacked_terms(model: GMM, in_dims: tuple[int, ...]):
+    """Per-model constants of the stacked log-densities of eq. (3), cached on the model.
+
+    Rows k: the joint Gaussians; rows K + k: the input marginals with their precision embedded
+    in D x D (zeros outside the inputs). Returns precisions (2K, D, D), constants (2K,) and the
+    quadratic-feature columns of the coefficients (2K, F) (the rest is filled per batch).
+    """
+    key = ("modified_e_step", in_dims)
+    terms = model._gmr_cache.get(key)
+    if terms is None:
+        K, D = model.n_components, model.n_dims
+        t = model._gmr_terms(in_dims)
+        i = np.array(in_dims)
+        P2 = np.zeros((2 * K, D, D))
+        P2[:K] = model._precisions
+        P2[K:, i[:, None], i[None, :]] = t["prec_in"]
+        const = np.concatenate([model._log_const, t["log_norm"]])
+        pairs = [(a, b) for a in range(D) for b in range(a, D)]
+        iu = np.array(pairs).T
+        Wq = np.zeros((2 * K, 1 + D + len(pairs)))
+        Wq[:, 1 + D:] = P2[:, iu[0], iu[1]] * np.where(iu[0] == iu[1], -0.5, -1.0)
+        terms = (P2, const, Wq)
+        model._gmr_cache[key] = terms
+    return terms
+
+
+def _modified_e_moments(model: GMM, design: Design, in_dims: tuple[int, ...], alpha: float):
     """Moments (S0, S1, S2) about the local means of the responsibilities of eq. (3).
 
     The same numbers as ``design.moments(_modified_e_step(...)[0], m, masks)`` (to rounding) in
     fewer passes over (K, N) arrays, for models whose periodic dimensions (at most one) are all
     inputs:
 
-    - the two sets of log-densities come from one product; for the points a component sees
-      shifted by +-P (a run of the sorted batch) the shift changes only the constant and linear
-      coefficients, so each run gets one small correction product;
+    - the two sets of log-densities come from one product with coefficients whose quadratic part
+      is cached on the model; for the points a component sees shifted by +-P (a run of the
+      sorted batch) the shift changes only the constant and linear coefficients, so each run
+      gets one small correction product;
     - the normalisation ``h = c / Z`` is applied to the F feature rows (``c @ (Phi / Z)^T``)
       instead of the K rows of ``c``.
 
@@ -120,39 +147,73 @@ def _modified_e_moments(model: GMM, design: Design, in_dims: tuple[int, ...]):
     -------
     S0 (K,), S1 (K, D), S2 (K, D, D), m (K, D) local means
     """
-    K, D = model.n_components, design.d
+    K, N, D = model.n_components, design.n, design.d
+    P2, const, Wq = _stacked_terms(model, in_dims)
     m = design.local_means(model.means)
-    masks = design.shift_masks(m)
-    t = model._gmr_terms(in_dims)
+    m2 = np.concatenate([m, m])
+    Lm = np.matmul(P2, m2[:, :, None])[:, :, 0]
+    W = Wq.copy()
+    W[:, 0] = const - 0.5 * np.einsum("ki,ki->k", m2, Lm)
+    W[:, 1:1 + D] = Lm
     Phi = design.Phi
-    W = np.vstack([design.coefficients(m, model._precisions, model._log_const),
-                   design.coefficients(m, t["prec_in"], t["log_norm"], in_dims)])
-    E = W @ Phi  # rows k: log pi_k N(x; ...), rows K + k: log pi_k N(x^I; ...)
-    i = list(in_dims)
-    for shifts, runs in masks:
-        ks = np.array([k for k, _ in runs])
-        sh = shifts[ks]
-        # log-densities of the point shifted by sh minus the unshifted ones: linear in z, with
-        # coefficients -P sh (linear) and sh^T (P m) - sh^T P sh / 2 (constant), per set
-        delta = np.zeros((len(ks), 2, 1 + D))
-        P_sh = np.einsum("kij,kj->ki", model._precisions[ks], sh)
-        delta[:, 0, 1:] = -P_sh
-        delta[:, 0, 0] = np.einsum("ki,ki->k", sh, W[ks, 1:1 + D] - 0.5 * P_sh)
-        Pi_sh = np.einsum("kij,kj->ki", t["prec_in"][ks], sh[:, i])
-        delta[:, 1, [1 + d for d in i]] = -Pi_sh
-        delta[:, 1, 0] = np.einsum("ki,ki->k", sh[:, i],
-                                   W[K + ks][:, [1 + d for d in i]] - 0.5 * Pi_sh)
+    masks, delta = [], None
+    if design.sorted_dim is not None:
+        p = design.sorted_dim
+        P = design.periodic[p]
+        mp = m[:, p]
+        # z - m < -P/2 (a prefix of the sorted column): shift +P; z - m >= P/2 (a suffix): -P
+        lohi = np.searchsorted(Phi[1 + p], np.concatenate([mp - 0.5 * P, mp + 0.5 * P]),
+                               side="left").tolist()
+        runs, sp = [], [0.0] * K
+        for k in range(K):
+            if lohi[k] > 0:
+                runs.append((k, slice(0, lohi[k])))
+                sp[k] = P
+            elif lohi[K + k] < N:
+                runs.append((k, slice(lohi[K + k], N)))
+                sp[k] = -P
+        if runs:
+            shifts = np.zeros((K, D))
+            shifts[:, p] = sp
+            masks = [(shifts, runs)]
+            # log-densities of the point shifted by s e_p minus the unshifted ones: linear in z,
+            # with coefficients -s P[:, p] (linear) and s (P m)_p - s^2 P_pp / 2 (constant)
+            s2 = np.concatenate([shifts[:, p], shifts[:, p]])
+            delta = np.empty((2 * K, 1 + D))
+            np.multiply(P2[:, :, p], -s2[:, None], out=delta[:, 1:])
+            delta[:, 0] = s2 * (Lm[:, p] - 0.5 * s2 * P2[:, p, p])
+
+    def log_terms():
+        E = W @ Phi  # rows k: log pi_k N(x; ...), rows K + k: log pi_k N(x^I; ...)
         Phi1 = Phi[:1 + D]
-        for r, (k, sel) in enumerate(runs):
-            E[k::K, sel] += delta[r] @ Phi1[:, sel]
-    # as in _modified_e_step: normalised by the per-sample max of the input terms, clipped so
-    # that exp stays out of the subnormal range
-    E -= E[K:].max(axis=0)
-    np.maximum(E, -700.0, out=E)
-    np.exp(E, out=E)
-    c = E[:K]
-    c += E[K:]
-    Phi_z = Phi / c.sum(axis=0)
+        for k, sel in runs if masks else ():
+            E[k::K, sel] += delta[k::K] @ Phi1[:, sel]
+        return E
+
+    # exp of the log-terms as they are, clipped at -700 so that exp stays out of the subnormal
+    # range (100x slower): the normalisation below removes any common factor of a column.
+    # That is safe when every column's sum is far from under- and overflow, the usual case
+    # (the input terms of the components nearest in phase are near their peaks), and the
+    # terms clipped are then below e^-650 relative to their column's sum. Otherwise (a batch
+    # far in phase from every component), and with alpha = 0, where a component with no
+    # responsibility moves to the mean of the batch weighted by its clipped terms, each
+    # column is first shifted by the max of its input terms, as in _modified_e_step.
+    E = log_terms() if alpha >= 1e-100 else None
+    if E is not None:
+        np.maximum(E, -700.0, out=E)
+        np.exp(E, out=E)
+        c = E[:K]
+        c += E[K:]
+        Z = c.sum(axis=0)
+    if E is None or not (Z.min() > 1e-20 and Z.max() < 1e200):
+        E = log_terms()
+        E -= E[K:].max(axis=0)
+        np.maximum(E, -700.0, out=E)
+        np.exp(E, out=E)
+        c = E[:K]
+        c += E[K:]
+        Z = c.sum(axis=0)
+    Phi_z = Phi / Z
     G = c @ Phi_z.T
     return (*design.moments_from_features(G, design.run_sums(c, masks, phi=Phi_z), m), m)
 
@@ -206,11 +267,13 @@ def partial_update(model: GMM, X_batch, alpha: float = 10.0, in_dims: Sequence[i
         raise ValueError(f"input_marginal must be one of {INPUT_MARGINALS}, got "
                          f"{input_marginal!r}")
     X = _check_batch(model, X_batch)
-    design = Design(X, model.periodic)
     in_dims = tuple(int(d) for d in in_dims)
     if len(model.periodic) <= 1 and set(model.periodic) <= set(in_dims):
-        S0, S1, S2, m = _modified_e_moments(model, design, in_dims)
+        model._gmr_terms(in_dims)  # validates in_dims
+        design = Design(X, model.periodic, centre_arc=True)
+        S0, S1, S2, m = _modified_e_moments(model, design, in_dims, alpha)
     else:
+        design = Design(X, model.periodic)
         h, m, masks = _modified_e_step(model, design, in_dims)
         S0, S1, S2 = design.moments(h, m, masks)  # moments of d_ik = x_i - mu_k (wrapped)
     D = design.d

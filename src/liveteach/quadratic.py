@@ -28,6 +28,25 @@ from typing import Mapping, Sequence
 import numpy as np
 
 
+def _arc_centre(values: np.ndarray, P: float) -> float:
+    """Centre of the shortest arc of the circle of period P holding all values, in [0, P).
+
+    The arc is the complement of the largest gap between circularly consecutive values.
+    """
+    v = np.mod(values, P)
+    if not bool(np.all(v[1:] >= v[:-1])):
+        v = np.sort(v)
+    if len(v) == 1:
+        return float(v[0])
+    gaps = np.diff(v)
+    g = int(np.argmax(gaps))
+    if v[0] + P - v[-1] >= gaps[g]:
+        c = 0.5 * (v[0] + v[-1])
+    else:  # the arc runs from v[g + 1] over P to v[g]
+        c = 0.5 * (v[g + 1] + v[g] + P)
+    return float(c - P if c >= P else c)
+
+
 class Design:
     """Data prepared once for repeated mixture computations.
 
@@ -36,6 +55,10 @@ class Design:
     X : array, shape (N, D)
         Finite data; periodic columns are wrapped into ``[0, P)`` here.
     periodic : mapping dim -> period
+    centre_arc : bool
+        With one periodic dimension: centre it on the middle of the shortest arc holding the
+        data (instead of P/2), so that a batch covering part of the period sits in the middle of
+        the frame and few components see some of its points shifted by +-P.
 
     Attributes
     ----------
@@ -45,7 +68,7 @@ class Design:
     pairs : list of (i, j), i <= j, the order of the quadratic rows
     """
 
-    def __init__(self, X: np.ndarray, periodic: Mapping[int, float]):
+    def __init__(self, X: np.ndarray, periodic: Mapping[int, float], centre_arc: bool = False):
         X = np.asarray(X, dtype=float)
         N, D = X.shape
         self.periodic = dict(periodic)
@@ -56,6 +79,8 @@ class Design:
         centre = ZT.mean(axis=1) if N else np.zeros(D)
         for dim, P in self.periodic.items():
             centre[dim] = 0.5 * P
+            if centre_arc and len(self.periodic) == 1 and N:
+                centre[dim] = _arc_centre(ZT[dim], P)
         self.centre = centre
         ZT -= centre[:, None]
         for dim, P in self.periodic.items():
@@ -71,7 +96,12 @@ class Design:
             self.sorted_dim = pdim
             col = ZT[pdim]
             if not bool(np.all(col[1:] >= col[:-1])):
-                self.order = np.argsort(col, kind="stable")
+                # a sorted batch whose arc was cut by the centring is sorted from its descent on
+                desc = np.flatnonzero(col[1:] < col[:-1])
+                if len(desc) == 1 and col[-1] <= col[0]:
+                    self.order = np.r_[np.arange(desc[0] + 1, N), np.arange(desc[0] + 1)]
+                else:
+                    self.order = np.argsort(col, kind="stable")
                 ZT = ZT[:, self.order]
         self.pairs = [(i, j) for i in range(D) for j in range(i, D)]
         F = 1 + D + len(self.pairs)
