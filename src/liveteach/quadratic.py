@@ -22,6 +22,7 @@ the data's centre / component spread)^2, about 1e-12 relative for motion data.
 """
 from __future__ import annotations
 
+import functools
 import itertools
 from typing import Mapping, Sequence
 
@@ -33,7 +34,10 @@ def _arc_centre(values: np.ndarray, P: float) -> float:
 
     The arc is the complement of the largest gap between circularly consecutive values.
     """
-    v = np.mod(values, P)
+    v = values
+    if not (v.min() >= 0.0 and v.max() < P):
+        v = v - P * np.floor(v / P)
+        v[v >= P] -= P
     if not bool(np.all(v[1:] >= v[:-1])):
         v = np.sort(v)
     if len(v) == 1:
@@ -41,10 +45,22 @@ def _arc_centre(values: np.ndarray, P: float) -> float:
     gaps = np.diff(v)
     g = int(np.argmax(gaps))
     if v[0] + P - v[-1] >= gaps[g]:
-        c = 0.5 * (v[0] + v[-1])
+        c = 0.5 * (float(v[0]) + float(v[-1]))
     else:  # the arc runs from v[g + 1] over P to v[g]
-        c = 0.5 * (v[g + 1] + v[g] + P)
-    return float(c - P if c >= P else c)
+        c = 0.5 * (float(v[g + 1]) + float(v[g]) + P)
+    return c - P if c >= P else c
+
+
+@functools.lru_cache(maxsize=None)
+def _pairs(D: int):
+    """The (i, j), i <= j, of the quadratic rows, their index arrays and coefficient factors."""
+    pairs = [(i, j) for i in range(D) for j in range(i, D)]
+    iu = np.array(pairs).reshape(-1, 2).T
+    iu0, iu1 = iu[0].copy(), iu[1].copy()
+    factor = np.where(iu0 == iu1, -0.5, -1.0)
+    for a in (iu0, iu1, factor):
+        a.flags.writeable = False
+    return pairs, (iu0, iu1), factor
 
 
 class Design:
@@ -103,7 +119,8 @@ class Design:
                 else:
                     self.order = np.argsort(col, kind="stable")
                 ZT = ZT[:, self.order]
-        self.pairs = [(i, j) for i in range(D) for j in range(i, D)]
+        pairs, self._iu, self._pair_factor = _pairs(D)
+        self.pairs = list(pairs)
         F = 1 + D + len(self.pairs)
         Phi = np.empty((F, N))
         Phi[0] = 1.0
@@ -112,10 +129,6 @@ class Design:
             np.multiply(Phi[1 + i], Phi[1 + j], out=Phi[1 + D + r])
         self.Phi = Phi
         self.Z = Phi[1:1 + D].T  # (N, D) view
-        iu = np.array(self.pairs).reshape(-1, 2).T
-        self._iu = (iu[0], iu[1])
-        # coefficient of a precision entry in the quadratic rows: -1/2 on the diagonal, -1 off it
-        self._pair_factor = np.where(iu[0] == iu[1], -0.5, -1.0)
 
     def local_means(self, means: np.ndarray) -> np.ndarray:
         """Means in the centred frame, periodic ones in ``[-P/2, P/2)``; shape (K, D)."""
