@@ -3,8 +3,13 @@ import os
 
 import numpy as np
 import pytest
+from hypothesis import settings
 
 os.environ.setdefault("MPLBACKEND", "Agg")
+
+# Property tests are seeded like every other test: the same examples on every run and machine.
+settings.register_profile("liveteach", derandomize=True, deadline=None, print_blob=True)
+settings.load_profile("liveteach")
 
 TWO_PI = 2 * np.pi
 

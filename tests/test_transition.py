@@ -2,7 +2,7 @@
 import numpy as np
 import pytest
 import scipy.linalg
-from hypothesis import given, settings, strategies as st
+from hypothesis import assume, given, settings, strategies as st
 
 from liveteach.transition import (Task, TaskTransitionController, critically_damped_step,
                                   damped_pinv, prioritized_solution)
@@ -39,11 +39,9 @@ def test_prioritized_solution_against_constrained_least_squares(seed):
     rng = np.random.default_rng(seed)
     J1, x1 = rng.normal(size=(3, 7)), rng.normal(size=3)
     J2, x2 = rng.normal(size=(6, 7)), rng.normal(size=6)   # conflicts with the first task
-    if np.linalg.svd(J1, compute_uv=False).min() < 0.2:
-        return
+    assume(np.linalg.svd(J1, compute_uv=False).min() >= 0.2)
     N = scipy.linalg.null_space(J1)
-    if np.linalg.svd(J2 @ N, compute_uv=False).min() < 0.2:
-        return
+    assume(np.linalg.svd(J2 @ N, compute_uv=False).min() >= 0.2)
     qd = prioritized_solution([(J1, x1), (J2, x2)], 7)
     np.testing.assert_allclose(J1 @ qd, x1, atol=1e-10)             # first task exact
     q1 = np.linalg.pinv(J1) @ x1
