@@ -130,9 +130,9 @@ def _stacked_terms(model: GMM, in_dims: tuple[int, ...]):
 
 
 def _modified_e_moments(model: GMM, design: Design, in_dims: tuple[int, ...], alpha: float):
-    """Moments (S0, S1, S2) about the local means of the responsibilities of eq. (3).
+    """Frame moments (see ``Design.frame_moments``) of the responsibilities of eq. (3).
 
-    The same numbers as ``design.moments(_modified_e_step(...)[0], m, masks)`` (to rounding) in
+    The same numbers as from ``_modified_e_step`` (to rounding) in
     fewer passes over (K, N) arrays, for models whose periodic dimensions (at most one) are all
     inputs:
 
@@ -145,7 +145,7 @@ def _modified_e_moments(model: GMM, design: Design, in_dims: tuple[int, ...], al
 
     Returns
     -------
-    S0 (K,), S1 (K, D), S2 (K, D, D), m (K, D) local means
+    S0 (K,), T1 (K, D), T2 (K, D, D), m (K, D) local means
     """
     K, N, D = model.n_components, design.n, design.d
     P2, const, Wq = _stacked_terms(model, in_dims)
@@ -215,7 +215,7 @@ def _modified_e_moments(model: GMM, design: Design, in_dims: tuple[int, ...], al
         Z = c.sum(axis=0)
     Phi_z = Phi / Z
     G = c @ Phi_z.T
-    return (*design.moments_from_features(G, design.run_sums(c, masks, phi=Phi_z), m), m)
+    return (*design.frame_moments(G, design.run_sums(c, masks, phi=Phi_z)), m)
 
 
 def partial_update(model: GMM, X_batch, alpha: float = 10.0, in_dims: Sequence[int] = (0,),
@@ -271,24 +271,36 @@ def partial_update(model: GMM, X_batch, alpha: float = 10.0, in_dims: Sequence[i
     if len(model.periodic) <= 1 and set(model.periodic) <= set(in_dims):
         model._gmr_terms(in_dims)  # validates in_dims
         design = Design(X, model.periodic, centre_arc=True)
-        S0, S1, S2, m = _modified_e_moments(model, design, in_dims, alpha)
+        S0, T1, T2, m = _modified_e_moments(model, design, in_dims, alpha)
     else:
         design = Design(X, model.periodic)
         h, m, masks = _modified_e_step(model, design, in_dims)
-        S0, S1, S2 = design.moments(h, m, masks)  # moments of d_ik = x_i - mu_k (wrapped)
+        S0, T1, T2 = design.frame_moments(h @ design.Phi.T, design.run_sums(h, masks))
+    # T1, T2: sums of h_ik z~_ik and h_ik z~_ik z~_ik^T with z~_ik the centred point as component
+    # k sees it (periodic values within half a period of its local mean m_k).
     D = design.d
     denom = S0 + alpha
     keep = denom <= 0  # alpha = 0 and a component with no responsibility: keeps its parameters
     denom = np.where(keep, 1.0, denom)
-    # mu_k' - mu_k = sum_i h_ik (x_i - mu_k) / (N_k + alpha): centred, so periodic wrapping holds.
-    shift = S1 / denom[:, None]
-    # sum_i h_ik (x_i - mu_k')(x_i - mu_k')^T from the moments about mu_k
-    scatter = (S2 - shift[:, :, None] * S1[:, None, :] - S1[:, :, None] * shift[:, None, :]
-               + S0[:, None, None] * shift[:, :, None] * shift[:, None, :])
-    old = alpha * model.covariances
+    # The batch as component k weighs it: mean zbar_k and covariance C_k (about zbar_k, so
+    # that no large terms cancel when the batch is far from the component). Then
+    # mu_k' - mu_k = w_k (zbar_k - m_k) with w_k = N_k / (N_k + alpha), and
+    # sum_i h_ik (x_i - mu_k')(x_i - mu_k')^T = N_k C_k + N_k (zbar_k - mu_k')(zbar_k - mu_k')^T
+    # with zbar_k - mu_k' = (1 - w_k)(zbar_k - m_k): every term of the blend is a PSD sum.
+    pos = S0 > 0
+    S0s = np.where(pos, S0, 1.0)
+    zbar = T1 / S0s[:, None]
+    C = T2 / S0s[:, None, None] - zbar[:, :, None] * zbar[:, None, :]
+    d = np.where(pos[:, None], zbar - m, 0.0)
+    w = S0 / denom
+    r = alpha / denom  # 1 - w_k
+    shift = w[:, None] * d
+    dd = d[:, :, None] * d[:, None, :]
+    cov = (w[:, None, None] * C + (w * r * r)[:, None, None] * dd
+           + r[:, None, None] * model.covariances)
     if covariance == "shifted":
-        old = old + alpha * shift[:, :, None] * shift[:, None, :]
-    cov = symmetrize((scatter + old) / denom[:, None, None])
+        cov += (r * w * w)[:, None, None] * dd  # alpha shift shift^T / (N_k + alpha)
+    cov = symmetrize(cov)
     cov[:, np.arange(D), np.arange(D)] += eps
     if np.any(keep):
         cov[keep] = model.covariances[keep]

@@ -336,6 +336,35 @@ class Design:
             out.append((shifts[ks], ks, g))
         return out
 
+    def frame_moments(self, G: np.ndarray, run_sums):
+        """Weighted moments of the points as each component sees them, in the centred frame.
+
+        Parameters
+        ----------
+        G : array, shape (K, F), ``sum_n r_kn phi(z_n)`` (unshifted)
+        run_sums : output of :meth:`run_sums`
+
+        Returns
+        -------
+        S0 (K,) ``sum_n r_kn``, S1 (K, D) ``sum_n r_kn z~_kn``, S2 (K, D, D)
+        ``sum_n r_kn z~_kn z~_kn^T``, with ``z~_kn`` the point shifted into component k's period.
+        """
+        D = self.d
+        K = G.shape[0]
+        S0 = G[:, 0].copy()
+        S1 = G[:, 1:1 + D].copy()
+        iu = self._iu
+        S2 = np.empty((K, D, D))
+        S2[:, iu[0], iu[1]] = G[:, 1 + D:]
+        S2[:, iu[1], iu[0]] = G[:, 1 + D:]
+        for shifts, ks, g in run_sums:
+            # moments of z + s instead of z over the shifted runs: add the difference
+            g0, g1 = g[:, 0], g[:, 1:]
+            S1[ks] += g0[:, None] * shifts
+            S2[ks] += (g1[:, :, None] * shifts[:, None, :] + shifts[:, :, None] * g1[:, None, :]
+                       + g0[:, None, None] * shifts[:, :, None] * shifts[:, None, :])
+        return S0, S1, S2
+
     def moments_from_features(self, G: np.ndarray, run_sums, m: np.ndarray):
         """Moments about the local means from the feature sums (see :meth:`moments`).
 
@@ -349,20 +378,7 @@ class Design:
         -------
         S0 (K,), S1 (K, D), S2 (K, D, D)
         """
-        D = self.d
-        K = G.shape[0]
-        S0 = G[:, 0].copy()
-        S1 = G[:, 1:1 + D].copy()
-        iu = self._iu
-        S2 = np.zeros((K, D, D))
-        S2[:, iu[0], iu[1]] = G[:, 1 + D:]
-        S2[:, iu[1], iu[0]] = G[:, 1 + D:]
-        for shifts, ks, g in run_sums:
-            # moments of z + s instead of z over the shifted runs: add the difference
-            g0, g1 = g[:, 0], g[:, 1:]
-            S1[ks] += g0[:, None] * shifts
-            S2[ks] += (g1[:, :, None] * shifts[:, None, :] + shifts[:, :, None] * g1[:, None, :]
-                       + g0[:, None, None] * shifts[:, :, None] * shifts[:, None, :])
+        S0, S1, S2 = self.frame_moments(G, run_sums)
         # re-centre on each component's mean: sum r (z - m)(z - m)^T
         S2 = (S2 - S1[:, :, None] * m[:, None, :] - m[:, :, None] * S1[:, None, :]
               + S0[:, None, None] * m[:, :, None] * m[:, None, :])
