@@ -29,26 +29,52 @@ from typing import Mapping, Sequence
 import numpy as np
 
 
-def _arc_centre(values: np.ndarray, P: float) -> float:
-    """Centre of the shortest arc of the circle of period P holding all values, in [0, P).
+def _arc_frame(v: np.ndarray, P: float):
+    """Centre ``v`` (one periodic row, modified in place) on the shortest arc holding its values.
 
-    The arc is the complement of the largest gap between circularly consecutive values.
+    The arc is the complement of the largest gap between circularly consecutive values; its
+    centre c is returned. When the values come sorted within ``[0, P)`` (a recorded batch), ``v``
+    is also replaced by the wrapped differences ``v - c`` in ``[-P/2, P/2)`` and the permutation
+    that sorts them is returned (empty when they are sorted already). Otherwise ``v`` is left
+    alone and the order is None.
+
+    Returns
+    -------
+    c : float, in [0, P)
+    order : array of int, or None
     """
-    v = values
-    if not (v.min() >= 0.0 and v.max() < P):
-        v = v - P * np.floor(v / P)
-        v[v >= P] -= P
-    if not bool(np.all(v[1:] >= v[:-1])):
-        v = np.sort(v)
-    if len(v) == 1:
-        return float(v[0])
-    gaps = np.diff(v)
-    g = int(np.argmax(gaps))
-    if v[0] + P - v[-1] >= gaps[g]:
-        c = 0.5 * (float(v[0]) + float(v[-1]))
-    else:  # the arc runs from v[g + 1] over P to v[g]
-        c = 0.5 * (float(v[g + 1]) + float(v[g]) + P)
-    return c - P if c >= P else c
+    N = len(v)
+    is_sorted = bool(np.all(v[1:] >= v[:-1]))
+    if is_sorted and v[0] >= 0.0 and v[-1] < P:
+        s = v
+    else:
+        s = np.sort(v - P * np.floor(v / P))
+        s[s >= P] -= P
+        is_sorted = False
+    if N == 1:
+        c = float(s[0])
+        g = -1
+    else:
+        gaps = np.diff(s)
+        g = int(np.argmax(gaps))
+        if float(s[0]) + P - float(s[-1]) >= gaps[g]:
+            c, g = 0.5 * (float(s[0]) + float(s[-1])), -1
+        else:  # the arc runs from s[g + 1] over P to s[g]
+            c = 0.5 * (float(s[g + 1]) + float(s[g]) + P)
+            c = c - P if c >= P else c
+    if not is_sorted:
+        return c, None
+    v -= c
+    if g < 0:  # the arc lies within [0, P): v - c is within half a period, sorted
+        return c, np.empty(0, dtype=int)
+    v -= P * np.floor(v / P + 0.5)
+    # v[:g + 1] and v[g + 1:] are each sorted; one of them moved by a period
+    if bool(np.all(v[1:] >= v[:-1])):
+        return c, np.empty(0, dtype=int)
+    order = np.r_[np.arange(g + 1, N), np.arange(g + 1)]
+    if not bool(np.all(v[order[1:]] >= v[order[:-1]])):
+        order = np.argsort(v, kind="stable")
+    return c, order
 
 
 @functools.lru_cache(maxsize=None)
@@ -89,44 +115,54 @@ class Design:
         N, D = X.shape
         self.periodic = dict(periodic)
         self.n, self.d = N, D
-        # Everything is built from contiguous rows of Z^T, shape (D, N): reductions and products
-        # along contiguous rows are several times faster than along the columns of X.
-        ZT = np.array(X.T, order="C", copy=True)
+        pairs, self._iu, self._pair_factor = _pairs(D)
+        self.pairs = list(pairs)
+        F = 1 + D + len(pairs)
+        Phi = np.empty((F, N))
+        # Everything is built from contiguous rows of Z^T = Phi[1:1 + D], shape (D, N):
+        # reductions and products along contiguous rows are several times faster than along
+        # the columns of X.
+        ZT = Phi[1:1 + D]
+        ZT[...] = X.T
         centre = ZT.mean(axis=1) if N else np.zeros(D)
+        self.order = None
+        self.sorted_dim = None
+        wrapped = set()
         for dim, P in self.periodic.items():
             centre[dim] = 0.5 * P
             if centre_arc and len(self.periodic) == 1 and N:
-                centre[dim] = _arc_centre(ZT[dim], P)
+                centre[dim], order = _arc_frame(ZT[dim], P)
+                if order is not None:  # data sorted along the period: centred and sorted here
+                    wrapped.add(dim)
+                    self.sorted_dim = dim
+                    if len(order):
+                        self.order = order
         self.centre = centre
-        ZT -= centre[:, None]
+        for dim in range(D):
+            if dim not in wrapped:
+                ZT[dim] -= centre[dim]
         for dim, P in self.periodic.items():
-            # into [-P/2, P/2): the wrapped data, relative to the centre of the period
-            ZT[dim] -= P * np.floor(ZT[dim] / P + 0.5)
+            if dim not in wrapped:
+                # into [-P/2, P/2): the wrapped data, relative to the centre of the period
+                ZT[dim] -= P * np.floor(ZT[dim] / P + 0.5)
+        if self.order is not None:
+            ZT[...] = ZT[:, self.order]
         # With one periodic dimension the rows are sorted along it, so that the points a
         # component sees shifted by +-P form one contiguous run (see shift_masks). ``order`` is
         # None when the data come sorted already (the stable sort is then the identity).
-        self.order = None
-        self.sorted_dim = None
-        if len(self.periodic) == 1:
+        if len(self.periodic) == 1 and self.sorted_dim is None:
             (pdim,) = self.periodic
             self.sorted_dim = pdim
             col = ZT[pdim]
             if not bool(np.all(col[1:] >= col[:-1])):
-                # a sorted batch whose arc was cut by the centring is sorted from its descent on
-                desc = np.flatnonzero(col[1:] < col[:-1])
-                if len(desc) == 1 and col[-1] <= col[0]:
-                    self.order = np.r_[np.arange(desc[0] + 1, N), np.arange(desc[0] + 1)]
-                else:
-                    self.order = np.argsort(col, kind="stable")
-                ZT = ZT[:, self.order]
-        pairs, self._iu, self._pair_factor = _pairs(D)
-        self.pairs = list(pairs)
-        F = 1 + D + len(self.pairs)
-        Phi = np.empty((F, N))
+                self.order = np.argsort(col, kind="stable")
+                ZT[...] = ZT[:, self.order]
         Phi[0] = 1.0
-        Phi[1:1 + D] = ZT
-        for r, (i, j) in enumerate(self.pairs):
-            np.multiply(Phi[1 + i], Phi[1 + j], out=Phi[1 + D + r])
+        if D <= 2:
+            for r, (i, j) in enumerate(pairs):
+                np.multiply(Phi[1 + i], Phi[1 + j], out=Phi[1 + D + r])
+        else:
+            np.multiply(Phi[1 + self._iu[0]], Phi[1 + self._iu[1]], out=Phi[1 + D:])
         self.Phi = Phi
         self.Z = Phi[1:1 + D].T  # (N, D) view
 
