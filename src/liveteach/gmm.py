@@ -167,9 +167,11 @@ class GMM:
     def _new(self, priors, means, covariances, trusted: bool = False) -> "GMM":
         """A model with the same settings and new parameters.
 
-        ``trusted=True`` is for parameters computed here (an M-step): covariances symmetric by
-        construction, finite priors summing to one. It skips those checks but still factorises
-        every covariance, so a matrix that is not positive definite still raises.
+        ``trusted=True`` is for parameters computed here (an M-step): fresh float arrays that
+        the new model takes over (wrapped and frozen in place), covariances symmetric by
+        construction, finite priors summing to one. It skips those checks but still checks the
+        means are finite and factorises every covariance, so a matrix that is not positive
+        definite still raises.
         """
         m = GMM.__new__(GMM)
         m.__dict__.update(n_components=self.n_components, periodic=dict(self.periodic),
@@ -203,8 +205,17 @@ class GMM:
         if not trusted:
             self.periodic = check_periodic(self.periodic, D)
         chol = cholesky_factors(covariances)
-        self._params = (priors, _readonly(wrap_values(means, self.periodic)),
-                        _readonly(covariances))
+        if trusted:  # fresh arrays computed for this model: wrapped and frozen in place
+            for dim, P in self.periodic.items():
+                col = means[:, dim]
+                np.mod(col, P, out=col)
+                col[col >= P] -= P
+            means.flags.writeable = False
+            covariances.flags.writeable = False
+            self._params = (priors, means, covariances)
+        else:
+            self._params = (priors, _readonly(wrap_values(means, self.periodic)),
+                            _readonly(covariances))
         self._prec_chol = precision_cholesky(chol)
         self._prec_chol.flags.writeable = False
         self._precisions = np.matmul(self._prec_chol, np.swapaxes(self._prec_chol, 1, 2))

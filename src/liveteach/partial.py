@@ -280,30 +280,37 @@ def partial_update(model: GMM, X_batch, alpha: float = 10.0, in_dims: Sequence[i
     # k sees it (periodic values within half a period of its local mean m_k).
     D = design.d
     denom = S0 + alpha
-    keep = denom <= 0  # alpha = 0 and a component with no responsibility: keeps its parameters
-    denom = np.where(keep, 1.0, denom)
+    keep = None
+    if alpha > 0 or S0.min() > 0:
+        S0s = S0
+    else:  # alpha = 0 and a component with no responsibility: keeps its parameters
+        keep = denom <= 0
+        denom = np.where(keep, 1.0, denom)
+        S0s = np.where(keep, 1.0, S0)
     # The batch as component k weighs it: mean zbar_k and covariance C_k (about zbar_k, so
     # that no large terms cancel when the batch is far from the component). Then
     # mu_k' - mu_k = w_k (zbar_k - m_k) with w_k = N_k / (N_k + alpha), and
     # sum_i h_ik (x_i - mu_k')(x_i - mu_k')^T = N_k C_k + N_k (zbar_k - mu_k')(zbar_k - mu_k')^T
     # with zbar_k - mu_k' = (1 - w_k)(zbar_k - m_k): every term of the blend is a PSD sum.
-    pos = S0 > 0
-    S0s = np.where(pos, S0, 1.0)
+    # A component with N_k = 0 (underflow) gets T1 = T2 = 0, so d = -m, C = 0 and w = 0.
     zbar = T1 / S0s[:, None]
-    C = T2 / S0s[:, None, None] - zbar[:, :, None] * zbar[:, None, :]
-    d = np.where(pos[:, None], zbar - m, 0.0)
+    C = T2 / S0s[:, None, None]
+    C -= zbar[:, :, None] * zbar[:, None, :]
+    d = zbar - m
     w = S0 / denom
     r = alpha / denom  # 1 - w_k
     shift = w[:, None] * d
     dd = d[:, :, None] * d[:, None, :]
-    cov = (w[:, None, None] * C + (w * r * r)[:, None, None] * dd
-           + r[:, None, None] * model.covariances)
-    if covariance == "shifted":
-        cov += (r * w * w)[:, None, None] * dd  # alpha shift shift^T / (N_k + alpha)
-    cov = symmetrize(cov)
+    # "shifted" also adds alpha shift shift^T / (N_k + alpha) = r w^2 d d^T
+    rr = w * r * (r + w) if covariance == "shifted" else w * r * r
+    C *= w[:, None, None]
+    C += rr[:, None, None] * dd
+    C += r[:, None, None] * model.covariances
+    cov = symmetrize(C)
     cov[:, np.arange(D), np.arange(D)] += eps
-    if np.any(keep):
+    if keep is not None and np.any(keep):
         cov[keep] = model.covariances[keep]
+        shift[keep] = 0.0
     means = model.means + shift
     if input_marginal == "keep":
         means, cov = _keep_input_marginal(model.means, model.covariances, means, cov, in_dims)
