@@ -307,7 +307,7 @@ def partial_update(model: GMM, X_batch, alpha: float = 10.0, in_dims: Sequence[i
     C += rr[:, None, None] * dd
     C += r[:, None, None] * model.covariances
     cov = symmetrize(C)
-    cov[:, np.arange(D), np.arange(D)] += eps
+    cov.reshape(len(cov), D * D)[:, ::D + 1] += eps  # the diagonals
     if keep is not None and np.any(keep):
         cov[keep] = model.covariances[keep]
         shift[keep] = 0.0
