@@ -5,7 +5,7 @@ Agent (:class:`GMRAgent`)
 One model per degree of freedom (the seed's default), each a GMM over (phase, position). The
 agent's reference is the GMR mean ``r_i(s)``; its velocity (DESIGN decision 7) is the phase
 derivative plus position feedback, ``v_i = r_i'(s) ds/dt + k_p (r_i(s) - x_i)`` with
-``k_p = 10 1/s`` by default, the feedback saturated at 40 mm/s (see ``v_fb_max``). To keep the 1 kHz tick lean the GMR of each model is evaluated once,
+``k_p = 10 1/s`` by default, the feedback saturated at 25 mm/s (see ``v_fb_max``). To keep the 1 kHz tick lean the GMR of each model is evaluated once,
 when the model is swapped in, on a grid of 2048 phases (vectorised ``predict``); the tick
 interpolates linearly in that table (the interpolation error of a smooth GMR on a 3 mrad grid is
 far below a micrometre) and takes ``r'`` from periodic central differences of the table.
@@ -33,6 +33,8 @@ from typing import Callable, Sequence
 
 import numpy as np
 
+from .phase import wrap
+
 TWO_PI = 2.0 * np.pi
 
 
@@ -48,7 +50,7 @@ def phase_arc(phases: np.ndarray) -> tuple[float, float]:
     (start, end) : floats with ``0 <= start < 2*pi`` and ``start <= end < start + 2*pi``; the arc
     runs counter-clockwise from ``start`` to ``end`` (``end`` may exceed ``2*pi`` when it wraps).
     """
-    p = np.sort(np.mod(np.asarray(phases, dtype=float), TWO_PI))
+    p = np.sort(np.atleast_1d(wrap(np.asarray(phases, dtype=float))))
     if p.size == 0:
         raise ValueError("phases is empty")
     gaps = np.diff(np.concatenate([p, [p[0] + TWO_PI]]))
@@ -60,12 +62,33 @@ def phase_arc(phases: np.ndarray) -> tuple[float, float]:
     return float(start), float(end)
 
 
+def contiguous_arcs(phases, times, gap: float = 0.0015) -> list[tuple[float, float]]:
+    """Phase arcs of the runs of consecutive samples (a new run wherever time jumps by > ``gap``).
+
+    Parameters
+    ----------
+    phases, times : arrays, shape (N,)
+        Phases (rad) and control-loop times (s) of the samples, in time order.
+    gap : float
+        Largest time step (s) inside a run.
+
+    Returns
+    -------
+    list of (start, end) arcs, see :func:`phase_arc`.
+    """
+    phases, times = np.asarray(phases, float), np.asarray(times, float)
+    if phases.size == 0:
+        return []
+    cuts = np.flatnonzero(np.diff(times) > gap) + 1
+    return [phase_arc(p) for p in np.split(phases, cuts)]
+
+
 def in_arcs(phases, arcs) -> np.ndarray:
     """Boolean mask of the phases (radians, any shape) that lie in any of the ``(start, end)`` arcs."""
-    s = np.mod(np.asarray(phases, dtype=float), TWO_PI)
+    s = np.asarray(phases, dtype=float)
     out = np.zeros(s.shape, dtype=bool)
     for a, b in arcs:
-        out |= np.mod(s - a, TWO_PI) <= (b - a)
+        out |= wrap(s - a) <= (b - a)
     return out
 
 
@@ -81,7 +104,10 @@ class ModelVersion:
     model : object
         The model (a GMM), immutable.
     phase_range : tuple of float or None
-        Arc ``(start, end)`` (radians, see :func:`phase_arc`) of the batch that produced it.
+        Arc ``(start, end)`` (radians, see :func:`phase_arc`) covering the batch that produced it.
+    phase_ranges : list of tuple
+        Arcs of the batch's runs of consecutive samples (a batch may span several
+        interventions; the single ``phase_range`` then also covers the phases in between).
     t_first, t_closed : float or None
         Control-loop time (s) of the batch's first sample and of the sample that filled it.
     t_swapped : float or None
@@ -100,6 +126,7 @@ class ModelVersion:
     t_swapped: float | None = None
     update_ms: float | None = None
     n_points: int = 0
+    phase_ranges: tuple = ()
 
 
 class OnlineLearner:
@@ -143,10 +170,11 @@ class OnlineLearner:
         self.threshold = float(threshold)
         self._update = update
         self._clock = clock
-        self._buf = {a: np.empty((self.batch_size, 2)) for a in self.models}
+        self._buf = {a: np.empty((self.batch_size, 3)) for a in self.models}  # s, x, t
         self._fill = {a: 0 for a in self.models}
         self._t_first = {a: None for a in self.models}
         self._pending: list[ModelVersion] = []
+        self._ranges: tuple = ()
         self._count = {a: 0 for a in self.models}
         self.versions = [ModelVersion(0, a, m) for a, m in self.models.items()]
         self.rejected = 0
@@ -178,10 +206,12 @@ class OnlineLearner:
                 buf = self._buf[a]
                 buf[i, 0] = s
                 buf[i, 1] = xa
+                buf[i, 2] = t
                 i += 1
                 if i == self.batch_size:
                     self._fill[a] = 0
-                    self.submit(a, buf.copy(), self._t_first[a], t)
+                    self._ranges = tuple(contiguous_arcs(buf[:, 0], buf[:, 2]))
+                    self.submit(a, buf[:, :2].copy(), self._t_first[a], t)
                 else:
                     self._fill[a] = i
 
@@ -203,8 +233,9 @@ class OnlineLearner:
         t0 = self._clock()
         new = self._update(self.models[axis], batch, alpha=self.alpha)
         ms = (self._clock() - t0) * 1e3
+        ranges, self._ranges = self._ranges, ()
         self._pending.append(ModelVersion(0, axis, new, phase_arc(batch[:, 0]), t_first, t_closed,
-                                          None, ms, len(batch)))
+                                          None, ms, len(batch), ranges))
 
     def poll(self, t: float) -> list[ModelVersion]:
         """Swap finished updates in (call at a tick boundary); returns the new versions."""
@@ -214,7 +245,7 @@ class OnlineLearner:
         for v in self._pending:
             self._count[v.axis] += 1
             v = ModelVersion(self._count[v.axis], v.axis, v.model, v.phase_range, v.t_first,
-                             v.t_closed, float(t), v.update_ms, v.n_points)
+                             v.t_closed, float(t), v.update_ms, v.n_points, v.phase_ranges)
             self.models[v.axis] = v.model
             self.versions.append(v)
             out.append(v)
@@ -258,7 +289,7 @@ class GMRAgent:
         Number of phases in the reference table.
     """
 
-    def __init__(self, models, kp: float = 10.0, v_fb_max: float = 0.04, grid: int = 2048):
+    def __init__(self, models, kp: float = 10.0, v_fb_max: float = 0.025, grid: int = 2048):
         if not (np.isfinite(kp) and kp >= 0):
             raise ValueError(f"kp must be finite and >= 0 (1/s), got {kp!r}")
         if not (np.isfinite(v_fb_max) and v_fb_max > 0):

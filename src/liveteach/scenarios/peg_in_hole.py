@@ -22,8 +22,8 @@
 
 Choices where the seed is silent are documented where they are made: the rig
 (:mod:`liveteach.sim.rig`), the person (:mod:`liveteach.sim.operator`), the control laws
-(:mod:`liveteach.authority`: ``n_max = 2``; here also a 0.5 mW power deadband, see
-``POWER_DEADBAND``), the agent (:class:`liveteach.learner.GMRAgent`, ``k_p = 10 1/s`` saturated at 40 mm/s).
+(:mod:`liveteach.authority`; here ``n_max = 1.5`` and a 0.5 mW power deadband, see ``N_MAX``
+and ``POWER_DEADBAND``), the agent (:class:`liveteach.learner.GMRAgent`, ``k_p = 10 1/s`` saturated at 25 mm/s).
 """
 from __future__ import annotations
 
@@ -38,13 +38,20 @@ from .. import io as lio
 from ..authority import DynamicAuthority
 from ..coupling import KinestheticCoupling
 from ..gmm import GMM
-from ..learner import GMRAgent, OnlineLearner, check_learning_params, in_arcs
+from ..learner import GMRAgent, OnlineLearner, check_learning_params, contiguous_arcs, in_arcs
 from ..sim.operator import OperatorParams, SimulatedOperator, TaskPlan, demonstrate
 from ..sim.rig import HOLE_CENTERS, MASTER_MAX_FORCE, TIMESTEP, SimulatedRig, check_hole
 
 AXES = "xyz"
 DAD_AXIS = 1  #: y, vertical: the insertion direction
+#: components per axis: 20 rather than the "typical" 15, because four insertions make about
+#: twenty segments (hover, descend, dwell, ascend, transit per hole) and with fewer components the
+#: GMR of a partially updated model extrapolates component slopes into the gaps left by
+#: components the batch pulled in phase (measured: locality 3-8 mm with 15, below 2 mm with 20)
 N_COMPONENTS = 20
+#: EM stops when the mean log-likelihood per sample changes by less than this (x and z are
+#: step-like and creep for hundreds of iterations at 1e-5 without visibly changing the GMR)
+FIT_TOL = 1e-4
 #: Power (W) at or below which the energy monitor counts no change. A hand resting on a still
 #: handle injects tremor power of order 1e-5 to 2e-4 W whose sign is biased positive (the device
 #: and the coupling damp the tremor); deliberate pushes are ~1e-2 W and a hand yielding to the
@@ -141,8 +148,8 @@ def record_demonstration(seed: int, plan: TaskPlan):
     return demonstrate(rig, plan, OperatorParams(), rng)
 
 
-def fit_models(t, X, period, n_components=N_COMPONENTS):
-    """One GMM per DOF over (phase, position).
+def fit_models(t, X, period, n_components=N_COMPONENTS, tol: float = FIT_TOL):
+    """One GMM per DOF over (phase, position), standard EM, ``tol`` on the mean log-likelihood.
 
     Returns
     -------
@@ -153,7 +160,7 @@ def fit_models(t, X, period, n_components=N_COMPONENTS):
     models, info = [], []
     for d in range(X.shape[1]):
         t0 = time.perf_counter()
-        g = GMM(n_components, periodic={0: 2 * np.pi}).fit(np.column_stack([s, X[:, d]]))
+        g = GMM(n_components, periodic={0: 2 * np.pi}, tol=tol).fit(np.column_stack([s, X[:, d]]))
         info.append({"fit_s": time.perf_counter() - t0, "em_iterations": int(g.n_iter_),
                      "converged": bool(g.converged_)})
         models.append(g)
@@ -266,6 +273,44 @@ def supervise(models, period: float, *, cycles: int, blocked=(), cap_time: float
 
 
 # ---------------------------------------------------------------------- measures
+def measure_run(log: RunLog, agent0: GMRAgent, blocked, threshold: float) -> dict:
+    """The experiment's measures of one supervised run with learning.
+
+    Parameters
+    ----------
+    log : RunLog
+        With its learner.
+    agent0 : GMRAgent
+        The agent of the original models.
+    blocked : tuple of int
+    threshold : float
+
+    Returns
+    -------
+    dict with ``holes`` (see :func:`run_peg_in_hole`), ``modified_phase_ranges`` (the phase arcs
+    of every run of ticks with the operator's dominance above the threshold),
+    ``locality_rms_mm`` (RMS difference of the y reference between the original and the final
+    model outside those ranges, over the phase grid), ``dominance_max`` per cycle, ``updates``.
+    """
+    cycles = int(round(log.t[-1] / log.period + 0.5))
+    d_first = hole_depths_mm(log.ref[log.cycle_mask(0)])
+    d_last = hole_depths_mm(log.ref[log.cycle_mask(cycles - 1)])
+    holes = [{"hole": h + 1, "blocked": (h + 1) in blocked, "depth_first_cycle_mm": d_first[h],
+              "depth_last_cycle_mm": d_last[h]} for h in range(4)]
+    rec = log.gamma[:, DAD_AXIS] > threshold
+    arcs = contiguous_arcs(log.phase[rec], log.t[rec])
+    grid = agent0.phases
+    y0 = agent0.table(DAD_AXIS)
+    y1 = GMRAgent([log.learner.models[DAD_AXIS]]).table(0)
+    outside = ~in_arcs(grid, arcs) if arcs else np.ones(grid.shape, bool)
+    locality = float(np.sqrt(np.mean((y1[outside] - y0[outside]) ** 2)) * 1000) \
+        if outside.any() else None
+    return {"holes": holes, "modified_phase_ranges": arcs, "locality_rms_mm": locality,
+            "dominance_max": [float(log.gamma[log.cycle_mask(c), DAD_AXIS].max())
+                              for c in range(cycles)],
+            "updates": len(log.learner.updates(DAD_AXIS))}
+
+
 def hole_depths_mm(ref: np.ndarray) -> list[float | None]:
     """How far the reference goes below the plate top at each hole (mm, + = into the hole).
 
@@ -360,7 +405,12 @@ def run_peg_in_hole(out_dir, *, blocked=(1,), cycles: int = 3, batch_size: int =
 
     Returns
     -------
-    dict, the summary.
+    dict, the summary. ``holes[i].depth_*_cycle_mm``: how far the agent's reference (its model,
+    not the slave) goes below the plate top within 2 mm (laterally) of the hole centre during the
+    first/last cycle, positive into the hole. ``locality_rms_mm``: RMS over the phase grid of the
+    difference between the original and the final y reference outside the modified phase ranges,
+    which are the phase arcs of every run of ticks with the operator's dominance above the
+    threshold (``modified_phase_ranges``).
     """
     blocked = parse_blocked(blocked)
     if isinstance(cycles, bool) or not isinstance(cycles, (int, np.integer)) or cycles < 3:
@@ -400,24 +450,17 @@ def run_peg_in_hole(out_dir, *, blocked=(1,), cycles: int = 3, batch_size: int =
     final = learner.models[DAD_AXIS]
 
     # ---- measures
+    m = measure_run(log, agent0, blocked, threshold)
+    holes, arcs, locality = m["holes"], m["modified_phase_ranges"], m["locality_rms_mm"]
     first, last = log.cycle_mask(0), log.cycle_mask(cycles - 1)
-    d_first, d_last = hole_depths_mm(log.ref[first]), hole_depths_mm(log.ref[last])
-    holes = [{"hole": h + 1, "blocked": (h + 1) in blocked, "depth_first_cycle_mm": d_first[h],
-              "depth_last_cycle_mm": d_last[h]} for h in range(4)]
-    arcs = [v.phase_range for v in ups]
-    grid = agent0.phases
     y0 = agent0.table(DAD_AXIS)
-    y1 = GMRAgent([final]).table(0)
-    outside = ~in_arcs(grid, arcs) if arcs else np.ones(grid.shape, bool)
-    locality = float(np.sqrt(np.mean((y1[outside] - y0[outside]) ** 2)) * 1000) if outside.any() \
-        else None
     ums = [v.update_ms for v in ups]
 
     # ---- latency: full-demonstration refit vs mini batch (all measured here)
     c2 = log.cycle_mask(1)
     X_full = np.column_stack([log.phase[c2], log.slave[c2, DAD_AXIS]])
     t0 = time.perf_counter()
-    refit = GMM(n_components, periodic={0: 2 * np.pi}).fit(X_full)
+    refit = GMM(n_components, periodic={0: 2 * np.pi}, tol=FIT_TOL).fit(X_full)
     refit_s = time.perf_counter() - t0
     latency = {"full_demo": {"total_s": float(period + refit_s),
                              "em_iterations": int(refit.n_iter_), "idle_s": float(refit_s),
@@ -435,6 +478,7 @@ def run_peg_in_hole(out_dir, *, blocked=(1,), cycles: int = 3, batch_size: int =
         wl = run_workload(models, period, blocked, operators=workload_operators,
                           cycles=workload_cycles, batch_size=batch_size, alpha=alpha,
                           threshold=threshold, seed=seed, plan=plan, progress=bar)
+    bar.advance(bar.total - bar.done, "done")
     bar.close()
 
     # ---- files
@@ -461,7 +505,9 @@ def run_peg_in_hole(out_dir, *, blocked=(1,), cycles: int = 3, batch_size: int =
         "holes": holes,
         "locality_rms_mm": locality,
         "updates": len(ups),
+        "modified_phase_ranges": [list(a) for a in arcs],
         "update_versions": [{"version": v.version, "phase_range": list(v.phase_range),
+                             "phase_ranges": [list(a) for a in v.phase_ranges],
                              "t_first_s": v.t_first, "t_closed_s": v.t_closed,
                              "t_swapped_s": v.t_swapped, "update_ms": v.update_ms,
                              "n_points": v.n_points} for v in ups],

@@ -177,7 +177,11 @@ class OperatorParams:
     push_stiffness, push_damping : float
         Hand impedance while pushing or teleoperating, N/m and N s/m.
     yield_stiffness, yield_damping : float
-        Compliant grip while yielding, N/m and N s/m.
+        Compliant grip while yielding, N/m and N s/m. The default is a pure damper: a relaxed
+        hand led by the handle only dissipates (a spring toward a lagging position would store
+        energy and give it back when the motion reverses, which the energy monitor would read
+        as the person pushing). 4 N s/m is about the coupling's damping at full operator
+        authority, which maximises the power the monitor sees while the person yields.
     yield_lag : float
         Time constant (s) with which a yielding hand follows the handle.
     force_limit : float
@@ -191,7 +195,8 @@ class OperatorParams:
     cap_reaction : float
         Time from a cap being put on to the person knowing the hole is blocked, s.
     vision_gain : float
-        Integral gain (1/s) of the correction from the seen slave error.
+        Integral gain (1/s) of the correction from the seen slave error (3x while pushing
+        without coupling: with nothing felt, the person corrects harder from the image).
     raise_height : float
         How far above the transit height the person lifts the slave over a blocked hole, m.
     conflict_height : float
@@ -206,11 +211,11 @@ class OperatorParams:
 
     push_stiffness: float = 300.0
     push_damping: float = 6.0
-    yield_stiffness: float = 40.0
-    yield_damping: float = 0.5
+    yield_stiffness: float = 0.0
+    yield_damping: float = 4.0
     yield_lag: float = 0.15
     force_limit: float = 6.0
-    tremor: float = 0.03
+    tremor: float = 0.015
     vision_delay: float = 0.10
     haptic_delay: float = 0.05
     reaction_time: float = 0.15
@@ -447,8 +452,9 @@ class SimulatedOperator:
         want = s["start"] + (goal - s["start"]) * f
         want_seen = s["start"] + (goal - s["start"]) * min_jerk(
             (t - p.vision_delay - self._t_mode) / 0.4)[0]
-        s["c"] = float(min(max(s["c"] + p.vision_gain * (want_seen - seen_pos[1]) * self.dt,
-                               -0.03), 0.03))
+        # without the haptic channel the person corrects harder from what it sees
+        gain = p.vision_gain * (1.0 if self.coupling else 3.0)
+        s["c"] = float(min(max(s["c"] + gain * (want_seen - seen_pos[1]) * self.dt, -0.03), 0.03))
         return s["anchor_m"] + (want - s["start"]) + s["c"], (goal - s["start"]) * df / 0.4
 
     def _departed(self, seen_pos, felt_pos) -> bool:

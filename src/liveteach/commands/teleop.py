@@ -1,0 +1,52 @@
+"""``liveteach peg-in-hole``: the teleoperation paper's experiment (parses and calls the scenario)."""
+from __future__ import annotations
+
+import argparse
+import json
+
+
+def register(subparsers) -> None:
+    """Add the ``peg-in-hole`` subcommand."""
+    p = subparsers.add_parser(
+        "peg-in-hole",
+        help="supervisory teleoperation with online mini-batch learning (MuJoCo peg-in-hole)",
+        description="Original teleoperated demonstration and fit, then supervised cycles: a cap "
+                    "blocks holes near the end of cycle 1, the simulated operator corrects the "
+                    "agent in cycle 2, later cycles show what it learned. Writes fig3.png, "
+                    "fig4.png, table1.md, fig5.png, models/*.npz and summary.json to --out.")
+    p.add_argument("--blocked", default="1",
+                   help="holes blocked near the end of cycle 1, comma separated (1-4 in visiting "
+                        "order; default 1)")
+    p.add_argument("--cycles", type=int, default=3, help="supervised cycles (>= 3, default 3)")
+    p.add_argument("--batch-size", type=int, default=3000, help="points per mini batch (3000)")
+    p.add_argument("--alpha", type=float, default=10.0, help="weight of the old model (10)")
+    p.add_argument("--threshold", type=float, default=0.7,
+                   help="dominance above which samples are recorded, in (0.1, 0.9) (0.7)")
+    p.add_argument("--no-coupling", action="store_true",
+                   help="switch the kinesthetic coupling off in the main run")
+    p.add_argument("--no-workload", action="store_true",
+                   help="skip the three-condition workload comparison (fig5.png)")
+    p.add_argument("--workload-operators", type=int, default=3,
+                   help="simulated operators per workload condition (3)")
+    p.add_argument("--workload-cycles", type=int, default=3,
+                   help="cycles per workload run (3)")
+    p.add_argument("--seed", type=int, default=0, help="random seed (0)")
+    p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    p.add_argument("--out", required=True, help="output folder")
+    p.set_defaults(func=run)
+
+
+def run(args: argparse.Namespace) -> int:
+    """Run the scenario with the parsed arguments; prints the main numbers; returns 0."""
+    from ..scenarios.peg_in_hole import run_peg_in_hole
+
+    s = run_peg_in_hole(args.out, blocked=args.blocked, cycles=args.cycles,
+                        batch_size=args.batch_size, alpha=args.alpha, threshold=args.threshold,
+                        coupling=not args.no_coupling, seed=args.seed,
+                        workload=not args.no_workload, progress=not args.no_progress,
+                        workload_operators=args.workload_operators,
+                        workload_cycles=args.workload_cycles)
+    brief = {k: s[k] for k in ("holes", "locality_rms_mm", "updates", "update_ms",
+                               "dominance_max", "timing")}
+    print(json.dumps(brief, indent=1))
+    return 0

@@ -1,0 +1,107 @@
+"""DAD energy monitoring and dominance: the seed's equations on hand-computed cases."""
+import math
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from liveteach.authority import DynamicAuthority, blend, dominance, energy_increment, update_counter
+
+
+def test_dominance_closed_form_and_bounds():
+    n = np.array([-50.0, -1.0, 0.0, 0.5, 1.0, 50.0])
+    g = dominance(n)
+    np.testing.assert_allclose(g, 0.5 + 0.4 * np.tanh(n))
+    assert g[2] == 0.5
+    assert np.all(g > 0.1 - 1e-12) and np.all(g < 0.9 + 1e-12)
+    assert math.isclose(float(dominance(np.arctanh(0.5))), 0.7)
+
+
+def test_counter_sequence_by_hand():
+    # forces and velocities chosen so that dE = F V dT has signs +, +, -, 0, +, -
+    F = [1.0, 2.0, 1.0, 0.0, -1.0, 3.0]
+    V = [0.1, 0.2, -0.1, 0.5, -0.2, -0.01]
+    a = DynamicAuthority(enabled=[True], n0=0.0, n_max=10.0)
+    ns, gs = [], []
+    for f, v in zip(F, V):
+        gs.append(a.update([f], [v])[0])
+        ns.append(a.n[0])
+    np.testing.assert_allclose(ns, [0.01, 0.02, 0.01, 0.01, 0.02, 0.01], atol=1e-15)
+    np.testing.assert_allclose(gs, 0.5 + 0.4 * np.tanh(ns))
+
+
+def test_clamp_and_default_start():
+    a = DynamicAuthority(enabled=[True], n_max=2.0)
+    assert a.n[0] == -2.0
+    assert math.isclose(a.gamma[0], 0.5 - 0.4 * math.tanh(2.0))
+    for _ in range(1000):  # 1000 ticks of inflow
+        a.update([1.0], [1.0])
+    assert a.n[0] == 2.0
+    # from -n_max to the 0.7 threshold takes ceil((2 + atanh(0.5)) / 0.01) ticks
+    a.reset()
+    k = 0
+    while a.gamma[0] <= 0.7:
+        a.update([1.0], [1.0])
+        k += 1
+    assert k == math.ceil((2.0 + math.atanh(0.5)) / 0.01 - 1e-9)
+
+
+def test_enable_mask_gives_zero_and_nan_is_ignored():
+    a = DynamicAuthority(enabled=(False, True, False), n0=0.0)
+    g = a.update([5.0, 1.0, 5.0], [5.0, 1.0, 5.0])
+    assert g[0] == 0.0 and g[2] == 0.0
+    assert math.isclose(g[1], 0.5 + 0.4 * math.tanh(0.01))
+    g = a.update([np.nan, np.nan, 0.0], [1.0, 1.0, 1.0])
+    assert math.isclose(g[1], 0.5 + 0.4 * math.tanh(0.01))
+
+
+def test_deadband_in_and_out():
+    a = DynamicAuthority(enabled=[True], n0=0.0, power_deadband=1e-3, outflow_deadband=0.0)
+    a.update([0.01], [0.05])  # 0.5 mW inflow: inside the deadband
+    assert a.n[0] == 0.0
+    a.update([0.01], [-0.05])  # 0.5 mW outflow: counted
+    assert math.isclose(a.n[0], -0.01)
+    a.update([0.1], [0.05])  # 5 mW inflow
+    assert math.isclose(a.n[0], 0.0, abs_tol=1e-15)
+
+
+def test_vectorised_laws_match_class():
+    rng = np.random.default_rng(3)
+    F, V = rng.normal(size=(500, 3)), rng.normal(size=(500, 3))
+    a = DynamicAuthority(enabled=(True, True, True), n0=0.0, n_max=1.5)
+    n = np.zeros(3)
+    for f, v in zip(F, V):
+        a.update(f, v)
+        n = update_counter(n, energy_increment(f, v, 0.001), n_max=1.5)
+    np.testing.assert_allclose(a.n, n, atol=1e-12)
+    np.testing.assert_allclose(a.gamma, dominance(n))
+
+
+def test_blend_per_axis():
+    g = np.array([0.0, 0.7, 0.9])
+    v_op = np.array([1.0, 2.0, -1.0])
+    v_ag = np.array([3.0, -1.0, 1.0])
+    np.testing.assert_allclose(blend(g, v_op, v_ag), [3.0, 0.7 * 2 - 0.3 * 1, -0.9 + 0.1])
+    np.testing.assert_allclose(blend(g, v_op, v_ag), np.diag(g) @ v_op + (np.eye(3) - np.diag(g)) @ v_ag)
+
+
+@settings(max_examples=50, deadline=None)
+@given(st.lists(st.tuples(st.floats(-10, 10), st.floats(-1, 1)), min_size=1, max_size=200),
+       st.floats(0.1, 5.0))
+def test_gamma_always_within_bounds(seq, n_max):
+    a = DynamicAuthority(enabled=[True], n_max=n_max, n0=0.0)
+    lo, hi = 0.5 - 0.4 * math.tanh(n_max), 0.5 + 0.4 * math.tanh(n_max)
+    for f, v in seq:
+        g = a.update([f], [v])[0]
+        assert lo - 1e-12 <= g <= hi + 1e-12
+        assert abs(a.n[0]) <= n_max + 1e-12
+
+
+def test_bad_parameters():
+    with pytest.raises(ValueError, match="n_max"):
+        DynamicAuthority(n_max=0)
+    with pytest.raises(ValueError, match="power_deadband"):
+        DynamicAuthority(power_deadband=-1)
+    with pytest.raises(ValueError, match="enabled"):
+        DynamicAuthority(enabled=[])

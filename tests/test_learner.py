@@ -1,0 +1,127 @@
+"""The online learner (batches, versions, NaN guard) and the GMR agent."""
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from liveteach.gmm import GMM
+from liveteach.learner import (GMRAgent, OnlineLearner, check_learning_params, contiguous_arcs,
+                               in_arcs, phase_arc)
+from liveteach.partial import partial_update
+
+TWO_PI = 2 * np.pi
+
+
+@pytest.fixture(scope="module")
+def model():
+    rng = np.random.default_rng(0)
+    s = rng.uniform(0, TWO_PI, 2000)
+    y = 0.01 * np.sin(s) + 0.0005 * rng.standard_normal(s.size)
+    return GMM(6, periodic={0: TWO_PI}).fit(np.column_stack([s, y]))
+
+
+def test_phase_arc_cases():
+    assert phase_arc([1.0, 1.5, 1.2]) == pytest.approx((1.0, 1.5))
+    a, b = phase_arc([6.2, 0.1, 0.2])  # wraps through 0
+    assert a == pytest.approx(6.2) and b == pytest.approx(0.2 + TWO_PI)
+    assert phase_arc([2.0]) == pytest.approx((2.0, 2.0))
+    m = in_arcs(np.array([6.25, 0.05, 3.0]), [(6.2, 0.2 + TWO_PI)])
+    assert m.tolist() == [True, True, False]
+
+
+def test_contiguous_arcs_split_on_time_gaps():
+    t = np.r_[np.arange(100) * 1e-3, 5 + np.arange(50) * 1e-3]
+    s = np.r_[np.linspace(1.0, 1.1, 100), np.linspace(4.0, 4.2, 50)]
+    arcs = contiguous_arcs(s, t)
+    assert len(arcs) == 2
+    assert arcs[0] == pytest.approx((1.0, 1.1)) and arcs[1] == pytest.approx((4.0, 4.2))
+
+
+@settings(max_examples=40, deadline=None)
+@given(st.lists(st.floats(-20, 20), min_size=1, max_size=60))
+def test_phase_arc_covers_all_points(ph):
+    a, b = phase_arc(ph)
+    assert 0 <= a < TWO_PI and a <= b < a + TWO_PI + 1e-12
+    assert np.all(in_arcs(np.array(ph), [(a, b + 1e-12)]))
+
+
+def test_batches_threshold_nan_and_versions(model):
+    calls = []
+
+    def fake_update(m, X, alpha):
+        calls.append(X.copy())
+        return m
+
+    ticks = iter(np.arange(0, 100, 0.5))
+    L = OnlineLearner({1: model}, batch_size=10, alpha=10.0, threshold=0.7,
+                      update=fake_update, clock=lambda: next(ticks))
+    rng = np.random.default_rng(1)
+    kept = []
+    for k in range(40):
+        t = k * 1e-3
+        s = 0.01 * k
+        g = [0.0, 0.9 if k % 3 else 0.5, 0.0]  # every third tick below the threshold
+        x = [0.0, np.nan if k == 7 else 0.001 * k, 0.0]
+        L.offer(t, s, x, g)
+        if g[1] > 0.7 and np.isfinite(x[1]):
+            kept.append((s, x[1]))
+        new = L.poll(t)
+        for v in new:
+            assert v.t_swapped == t
+    kept = np.array(kept)
+    assert L.rejected == 1
+    assert len(calls) == len(kept) // 10 == 2
+    np.testing.assert_allclose(calls[0], kept[:10])
+    np.testing.assert_allclose(calls[1], kept[10:20])
+    assert L.buffered(1) == len(kept) - 20
+    ups = L.updates(1)
+    assert [v.version for v in ups] == [1, 2]
+    assert ups[0].update_ms == pytest.approx(500.0)  # the fake clock advances 0.5 s per call
+    assert ups[0].phase_range == pytest.approx((kept[0, 0], kept[9, 0]))
+    assert all(np.isfinite(c).all() for c in calls)
+
+
+def test_real_update_equals_partial_update(model):
+    L = OnlineLearner({1: model}, batch_size=50, alpha=10.0, threshold=0.7)
+    s = np.linspace(1.0, 1.5, 50)
+    for k, sk in enumerate(s):
+        L.offer(k * 1e-3, sk, [0, 0.02, 0], [0, 0.9, 0])
+    assert L.models[1] is model  # not swapped before poll
+    (v,) = L.poll(0.05)
+    ref = partial_update(model, np.column_stack([s, np.full(50, 0.02)]), alpha=10.0)
+    np.testing.assert_allclose(v.model.means, ref.means)
+    np.testing.assert_allclose(v.model.covariances, ref.covariances)
+    assert L.models[1] is v.model and L.versions[0].model is model
+
+
+def test_agent_table_matches_gmr(model):
+    a = GMRAgent([model, model], kp=0.0)
+    s = np.random.default_rng(2).uniform(0, TWO_PI, 200)
+    direct = model.predict(s)[:, 0]
+    tab = np.array([a.reference(float(x))[0][0] for x in s])
+    np.testing.assert_allclose(tab, direct, atol=1e-7)
+    # derivative against a central difference of the GMR itself
+    h = 1e-5
+    fd = (model.predict(s + h)[:, 0] - model.predict(s - h)[:, 0]) / (2 * h)
+    der = np.array([a.reference(float(x))[1][0] for x in s])
+    np.testing.assert_allclose(der, fd, atol=2e-5)
+
+
+def test_agent_velocity_feedback_saturates(model):
+    a = GMRAgent([model], kp=10.0, v_fb_max=0.025)
+    r, d = a.reference(1.0)
+    v, _ = a.velocity(1.0, 0.5, r - 0.001)
+    assert v[0] == pytest.approx(d[0] * 0.5 + 0.01)
+    v, _ = a.velocity(1.0, 0.5, r - 0.1)
+    assert v[0] == pytest.approx(d[0] * 0.5 + 0.025)
+
+
+def test_bad_learning_parameters(model):
+    with pytest.raises(ValueError, match="batch_size=3 is below the number of model components"):
+        OnlineLearner({1: model}, batch_size=3)
+    with pytest.raises(ValueError, match="threshold"):
+        check_learning_params(3000, 10.0, 0.95)
+    with pytest.raises(ValueError, match="threshold"):
+        check_learning_params(3000, 10.0, 0.1)
+    with pytest.raises(ValueError, match="alpha"):
+        check_learning_params(3000, -1.0, 0.7)

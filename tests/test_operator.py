@@ -1,0 +1,116 @@
+"""The simulated operator: the task plan, the demonstration, supervision behaviour."""
+import numpy as np
+import pytest
+
+from liveteach.scenarios import peg_in_hole as P
+from liveteach.sim.operator import (OperatorParams, PlanTrajectory, SimulatedOperator, TaskPlan,
+                                    demonstrate, min_jerk)
+from liveteach.sim.rig import HOLE_CENTERS, SimulatedRig
+
+
+def test_min_jerk_profile():
+    assert min_jerk(0.0) == (0.0, 0.0) and min_jerk(1.0)[0] == pytest.approx(1.0)
+    f, df = min_jerk(0.5)
+    assert f == pytest.approx(0.5) and df == pytest.approx(30 * 0.25 * 0.25)
+
+
+def test_plan_is_continuous_and_visits_holes_clockwise():
+    plan = TaskPlan()
+    segs, period = plan.waypoints()
+    assert period == pytest.approx(plan.period)
+    traj = PlanTrajectory(segs, period)
+    t = np.arange(0, period, 1e-3)
+    pos = np.array([traj(x)[0] for x in t])
+    assert np.max(np.abs(np.diff(pos, axis=0))) < 2e-4  # continuous at 1 kHz
+    np.testing.assert_allclose(pos[0], pos[-1], atol=1e-6)  # starts and ends above hole 1
+    # velocity is the derivative of position
+    vel = np.array([traj(x)[1] for x in t])
+    np.testing.assert_allclose(vel[1:-1], (pos[2:] - pos[:-2]) / 2e-3, atol=2e-3)
+    # the insertions come in visiting order 1, 2, 3, 4
+    down = pos[:, 1] < -0.005
+    first = [np.flatnonzero(down & ((pos[:, 0] - cx) ** 2 + (pos[:, 2] - cz) ** 2 < 1e-6))[0]
+             for cx, cz in HOLE_CENTERS]
+    assert first == sorted(first)
+    with pytest.raises(ValueError, match="segments"):
+        TaskPlan(segments=(1, 2, 3))
+
+
+def test_demonstration_inserts_into_every_hole_with_human_variability():
+    rig = SimulatedRig()
+    t1, x1, T1 = demonstrate(rig, TaskPlan(), OperatorParams(), np.random.default_rng(1))
+    t2, x2, T2 = demonstrate(rig, TaskPlan(), OperatorParams(), np.random.default_rng(2))
+    assert len(t1) == int(round(T1 / 1e-3)) and T1 != T2  # timing jitter
+    assert abs(T1 - TaskPlan().period) < 0.15 * TaskPlan().period
+    for cx, cz in HOLE_CENTERS:
+        near = (x1[:, 0] - cx) ** 2 + (x1[:, 2] - cz) ** 2 < 0.001 ** 2
+        assert -x1[near, 1].min() > 0.008  # at least 8 mm into each hole
+    assert x1[:, 1].max() < 0.03
+
+
+@pytest.fixture(scope="module")
+def runs():
+    plan = TaskPlan()
+    t, X, T = P.record_demonstration(0, plan)
+    models, _ = P.fit_models(t, X, T)
+
+    def run(blocked, coupling):
+        # one cycle, caps on from the start (the person knows): the first 8 s cover hole 1 and 2
+        log = P.supervise(models, T, cycles=1, blocked=blocked, cap_time=0.0, coupling=coupling,
+                          learning=True, plan=plan, seed=5)
+        return log
+
+    return {"open": run((), True), "blocked": run((1,), True), "blocked_nc": run((1,), False)}
+
+
+def test_yields_when_the_agent_does_what_it_intends(runs):
+    log = runs["open"]
+    assert log.operator.log.interventions == []
+    assert log.gamma[:, 1].max() < 0.5
+    # it follows the agent: slave within a few mm of the reference all along
+    assert np.max(np.abs(log.slave[:, 1] - log.ref[:, 1])) < 0.004
+
+
+def test_pushes_over_a_blocked_hole_and_hands_back(runs):
+    log = runs["blocked"]
+    iv = log.operator.log.interventions
+    assert len(iv) == 1 and iv[0][2] == 1 and iv[0][3] == "anticipated"
+    assert log.gamma[:, 1].max() > 0.8
+    # the slave never reaches the cap (3 mm high) while the agent's reference goes into the hole
+    near = (log.slave[:, 0] - HOLE_CENTERS[0, 0]) ** 2 + (log.slave[:, 2] - HOLE_CENTERS[0, 1]) ** 2 \
+        < 0.002 ** 2
+    assert log.ref[near, 1].min() < 0 and log.slave[near, 1].min() > 0.005
+    # authority is back with the agent before the next insertion (hole 2)
+    assert log.gamma[log.t > iv[0][1] + 2.0, 1].min() < 0.2
+    # hand force within the person's limit
+    assert np.abs(log.hand).max() <= OperatorParams().force_limit + 1e-9
+
+
+def test_without_coupling_it_relies_on_vision(runs):
+    a, b = runs["blocked"], runs["blocked_nc"]
+    assert len(b.operator.log.interventions) >= 1
+    # the same person reacts later without the haptic channel
+    assert b.operator.log.interventions[0][0] > a.operator.log.interventions[0][0]
+
+
+def test_cap_becomes_known_after_reaction_time():
+    op = SimulatedOperator(OperatorParams(cap_reaction=0.5), True, np.random.default_rng(0))
+    rig = SimulatedRig()
+    op.cap_placed(2, 0.0)
+    for _ in range(499):
+        op.act(rig.read())
+        rig.step()
+    assert op.known_blocked == set()
+    for _ in range(3):
+        op.act(rig.read())
+        rig.step()
+    assert op.known_blocked == {2}
+
+
+def test_sampled_people_differ_within_bounds():
+    a = OperatorParams.sample(np.random.default_rng(0))
+    b = OperatorParams.sample(np.random.default_rng(1))
+    assert a != b
+    base = OperatorParams()
+    for name in base.__dataclass_fields__:
+        v0 = getattr(base, name)
+        assert 0.74 * v0 <= getattr(a, name) <= 1.26 * v0 or v0 == 0
