@@ -16,9 +16,10 @@ the point is a shift of the mean the other way, so the shifted log-densities com
 features with coefficients of the shifted means, and each (k, n) takes the value of its own shift
 (a mask). The moments are split by the same masks and shifted back in closed form.
 
-Precision: the data are centred (non-periodic dimensions on their mean, periodic ones on P/2)
-before the features are formed, so the quadratic terms cancel only to the extent of (distance from
-the data's centre / component spread)^2, about 1e-12 relative for motion data.
+Precision: the data are centred (non-periodic dimensions on their mean, periodic ones on P/2, or
+with ``centre_arc`` on the middle of the arc the data cover) before the features are formed, so
+the quadratic terms cancel only to the extent of (distance from the data's centre / component
+spread)^2, about 1e-12 relative for motion data.
 """
 from __future__ import annotations
 
@@ -105,9 +106,13 @@ class Design:
     Attributes
     ----------
     centre : array, shape (D,)
-    Z : array, shape (N, D), ``X - centre``
+    Z : array, shape (N, D), ``X - centre`` (periodic columns wrapped), a view of ``Phi``
     Phi : array, shape (F, N), the quadratic features, ``F = 1 + D + D (D + 1) / 2``
     pairs : list of (i, j), i <= j, the order of the quadratic rows
+    sorted_dim : int or None
+        With one periodic dimension, that dimension: the columns of ``Phi`` are sorted along it.
+    order : array of int or None
+        The permutation of the rows of X into the columns of ``Phi`` (None: the identity).
     """
 
     def __init__(self, X: np.ndarray, periodic: Mapping[int, float], centre_arc: bool = False):
