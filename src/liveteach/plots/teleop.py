@@ -85,7 +85,7 @@ def fig4(path, t, gamma, y_op, y_agent, y_slave, period, cycles, threshold, arcs
     cycles : int
     threshold : float
     arcs : list of (start, end)
-        Phase ranges of the updates, shaded in every cycle.
+        Modified phase ranges (radians), shaded in every cycle.
     cap_time : float, optional
         When the caps went on (s).
     """
@@ -120,7 +120,8 @@ def fig4(path, t, gamma, y_op, y_agent, y_slave, period, cycles, threshold, arcs
             axs[1].text(c * period + a / TWO_PI * period, axs[1].get_ylim()[1], f" {c + 1}",
                         va="top", fontsize=9)
     axs[1].legend(loc="lower right", fontsize=8)
-    title = "Dominance and trajectories; grey: phase ranges modified by the updates"
+    title = ("Dominance and trajectories; grey: phase ranges the operator modified (dominance "
+             "above the threshold)")
     if cap_time is not None:
         title += "; dotted: caps placed"
     axs[0].set_title(title, fontsize=10)

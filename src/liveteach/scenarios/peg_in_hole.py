@@ -331,13 +331,27 @@ def hole_depths_mm(ref: np.ndarray) -> list[float | None]:
     return out
 
 
-def workload_measures(log: RunLog) -> dict:
-    """The operator's effort in one run: positive work, time in control, peak force, interventions."""
+def workload_measures(log: RunLog, blocked=()) -> dict:
+    """The operator's effort in one run, and how often the peg hit a cap.
+
+    Returns
+    -------
+    dict with ``operator_work_J`` (sum over ticks of the positive part of the hand's power on the
+    handle, ``F . v``, times dT), ``time_in_control_s`` (time with y dominance > 0.5),
+    ``peak_force_N`` (largest hand-force norm), ``interventions`` (pushes the person decided on)
+    and ``cap_contact_s`` (time the peg pressed on a cap with more than 0.5 N: task errors).
+    """
     power = np.sum(log.hand * log.master_vel, axis=1)
+    on_cap = np.zeros(len(log.t), dtype=bool)
+    for h in blocked:
+        cx, cz = HOLE_CENTERS[h - 1]
+        near = (log.slave[:, 0] - cx) ** 2 + (log.slave[:, 2] - cz) ** 2 < 0.009 ** 2
+        on_cap |= near & (np.linalg.norm(log.contact, axis=1) > 0.5)
     return {"operator_work_J": float(np.sum(np.maximum(power, 0.0)) * TIMESTEP),
             "time_in_control_s": float(np.sum(log.gamma[:, DAD_AXIS] > 0.5) * TIMESTEP),
             "peak_force_N": float(np.max(np.linalg.norm(log.hand, axis=1))),
-            "interventions": int(len(log.operator.log.interventions))}
+            "interventions": int(len(log.operator.log.interventions)),
+            "cap_contact_s": float(np.sum(on_cap) * TIMESTEP)}
 
 
 def _stats(values) -> dict:
@@ -360,7 +374,7 @@ def run_workload(models, period, blocked, *, operators: int, cycles: int, batch_
                             alpha=alpha, threshold=threshold, op_params=params,
                             seed=seed * 1000 + 100 + j, plan=plan, progress=progress,
                             label=f"workload {cond} #{j + 1}")
-            m = workload_measures(log)
+            m = workload_measures(log, blocked)
             m["updates"] = len(log.learner.updates()) if log.learner else 0
             per.append(m)
         out[cond] = {key: _stats([p[key] for p in per]) for key in per[0]}
