@@ -156,7 +156,7 @@ def fig5(path, workload: dict, n_operators: int, n_cycles: int) -> None:
         hi = np.array([workload[c][key]["max"] for c in conds]) - mean
         ax.bar(x, mean, yerr=[lo, hi], capsize=5, color=["C7", "C1", "C2"][:len(conds)])
         ax.set_xticks(x)
-        ax.set_xticklabels([labels.get(c, c) for c in conds], fontsize=8)
+        ax.set_xticklabels([labels.get(c, c) for c in conds], fontsize=7)
         ax.set_title(name, fontsize=10)
     fig.suptitle("Operator workload, modified task (blocked hole), physical measures", fontsize=11)
     fig.text(0.5, 0.01, f"Mean and min/max over {n_operators} simulated operators, {n_cycles} "
