@@ -49,18 +49,41 @@ def demonstration(seconds: float = 30.0, period: float = 10.0, D: int = 2, seed:
     return np.c_[tuple(cols)]
 
 
+def machine_rates(repeats: int = 5) -> tuple[float, float]:
+    """This machine's dgemm rate (FLOP/s, 600 x 600 products) and numpy exp rate (exp/s)."""
+    a = np.random.default_rng(0).random((600, 600))
+    gemm_ms, _ = median_spread(lambda: a @ a, repeats)
+    x = -np.random.default_rng(1).random(1_000_000) * 50
+    exp_ms, _ = median_spread(lambda: np.exp(x), repeats)
+    return 2 * 600 ** 3 / (gemm_ms * 1e-3), 1e6 / (exp_ms * 1e-3)
+
+
+def partial_update_work(N: int, K: int, D: int) -> tuple[float, float]:
+    """Floating-point operations and exps one partial update must do (N points, K components).
+
+    The two log-density sets (joint and phase marginal) over F = 1 + D + D(D+1)/2 quadratic
+    features: 2 * (2K) * F * N; the weighted moments: 2 * K * F * N; about 6 passes of 2K * N
+    for clipping, normalising and summing. Exps: one per (component, point) per set, 2 K N.
+    """
+    F = 1 + D + D * (D + 1) // 2
+    flops = 2 * (2 * K) * F * N + 2 * K * F * N + 6 * 2 * K * N
+    return float(flops), float(2 * K * N)
+
+
 def partial_rows(repeats: int) -> list[dict]:
     import liveteach as lt
     from sklearn.mixture import GaussianMixture
     rows = []
+    gemm_rate, exp_rate = machine_rates()
     for D in (2, 4):
         X = demonstration(10.0, D=D)
         model = lt.GMM(15, periodic={0: TWO_PI}).fit(X)
         model.predict(1.0)  # the control loop has the GMR terms cached already
         rng = np.random.default_rng(1)
         for label, lo, hi in (("fifth of the cycle", 0.5, 0.5 + TWO_PI / 5),
-                              ("whole cycle", 0.0, TWO_PI)):
-            s = np.sort(rng.uniform(lo, hi, 3000))
+                              ("whole cycle", 0.0, TWO_PI),
+                              ("fifth of the cycle across phase 0", -TWO_PI / 10, TWO_PI / 10)):
+            s = np.sort(rng.uniform(lo, hi, 3000)) % TWO_PI
             batch = np.c_[s, model.predict(s) + 0.01]
             ours = median_spread(lambda: lt.partial_update(model, batch, alpha=10.0), repeats, 5)
             sk = GaussianMixture(15, covariance_type="full", reg_covar=model.reg_covar,
@@ -72,8 +95,14 @@ def partial_rows(repeats: int) -> list[dict]:
                 with warnings.catch_warnings():
                     warnings.simplefilter("ignore")
                     sk.fit(batch)
+            flops, exps = partial_update_work(3000, 15, D)
+            floor_ms = (flops / gemm_rate + exps / exp_rate) * 1e3
             rows.append(_row(f"partial_update N=3000 K=15 D={D}, batch over {label}", ours,
-                             "sklearn GaussianMixture one warm EM step", median_spread(peer, repeats)))
+                             "sklearn GaussianMixture one warm EM step", median_spread(peer, repeats),
+                             note=f"floor {floor_ms:.3f} ms ({flops / 1e6:.2f} MFLOP at "
+                                  f"{gemm_rate / 1e9:.0f} GFLOP/s + {exps / 1e3:.0f}k exp at "
+                                  f"{exp_rate / 1e9:.2f} G/s): {100 * floor_ms / ours[0]:.0f}% "
+                                  f"of this machine's rate"))
     return rows
 
 
