@@ -60,6 +60,8 @@ POWER_DEADBAND = 5e-4
 OUTFLOW_DEADBAND = POWER_DEADBAND
 #: counter clamp (see liveteach.authority): gamma in [0.138, 0.862]
 N_MAX = 1.5
+#: runs of recorded ticks closer than this (s) belong to one intervention (one modified region)
+MERGE_GAP_S = 0.5
 CONTROL_RADIUS_MM = 2.0  #: lateral distance from a hole centre that counts as "at the hole"
 CONDITIONS = ("shared_teleoperation", "incremental_no_coupling", "incremental_coupling")
 
@@ -298,7 +300,8 @@ def measure_run(log: RunLog, agent0: GMRAgent, blocked, threshold: float) -> dic
     holes = [{"hole": h + 1, "blocked": (h + 1) in blocked, "depth_first_cycle_mm": d_first[h],
               "depth_last_cycle_mm": d_last[h]} for h in range(4)]
     rec = log.gamma[:, DAD_AXIS] > threshold
-    arcs = contiguous_arcs(log.phase[rec], log.t[rec])
+    # one intervention is one region even if the dominance dips under the threshold for a moment
+    arcs = contiguous_arcs(log.phase[rec], log.t[rec], gap=MERGE_GAP_S)
     grid = agent0.phases
     y0 = agent0.table(DAD_AXIS)
     y1 = GMRAgent([log.learner.models[DAD_AXIS]]).table(0)

@@ -209,8 +209,8 @@ class OperatorParams:
         from the blocked hole before the person judges the agent has moved on and hands back.
     """
 
-    push_stiffness: float = 300.0
-    push_damping: float = 6.0
+    push_stiffness: float = 600.0
+    push_damping: float = 10.0
     yield_stiffness: float = 0.0
     yield_damping: float = 4.0
     yield_lag: float = 0.15
