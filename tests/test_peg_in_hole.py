@@ -88,7 +88,7 @@ def fitted():
     return plan, models, T, agent0, P.cap_time_after_last_insertion(agent0, T, plan)
 
 
-@pytest.mark.parametrize("blocked", [(3,), (2, 4)])
+@pytest.mark.parametrize("blocked", [(3,), (2, 4), (1, 3)])
 def test_other_blocked_holes(fitted, blocked):
     plan, models, T, agent0, cap_t = fitted
     log = P.supervise(models, T, cycles=3, blocked=blocked, cap_time=cap_t, plan=plan, seed=0)
