@@ -13,11 +13,14 @@ The operator is a human model, not a replay of the answer:
   cap is put on.
 - **Intention: the task as it currently is.** The operator knows the task (insert the peg in every
   open hole, clockwise) and which holes it has seen blocked. It does not replay a trajectory of
-  the answer: while supervising it yields to the agent and only watches for a conflict with the
-  task, namely the slave being over a hole it knows is blocked and (as perceived) about to go
-  down. It then pushes: its hand drives the handle so that the slave rises ``raise_height`` above
-  the transit height and stays there, correcting from delayed vision (feed-forward from the
-  handle, plus an integral of the seen error).
+  the answer: while supervising it yields to the agent and only acts on a conflict with the
+  task, the slave over a hole it knows is blocked. While it expects the agent to insert there
+  (it saw it do so; and always when it knows the agent does not learn) it pushes as soon as the
+  slave has arrived over that hole; once it has corrected the agent there and expects it to
+  have learned, it only watches and pushes if it perceives the agent heading down (felt through
+  the handle with coupling, seen without). A push drives the handle so that the slave rises
+  ``raise_height`` above the transit height and stays there, correcting from delayed vision
+  (feed-forward from the handle, plus an integral of the seen error).
 - **Handing back.** The person hands back once the agent has moved on from the blocked hole:
   with coupling it feels the handle being carried sideways (the agent alone drives x and z, and
   the coupling makes the handle follow), without coupling it must see the slave move away. With
