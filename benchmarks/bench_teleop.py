@@ -1,0 +1,100 @@
+"""Benchmarks of the teleoperation loop: one control tick, and the whole default scenario.
+
+The tick is what runs at 1 kHz, without the world's physics step: the phase, the agent (GMR
+reference of the three axes, tabulated at each model swap; and, as a variant, three direct scalar
+GMR queries), DAD, the velocity blend, the coupling force, and the learner's offer of the sample.
+The peer is the same tick written as users glue it today, with gmr's ``GMM.predict`` for the
+three axes. The scenario row runs ``run_peg_in_hole`` with its defaults (workload included) and
+reports simulated seconds per wall second.
+"""
+from __future__ import annotations
+
+import tempfile
+import time
+
+import numpy as np
+
+from bench_gmm import demonstration, median_spread, _row
+
+TWO_PI = 2 * np.pi
+
+
+def _models():
+    import liveteach as lt
+    X = demonstration(10.0, D=2)
+    return [lt.GMM(20, periodic={0: TWO_PI}).fit(np.c_[X[:, 0], X[:, 1] + 0.01 * a])
+            for a in range(3)]
+
+
+def tick_rows(repeats: int) -> list[dict]:
+    from gmr import GMM as GmrGMM
+    from liveteach.authority import DynamicAuthority
+    from liveteach.coupling import KinestheticCoupling
+    from liveteach.learner import GMRAgent, OnlineLearner
+    models = _models()
+    agent = GMRAgent(models)
+    auth = DynamicAuthority(enabled=(False, True, False), dt=1e-3)
+    coup = KinestheticCoupling(enabled=True)
+    learner = OnlineLearner({1: models[1]}, 3000, 10.0, 0.7)
+    rate = TWO_PI / 18.6
+    rng = np.random.default_rng(0)
+    x = np.array([0.0, 0.015, 0.0])
+    f_hand = rng.normal(scale=0.2, size=(1000, 3))
+    v_m = rng.normal(scale=0.01, size=(1000, 3))
+    f_c = np.zeros(3)
+    peers = [GmrGMM(20, priors=m.priors, means=m.means, covariances=m.covariances)
+             for m in models]
+    idx = np.array([0])
+    state = {"k": 0}
+
+    def tick_tabulated():
+        k = state["k"] = (state["k"] + 1) % 1000
+        t = k * 1e-3
+        s = (rate * t) % TWO_PI
+        v_a, ref = agent.velocity(s, rate, x)
+        gamma = auth.update(f_hand[k], v_m[k])
+        v_cmd = gamma * v_m[k] + (1.0 - gamma) * v_a
+        f_m = coup(gamma, v_a, v_m[k], f_c)
+        learner.offer(t, s, x, gamma)
+        return v_cmd, f_m
+
+    def tick_direct(predict):
+        k = state["k"] = (state["k"] + 1) % 1000
+        t = k * 1e-3
+        s = (rate * t) % TWO_PI
+        ref = np.array([predict(a, s) for a in range(3)])
+        v_a = 10.0 * (ref - x)
+        gamma = auth.update(f_hand[k], v_m[k])
+        v_cmd = gamma * v_m[k] + (1.0 - gamma) * v_a
+        f_m = coup(gamma, v_a, v_m[k], f_c)
+        learner.offer(t, s, x, gamma)
+        return v_cmd, f_m
+
+    ours_direct = lambda: tick_direct(lambda a, s: models[a].predict(s)[0])
+    peer_direct = lambda: tick_direct(lambda a, s: peers[a].predict(idx, np.array([[s]]))[0, 0])
+    peer = median_spread(peer_direct, repeats, 100)
+    return [
+        _row("one control tick (phase, tabulated GMR x3, DAD, blend, coupling, learner offer)",
+             median_spread(tick_tabulated, repeats, 1000), "same tick with gmr predict x3", peer),
+        _row("one control tick with three direct scalar GMR queries", median_spread(
+            ours_direct, repeats, 1000), "same tick with gmr predict x3", peer),
+    ]
+
+
+def scenario_rows() -> list[dict]:
+    from liveteach.scenarios.peg_in_hole import run_peg_in_hole
+    with tempfile.TemporaryDirectory() as d:
+        t0 = time.perf_counter()
+        s = run_peg_in_hole(d, progress=False)
+        wall = time.perf_counter() - t0
+    sim = s["timing"]["simulated_s"]
+    return [{"name": "default peg-in-hole scenario (demo, fit, 3 cycles, workload 3x3x3 cycles)",
+             "ours_ms_median": wall * 1e3, "ours_ms_spread": 0.0, "peer": "real time",
+             "peer_ms_median": sim * 1e3, "ratio": wall / sim,
+             "note": f"{sim:.0f} simulated s in {wall:.1f} wall s: {sim / wall:.1f}x faster than "
+                     f"real time"}]
+
+
+def run(repeats: int = 15) -> list[dict]:
+    """Tick rows and the scenario row (see the module docstring)."""
+    return tick_rows(repeats) + scenario_rows()
