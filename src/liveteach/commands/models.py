@@ -43,8 +43,13 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("-o", "--output", required=True, help="PNG to write")
     p.set_defaults(func=_plot)
 
-    p = sub.add_parser("demo", help="the main job: run the default experiment into --out")
+    p = sub.add_parser("demo", help="the main job: the default peg-in-hole experiment and the "
+                                     "library demo, into --out",
+                       description="Runs `liveteach peg-in-hole` with its defaults into OUT "
+                                   "(fig3-5, table1.md, summary.json, models) and the GMM "
+                                   "library demo (fit, mini-batch updates) into OUT/model_demo.")
     p.add_argument("--out", default="results", help="output folder (default: results)")
+    p.add_argument("--no-progress", action="store_true", help="no progress bar")
     p.set_defaults(func=_demo)
 
 
@@ -108,7 +113,26 @@ def _plot(args) -> int:
 
 
 def _demo(args) -> int:
+    from pathlib import Path
+
     from ..scenarios.model_demo import run_model_demo
-    summary = run_model_demo(args.out)
-    print(f"wrote {args.out}/: {', '.join(summary['files'])}", file=sys.stderr)
+    from ..scenarios.peg_in_hole import run_peg_in_hole
+    out = Path(args.out)
+    s = run_peg_in_hole(out, progress=not args.no_progress)
+    lib = run_model_demo(out / "model_demo")
+    def mm(v):
+        return "n/a" if v is None else f"{v:.1f}"
+    holes = ", ".join(f"hole {h['hole']}{' (blocked)' if h['blocked'] else ''}: "
+                      f"{mm(h['depth_first_cycle_mm'])} -> {mm(h['depth_last_cycle_mm'])} mm"
+                      for h in s["holes"])
+    print(f"peg-in-hole: depth of the agent's reference below the plate, first -> last cycle: "
+          f"{holes}; locality {s['locality_rms_mm']:.2f} mm RMS; {s['updates']} update(s), "
+          f"median {s['update_ms']['median']:.2f} ms; "
+          f"{s['timing']['faster_than_real_time']:.0f}x faster than real time")
+    print(f"library demo: replay RMS {lib['replay_rms_mm']:.2f} mm; after 3 updates the rest of "
+          f"the cycle moved {lib['updates']['update']['rms_change_outside_mm']:.2f} mm RMS "
+          f"(seed M-step), {lib['updates']['keep']['rms_change_outside_mm']:.2f} mm "
+          f"(input_marginal='keep')")
+    print(f"wrote {out}/ (fig3.png, fig4.png, fig5.png, table1.md, summary.json, models/) and "
+          f"{out / 'model_demo'}/", file=sys.stderr)
     return 0
