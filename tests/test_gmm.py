@@ -238,3 +238,35 @@ def test_degenerate_identical_points():
     X = np.tile([[1.0, 0.02]], (50, 1))
     m = lt.GMM(3, periodic={0: TWO_PI}).fit(X)
     assert np.all(np.isfinite(m.means)) and np.all(np.linalg.eigvalsh(m.covariances) > 0)
+
+
+def test_two_periodic_dimensions_em_step_against_brute_force():
+    """Two periodic dimensions (the general mask path): EM step equals explicit wrapping."""
+    from scipy.stats import multivariate_normal
+    periodic = {0: TWO_PI, 2: 1.0}
+    m = _random_model(8, K=3, D=3, periodic=periodic)
+    rng = np.random.default_rng(9)
+    X = np.c_[rng.uniform(0, TWO_PI, 200), rng.normal(size=200), rng.uniform(0, 1, 200)]
+    new = m.em_step(X)
+    K, N = 3, 200
+    unwrapped = np.empty((K, N, 3))
+    logp = np.empty((K, N))
+    for k in range(K):
+        for i in range(N):
+            d = X[i] - m.means[k]
+            for dim, P in periodic.items():
+                d[dim] = (d[dim] + P / 2) % P - P / 2
+            unwrapped[k, i] = m.means[k] + d
+            logp[k, i] = np.log(m.priors[k]) + multivariate_normal(
+                m.means[k], m.covariances[k]).logpdf(unwrapped[k, i])
+    r = np.exp(logp - logp.max(0))
+    r /= r.sum(0)
+    for k in range(K):
+        nk = r[k].sum()
+        mu = (r[k, :, None] * unwrapped[k]).sum(0) / nk
+        c = ((r[k, :, None] * (unwrapped[k] - mu)).T @ (unwrapped[k] - mu)) / nk \
+            + m.reg_covar * np.eye(3)
+        for dim, P in periodic.items():
+            mu[dim] %= P
+        np.testing.assert_allclose(new.means[k], mu, rtol=1e-9, atol=1e-10)
+        np.testing.assert_allclose(new.covariances[k], c, rtol=1e-9, atol=1e-11)
