@@ -35,6 +35,7 @@ from scipy.special import logsumexp
 
 from . import io as _io
 from .gaussian import LOG_2PI, NotPositiveDefiniteError, check_finite_2d, symmetrize
+from .gmm import GMM
 from .hmm_numerics import (emission_factors, emissions, forward_backward,
                            forward_backward_batch, forward_log_likelihood,
                            mixture_responsibilities)
@@ -282,7 +283,6 @@ class HMM:
         self._prec = prec
         with np.errstate(divide="ignore"):
             self._log_weights = np.log(self._params[2])
-        self._gmr = None
 
     def _require_fitted(self):
         if self._params is None:
@@ -655,22 +655,6 @@ class HMM:
             p[t] = p[t - 1] @ self.transmat
         return p
 
-    def _gmr_terms(self):
-        if self._gmr is not None:
-            return self._gmr
-        S, M, D = self.means.shape
-        td = self.time_dim
-        out = np.array([d for d in range(D) if d != td])
-        mu = self.means.reshape(S * M, D)
-        cov = self.covariances.reshape(S * M, D, D)
-        var_t = cov[:, td, td]
-        slope = cov[:, out, td] / var_t[:, None]  # Sigma_ot / sigma_tt, (SM, O)
-        cond = symmetrize(cov[:, out[:, None], out[None, :]]
-                          - slope[:, :, None] * cov[:, td, out][:, None, :])
-        self._gmr = dict(out=out, mu_t=mu[:, td].copy(), var_t=var_t, mu_o=mu[:, out], slope=slope,
-                         cond=cond)
-        return self._gmr
-
     def state_weights(self, n_steps: int | None = None) -> np.ndarray:
         """Prior weight of each state in the regression: its expected share of the frames.
 
@@ -721,9 +705,9 @@ class HMM:
             raise ValueError("give n_steps or rate, not both")
         span = self.time_span
         if span is None:
-            g = self._gmr_terms()
-            half = np.sqrt(3.0 * g["var_t"])
-            span = (float(np.min(g["mu_t"] - half)), float(np.max(g["mu_t"] + half)))
+            mu_t = self.means[:, :, self.time_dim]
+            half = np.sqrt(3.0 * self.covariances[:, :, self.time_dim, self.time_dim])
+            span = (float(np.min(mu_t - half)), float(np.max(mu_t + half)))
         t0, full = span[0], span[1] - span[0]
         if duration is None:
             duration = full
@@ -814,26 +798,23 @@ class HMM:
             return X, symmetrize(second - X[:, :, None] * X[:, None, :])
         times = self.generation_times(n_steps, duration, rate)
         tau = np.linspace(0.0, 1.0, len(times)) if self.normalize_time else times
-        g = self._gmr_terms()
-        w = self.state_weights(len(times))
-        with np.errstate(divide="ignore"):
-            log_prior = (np.log(w)[:, None] + self._log_weights).reshape(-1)
-        dt = tau[None, :] - g["mu_t"][:, None]                                # (SM, n)
-        log_h = (log_prior - 0.5 * (LOG_2PI + np.log(g["var_t"])))[:, None] \
-            - 0.5 * dt ** 2 / g["var_t"][:, None]
-        log_h -= log_h.max(axis=0, keepdims=True)
-        h = np.exp(log_h)
-        h /= h.sum(axis=0, keepdims=True)                                     # (SM, n)
-        m = g["mu_o"][:, None, :] + dt[:, :, None] * g["slope"][:, None, :]   # (SM, n, O)
-        x = np.einsum("kn,kno->no", h, m)
-        X = np.empty((len(times), self.n_dims))
+        # GMR over time (GMM.predict) with each state's Gaussians weighted by the state's share
+        # of the frames times its mixture weights; states with no share drop out.
+        S, M, D = self.means.shape
+        priors = (self.state_weights(len(times))[:, None] * self.weights).reshape(-1)
+        keep = priors > 0
+        regressor = GMM.from_params(priors[keep] / priors[keep].sum(),
+                                    self.means.reshape(S * M, D)[keep],
+                                    self.covariances.reshape(S * M, D, D)[keep],
+                                    reg_covar=self.reg_covar)
+        out = [d for d in range(D) if d != self.time_dim]
+        X = np.empty((len(times), D))
         X[:, self.time_dim] = times
-        X[:, g["out"]] = x
         if not return_cov:
+            X[:, out] = regressor.predict(tau, in_dims=(self.time_dim,))
             return X
-        cov = np.einsum("kn,koq->noq", h, g["cond"]) + np.einsum("kn,kno,knq->noq", h, m, m)
-        cov -= x[:, :, None] * x[:, None, :]
-        return X, symmetrize(cov)
+        X[:, out], cov = regressor.predict(tau, in_dims=(self.time_dim,), return_cov=True)
+        return X, cov
 
     def refine(self, new_demo, forgetting: float = 0.5, align: str | None = None) -> "HMM":
         """Incremental refinement with a forgetting factor (report, section 3; DESIGN decision 10).
