@@ -84,3 +84,25 @@ def test_loop_stops_early_and_bad_parameters():
         SimClock(0)
     with pytest.raises(ValueError, match="latency_ticks"):
         UpdateWorker(add, [], latency_ticks=0)
+
+
+def test_prepare_runs_on_the_worker_and_failures_are_reported():
+    import threading as th
+    where = []
+
+    def prepare(model):
+        where.append(th.current_thread().name)
+        if model == [3.0]:
+            raise ValueError("model gives a non-finite reference")
+        return len(model)
+
+    worker = UpdateWorker(lambda m, b: [float(b[0])], [], threaded=True, prepare=prepare)
+    worker.submit(np.array([1.0]), 0)
+    worker.drain()
+    rec = worker.poll(1)
+    assert rec.prepared == 1 and where == ["liveteach-learner"]
+    worker.submit(np.array([3.0]), 2)
+    worker.drain()
+    assert worker.poll(3) is None and "non-finite reference" in worker.errors[-1].error
+    assert worker.model == [1.0]
+    worker.close()

@@ -245,6 +245,7 @@ class UpdateRecord:
     exceeded_latency : simulated time only: the measured update took longer than the assumed
         ``latency_ticks``
     traceback : str, for a failed update
+    prepared : what the worker's ``prepare`` hook returned for this model
     """
 
     batch_id: int
@@ -257,6 +258,7 @@ class UpdateRecord:
     info: Any = None
     exceeded_latency: bool = False
     traceback: str | None = None
+    prepared: Any = None
 
 
 class UpdateWorker:
@@ -273,11 +275,15 @@ class UpdateWorker:
     latency_ticks : int
         Ticks between submission and publication in simulated time, >= 1.
     on_swap : callable(record), optional
-        Called in the loop's thread when a model is swapped in.
+        Called in the loop's thread when a model is swapped in; keep it cheap (a pointer swap).
+    prepare : callable(model) -> anything, optional
+        Called on the worker right after each update; its result is stored as ``record.prepared``
+        (for instance the agent's tabulated reference), so that the swap itself costs nothing
+        inside a tick.
     """
 
     def __init__(self, update: Callable, model, threaded: bool = False, latency_ticks: int = 1,
-                 on_swap: Callable | None = None):
+                 on_swap: Callable | None = None, prepare: Callable | None = None):
         if int(latency_ticks) < 1:
             raise ValueError(f"latency_ticks must be >= 1, got {latency_ticks!r}")
         self.update = update
@@ -286,6 +292,7 @@ class UpdateWorker:
         self.threaded = bool(threaded)
         self.latency_ticks = int(latency_ticks)
         self.on_swap = on_swap
+        self.prepare = prepare
         self.records: list[UpdateRecord] = []
         self.errors: list[UpdateRecord] = []
         self.stats: TickStats | None = None
@@ -369,7 +376,18 @@ class UpdateWorker:
             rec.traceback = traceback.format_exc()
             self.records.append(rec)
             return rec
-        rec = UpdateRecord(bid, tick, (time.perf_counter() - t0) * 1e3, new, info=info)
+        prepared = None
+        if self.prepare is not None:
+            try:
+                prepared = self.prepare(new)
+            except Exception as e:
+                rec = UpdateRecord(bid, tick, (time.perf_counter() - t0) * 1e3, None,
+                                   f"{type(e).__name__} while preparing the model: {e}",
+                                   info=info, traceback=traceback.format_exc())
+                self.records.append(rec)
+                return rec
+        rec = UpdateRecord(bid, tick, (time.perf_counter() - t0) * 1e3, new, info=info,
+                           prepared=prepared)
         self._latest = new
         self.records.append(rec)
         return rec
