@@ -1,0 +1,308 @@
+"""Safety laws of the teleoperation loop: safe hand-back on stale master data, device limits, a
+workspace clamp. Plain numpy arrays in and out; nothing here knows models or worlds.
+
+Device limits (documented values, SI units)
+-------------------------------------------
+- :data:`OMNI_MAX_FORCE` = 3.3 N: the PHANToM Omni's peak force, the limit of the force displayed
+  on the master (applied to the norm of the force vector, so the direction is kept).
+- :data:`PREMIUM_MAX_VELOCITY` = 0.5 m/s: the speed the slave (a PHANToM Premium 1.5A) is
+  commanded at most (norm of the velocity vector). The vendor lists force and workspace, not a
+  speed; 0.5 m/s is well above any speed of the task (tens of mm/s) and keeps a runaway command
+  from slamming the peg into the plate.
+
+Safe hand-back (:class:`MasterWatchdog`, :class:`SafeCommand`)
+--------------------------------------------------------------
+The watchdog looks at the age of the last valid master sample. While it is at most ``timeout``
+(default :data:`DEFAULT_TIMEOUT` = 50 ms; on a link with a known delay ``d`` use ``d + 50 ms``)
+and samples keep coming, the operator may have authority: the **ceiling** is 1. Once the age
+exceeds the timeout the ceiling falls to 0 at the bounded rate ``1/down_time`` (default 0.1 s
+for the whole way); when valid data returns and has stayed fresh for ``recover_time`` (0.1 s,
+against flapping) it rises back at ``1/up_time`` (0.5 s for the whole way). The dominance used is
+``min(gamma, ceiling)`` per axis, so the operator's authority goes smoothly to the agent.
+
+:class:`SafeCommand` does the whole slave command of one tick: the master velocity in use holds
+its last valid value through missing or NaN samples and follows new data with a bounded
+acceleration ``a_max`` (default 10 m/s^2, far above a hand's in this task, so it does not act in
+normal operation), so returning data cannot make it jump either; both velocities are limited to
+``v_max``, blended with ``min(gamma, ceiling)``, limited again and clamped to the workspace.
+Between two ticks (``dt``) the command then changes by at most (away from the workspace walls)::
+
+    |dv| <= 2 v_max dt / down_time  +  a_max dt  +  max|d gamma| 2 v_max  +  |d v_agent|
+
+i.e. 10 mm/s (hand-back) + 10 mm/s (master data) per 1 ms tick with the defaults, plus what the
+authority law and the agent change on their own (see :meth:`SafeCommand.jump_bound`).
+Nothing of a stale period should reach the learner: :attr:`MasterWatchdog.clear` is False from
+the tick the age exceeds the timeout until the ceiling is back at 1.
+
+Workspace clamp (:func:`workspace_clamp`)
+-----------------------------------------
+The velocity component toward a wall of the box ``[lo, hi]`` is scaled by
+``clip(distance / margin, 0, 1)``; the component away from it is untouched. With
+``v_max dt <= margin`` a slave that integrates the clamped command never crosses a wall
+(the scaled step is at most the remaining distance).
+"""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+OMNI_MAX_FORCE = 3.3  #: N, PHANToM Omni peak force
+PREMIUM_MAX_VELOCITY = 0.5  #: m/s, commanded slave speed limit (see the module docstring)
+DEFAULT_TIMEOUT = 0.05  #: s, age of master data beyond which it is stale
+DEFAULT_MARGIN = 0.01  #: m, distance to a workspace wall over which the velocity is scaled
+
+
+def limit_norm(v, limit: float) -> np.ndarray:
+    """Scale a vector so that its norm is at most ``limit`` (direction kept).
+
+    Parameters
+    ----------
+    v : array, shape (n,)
+    limit : float, > 0
+
+    Returns
+    -------
+    array, shape (n,). A vector with a non-finite entry gives zeros: inside the control tick a
+    NaN command means a fault upstream, and the safe command is to stop, not to raise.
+    """
+    v = np.asarray(v, dtype=float)
+    n = math.sqrt(float(v @ v)) if v.ndim == 1 else float(np.linalg.norm(v))
+    if not math.isfinite(n):
+        return np.zeros_like(v)
+    return v * (limit / n) if n > limit else v.copy()
+
+
+def limit_velocity(v, v_max: float = PREMIUM_MAX_VELOCITY) -> np.ndarray:
+    """The slave's commanded velocity limited to ``v_max`` (m/s, norm); see :func:`limit_norm`."""
+    return limit_norm(v, v_max)
+
+
+def limit_force(f, f_max: float = OMNI_MAX_FORCE) -> np.ndarray:
+    """The master's display force limited to ``f_max`` (N, norm); see :func:`limit_norm`."""
+    return limit_norm(f, f_max)
+
+
+def workspace_clamp(x, v, lo, hi, margin: float = DEFAULT_MARGIN) -> np.ndarray:
+    """Scale the velocity components that point toward a near wall of the box ``[lo, hi]``.
+
+    Parameters
+    ----------
+    x : array, shape (n,)
+        Slave position, m. Non-finite entries leave their axis' velocity unscaled (no
+        position, no clamp: the device's own joint limits remain).
+    v : array, shape (n,)
+        Commanded velocity, m/s.
+    lo, hi : array, shape (n,)
+        The box, m (``lo < hi``).
+    margin : float
+        Distance to a wall over which the velocity toward it falls linearly to 0, m (> 0).
+
+    Returns
+    -------
+    array, shape (n,): ``v_i * clip((hi_i - x_i)/margin, 0, 1)`` where ``v_i > 0``, and
+    ``v_i * clip((x_i - lo_i)/margin, 0, 1)`` where ``v_i < 0``.
+    """
+    x = np.asarray(x, dtype=float)
+    v = np.asarray(v, dtype=float)
+    room = np.where(v > 0, np.asarray(hi, float) - x, x - np.asarray(lo, float))
+    scale = np.clip(room / margin, 0.0, 1.0)
+    scale = np.where(np.isfinite(scale), scale, 1.0)
+    return v * scale
+
+
+class MasterWatchdog:
+    """Authority ceiling from the age of the master data (see the module docstring).
+
+    Parameters
+    ----------
+    timeout : float
+        Age (s) beyond which master data is stale (default 50 ms).
+    dt : float
+        Control period, s.
+    down_time, up_time : float
+        Time for the ceiling to go all the way from 1 to 0 and back, s (> 0).
+    recover_time : float
+        How long data must be fresh again before the ceiling starts rising, s (>= 0).
+    learn_timeout : float, optional
+        Largest age at which samples may be learned (:attr:`clear`), s; default ``timeout``. A
+        smaller value also keeps out the ticks between the data stopping and the timeout, when
+        the slave still follows the last master velocity (with a delayed link keep it above the
+        largest delay plus jitter).
+
+    Attributes
+    ----------
+    ceiling : float
+        In [0, 1]; starts at 1 if ``start_clear`` else 0.
+    stale : bool
+        The last update saw data older than the timeout (or invalid for longer).
+    clear : bool
+        The master data is within the timeout (and ``learn_timeout``) and the ceiling is at 1 (after a stale period only
+        once it has recovered): the tick's samples may be learned. A single missing or NaN
+        sample within the timeout does not count as stale (a jittery link delivers in bursts).
+    """
+
+    def __init__(self, timeout: float = DEFAULT_TIMEOUT, dt: float = 1e-3,
+                 down_time: float = 0.1, up_time: float = 0.5, recover_time: float = 0.1,
+                 start_clear: bool = True, learn_timeout: float | None = None):
+        for name, val, lo in (("timeout", timeout, 0.0), ("dt", dt, 0.0),
+                              ("down_time", down_time, 0.0), ("up_time", up_time, 0.0)):
+            if not (math.isfinite(val) and val > lo):
+                raise ValueError(f"{name} must be a finite number of seconds > {lo:g}, got {val!r}")
+        if not (math.isfinite(recover_time) and recover_time >= 0):
+            raise ValueError(f"recover_time must be >= 0 s, got {recover_time!r}")
+        self.timeout = float(timeout)
+        self.learn_timeout = self.timeout if learn_timeout is None else float(learn_timeout)
+        if not (self.learn_timeout > 0):
+            raise ValueError(f"learn_timeout must be > 0 s, got {learn_timeout!r}")
+        self.dt = float(dt)
+        self.down_step = self.dt / float(down_time)
+        self.up_step = self.dt / float(up_time)
+        self.recover_time = float(recover_time)
+        self.ceiling = 1.0 if start_clear else 0.0
+        self.stale = not start_clear
+        self.clear = bool(start_clear)
+        self._fresh_for = math.inf if start_clear else 0.0
+
+    def update(self, age: float, valid: bool = True) -> float:
+        """One tick: the new ceiling.
+
+        Parameters
+        ----------
+        age : float
+            Seconds since the last valid master sample was taken (``inf`` if none yet; NaN counts
+            as stale).
+        valid : bool
+            A new valid master sample arrived this tick.
+
+        Returns
+        -------
+        float, the ceiling in [0, 1].
+        """
+        fresh = bool(valid) and age <= self.timeout  # False for NaN age
+        self.stale = not (age <= self.timeout)
+        if fresh:
+            self._fresh_for += self.dt
+        else:
+            self._fresh_for = 0.0
+        if self.stale:
+            self.ceiling = max(0.0, self.ceiling - self.down_step)
+        elif self._fresh_for >= self.recover_time and self.ceiling < 1.0:
+            self.ceiling = min(1.0, self.ceiling + self.up_step)
+        self.clear = bool(age <= self.learn_timeout) and not self.stale and self.ceiling >= 1.0
+        return self.ceiling
+
+
+class HoldLast:
+    """Replace non-finite entries of a signal by the last finite value of the same entry.
+
+    Parameters
+    ----------
+    initial : array, shape (n,)
+        Used until a finite value has been seen.
+    """
+
+    def __init__(self, initial):
+        self.value = np.array(initial, dtype=float)
+
+    def __call__(self, x) -> np.ndarray:
+        """The signal with holes filled, shape (n,)."""
+        x = np.asarray(x, dtype=float)
+        ok = np.isfinite(x)
+        self.value = np.where(ok, x, self.value)
+        return self.value.copy()
+
+
+class SafeCommand:
+    """The slave's velocity command of one tick under the safety laws (module docstring).
+
+    Parameters
+    ----------
+    lo, hi : array, shape (3,)
+        Slave workspace box, m.
+    watchdog : MasterWatchdog, optional
+        Default ``MasterWatchdog(dt=dt)``.
+    v_max : float
+        Slave velocity limit, m/s (norm).
+    a_max : float
+        Largest change of the master velocity in use per second, m/s^2.
+    margin : float
+        Workspace clamp margin, m; must be >= ``v_max * dt``.
+    dt : float
+        Control period, s.
+
+    Attributes
+    ----------
+    v_master : array, shape (3,)
+        The master velocity in use (held and rate-limited).
+    gamma : array, shape (3,)
+        The dominance used on the last tick, ``min(gamma, ceiling)``.
+    """
+
+    def __init__(self, lo, hi, watchdog: MasterWatchdog | None = None,
+                 v_max: float = PREMIUM_MAX_VELOCITY, a_max: float = 10.0,
+                 margin: float = DEFAULT_MARGIN, dt: float = 1e-3):
+        self.lo, self.hi = np.asarray(lo, float), np.asarray(hi, float)
+        if self.lo.shape != self.hi.shape or not np.all(self.lo < self.hi):
+            raise ValueError(f"workspace: need lo < hi on every axis, got lo={lo}, hi={hi}")
+        if not (math.isfinite(v_max) and v_max > 0):
+            raise ValueError(f"v_max must be > 0 m/s, got {v_max!r}")
+        if not (math.isfinite(a_max) and a_max > 0):
+            raise ValueError(f"a_max must be > 0 m/s^2, got {a_max!r}")
+        if not (math.isfinite(margin) and margin >= v_max * dt):
+            raise ValueError(f"margin must be >= v_max * dt = {v_max * dt:g} m so that one step "
+                             f"cannot cross a wall, got {margin!r}")
+        self.watchdog = watchdog or MasterWatchdog(dt=dt)
+        self.v_max, self.a_max, self.margin, self.dt = float(v_max), float(a_max), float(margin), \
+            float(dt)
+        self.v_master = np.zeros(self.lo.shape)
+        self.gamma = np.zeros(self.lo.shape)
+
+    @property
+    def clear(self) -> bool:
+        """Samples of this tick may be learned (see :attr:`MasterWatchdog.clear`)."""
+        return self.watchdog.clear
+
+    def __call__(self, gamma, v_master, v_agent, x_slave, age: float, valid: bool) -> np.ndarray:
+        """The safe slave velocity command, m/s, shape (3,).
+
+        Parameters
+        ----------
+        gamma : array, shape (3,)
+            Operator dominance from the authority law.
+        v_master : array, shape (3,)
+            Master velocity as received (may be NaN or old), m/s.
+        v_agent : array, shape (3,)
+            Agent velocity, m/s (non-finite entries count as 0: stop that axis).
+        x_slave : array, shape (3,)
+            Slave position, m (for the workspace clamp).
+        age : float
+            Age of the last valid master sample, s.
+        valid : bool
+            A new valid master sample arrived this tick.
+        """
+        c = self.watchdog.update(age, valid)
+        if valid:
+            target = limit_norm(v_master, self.v_max)
+            step = target - self.v_master
+            self.v_master = self.v_master + limit_norm(step, self.a_max * self.dt)
+        va = np.asarray(v_agent, dtype=float)
+        va = limit_norm(np.where(np.isfinite(va), va, 0.0), self.v_max)
+        g = np.minimum(np.asarray(gamma, dtype=float), c)
+        g = np.where(np.isfinite(g), g, 0.0)
+        self.gamma = g
+        v = limit_norm(g * self.v_master + (1.0 - g) * va, self.v_max)
+        return workspace_clamp(x_slave, v, self.lo, self.hi, self.margin)
+
+    def jump_bound(self, d_gamma_max: float = 0.0, d_agent_max: float = 0.0) -> float:
+        """Bound on the change of the command between two ticks away from the walls, m/s.
+
+        Parameters
+        ----------
+        d_gamma_max : float
+            Largest per-tick change of the authority law's gamma.
+        d_agent_max : float
+            Largest per-tick change of the agent's velocity (its norm), m/s.
+        """
+        return (2 * self.v_max * (self.watchdog.down_step + d_gamma_max)
+                + self.a_max * self.dt + d_agent_max)
