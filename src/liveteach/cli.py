@@ -11,7 +11,7 @@ import importlib
 import sys
 
 # Modules in liveteach.commands that add subcommands, in the order they appear in --help.
-COMMAND_MODULES = ("models", "arm", "hmm", "teleop")
+COMMAND_MODULES = ("models", "arm", "hmm", "teleop", "session")
 
 
 def build_parser() -> argparse.ArgumentParser:

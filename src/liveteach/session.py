@@ -1,0 +1,431 @@
+"""A teaching session's folder: every model version with its history, and a log that survives a
+crash.
+
+Layout of ``SESSION_DIR``::
+
+    history.json                 versions, current version per axis, revert events (atomic)
+    models/v0003_axis1.npz       one file per version (GMM.save: .npz + JSON header, atomic)
+    log/chunk_000012.npz         the per-tick signals and events of one flush (atomic)
+
+Model history (:class:`ModelHistory`)
+-------------------------------------
+Every version has an id (0, 1, 2, ... over all axes), the id of its parent (the version it was
+learned from, None for an original), the wall time it was added, the axis, the phase range and
+size of its batch and the alpha used. Adding a version writes its model file first (temporary
+name, fsync, rename), then rewrites ``history.json`` the same way; a kill between the two leaves
+an unlisted model file and the previous, intact history. :meth:`ModelHistory.revert` makes an
+earlier version current without deleting anything; the next version learned on that axis has the
+reverted version as its parent. A new :class:`ModelHistory` on the same folder reads everything
+back (a session restarted after a crash). One writer at a time: ``liveteach revert`` on a folder
+whose session is running would race with it.
+
+Session log (:class:`SessionLog`)
+---------------------------------
+Per-tick signals (by default the ones of the teleoperation paper's Fig. 4, :data:`FIG4_SIGNALS`)
+go into an in-memory buffer; every ``flush_every`` seconds of wall time (default 1 s), and when
+the buffer is full, the rows and the events since the last flush are written as one numbered chunk
+file through a temporary name and a rename. Choice: numbered chunks rather than an append-only
+CSV, because a rename is all-or-nothing, so every chunk on disk is complete and exact (float64,
+no text rounding) and a reader never has to repair a half-written last line; the set of chunk
+files is itself the index (no second file that could lag behind). A kill loses at most the rows
+since the last flush, i.e. at most ``flush_every`` seconds. :func:`read_log` concatenates the
+chunks in order. A log reopened on the same folder continues the numbering.
+"""
+from __future__ import annotations
+
+import json
+import math
+import os
+import re
+import time
+from dataclasses import asdict, dataclass
+from pathlib import Path
+from typing import Any, Callable, Mapping
+
+import numpy as np
+
+from . import io as lio
+from .gmm import GMM
+
+HISTORY_FORMAT = "liveteach-session-history"
+LOG_FORMAT_CLASS = "SessionLogChunk"
+FORMAT_VERSION = 1
+#: per-tick signals of Fig. 4 and their widths: time (s), phase (rad), dominance per axis, master
+#: (handle mapped to slave coordinates), slave and agent reference positions (m), hand force (N)
+FIG4_SIGNALS = {"t": 1, "phase": 1, "gamma": 3, "master": 3, "slave": 3, "ref": 3, "hand": 3}
+_CHUNK = re.compile(r"^chunk_(\d{6,})\.npz$")
+
+
+class SessionError(ValueError):
+    """A session folder or its history is missing, malformed, or asked for a version it lacks."""
+
+
+@dataclass(frozen=True)
+class VersionRecord:
+    """One model version in a session's history.
+
+    Attributes
+    ----------
+    id : int
+        Unique over the session, increasing in the order versions were added.
+    axis : int
+    parent : int or None
+        Version the model was learned from (None for an original model).
+    wall_time : float
+        When it was added, s since the epoch.
+    file : str
+        Model file, relative to the session folder.
+    phase_range : list of 2 floats or None
+        Phase arc ``[start, end]`` of the batch (rad).
+    n_points : int
+        Samples in the batch (0 for an original).
+    alpha : float or None
+        Weight of the old model in the update.
+    t : float or None
+        Control-loop time of the swap, s.
+    note : str
+    """
+
+    id: int
+    axis: int
+    parent: int | None
+    wall_time: float
+    file: str
+    phase_range: list | None = None
+    n_points: int = 0
+    alpha: float | None = None
+    t: float | None = None
+    note: str = ""
+
+
+class ModelHistory:
+    """Every model version of a session, with a current version per axis (module docstring).
+
+    Parameters
+    ----------
+    folder : path
+        The session folder; created if missing (unless ``create=False``).
+    create : bool
+        Create the folder if it does not exist; otherwise raise :class:`SessionError`.
+    clock : callable
+        Wall clock for the records (``time.time``).
+    """
+
+    def __init__(self, folder, create: bool = True, clock: Callable[[], float] = time.time):
+        self.folder = Path(folder)
+        self._clock = clock
+        self.records: dict[int, VersionRecord] = {}
+        self.current_ids: dict[int, int] = {}
+        self.events: list[dict] = []
+        path = self.folder / "history.json"
+        if path.exists():
+            self._load(path)
+        elif not create:
+            raise SessionError(f"{self.folder}: no history.json, not a session folder")
+
+    # ------------------------------------------------------------------ files
+    def _load(self, path: Path) -> None:
+        try:
+            doc = json.loads(path.read_text())
+        except (OSError, UnicodeDecodeError, json.JSONDecodeError) as e:
+            raise SessionError(f"{path}: cannot read the history ({e})") from e
+        if not isinstance(doc, dict) or doc.get("format") != HISTORY_FORMAT:
+            raise SessionError(f"{path}: not a liveteach session history")
+        if not isinstance(doc.get("format_version"), int) or doc["format_version"] > FORMAT_VERSION:
+            raise SessionError(f"{path}: format version {doc.get('format_version')!r} is not "
+                               f"supported (this liveteach reads 1..{FORMAT_VERSION})")
+        try:
+            for r in doc["versions"]:
+                rec = VersionRecord(**r)
+                self.records[rec.id] = rec
+            self.current_ids = {int(a): int(v) for a, v in doc["current"].items()}
+            self.events = list(doc.get("events", []))
+        except (KeyError, TypeError, ValueError) as e:
+            raise SessionError(f"{path}: malformed history ({e})") from e
+        for a, v in self.current_ids.items():
+            if v not in self.records or self.records[v].axis != a:
+                raise SessionError(f"{path}: current version {v} of axis {a} is not in the history")
+
+    def _write(self) -> None:
+        doc = {"format": HISTORY_FORMAT, "format_version": FORMAT_VERSION,
+               "current": {str(a): v for a, v in sorted(self.current_ids.items())},
+               "versions": [asdict(self.records[i]) for i in sorted(self.records)],
+               "events": self.events}
+        lio.write_json(self.folder / "history.json", doc)
+
+    # ------------------------------------------------------------------ queries
+    @property
+    def axes(self) -> list[int]:
+        """Axes that have a current version."""
+        return sorted(self.current_ids)
+
+    def get(self, version_id) -> VersionRecord:
+        """The record of a version; :class:`SessionError` if there is none."""
+        try:
+            vid = int(version_id)
+        except (TypeError, ValueError):
+            raise SessionError(f"version must be an integer id, got {version_id!r}") from None
+        if vid not in self.records:
+            known = ", ".join(str(i) for i in sorted(self.records)) or "none"
+            raise SessionError(f"version {vid} is not in the history of {self.folder} (versions: "
+                               f"{known})")
+        return self.records[vid]
+
+    def versions(self, axis: int | None = None) -> list[VersionRecord]:
+        """Every version (of one axis), in the order they were added."""
+        return [self.records[i] for i in sorted(self.records)
+                if axis is None or self.records[i].axis == axis]
+
+    def current(self, axis: int) -> VersionRecord:
+        """The current version of ``axis``."""
+        if axis not in self.current_ids:
+            raise SessionError(f"axis {axis} has no model in {self.folder}")
+        return self.records[self.current_ids[axis]]
+
+    def model(self, version_id) -> GMM:
+        """Load a version's model."""
+        return GMM.load(self.folder / self.get(version_id).file)
+
+    def current_model(self, axis: int) -> GMM:
+        """Load the current model of ``axis``."""
+        return self.model(self.current(axis).id)
+
+    def lineage(self, version_id) -> list[int]:
+        """Ids from ``version_id`` back through its parents to an original."""
+        out, v = [], self.get(version_id).id
+        while v is not None:
+            out.append(v)
+            v = self.records[v].parent
+        return out
+
+    # ------------------------------------------------------------------ changes
+    def add(self, model, axis: int, parent="current", phase_range=None, n_points: int = 0,
+            alpha: float | None = None, t: float | None = None, note: str = "") -> VersionRecord:
+        """Add a version and make it current on its axis.
+
+        Parameters
+        ----------
+        model : GMM
+        axis : int
+        parent : int, None or "current"
+            The version it was learned from; default the axis' current version (None if the
+            axis has none yet).
+        phase_range : (start, end) or None
+            Phase arc of the batch, rad.
+        n_points : int
+            Samples in the batch.
+        alpha : float or None
+        t : float or None
+            Control-loop time, s.
+        note : str
+
+        Returns
+        -------
+        VersionRecord
+        """
+        axis = int(axis)
+        if parent == "current":
+            parent = self.current_ids.get(axis)
+        elif parent is not None:
+            parent = self.get(parent).id
+        vid = max(self.records, default=-1) + 1
+        rel = f"models/v{vid:04d}_axis{axis}.npz"
+        model.save(self.folder / rel)  # atomic: temporary name, fsync, rename
+        pr = None if phase_range is None else [float(phase_range[0]), float(phase_range[1])]
+        rec = VersionRecord(vid, axis, parent, float(self._clock()), rel, pr, int(n_points),
+                            None if alpha is None else float(alpha),
+                            None if t is None else float(t), str(note))
+        self.records[vid] = rec
+        self.current_ids[axis] = vid
+        self._write()
+        return rec
+
+    def revert(self, version_id) -> VersionRecord:
+        """Make an earlier version current on its axis; nothing is deleted.
+
+        Returns
+        -------
+        VersionRecord of the version now current.
+        """
+        rec = self.get(version_id)
+        before = self.current_ids.get(rec.axis)
+        self.current_ids[rec.axis] = rec.id
+        self.events.append({"kind": "revert", "wall_time": float(self._clock()), "axis": rec.axis,
+                            "version": rec.id, "previous": before})
+        self._write()
+        return rec
+
+
+class SessionLog:
+    """Per-tick signals and events of a session, flushed to numbered chunk files (module
+    docstring).
+
+    Parameters
+    ----------
+    folder : path
+        The session folder; chunks go to ``folder/log``.
+    signals : mapping name -> width
+        Per-tick signals and their widths (default :data:`FIG4_SIGNALS`).
+    flush_every : float
+        Wall-clock seconds between flushes (<= 1 s for the "lose at most a second" promise).
+    capacity : int
+        Rows buffered before a flush is forced.
+    clock : callable
+        Wall clock for the flush schedule (``time.monotonic``).
+    """
+
+    def __init__(self, folder, signals: Mapping[str, int] | None = None,
+                 flush_every: float = 1.0, capacity: int = 4096,
+                 clock: Callable[[], float] = time.monotonic):
+        self.folder = Path(folder)
+        self.dir = self.folder / "log"
+        self.signals = dict(FIG4_SIGNALS if signals is None else signals)
+        for name, w in self.signals.items():
+            if not isinstance(w, (int, np.integer)) or isinstance(w, bool) or w < 1:
+                raise ValueError(f"signal {name!r}: width must be an integer >= 1, got {w!r}")
+        if not (math.isfinite(flush_every) and flush_every > 0):
+            raise ValueError(f"flush_every must be > 0 s, got {flush_every!r}")
+        if int(capacity) < 1:
+            raise ValueError(f"capacity must be >= 1, got {capacity!r}")
+        self.flush_every = float(flush_every)
+        self.capacity = int(capacity)
+        self._clock = clock
+        self._names = list(self.signals)
+        self._cols = []
+        c = 0
+        for n in self._names:
+            self._cols.append((c, c + self.signals[n]))
+            c += self.signals[n]
+        self._buf = np.empty((self.capacity, c))
+        self._n = 0
+        self._events: list[dict] = []
+        self.dir.mkdir(parents=True, exist_ok=True)
+        self.seq = 1 + max((int(m.group(1)) for m in map(_CHUNK.match, os.listdir(self.dir))
+                            if m), default=-1)
+        self.rows_flushed = 0
+        self._last_flush = clock()
+
+    def append(self, *values) -> None:
+        """Add one tick, the values in the order of :attr:`signals` (scalars or arrays)."""
+        row = self._buf[self._n]
+        for (a, b), v in zip(self._cols, values):
+            row[a:b] = v
+        self._n += 1
+        if self._n == self.capacity or self._clock() - self._last_flush >= self.flush_every:
+            self.flush()
+
+    def record(self, **values) -> None:
+        """Add one tick by signal name; every signal must be given."""
+        missing = [n for n in self._names if n not in values]
+        if missing:
+            raise ValueError(f"record: missing signals {missing}")
+        self.append(*(values[n] for n in self._names))
+
+    def event(self, kind: str, t: float | None = None, **info: Any) -> None:
+        """Log an event (an update, a fault, a rejection, ...), written with the next flush.
+
+        Parameters
+        ----------
+        kind : str
+        t : float, optional
+            Control-loop time, s.
+        **info
+            JSON-serialisable details.
+        """
+        self._events.append({"kind": str(kind), "t": None if t is None else float(t),
+                             "wall_time": time.time(), **info})
+        if self._clock() - self._last_flush >= self.flush_every:
+            self.flush()
+
+    def flush(self) -> Path | None:
+        """Write the rows and events since the last flush as one chunk; returns its path."""
+        self._last_flush = self._clock()
+        if self._n == 0 and not self._events:
+            return None
+        arrays = {n: self._buf[:self._n, a:b].copy() for n, (a, b) in zip(self._names, self._cols)}
+        path = self.dir / f"chunk_{self.seq:06d}.npz"
+        lio.save_arrays(path, LOG_FORMAT_CLASS, arrays,
+                        meta={"seq": self.seq, "rows": self._n, "events": self._events,
+                              "signals": self.signals, "wall_time": time.time()})
+        self.seq += 1
+        self.rows_flushed += self._n
+        self._n = 0
+        self._events = []
+        return path
+
+    def close(self) -> None:
+        """Flush what is left."""
+        self.flush()
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc):
+        self.close()
+
+
+@dataclass
+class LogData:
+    """A session log read back.
+
+    Attributes
+    ----------
+    signals : dict name -> array, shape (n_rows, width), or (n_rows,) for width 1
+    events : list of dict
+    chunks : int
+    """
+
+    signals: dict
+    events: list
+    chunks: int
+
+    def __getitem__(self, name: str) -> np.ndarray:
+        return self.signals[name]
+
+    @property
+    def rows(self) -> int:
+        """Ticks in the log."""
+        return len(next(iter(self.signals.values()))) if self.signals else 0
+
+
+def read_log(folder) -> LogData:
+    """Read a session log (every chunk, in order); see :class:`SessionLog`.
+
+    Parameters
+    ----------
+    folder : path
+        The session folder (or its ``log`` subfolder).
+
+    Returns
+    -------
+    LogData
+
+    Raises
+    ------
+    SessionError
+        No log folder; a chunk of another class or with other signals than the first.
+    """
+    folder = Path(folder)
+    d = folder if folder.name == "log" and not (folder / "log").is_dir() else folder / "log"
+    if not d.is_dir():
+        raise SessionError(f"{folder}: no log folder")
+    names = sorted((int(m.group(1)), m.group(0)) for m in map(_CHUNK.match, os.listdir(d)) if m)
+    parts: dict[str, list] = {}
+    events: list = []
+    widths = None
+    for _, name in names:
+        header, arrays = lio.load_arrays(d / name, LOG_FORMAT_CLASS)
+        sig = header.get("signals", {})
+        if widths is None:
+            widths = sig
+            parts = {n: [] for n in sig}
+        elif sig != widths:
+            raise SessionError(f"{d / name}: signals {sig} differ from the first chunk's {widths}")
+        for n in sig:
+            parts[n].append(np.asarray(arrays[n], dtype=float).reshape(-1, sig[n]))
+        events += header.get("events", [])
+    sigs = {}
+    for n, v in parts.items():
+        a = np.concatenate(v) if v else np.empty((0, widths[n]))
+        sigs[n] = a[:, 0] if widths[n] == 1 else a
+    return LogData(sigs, events, len(names))

@@ -1,0 +1,282 @@
+"""Session folder: model history with undo, a log that survives SIGKILL, the CLI commands."""
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+import liveteach as lt
+from liveteach.cli import main
+from liveteach.io import ModelFileError
+from liveteach.partial import partial_update
+from liveteach.session import (FIG4_SIGNALS, ModelHistory, SessionError, SessionLog, read_log)
+
+TWO_PI = 2 * np.pi
+
+
+@pytest.fixture(scope="module")
+def model():
+    s = np.linspace(0, TWO_PI, 600, endpoint=False)
+    return lt.GMM(6, periodic={0: TWO_PI}).fit(np.c_[s, 0.05 * np.sin(s)])
+
+
+def _batch(lo, hi, offset, n=200):
+    s = np.linspace(lo, hi, n)
+    return np.c_[s, 0.05 * np.sin(s) + offset]
+
+
+class Clock:
+    def __init__(self):
+        self.t = 1000.0
+
+    def __call__(self):
+        self.t += 1.0
+        return self.t
+
+
+# ---------------------------------------------------------------- history
+def test_versions_revert_and_parent(tmp_path, model):
+    h = ModelHistory(tmp_path / "s", clock=Clock())
+    r0 = h.add(model, 1, note="original")
+    assert (r0.id, r0.parent, r0.file) == (0, None, "models/v0000_axis1.npz")
+    m1 = partial_update(model, _batch(1, 2, 0.01), alpha=10)
+    r1 = h.add(m1, 1, phase_range=(1.0, 2.0), n_points=200, alpha=10.0, t=12.5)
+    m2 = partial_update(m1, _batch(3, 4, -0.02), alpha=10)
+    r2 = h.add(m2, 1, phase_range=(3.0, 4.0), n_points=200, alpha=10.0)
+    assert (r1.parent, r2.parent) == (0, 1)
+    assert h.current(1).id == 2
+    # undo the wrong correction: back to version 1, nothing deleted
+    h.revert(1)
+    assert h.current(1).id == 1 and len(h.versions()) == 3
+    assert (tmp_path / "s" / r2.file).exists()
+    np.testing.assert_array_equal(h.current_model(1).means, m1.means)
+    # the next update is learned from the reverted version and says so
+    m3 = partial_update(h.current_model(1), _batch(3, 4, 0.0), alpha=10)
+    r3 = h.add(m3, 1, phase_range=(3.0, 4.0), n_points=200, alpha=10.0)
+    assert r3.parent == 1 and h.lineage(3) == [3, 1, 0]
+    assert h.events[0]["kind"] == "revert" and h.events[0]["previous"] == 2
+    # other axes have their own current version
+    rx = h.add(model, 0)
+    assert rx.parent is None and h.axes == [0, 1] and h.current(1).id == 3
+    assert r1.wall_time == 1002.0 and r1.t == 12.5
+
+
+def test_history_survives_a_restart(tmp_path, model):
+    h = ModelHistory(tmp_path)
+    h.add(model, 1)
+    m1 = partial_update(model, _batch(1, 2, 0.01), alpha=10)
+    h.add(m1, 1, phase_range=(1.0, 2.0), n_points=200, alpha=10.0)
+    h.revert(0)
+    h2 = ModelHistory(tmp_path)  # a new process on the same folder
+    assert [asdict_(r) for r in h2.versions()] == [asdict_(r) for r in h.versions()]
+    assert h2.current(1).id == 0 and h2.events == h.events
+    np.testing.assert_array_equal(h2.model(1).means, m1.means)
+    np.testing.assert_array_equal(h2.model(1).covariances, m1.covariances)
+    r = h2.add(partial_update(model, _batch(2, 3, 0.0), alpha=10), 1)
+    assert r.id == 2 and r.parent == 0
+    doc = json.loads((tmp_path / "history.json").read_text())
+    assert doc["format"] == "liveteach-session-history" and doc["current"] == {"1": 2}
+
+
+def asdict_(r):
+    from dataclasses import asdict
+    return asdict(r)
+
+
+def test_history_errors(tmp_path, model):
+    with pytest.raises(SessionError, match="no history.json"):
+        ModelHistory(tmp_path / "nothing", create=False)
+    h = ModelHistory(tmp_path)
+    h.add(model, 1)
+    with pytest.raises(SessionError, match="version 7 is not in the history"):
+        h.revert(7)
+    with pytest.raises(SessionError, match="integer id"):
+        h.get("x")
+    with pytest.raises(SessionError, match="axis 2 has no model"):
+        h.current(2)
+    (tmp_path / "history.json").write_text("{not json")
+    with pytest.raises(SessionError, match="cannot read the history"):
+        ModelHistory(tmp_path)
+
+
+# ---------------------------------------------------------------- log
+def test_log_roundtrip_and_events(tmp_path):
+    clock = iter(np.arange(0, 100, 0.25))  # each call a quarter second later
+    log = SessionLog(tmp_path, flush_every=1.0, clock=lambda: next(clock))
+    assert list(log.signals) == list(FIG4_SIGNALS)
+    rows = []
+    for k in range(10):
+        v = [k * 1e-3, 0.1 * k, np.full(3, k), np.arange(3) + k, -np.arange(3.0) * k,
+             np.ones(3) * k, np.array([k, 2 * k, 3 * k])]
+        rows.append(v)
+        log.append(*v)
+    log.event("update", t=0.005, version=3, phase_range=[1.0, 2.0])
+    log.record(t=1.0, phase=2.0, gamma=np.zeros(3), master=np.zeros(3), slave=np.zeros(3),
+               ref=np.zeros(3), hand=np.zeros(3))
+    log.close()
+    d = read_log(tmp_path)
+    assert d.rows == 11 and d.chunks >= 3  # a flush each second of (fake) wall time
+    np.testing.assert_array_equal(d["t"][:10], [r[0] for r in rows])
+    np.testing.assert_array_equal(d["hand"][:10], np.array([r[6] for r in rows]))
+    assert d["gamma"].shape == (11, 3) and d["t"].shape == (11,)
+    assert d.events[0]["kind"] == "update" and d.events[0]["version"] == 3
+    # a log reopened on the folder continues the numbering, nothing is overwritten
+    n = d.chunks
+    log2 = SessionLog(tmp_path)
+    log2.append(*rows[0])
+    log2.close()
+    assert read_log(tmp_path).chunks == n + 1 and read_log(tmp_path).rows == 12
+    with pytest.raises(ValueError, match="missing signals"):
+        log2.record(t=1.0)
+
+
+def test_log_errors(tmp_path):
+    with pytest.raises(SessionError, match="no log folder"):
+        read_log(tmp_path)
+    with pytest.raises(ValueError, match="width"):
+        SessionLog(tmp_path, signals={"t": 0})
+    with pytest.raises(ValueError, match="flush_every"):
+        SessionLog(tmp_path, flush_every=0)
+    log = SessionLog(tmp_path, flush_every=10)
+    log.append(*(np.zeros(w) for w in FIG4_SIGNALS.values()))
+    log.close()
+    (tmp_path / "log" / "chunk_000009.npz").write_bytes(b"garbage")
+    with pytest.raises(ModelFileError):
+        read_log(tmp_path)
+
+
+# ---------------------------------------------------------------- SIGKILL at random moments
+CHILD = r"""
+import sys, time
+import numpy as np
+from liveteach.gmm import GMM
+from liveteach.partial import partial_update
+from liveteach.session import ModelHistory, SessionLog
+folder = sys.argv[1]
+s = np.linspace(0, 2 * np.pi, 400, endpoint=False)
+m = GMM(4, periodic={0: 2 * np.pi}).fit(np.c_[s, 0.05 * np.sin(s)])
+h = ModelHistory(folder)
+r = h.add(m, 1, note="original")
+print("V", r.id, flush=True)
+log = SessionLog(folder, flush_every=0.05, capacity=4096)
+print("READY", flush=True)
+k = 0
+while True:
+    t = k * 1e-3
+    f = float(k)
+    log.append(t, (t % 1.0) * 2 * np.pi, (f, f + 1, f + 2), (f, -f, 0.5 * f), (2 * f, 0, 0),
+               (0, 0, 3 * f), (1, 2, 3))
+    if log.rows_flushed != getattr(log, "_reported", 0):
+        log._reported = log.rows_flushed
+        print("F", log.rows_flushed, flush=True)
+    if k % 150 == 149:
+        lo = (k // 150) * 0.3 % 6.0
+        X = np.c_[np.linspace(lo, lo + 0.3, 150), 0.05 * np.sin(np.linspace(lo, lo + 0.3, 150)) + 0.01]
+        cur = h.current_model(1)
+        r = h.add(partial_update(cur, X, alpha=10.0), 1, phase_range=(lo, lo + 0.3), n_points=150,
+                  alpha=10.0, t=t)
+        log.event("update", t=t, version=r.id)
+        print("V", r.id, flush=True)
+    if k % 10 == 0:
+        time.sleep(0.001)
+    k += 1
+"""
+
+
+def _kill_run(folder, delay):
+    env = dict(os.environ, PYTHONUNBUFFERED="1")
+    p = subprocess.Popen([sys.executable, "-c", CHILD, str(folder)], stdout=subprocess.PIPE,
+                         stderr=subprocess.PIPE, text=True, env=env)
+    first = p.stdout.readline()  # "V 0": the original is saved
+    ready = p.stdout.readline()
+    assert first.startswith("V 0") and ready.strip() == "READY", (first, ready, p.stderr.read())
+    time.sleep(delay)
+    p.send_signal(signal.SIGKILL)
+    out, err = p.communicate()
+    assert p.returncode == -signal.SIGKILL, err
+    lines = [first] + out.splitlines()
+    versions = [int(x.split()[1]) for x in lines if x.startswith("V ")]
+    flushed = [int(x.split()[1]) for x in lines if x.startswith("F ")]
+    return versions, (flushed[-1] if flushed else 0)
+
+
+def test_sigkill_at_random_moments_loses_nothing_completed(tmp_path):
+    from concurrent.futures import ThreadPoolExecutor
+    rng = np.random.default_rng(7)
+    runs = 20
+    delays = rng.uniform(0.2, 1.5, runs)
+    folders = [tmp_path / f"run{i:02d}" for i in range(runs)]
+    with ThreadPoolExecutor(max_workers=2) as pool:  # two sessions at a time (2 cores)
+        results = list(pool.map(_kill_run, folders, delays))
+    totals = {"versions": 0, "rows": 0, "tmp_left": 0, "orphans": 0}
+    for folder, (versions, flushed) in zip(folders, results):
+        # every version whose add() returned is in the history and loads, with its lineage
+        h = ModelHistory(folder, create=False)
+        ids = [r.id for r in h.versions()]
+        assert set(versions) <= set(ids)
+        assert ids == list(range(len(ids)))
+        assert len(ids) - len(versions) in (0, 1)  # at most the one being added when killed
+        for r in h.versions():
+            m = h.model(r.id)
+            assert np.all(np.isfinite(m.means)) and r.parent == (None if r.id == 0 else r.id - 1)
+            np.linalg.cholesky(m.covariances)
+        assert h.current(1).id == ids[-1]
+        # the log reads back up to (at least) its last reported flush, every row intact
+        d = read_log(folder)
+        assert d.rows >= flushed
+        k = np.arange(d.rows, dtype=float)
+        np.testing.assert_array_equal(d["t"], k * 1e-3)
+        np.testing.assert_array_equal(d["gamma"], np.c_[k, k + 1, k + 2])
+        np.testing.assert_array_equal(d["ref"][:, 2], 3 * k)
+        logged = [e["version"] for e in d.events if e["kind"] == "update"]
+        assert set(logged) <= set(ids) and logged == sorted(logged)
+        totals["versions"] += len(ids)
+        totals["rows"] += d.rows
+        totals["tmp_left"] += len([p for p in folder.rglob("*.tmp")])
+        listed = {r.file for r in h.versions()}
+        totals["orphans"] += len([p for p in (folder / "models").glob("*.npz")
+                                  if f"models/{p.name}" not in listed])
+    print(f"\n{runs} SIGKILLed sessions: {totals['versions']} model versions and "
+          f"{totals['rows']} log rows read back; {totals['tmp_left']} temporary files and "
+          f"{totals['orphans']} unlisted model files left by kills mid-write")
+    assert totals["versions"] > runs and totals["rows"] > 1000 * runs
+    # a killed session continues: a new history and log on the same folder
+    folder = tmp_path / "run00"
+    h = ModelHistory(folder)
+    last = h.current(1).id
+    r = h.add(h.current_model(1), 1)
+    assert r.parent == last and r.id == last + 1
+    n = read_log(folder).chunks
+    log = SessionLog(folder)
+    log.append(*(np.zeros(w) for w in FIG4_SIGNALS.values()))
+    log.close()
+    assert read_log(folder).chunks == n + 1
+
+
+# ---------------------------------------------------------------- CLI
+def test_cli_history_and_revert(tmp_path, model, capsys):
+    h = ModelHistory(tmp_path)
+    h.add(model, 1)
+    h.add(partial_update(model, _batch(1, 2, 0.01), alpha=10), 1, phase_range=(1.0, 2.0),
+          n_points=200, alpha=10.0)
+    assert main(["history", str(tmp_path)]) == 0
+    out = capsys.readouterr().out.splitlines()
+    assert out[0].split() == ["id", "parent", "time", "axis", "phase", "range", "(rad)",
+                              "points", "alpha", "note"]
+    assert out[1].split()[0] == "0" and out[1].split()[1] == "-"
+    row = out[2].split()
+    assert row[0] == "*" and row[1:3] == ["1", "0"] and "1.000-2.000" in row and "200" in row
+    assert main(["revert", str(tmp_path), "0"]) == 0
+    assert "current version 1 -> 0" in capsys.readouterr().out
+    assert ModelHistory(tmp_path).current(1).id == 0
+    assert main(["history", str(tmp_path)]) == 0
+    out = capsys.readouterr().out.splitlines()
+    assert out[1].startswith("*") and not out[2].startswith("*")
+    assert main(["revert", str(tmp_path), "9"]) == 2
+    assert "version 9 is not in the history" in capsys.readouterr().err
+    assert main(["history", str(tmp_path / "none")]) == 2
