@@ -253,3 +253,54 @@ def test_wraps_the_mujoco_rig():
     assert st.master_age >= 0.01 - 1e-9 and isinstance(st, FaultyState)
     w.reset()
     assert w.read().t == 0.0 and w.read().master_valid is False  # delayed again after reset
+
+
+def test_wired_loop_on_the_rig_hands_back_without_a_jump():
+    """The wiring the scenario is meant to use, on the MuJoCo rig: faults in, safety laws out.
+    The hand moves the handle up and down (DAD gives it authority on y), the master goes stale
+    for 0.3 s now and then, 2 % of the samples are NaN."""
+    from liveteach.authority import DynamicAuthority
+    from liveteach.safety import HoldLast, MasterWatchdog, SafeCommand, limit_force
+    from liveteach.sim.rig import SLAVE_WORKSPACE, SLAVE_Y_RANGE, SimulatedRig
+    rig = SimulatedRig()
+    dev = FaultyDevices(rig, "stale:0.3:0.6,nan:0.02", rng=0)
+    lo = np.array([-SLAVE_WORKSPACE[0] / 2, SLAVE_Y_RANGE[0], -SLAVE_WORKSPACE[2] / 2])
+    safe = SafeCommand(lo, -lo * [1, 0, 1] + [0, SLAVE_Y_RANGE[1], 0],
+                       MasterWatchdog(timeout=0.05))
+    auth = DynamicAuthority(enabled=[False, True, False], dt=DT, n_max=1.5)
+    x0 = rig.read().slave_pos.copy()
+    hold = HoldLast(x0)
+    V, G, clear, stale, X = [], [], [], [], []
+    for k in range(4000):
+        st = dev.read()
+        x = hold(st.slave_pos)
+        v_a = np.clip(10 * (x0 - x), -0.025, 0.025)  # the agent holds the start position
+        ok = st.master_valid
+        gamma = auth.update(st.hand_force if ok else np.zeros(3),
+                            st.master_vel if ok else np.zeros(3))
+        v = safe(gamma, st.master_vel, v_a, x, st.master_age, ok)
+        dev.command(v, limit_force(np.zeros(3)))
+        tr = dev.truth
+        target = 0.02 * math.sin(2 * math.pi * tr.t)
+        dev.apply_hand_force([0.0, 4.0 * (target - tr.master_pos[1]) - 0.2 * tr.master_vel[1], 0.0])
+        dev.step()
+        V.append(v)
+        G.append(safe.gamma[1])
+        clear.append(safe.clear)
+        stale.append("stale" in st.faults)
+        X.append(rig.read().slave_pos.copy())
+    V, G, clear, stale, X = map(np.array, (V, G, clear, stale, X))
+    dv = np.linalg.norm(np.diff(V, axis=0), axis=1)
+    bound = safe.jump_bound(d_gamma_max=0.004, d_agent_max=10 * 0.5 * DT)
+    assert dv.max() <= bound
+    assert G.max() > 0.7  # the operator did get authority
+    eps = [e for e in dev.episodes if e[0] == "stale"]
+    assert len(eps) >= 2
+    t = np.arange(len(G)) * DT
+    for _, a, b in eps:
+        late = (t >= a + 0.05 + 0.1 + 2e-3) & (t < b)  # timeout + full hand-back
+        assert np.all(G[late] == 0.0)  # the agent alone
+        assert not clear[(t >= a + 0.05 + 2e-3) & (t < b)].any()  # nothing to the learner
+    assert np.all(X >= safe.lo) and np.all(X <= safe.hi)
+    print(f"\nwired loop: max |dv| {dv.max() * 1e3:.2f} mm/s per tick (bound "
+          f"{bound * 1e3:.1f}), {len(eps)} stale episodes, gamma max {G.max():.3f}")

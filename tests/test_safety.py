@@ -204,3 +204,17 @@ def test_command_respects_limits_and_walls():
     assert v[2] == 0.0  # at the +z wall, moving out
     v = sc(np.zeros(3), np.zeros(3), np.array([np.nan, 0.1, 0.0]), np.zeros(3), 0.0, True)
     np.testing.assert_allclose(v, [0.0, 0.1, 0.0])
+
+
+def test_safety_is_a_control_law_layer():
+    import ast
+    from pathlib import Path
+    import liveteach
+    src = Path(liveteach.__file__).parent / "safety.py"
+    mods = set()
+    for node in ast.walk(ast.parse(src.read_text())):
+        if isinstance(node, ast.ImportFrom):
+            mods.add(("." * node.level) + (node.module or ""))
+        elif isinstance(node, ast.Import):
+            mods.update(a.name for a in node.names)
+    assert mods <= {"__future__", "math", "numpy"}, mods

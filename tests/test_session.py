@@ -14,7 +14,8 @@ import liveteach as lt
 from liveteach.cli import main
 from liveteach.io import ModelFileError
 from liveteach.partial import partial_update
-from liveteach.session import (FIG4_SIGNALS, ModelHistory, SessionError, SessionLog, read_log)
+from liveteach.session import (FIG4_SIGNALS, ModelHistory, SessionError, SessionLog, read_config,
+                               read_log, write_config)
 
 TWO_PI = 2 * np.pi
 
@@ -133,6 +134,28 @@ def test_log_roundtrip_and_events(tmp_path):
     assert read_log(tmp_path).chunks == n + 1 and read_log(tmp_path).rows == 12
     with pytest.raises(ValueError, match="missing signals"):
         log2.record(t=1.0)
+
+
+def test_background_writer(tmp_path):
+    log = SessionLog(tmp_path, signals={"t": 1, "x": 2}, flush_every=1e9, capacity=100,
+                     background=True)
+    for k in range(1050):  # 10 forced flushes at capacity, the rest at close
+        log.append(k * 1e-3, (k, -k))
+    log.event("fault", t=1.0, fault="stale", start=1.0, end=1.2)
+    assert log.rows_flushed == 1000
+    log.close()
+    assert log.rows_written == 1050
+    d = read_log(tmp_path)
+    np.testing.assert_array_equal(d["t"], np.arange(1050) * 1e-3)
+    np.testing.assert_array_equal(d["x"][:, 1], -np.arange(1050.0))
+    assert d.chunks == 11 and d.events[0]["kind"] == "fault" and d.events[0]["end"] == 1.2
+
+
+def test_config_roundtrip(tmp_path):
+    write_config(tmp_path, {"faults": "dropout:0.05", "seed": np.int64(3), "alpha": 10.0})
+    assert read_config(tmp_path) == {"faults": "dropout:0.05", "seed": 3, "alpha": 10.0}
+    with pytest.raises(SessionError, match="cannot read"):
+        read_config(tmp_path / "none")
 
 
 def test_log_errors(tmp_path):

@@ -3,6 +3,7 @@ crash.
 
 Layout of ``SESSION_DIR``::
 
+    session.json                 the run's settings, for a resume (write_config, atomic)
     history.json                 versions, current version per axis, revert events (atomic)
     models/v0003_axis1.npz       one file per version (GMM.save: .npz + JSON header, atomic)
     log/chunk_000012.npz         the per-tick signals and events of one flush (atomic)
@@ -36,7 +37,9 @@ from __future__ import annotations
 import json
 import math
 import os
+import queue
 import re
+import threading
 import time
 from dataclasses import asdict, dataclass
 from pathlib import Path
@@ -272,11 +275,22 @@ class SessionLog:
         Rows buffered before a flush is forced.
     clock : callable
         Wall clock for the flush schedule (``time.monotonic``).
+    background : bool
+        Write the chunks on a writer thread (for a real-time loop: a flush then only copies the
+        buffer, ~1000 rows in tens of microseconds, instead of writing and fsyncing the file,
+        a few ms). A write error is raised by the next :meth:`flush` or :meth:`close`.
+
+    Attributes
+    ----------
+    rows_flushed : int
+        Rows handed to :meth:`flush` so far (on disk once :attr:`rows_written` reaches them).
+    rows_written : int
+        Rows in chunk files on disk.
     """
 
     def __init__(self, folder, signals: Mapping[str, int] | None = None,
                  flush_every: float = 1.0, capacity: int = 4096,
-                 clock: Callable[[], float] = time.monotonic):
+                 clock: Callable[[], float] = time.monotonic, background: bool = False):
         self.folder = Path(folder)
         self.dir = self.folder / "log"
         self.signals = dict(FIG4_SIGNALS if signals is None else signals)
@@ -303,7 +317,37 @@ class SessionLog:
         self.seq = 1 + max((int(m.group(1)) for m in map(_CHUNK.match, os.listdir(self.dir))
                             if m), default=-1)
         self.rows_flushed = 0
+        self.rows_written = 0
         self._last_flush = clock()
+        self._queue = None
+        self._error: BaseException | None = None
+        if background:
+            self._queue = queue.Queue()
+            self._thread = threading.Thread(target=self._writer, name="SessionLog writer",
+                                            daemon=True)
+            self._thread.start()
+
+    def _write_chunk(self, seq: int, arrays: dict, events: list) -> None:
+        rows = len(next(iter(arrays.values()))) if arrays else 0
+        lio.save_arrays(self.dir / f"chunk_{seq:06d}.npz", LOG_FORMAT_CLASS, arrays,
+                        meta={"seq": seq, "rows": rows, "events": events,
+                              "signals": self.signals, "wall_time": time.time()})
+        self.rows_written += rows
+
+    def _writer(self) -> None:
+        while True:
+            item = self._queue.get()
+            if item is None:
+                return
+            try:
+                self._write_chunk(*item)
+            except BaseException as e:  # noqa: BLE001 - reported by the next flush/close
+                self._error = e
+
+    def _raise_pending(self) -> None:
+        if self._error is not None:
+            e, self._error = self._error, None
+            raise OSError(f"{self.dir}: writing a log chunk failed ({e})") from e
 
     def append(self, *values) -> None:
         """Add one tick, the values in the order of :attr:`signals` (scalars or arrays)."""
@@ -340,13 +384,15 @@ class SessionLog:
     def flush(self) -> Path | None:
         """Write the rows and events since the last flush as one chunk; returns its path."""
         self._last_flush = self._clock()
+        self._raise_pending()
         if self._n == 0 and not self._events:
             return None
         arrays = {n: self._buf[:self._n, a:b].copy() for n, (a, b) in zip(self._names, self._cols)}
         path = self.dir / f"chunk_{self.seq:06d}.npz"
-        lio.save_arrays(path, LOG_FORMAT_CLASS, arrays,
-                        meta={"seq": self.seq, "rows": self._n, "events": self._events,
-                              "signals": self.signals, "wall_time": time.time()})
+        if self._queue is not None:
+            self._queue.put((self.seq, arrays, self._events))
+        else:
+            self._write_chunk(self.seq, arrays, self._events)
         self.seq += 1
         self.rows_flushed += self._n
         self._n = 0
@@ -354,8 +400,13 @@ class SessionLog:
         return path
 
     def close(self) -> None:
-        """Flush what is left."""
+        """Flush what is left (and wait for the writer thread)."""
         self.flush()
+        if self._queue is not None:
+            self._queue.put(None)
+            self._thread.join()
+            self._queue = None
+            self._raise_pending()
 
     def __enter__(self):
         return self
@@ -429,3 +480,35 @@ def read_log(folder) -> LogData:
         a = np.concatenate(v) if v else np.empty((0, widths[n]))
         sigs[n] = a[:, 0] if widths[n] == 1 else a
     return LogData(sigs, events, len(names))
+
+
+def write_config(folder, config: Mapping[str, Any]) -> Path:
+    """Write the session's settings (scenario parameters, faults, seed, ...) to ``session.json``.
+
+    Parameters
+    ----------
+    folder : path
+    config : mapping
+        JSON-serialisable (numpy scalars and arrays are converted).
+
+    Returns
+    -------
+    The path written (atomically).
+    """
+    path = Path(folder) / "session.json"
+    lio.write_json(path, {"format": "liveteach-session", "format_version": FORMAT_VERSION,
+                          "config": dict(config)})
+    return path
+
+
+def read_config(folder) -> dict:
+    """The settings written by :func:`write_config`; :class:`SessionError` if absent or bad."""
+    path = Path(folder) / "session.json"
+    try:
+        doc = json.loads(path.read_text())
+    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as e:
+        raise SessionError(f"{path}: cannot read the session settings ({e})") from e
+    if not isinstance(doc, dict) or doc.get("format") != "liveteach-session" \
+            or not isinstance(doc.get("config"), dict):
+        raise SessionError(f"{path}: not a liveteach session settings file")
+    return doc["config"]
