@@ -99,6 +99,24 @@ def test_watchdog_hand_back_and_recovery_timing():
     assert np.abs(np.diff(ceil)).max() <= 0.01 + 1e-12  # bounded rate
 
 
+@settings(max_examples=60)
+@given(st.lists(st.tuples(st.one_of(st.floats(0, 0.3), st.just(float("inf")),
+                                    st.just(float("nan"))), st.booleans()),
+                min_size=1, max_size=400))
+def test_watchdog_properties(seq):
+    wd = MasterWatchdog(timeout=0.05, down_time=0.1, up_time=0.5, recover_time=0.1)
+    prev = wd.ceiling
+    for age, valid in seq:
+        c = wd.update(age, valid)
+        assert 0.0 <= c <= 1.0
+        assert abs(c - prev) <= 0.01 + 1e-12  # bounded rate
+        if not age <= 0.05:
+            assert c <= prev and wd.stale and not wd.clear
+        if wd.clear:
+            assert c == 1.0 and age <= 0.05
+        prev = c
+
+
 def test_watchdog_nan_age_counts_as_stale_and_validates():
     wd = MasterWatchdog()
     for _ in range(10):
