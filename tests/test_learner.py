@@ -125,3 +125,51 @@ def test_bad_learning_parameters(model):
         check_learning_params(3000, 10.0, 0.1)
     with pytest.raises(ValueError, match="alpha"):
         check_learning_params(3000, -1.0, 0.7)
+
+
+def test_flush_on_release_learns_the_partial_buffer(model):
+    calls = []
+
+    def fake_update(m, X, alpha):
+        calls.append(X.copy())
+        return m
+
+    L = OnlineLearner({1: model}, batch_size=100, threshold=0.7, update=fake_update,
+                      flush_on_release=True, min_flush=20)
+    assert OnlineLearner({1: model}, flush_on_release=True).min_flush == 60  # 10 x 6 components
+    # an intervention of 130 ticks: one full batch, then 30 points flushed on release
+    k = 0
+    for g in [0.9] * 130 + [0.5] * 5 + [0.9] * 15 + [0.5] * 5:
+        L.offer(k * 1e-3, 0.001 * k, [0, 0.01 + 1e-5 * k, 0], [0, g, 0])
+        L.poll(k * 1e-3)
+        k += 1
+    assert [len(c) for c in calls] == [100, 30]
+    np.testing.assert_allclose(calls[1][:, 0], 0.001 * np.arange(100, 130))
+    ups = L.updates(1)
+    assert [v.n_points for v in ups] == [100, 30]
+    assert ups[1].t_first == pytest.approx(0.100) and ups[1].t_closed == pytest.approx(0.129)
+    assert ups[1].phase_range == pytest.approx((0.100, 0.129))
+    # a 15-point excursion is below min_flush: kept, it joins the next batch
+    assert L.buffered(1) == 15
+    # the flushed batch is the same update as a full one, on the partial data
+    L2 = OnlineLearner({1: model}, batch_size=3000, flush_on_release=True, min_flush=60)
+    s = np.linspace(1.0, 1.3, 80)
+    for j, sj in enumerate(s):
+        L2.offer(j * 1e-3, sj, [0, 0.02, 0], [0, 0.9, 0])
+    L2.offer(0.08, 1.31, [0, 0.02, 0], [0, 0.6, 0])
+    (v,) = L2.poll(0.08)
+    ref = partial_update(model, np.column_stack([s, np.full(80, 0.02)]), alpha=10.0)
+    np.testing.assert_allclose(v.model.means, ref.means)
+
+
+def test_flush_is_off_by_default_and_min_flush_is_checked(model):
+    L = OnlineLearner({1: model}, batch_size=100, threshold=0.7)
+    for k in range(50):
+        L.offer(k * 1e-3, 0.01 * k, [0, 0.0, 0], [0, 0.9, 0])
+    L.offer(0.05, 0.5, [0, 0.0, 0], [0, 0.1, 0])
+    assert L.poll(0.05) == [] and L.buffered(1) == 50  # the seed's fixed batches
+    assert L.flush(1) and L.buffered(1) == 0 and len(L.poll(0.06)) == 1
+    assert not L.flush(1)
+    for bad in (5, 101, 2.5, True):
+        with pytest.raises(ValueError, match="min_flush"):
+            OnlineLearner({1: model}, batch_size=100, flush_on_release=True, min_flush=bad)

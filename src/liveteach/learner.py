@@ -20,6 +20,18 @@ result is not used until :meth:`poll` swaps it in at a tick boundary, so the con
 works with a complete model. Every model version is kept (:class:`ModelVersion`) with its batch's
 phase range and the times it was recorded, learned and swapped in.
 
+**Flush on release** (option ``flush_on_release``, off by default, i.e. exactly the seed's fixed
+batches). The seed reads a fall of the operator's energy as "the end of the modification". With
+fixed batches, the points recorded after the last full batch of one intervention wait in the
+buffer and fill the first part of the next intervention's batch (which then mixes two modified
+regions), and the tail of the last intervention is never learned. With the option on, when an
+axis's dominance falls back to or below the threshold (the operator hands back) and its buffer
+holds at least ``min_flush`` points, the partial buffer is learned at once as a smaller batch (same
+update, same ``alpha``); a shorter buffer (a brief excursion over the threshold) is kept and joins
+the next batch. ``min_flush`` defaults to ``10 x n_components`` of the axis's model: with fewer
+points the ``alpha`` prior weight of each component is not small against the responsibilities a
+component collects.
+
 In simulated time the update runs synchronously inside ``submit`` (its wall-clock duration is
 measured and recorded); a worker thread only has to replace :meth:`submit` (queue the batch) and
 :meth:`poll` (collect finished updates), the bookkeeping stays the same.
@@ -146,6 +158,12 @@ class OnlineLearner:
         ``update(model, X_batch, alpha) -> model``; default ``liveteach.partial.partial_update``.
     clock : callable
         Wall clock for the update timing (``time.perf_counter``).
+    flush_on_release : bool
+        Learn a partial buffer as a smaller batch when the dominance falls back to or below the
+        threshold (see the module docstring). Off by default (the seed's fixed batches).
+    min_flush : int, optional
+        Smallest partial buffer that is flushed, points; default ``10 x`` the largest number of
+        components of the models; must lie in ``[n_components, batch_size]``.
 
     Attributes
     ----------
@@ -159,9 +177,18 @@ class OnlineLearner:
 
     def __init__(self, models, batch_size: int = 3000, alpha: float = 10.0,
                  threshold: float = 0.7, update: Callable | None = None,
-                 clock: Callable[[], float] = time.perf_counter):
-        check_learning_params(batch_size, alpha, threshold,
-                              max(getattr(m, "n_components", 1) for m in dict(models).values()))
+                 clock: Callable[[], float] = time.perf_counter, flush_on_release: bool = False,
+                 min_flush: int | None = None):
+        n_comp = max(getattr(m, "n_components", 1) for m in dict(models).values())
+        check_learning_params(batch_size, alpha, threshold, n_comp)
+        if min_flush is None:
+            min_flush = min(10 * n_comp, int(batch_size))
+        if (isinstance(min_flush, bool) or not isinstance(min_flush, (int, np.integer))
+                or not n_comp <= min_flush <= batch_size):
+            raise ValueError(f"min_flush must be an integer in [n_components, batch_size] = "
+                             f"[{n_comp}, {batch_size}], got {min_flush!r}")
+        self.flush_on_release = bool(flush_on_release)
+        self.min_flush = int(min_flush)
         if update is None:
             from .partial import partial_update as update
         self.models = dict(models)
@@ -195,25 +222,50 @@ class OnlineLearner:
         """
         thr = self.threshold
         for a in self._buf:
-            if gamma[a] > thr:
-                xa = x[a]
-                if not (math.isfinite(s) and math.isfinite(xa)):
-                    self.rejected += 1
-                    continue
-                i = self._fill[a]
-                if i == 0:
-                    self._t_first[a] = t
-                buf = self._buf[a]
-                buf[i, 0] = s
-                buf[i, 1] = xa
-                buf[i, 2] = t
-                i += 1
-                if i == self.batch_size:
-                    self._fill[a] = 0
-                    self._ranges = tuple(contiguous_arcs(buf[:, 0], buf[:, 2]))
-                    self.submit(a, buf[:, :2].copy(), self._t_first[a], t)
-                else:
-                    self._fill[a] = i
+            if gamma[a] <= thr:
+                if self.flush_on_release and self._fill[a] >= self.min_flush:
+                    self.flush(a)
+                continue
+            xa = x[a]
+            if not (math.isfinite(s) and math.isfinite(xa)):
+                self.rejected += 1
+                continue
+            i = self._fill[a]
+            if i == 0:
+                self._t_first[a] = t
+            buf = self._buf[a]
+            buf[i, 0] = s
+            buf[i, 1] = xa
+            buf[i, 2] = t
+            i += 1
+            if i == self.batch_size:
+                self._fill[a] = 0
+                self._ranges = tuple(contiguous_arcs(buf[:, 0], buf[:, 2]))
+                self.submit(a, buf[:, :2].copy(), self._t_first[a], t)
+            else:
+                self._fill[a] = i
+
+    def flush(self, axis: int) -> bool:
+        """Learn ``axis``'s partial buffer now as a smaller batch (if it holds any point).
+
+        The batch's ``t_closed`` is the time of its last sample.
+
+        Parameters
+        ----------
+        axis : int
+
+        Returns
+        -------
+        bool, whether a batch was submitted.
+        """
+        i = self._fill[axis]
+        if i == 0:
+            return False
+        buf = self._buf[axis]
+        self._fill[axis] = 0
+        self._ranges = tuple(contiguous_arcs(buf[:i, 0], buf[:i, 2]))
+        self.submit(axis, buf[:i, :2].copy(), self._t_first[axis], float(buf[i - 1, 2]))
+        return True
 
     def buffered(self, axis: int) -> int:
         """Points waiting in ``axis``'s buffer."""
@@ -225,8 +277,9 @@ class OnlineLearner:
         Parameters
         ----------
         axis : int
-        batch : array, shape (batch_size, 2)
-            Columns: phase (rad), position (m).
+        batch : array, shape (n, 2)
+            Columns: phase (rad), position (m); ``n = batch_size`` except for a flushed partial
+            buffer.
         t_first, t_closed : float
             Control-loop times of the batch's first and last samples, s.
         """
