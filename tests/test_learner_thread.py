@@ -1,0 +1,57 @@
+"""The threaded learner: same buffering as OnlineLearner, updates on a worker, swap at poll."""
+import time
+
+import numpy as np
+
+import liveteach as lt
+from liveteach.learner import OnlineLearner
+from liveteach.learner_thread import ThreadedLearner
+
+from conftest import TWO_PI, rhythmic_demo
+
+
+def _drive(learner, n=7000, gamma_on=(1000, 4500)):
+    """Offer n ticks, dominance above the threshold between the given ticks; poll every tick."""
+    swaps = []
+    for k in range(n):
+        t = k * 1e-3
+        for v in learner.poll(t):
+            swaps.append((k, v))
+        s = (TWO_PI * t / 10.0) % TWO_PI
+        g = 0.86 if gamma_on[0] <= k < gamma_on[1] else 0.14
+        learner.offer(t, s, [0.0, 0.03 + 0.0 * s, 0.0], [0.0, g, 0.0])
+        if isinstance(learner, ThreadedLearner):
+            time.sleep(0)  # let the worker run, as the wall-clock loop's sleeps do
+    return swaps
+
+
+def test_threaded_learner_learns_the_same_model_as_the_synchronous_one():
+    model = lt.GMM(8, periodic={0: TWO_PI}).fit(rhythmic_demo(2000))
+    ref = OnlineLearner({1: model}, 3000, 10.0, 0.7)
+    _drive(ref)
+    tl = ThreadedLearner({1: model}, 3000, 10.0, 0.7,
+                         prepare=lambda axis, m: m.predict(np.linspace(0, TWO_PI, 16)))
+    swaps = _drive(tl)
+    tl.drain()
+    swaps += [(None, v) for v in tl.poll(7.0)]
+    tl.close()
+    assert len(ref.updates(1)) == 1 and len(tl.updates(1)) == 1
+    np.testing.assert_array_equal(tl.models[1].means, ref.models[1].means)
+    v = tl.updates(1)[0]
+    assert v.n_points == 3000 and v.t_swapped >= v.t_closed
+    np.testing.assert_allclose(tl.prepared[1], tl.models[1].predict(np.linspace(0, TWO_PI, 16)))
+    assert not tl.errors
+
+
+def test_failed_update_keeps_last_good_model():
+    model = lt.GMM(4, periodic={0: TWO_PI}).fit(rhythmic_demo(500))
+
+    def broken(m, batch, alpha):
+        raise np.linalg.LinAlgError("boom")
+
+    tl = ThreadedLearner({1: model}, 100, 10.0, 0.7, update=broken)
+    _drive(tl, n=400, gamma_on=(0, 300))
+    tl.drain()
+    tl.poll(1.0)
+    tl.close()
+    assert tl.models[1] is model and tl.errors and "boom" in tl.errors[0].error
