@@ -181,11 +181,15 @@ class ControlLoop:
     workers : list of UpdateWorker, optional
         Polled at the start of every tick, before the tick function, so that a finished model is
         swapped in at a tick boundary.
+    watch : list of UpdateWorker, optional
+        Workers polled by the tick function itself (for instance through a learner): not polled
+        here, but their handoffs and swaps are marked in the run's statistics.
     """
 
-    def __init__(self, clock, workers: list | None = None):
+    def __init__(self, clock, workers: list | None = None, watch: list | None = None):
         self.clock = clock
         self.workers = list(workers or [])
+        self.watch = list(watch or [])
 
     def run(self, n_ticks: int, tick: Callable[[int], Any],
             progress: Callable[[int], None] | None = None) -> TickStats:
@@ -206,7 +210,7 @@ class ControlLoop:
         comp = np.zeros(n_ticks)
         missed = np.zeros(n_ticks, dtype=bool)
         stats = TickStats(dt, late, comp, missed, self.clock.realtime)
-        for w in self.workers:
+        for w in self.workers + self.watch:
             w.stats = stats
         self.clock.start()
         perf = time.perf_counter
