@@ -3,7 +3,7 @@
 1. **Demonstration.** The simulated operator performs one teleoperated cycle of the original task
    (four holes, clockwise) on the MuJoCo rig; the slave's peg-tip positions are recorded at 1 kHz.
 2. **Fit.** One GMM per degree of freedom over (phase, position), rhythmic phase
-   ``s = 2 pi t / T`` with ``T`` the demonstration's duration, 15 components each.
+   ``s = 2 pi t / T`` with ``T`` the demonstration's duration, ``N_COMPONENTS`` (20) components each.
 3. **Supervised execution.** The agent replays the models (GMR); DAD on the vertical axis y only
    (the insertion direction, as the seed's y), the other axes are the agent's alone; kinesthetic
    coupling on the master (unless switched off). Cycle 1 runs the original task; the caps go on
@@ -11,7 +11,10 @@
    is back near the transit height after hole 4); in cycle 2 the operator corrects the agent over
    the blocked holes; later cycles show what the agent learned. While the operator's dominance
    on y exceeds the threshold, (phase, slave y) fill mini batches of ``batch_size`` points, each
-   learned with one ``partial_update`` and swapped in at a tick boundary.
+   learned with one ``partial_update`` and swapped in at a tick boundary; when the dominance
+   falls back to the threshold a partial buffer of at least ``10 x n_components`` points is
+   learned as a smaller batch (``FLUSH_ON_RELEASE``, an extension of the seed's fixed batches,
+   needed with two blocked holes).
 4. **Workload.** The seed's three conditions, ``shared_teleoperation`` (DAD and coupling, no
    learning), ``incremental_no_coupling`` and ``incremental_coupling``, each run by several seeded
    simulated operators (each a person drawn by :meth:`OperatorParams.sample`) on the modified
@@ -22,8 +25,8 @@
 
 Choices where the seed is silent are documented where they are made: the rig
 (:mod:`liveteach.sim.rig`), the person (:mod:`liveteach.sim.operator`), the control laws
-(:mod:`liveteach.authority`; here ``n_max = 1.5`` and a 0.5 mW power deadband, see ``N_MAX``
-and ``POWER_DEADBAND``), the agent (:class:`liveteach.learner.GMRAgent`, ``k_p = 10 1/s`` saturated at 25 mm/s).
+(:mod:`liveteach.authority`; here ``n_max = 1.5``, a 0.5 mW inflow and a 0.3 mW outflow power
+deadband, see ``N_MAX``, ``POWER_DEADBAND`` and ``OUTFLOW_DEADBAND``), the agent (:class:`liveteach.learner.GMRAgent`, ``k_p = 10 1/s`` saturated at 25 mm/s).
 """
 from __future__ import annotations
 
@@ -57,11 +60,27 @@ FIT_TOL = 1e-4
 #: and the coupling damp the tremor); deliberate pushes are ~1e-2 W and a hand yielding to the
 #: coupling's pull ~1e-3 W. 0.5 mW separates them.
 POWER_DEADBAND = 5e-4
-OUTFLOW_DEADBAND = POWER_DEADBAND
+#: Power (W) at or below which an *outflow* (F V < 0) counts as no change. Lower than the inflow
+#: deadband because the two failure modes differ (measured in this scenario): a hand holding the
+#: slave against the agent's drag is pushed back slowly, about -0.1 mW, which must not read as
+#: yielding (at 0.1 mW the dominance collapses in the middle of a correction); a relaxed hand
+#: yielding to the agent's pull at the operator's full authority absorbs only up to ~0.6 mW
+#: (pull ``K_c (1 - gamma) v_fb_max`` ~ 0.1 N), which at 0.5 mW was mostly lost, so the authority
+#: stayed with the operator for seconds after a correction whenever the agent moved slowly
+#: (e.g. holes 1 and 4 blocked: seconds into the next cycle). 0.3 mW lies between the two.
+#: Negative tremor power on a still handle only pushes a counter that is already at -n_max.
+OUTFLOW_DEADBAND = 3e-4
 #: counter clamp (see liveteach.authority): gamma in [0.138, 0.862]
 N_MAX = 1.5
 #: runs of recorded ticks closer than this (s) belong to one intervention (one modified region)
 MERGE_GAP_S = 0.5
+#: Learn the partial buffer when the dominance falls back to the threshold (see
+#: :class:`liveteach.learner.OnlineLearner`; an extension of the seed's fixed batches). Measured:
+#: with fixed batches the tail of a correction waits for the next correction's batch (which then
+#: mixes two holes), and the last correction's tail is never learned; with two blocked holes the
+#: agent then still heads into a blocked hole in the last cycle (e.g. holes 2 and 3 blocked), and
+#: across seeds 0-4 about a third of the two-hole runs fail without it.
+FLUSH_ON_RELEASE = True
 CONTROL_RADIUS_MM = 2.0  #: lateral distance from a hole centre that counts as "at the hole"
 CONDITIONS = ("shared_teleoperation", "incremental_no_coupling", "incremental_coupling")
 
@@ -186,7 +205,7 @@ def supervise(models, period: float, *, cycles: int, blocked=(), cap_time: float
               coupling: bool = True, learning: bool = True, batch_size: int = 3000,
               alpha: float = 10.0, threshold: float = 0.7, op_params: OperatorParams | None = None,
               seed: int = 0, plan: TaskPlan | None = None, progress: Progress | None = None,
-              label: str = "") -> RunLog:
+              label: str = "", flush_on_release: bool | None = None) -> RunLog:
     """Supervised execution on the rig: agent, DAD, coupling, simulated operator, learner.
 
     Parameters
@@ -205,6 +224,8 @@ def supervise(models, period: float, *, cycles: int, blocked=(), cap_time: float
     op_params : OperatorParams
     seed : int
         Seed of the operator's noise.
+    flush_on_release : bool, optional
+        Learner option (see :class:`OnlineLearner`); default ``FLUSH_ON_RELEASE``.
 
     Returns
     -------
@@ -222,8 +243,10 @@ def supervise(models, period: float, *, cycles: int, blocked=(), cap_time: float
                             outflow_deadband=OUTFLOW_DEADBAND)
     coup = KinestheticCoupling(enabled=coupling)
     op = SimulatedOperator(op_params, coupling, rng, plan, learning_expected=learning)
-    learner = OnlineLearner({DAD_AXIS: models[DAD_AXIS]}, batch_size, alpha, threshold) \
-        if learning else None
+    if flush_on_release is None:
+        flush_on_release = FLUSH_ON_RELEASE
+    learner = OnlineLearner({DAD_AXIS: models[DAD_AXIS]}, batch_size, alpha, threshold,
+                            flush_on_release=flush_on_release) if learning else None
     rate = 2 * np.pi / period
     n = int(round(cycles * period / TIMESTEP))
     L = {k: np.empty((n, 3)) for k in ("gamma", "master", "slave", "ref", "hand", "mvel",
@@ -515,6 +538,7 @@ def run_peg_in_hole(out_dir, *, blocked=(1,), cycles: int = 3, batch_size: int =
                    "alpha": alpha, "threshold": threshold, "coupling": coupling, "seed": seed,
                    "n_components": n_components, "period_s": period, "dad_axis": "y",
                    "cap_time_s": cap_t, "power_deadband_W": POWER_DEADBAND,
+                   "outflow_deadband_W": OUTFLOW_DEADBAND, "flush_on_release": FLUSH_ON_RELEASE,
                    "workload_operators": workload_operators if workload else 0,
                    "workload_cycles": workload_cycles if workload else 0},
         "demonstration": {"duration_s": period, "samples": int(len(t_demo)),

@@ -24,9 +24,14 @@ The operator is a human model, not a replay of the answer:
 - **Handing back.** The person hands back once the agent has moved on from the blocked hole:
   with coupling it feels the handle being carried sideways (the agent alone drives x and z, and
   the coupling makes the handle follow), without coupling it must see the slave move away. With
-  coupling it then relaxes: the coupling pulls the handle toward the agent's motion and the
-  compliant hand brakes that pull, which is negative power and returns the authority (as soon as
-  the agent moves in y: the transit arc between holes gives it motion to yield to).
+  coupling it then lets go: it lifts the handle a few millimetres (``release_lift``, over
+  ``release_time``) and relaxes. The agent pulls the slave back to its reference through the
+  coupling and the compliant hand brakes that pull, which is negative power and returns the
+  authority. Merely relaxing is not enough when the agent already does what the person intends
+  (its learned reference runs where the person holds the slave, e.g. over a second blocked hole
+  right after the first): there is then no motion to yield to, and the energy monitor would
+  leave the authority with the person. The lift makes the agent show its intention (its
+  position feedback pulls the slave back) and the person feels it take the handle over.
   Without coupling there is no pull to feel: it tries to give the handle back by the only means
   the energy monitor understands, brief pushes braked slowly (negative power while braking),
   alternating in direction, until it sees the slave back near the transit height: the "abrupt
@@ -210,6 +215,12 @@ class OperatorParams:
     departure : float
         How far (m) the agent must have carried the slave (or, felt, the handle) sideways away
         from the blocked hole before the person judges the agent has moved on and hands back.
+    release_lift, release_time : float
+        With coupling, handing back: the person lifts the handle by ``release_lift`` (m, away from
+        the plate: safe over any hole) in ``release_time`` (s, minimum jerk) and then lets go.
+        With the slave ~3.5 mm off the agent's reference, the agent's position feedback saturates
+        (25 mm/s) and its pull, braked by the relaxed hand, absorbs ~0.6 mW, above the energy
+        monitor's outflow deadband even at the operator's full authority.
     """
 
     push_stiffness: float = 600.0
@@ -227,6 +238,8 @@ class OperatorParams:
     raise_height: float = 0.006
     conflict_height: float = 0.008
     departure: float = 0.015
+    release_lift: float = 0.004
+    release_time: float = 0.1
 
     @classmethod
     def sample(cls, rng: np.random.Generator) -> "OperatorParams":
@@ -288,7 +301,7 @@ class SimulatedOperator:
     eyes (the person knows after ``cap_reaction``).
     """
 
-    SUPERVISE, PUSH, JERKS = "supervise", "push", "jerks"
+    SUPERVISE, PUSH, JERKS, RELEASE = "supervise", "push", "jerks", "release"
 
     def __init__(self, params: OperatorParams, coupling: bool, rng: np.random.Generator,
                  plan: TaskPlan | None = None, learning_expected: bool = True,
@@ -408,7 +421,17 @@ class SimulatedOperator:
                 K[y], B[y] = p.push_stiffness, p.push_damping
                 self._xh[y] = xm[y]
                 if self._cue(self._departed(seen_pos, felt_pos), t, p.reaction_time * slow):
-                    self._end_push(t)
+                    self._end_push(t, xm)
+            elif self.mode == self.RELEASE:
+                # lift a little, then let go (see the module docstring, "Handing back")
+                tr = p.release_time
+                f, df = min_jerk((t - self._t_mode) / tr)
+                target[y], tvel[y] = self._hb_pos + p.release_lift * f, p.release_lift * df / tr
+                K[y], B[y] = p.push_stiffness, p.push_damping
+                self._xh[y] = xm[y]
+                if t - self._t_mode >= tr:
+                    self.mode = self.SUPERVISE
+                    self._xh = xm.copy()
             elif self.mode == self.JERKS:
                 # no coupling to yield to: brief pushes braked slowly, alternating in direction
                 # (negative power while braking), until the slave is seen back near the transit
@@ -468,15 +491,15 @@ class SimulatedOperator:
             return (felt_pos[0] - x0) ** 2 + (felt_pos[2] - z0) ** 2 > d2
         return _lateral2(seen_pos, self._push["hole"]) > d2
 
-    def _end_push(self, t):
+    def _end_push(self, t, xm):
         hole = self._push["hole"]
         self.log.interventions[-1][1] = t
         self._done_hole = hole
         self._expect_insert[hole] = not self.learning_expected
         self._t_mode = t
         self._cue_since = None
-        self.mode = self.SUPERVISE if self.coupling else self.JERKS
-        self._hb_pos = None
+        self.mode = self.RELEASE if self.coupling else self.JERKS
+        self._hb_pos = float(xm[1]) if self.coupling else None
 
 
 def demonstrate(rig, plan: TaskPlan, params: OperatorParams, rng: np.random.Generator,
