@@ -2,6 +2,7 @@
 import numpy as np
 import pytest
 
+from liveteach.gmm import GMM
 from liveteach.scenarios import peg_in_hole as P
 from liveteach.sim.operator import (OperatorParams, PlanTrajectory, SimulatedOperator, TaskPlan,
                                     demonstrate, min_jerk)
@@ -48,10 +49,16 @@ def test_demonstration_inserts_into_every_hole_with_human_variability():
 
 
 @pytest.fixture(scope="module")
-def runs():
+def fitted():
     plan = TaskPlan()
     t, X, T = P.record_demonstration(0, plan)
     models, _ = P.fit_models(t, X, T)
+    return plan, models, T
+
+
+@pytest.fixture(scope="module")
+def runs(fitted):
+    plan, models, T = fitted
 
     def run(blocked, coupling):
         # one cycle, caps on from the start (the person knows): the first 8 s cover hole 1 and 2
@@ -114,3 +121,31 @@ def test_sampled_people_differ_within_bounds():
     for name in base.__dataclass_fields__:
         v0 = getattr(base, name)
         assert 0.74 * v0 <= getattr(a, name) <= 1.26 * v0 or v0 == 0
+
+
+def test_hands_back_when_the_agent_already_does_what_it_intends(fitted):
+    # an agent whose y reference stays flat, 2 mm below the height the person raises the slave to
+    # (21 mm), over every hole: the person (not expecting learning) still pushes over the blocked
+    # hole 1, and once the agent moves on there is almost no motion in y to yield to. Relaxing
+    # alone leaves the authority with the person; lifting the handle a little and letting go
+    # returns it.
+    plan, models, T = fitted
+    rng = np.random.default_rng(0)
+    s = rng.uniform(0, 2 * np.pi, 2000)
+    h = plan.transit_height + OperatorParams().raise_height - 0.002
+    flat = GMM(4, periodic={0: 2 * np.pi}).fit(
+        np.column_stack([s, h + 1e-5 * rng.standard_normal(s.size)]))
+    after = {}
+    for lift in (0.004, 0.0):
+        log = P.supervise([models[0], flat, models[2]], T, cycles=1, blocked=(1,), cap_time=0.0,
+                          learning=False, plan=plan, seed=5,
+                          op_params=OperatorParams(release_lift=lift))
+        iv = log.operator.log.interventions
+        assert len(iv) == 1 and iv[0][2] == 1
+        t1 = iv[0][1]
+        after[lift] = log.gamma[(log.t > t1 + 0.5) & (log.t < t1 + 1.0), 1].max()
+        # the release lifts the handle by about release_lift within release_time
+        rel = (log.t >= t1) & (log.t < t1 + 0.12)
+        rise = log.master[rel, 1].max() - log.master[rel, 1][0]
+        assert rise == pytest.approx(lift, abs=0.0015)
+    assert after[0.004] < 0.7 < after[0.0]

@@ -88,13 +88,38 @@ def fitted():
     return plan, models, T, agent0, P.cap_time_after_last_insertion(agent0, T, plan)
 
 
-@pytest.mark.parametrize("blocked", [(3,), (2, 4), (1, 3)])
+@pytest.mark.parametrize("blocked", [(3,), (1, 2), (1, 3), (1, 4), (2, 3), (2, 4), (3, 4)])
 def test_other_blocked_holes(fitted, blocked):
+    # every pair of blocked holes; (1, 4) corrects hole 4 at the end of cycle 2, right before hole
+    # 1 at the start of cycle 3: the authority must be back with the agent by the cycle boundary
     plan, models, T, agent0, cap_t = fitted
     log = P.supervise(models, T, cycles=3, blocked=blocked, cap_time=cap_t, plan=plan, seed=0)
     m = P.measure_run(log, agent0, blocked, 0.7)
     check_must(m["holes"], m["locality_rms_mm"], m["dominance_max"][0], m["dominance_max"][-1],
                m["updates"])
+    # one correction per blocked hole, all in cycle 2, each handed back (dominance under the
+    # threshold) within a second, before the next correction starts
+    iv = log.operator.log.interventions
+    assert sorted(h for _, _, h, _ in iv) == list(blocked)
+    for j, (t0, t1, h, kind) in enumerate(iv):
+        assert T <= t0 < t1 < 2 * T + 1.0 and kind == "anticipated"
+        t_next = iv[j + 1][0] if j + 1 < len(iv) else np.inf
+        after = (log.t > t1) & (log.t < min(t1 + 1.0, t_next))
+        assert log.gamma[after, 1].min() < 0.7
+    # nothing is left unlearned: the last correction's tail was flushed on release
+    assert log.learner.buffered(1) == 0
+
+
+def test_fixed_batches_leave_the_tail_of_the_last_correction_unlearned(fitted):
+    # the seed's fixed batches (flush_on_release off): the points recorded after the last full
+    # batch wait in the buffer for a batch that never fills
+    plan, models, T, agent0, cap_t = fitted
+    log = P.supervise(models, T, cycles=2, blocked=(1,), cap_time=cap_t, plan=plan, seed=0,
+                      flush_on_release=False)
+    rec = int(np.count_nonzero(log.gamma[:, 1] > 0.7))
+    ups = log.learner.updates(1)
+    assert all(v.n_points == 3000 for v in ups)
+    assert log.learner.buffered(1) == rec - 3000 * len(ups) > 0
 
 
 def test_workload_measures_brute_force(fitted):
