@@ -272,7 +272,7 @@ class OnlineLearner:
         return self._fill[axis]
 
     def submit(self, axis: int, batch: np.ndarray, t_first: float, t_closed: float) -> None:
-        """Learn one full batch; the result waits for :meth:`poll`.
+        """Learn one batch (full, or a flushed partial buffer); the result waits for :meth:`poll`.
 
         Parameters
         ----------

@@ -3,7 +3,8 @@
 1. **Demonstration.** The simulated operator performs one teleoperated cycle of the original task
    (four holes, clockwise) on the MuJoCo rig; the slave's peg-tip positions are recorded at 1 kHz.
 2. **Fit.** One GMM per degree of freedom over (phase, position), rhythmic phase
-   ``s = 2 pi t / T`` with ``T`` the demonstration's duration, ``N_COMPONENTS`` (20) components each.
+   ``s = 2 pi t / T`` with ``T`` the demonstration's duration, ``N_COMPONENTS`` (20) components
+   each.
 3. **Supervised execution.** The agent replays the models (GMR); DAD on the vertical axis y only
    (the insertion direction, as the seed's y), the other axes are the agent's alone; kinesthetic
    coupling on the master (unless switched off). Cycle 1 runs the original task; the caps go on
@@ -26,7 +27,8 @@
 Choices where the seed is silent are documented where they are made: the rig
 (:mod:`liveteach.sim.rig`), the person (:mod:`liveteach.sim.operator`), the control laws
 (:mod:`liveteach.authority`; here ``n_max = 1.5``, a 0.5 mW inflow and a 0.3 mW outflow power
-deadband, see ``N_MAX``, ``POWER_DEADBAND`` and ``OUTFLOW_DEADBAND``), the agent (:class:`liveteach.learner.GMRAgent`, ``k_p = 10 1/s`` saturated at 25 mm/s).
+deadband, see ``N_MAX``, ``POWER_DEADBAND`` and ``OUTFLOW_DEADBAND``), the agent
+(:class:`liveteach.learner.GMRAgent`, ``k_p = 10 1/s`` saturated at 25 mm/s).
 """
 from __future__ import annotations
 
