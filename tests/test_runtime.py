@@ -106,3 +106,40 @@ def test_prepare_runs_on_the_worker_and_failures_are_reported():
     assert worker.poll(3) is None and "non-finite reference" in worker.errors[-1].error
     assert worker.model == [1.0]
     worker.close()
+
+
+def test_supervised_run_on_the_wall_clock():
+    """The peg-in-hole loop paced by RealClock (a short cycle; timing is benchmarked, not
+    asserted)."""
+    from liveteach.learner_thread import ThreadedLearner
+    from liveteach.scenarios import peg_in_hole as P
+    from liveteach.sim.operator import TaskPlan
+    plan = TaskPlan().scaled(0.12)
+    t, X, period = P.record_demonstration(0, plan)
+    models, _ = P.fit_models(t, X, period)
+    log = P.supervise(models, period, cycles=1, blocked=(1,), cap_time=0.0, seed=0, plan=plan,
+                      batch_size=200, clock=RealClock(1e-3), threaded=True)
+    s = log.extra["ticks"].summary()
+    assert s["clock"] == "real time" and s["ticks"] == len(log.t) == round(period / 1e-3)
+    assert isinstance(log.learner, ThreadedLearner) and not log.learner.errors
+
+
+def test_threaded_learning_in_the_supervised_loop():
+    """One correction cycle with the learner on a worker thread: batches handed off, models
+    swapped in at tick starts, each marked in the tick statistics."""
+    from liveteach.scenarios import peg_in_hole as P
+    from liveteach.sim.operator import TaskPlan
+    plan = TaskPlan()
+    t, X, period = P.record_demonstration(0, plan)
+    models, _ = P.fit_models(t, X, period)
+    log = P.supervise(models, period, cycles=1, blocked=(1,), cap_time=0.0, seed=0, plan=plan,
+                      threaded=True)
+    s = log.extra["ticks"].summary()
+    submitted = sum(len(w.records) for w in log.learner.workers.values())
+    assert submitted >= 1 and not log.learner.errors
+    assert s["handoff_count"] == submitted
+    assert s["swap_count"] == len(log.learner.updates()) >= 1
+    for v in log.learner.updates():
+        assert v.t_swapped > v.t_closed
+    # the last model in use is the worker's last result
+    assert log.learner.models[1] is log.learner.workers[1]._latest

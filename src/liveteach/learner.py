@@ -201,7 +201,7 @@ class OnlineLearner:
         self._fill = {a: 0 for a in self.models}
         self._t_first = {a: None for a in self.models}
         self._pending: list[ModelVersion] = []
-        self._ranges: tuple = ()
+        self._times = None  # control-loop times of the batch being submitted
         self._count = {a: 0 for a in self.models}
         self.versions = [ModelVersion(0, a, m) for a, m in self.models.items()]
         self.rejected = 0
@@ -240,7 +240,7 @@ class OnlineLearner:
             i += 1
             if i == self.batch_size:
                 self._fill[a] = 0
-                self._ranges = tuple(contiguous_arcs(buf[:, 0], buf[:, 2]))
+                self._times = buf[:, 2].copy()  # the runs' arcs are found in submit
                 self.submit(a, buf[:, :2].copy(), self._t_first[a], t)
             else:
                 self._fill[a] = i
@@ -263,9 +263,14 @@ class OnlineLearner:
             return False
         buf = self._buf[axis]
         self._fill[axis] = 0
-        self._ranges = tuple(contiguous_arcs(buf[:i, 0], buf[:i, 2]))
+        self._times = buf[:i, 2].copy()
         self.submit(axis, buf[:i, :2].copy(), self._t_first[axis], float(buf[i - 1, 2]))
         return True
+
+    def _batch_ranges(self, batch) -> tuple:
+        """Arcs of the runs of consecutive samples of the batch being submitted."""
+        times, self._times = self._times, None
+        return tuple(contiguous_arcs(batch[:, 0], times)) if times is not None else ()
 
     def buffered(self, axis: int) -> int:
         """Points waiting in ``axis``'s buffer."""
@@ -286,7 +291,7 @@ class OnlineLearner:
         t0 = self._clock()
         new = self._update(self.models[axis], batch, alpha=self.alpha)
         ms = (self._clock() - t0) * 1e3
-        ranges, self._ranges = self._ranges, ()
+        ranges = self._batch_ranges(batch)
         self._pending.append(ModelVersion(0, axis, new, phase_arc(batch[:, 0]), t_first, t_closed,
                                           None, ms, len(batch), ranges))
 
@@ -357,13 +362,26 @@ class GMRAgent:
         for a, m in enumerate(self.models):
             self.set_model(a, m)
 
-    def set_model(self, axis: int, model) -> None:
-        """Swap in a new model for ``axis`` (tabulates its GMR)."""
+    def tabulate(self, model) -> tuple[np.ndarray, np.ndarray]:
+        """The reference of ``model`` on :attr:`phases` and its phase derivative, each (grid,).
+
+        Costs one vectorised GMR over the grid; a learning worker calls it off the control
+        thread so that :meth:`set_model` with ``table`` is only a copy.
+        """
         r = np.asarray(model.predict(self.phases), dtype=float).reshape(self.n_grid, -1)[:, 0]
         if not np.all(np.isfinite(r)):
-            raise ValueError(f"model for axis {axis} gives a non-finite reference")
+            raise ValueError("the model gives a non-finite reference")
         h = TWO_PI / self.n_grid
-        d = (np.roll(r, -1) - np.roll(r, 1)) / (2 * h)
+        return r, (np.roll(r, -1) - np.roll(r, 1)) / (2 * h)
+
+    def set_model(self, axis: int, model, table: tuple | None = None) -> None:
+        """Swap in a new model for ``axis``; ``table`` is its :meth:`tabulate` if already made."""
+        if table is None:
+            try:
+                table = self.tabulate(model)
+            except ValueError:
+                raise ValueError(f"model for axis {axis} gives a non-finite reference") from None
+        r, d = table
         self.models[axis] = model
         self._ref[:-1, axis], self._ref[-1, axis] = r, r[0]
         self._dref[:-1, axis], self._dref[-1, axis] = d, d[0]

@@ -19,7 +19,7 @@ from __future__ import annotations
 
 from typing import Callable
 
-from .learner import ModelVersion, OnlineLearner, phase_arc
+from .learner import ModelVersion, OnlineLearner, contiguous_arcs, phase_arc
 from .runtime import UpdateWorker
 
 
@@ -63,10 +63,11 @@ class ThreadedLearner(OnlineLearner):
 
     def submit(self, axis: int, batch, t_first: float, t_closed: float) -> None:
         """Hand one batch to the axis's worker; returns at once."""
-        ranges, self._ranges = self._ranges, ()
-        self.workers[axis].submit(batch, self._tick(t_closed),
-                                  info=(phase_arc(batch[:, 0]), t_first, t_closed, len(batch),
-                                        ranges))
+        times, self._times = self._times, None
+        # the batch's phase arcs are worked out on the worker, not in the tick
+        info = lambda: (phase_arc(batch[:, 0]), t_first, t_closed, len(batch),
+                        tuple(contiguous_arcs(batch[:, 0], times)) if times is not None else ())
+        self.workers[axis].submit(batch, self._tick(t_closed), info=info)
 
     def poll(self, t: float) -> list[ModelVersion]:
         """At the start of a tick: swap in finished models; returns their new versions.

@@ -6,8 +6,16 @@ Clocks
 - :class:`SimClock`: simulated time, ticks run back to back as fast as the machine allows; for
   experiments. Results never depend on the machine's speed (see :class:`UpdateWorker`).
 - :class:`RealClock`: paced at ``1/dt`` on ``time.perf_counter``: sleep coarsely until a margin
-  before the tick's slot, then spin the last fraction (``time.sleep`` overshoots by 50-100 us on
-  Linux; spinning a few hundred microseconds is cheaper than missing the slot).
+  before the tick's slot, then spin the last fraction. Measured on this 2-core virtual machine
+  (peg-in-hole, learning on the worker, 18.6 s runs): spinning the last 0.2 ms of each 1 ms slot,
+  the loop missed 1.4 % of its deadlines (the OS wakes a sleeping thread late); 0.6 ms, 0.7 %;
+  0.9 ms, 1.0 % (the short sleeps still let the core idle); spinning the whole slot, 0.1 %, and
+  the median tick fell from 0.19 to 0.05 ms (a core that never idles keeps its clock and caches
+  warm). The default spin is therefore the whole slot: the loop sleeps only when more than a
+  slot ahead, and owns one core; the learning worker uses the other.
+  A tick that starts more than a slot late re-anchors the schedule (one miss, then ticks on
+  time again) instead of running the missed slots back to back, which would step the commanded
+  velocity; ``catch_up=True`` keeps the fixed schedule.
 
 For every tick the runner records its start lateness (start minus scheduled start), its compute
 time, and whether it missed its deadline (ended after the end of its slot).
@@ -30,8 +38,10 @@ are identical on any machine.
 """
 from __future__ import annotations
 
+import gc
 import math
 import queue
+import sys
 import threading
 import time
 import traceback
@@ -72,18 +82,23 @@ class RealClock:
     ----------
     dt : float
         Tick period in seconds.
-    spin_s : float
-        How long before a slot to stop sleeping and spin (seconds).
+    spin_s : float, optional
+        How long before a slot to stop sleeping and spin (seconds); default the whole slot.
+    catch_up : bool
+        False (default): a tick starting more than one slot late shifts the schedule by its
+        lateness. True: keep the fixed schedule and run late ticks back to back.
     """
 
     realtime = True
 
-    def __init__(self, dt: float = 1e-3, spin_s: float = 2e-4):
+    def __init__(self, dt: float = 1e-3, spin_s: float | None = None, catch_up: bool = False):
         if not dt > 0:
             raise ValueError(f"dt must be > 0 seconds, got {dt!r}")
         self.dt = float(dt)
-        self.spin_s = float(spin_s)
+        self.spin_s = self.dt if spin_s is None else float(spin_s)
+        self.catch_up = bool(catch_up)
         self.t0 = None
+        self.reanchored = 0
 
     def start(self) -> None:
         """Start counting slots from now."""
@@ -100,7 +115,11 @@ class RealClock:
         while True:
             now = time.perf_counter()
             if now >= target:
-                return now - target
+                late = now - target
+                if late > self.dt and not self.catch_up:
+                    self.t0 += late
+                    self.reanchored += 1
+                return late
 
 
 @dataclass
@@ -212,9 +231,31 @@ class ControlLoop:
         stats = TickStats(dt, late, comp, missed, self.clock.realtime)
         for w in self.workers + self.watch:
             w.stats = stats
+        realtime = self.clock.realtime
+        if realtime:
+            # A worker thread running Python code holds the GIL for up to the switch interval
+            # (5 ms by default): hand it back within 0.1 ms. A garbage collection pass inside
+            # a tick is a spike of milliseconds: no cyclic collection during the run.
+            old_switch = sys.getswitchinterval()
+            sys.setswitchinterval(1e-4)
+            gc_was_enabled = gc.isenabled()
+            gc.collect()
+            gc.disable()
         self.clock.start()
         perf = time.perf_counter
         ran = n_ticks
+        try:
+            ran = self._loop(n_ticks, tick, progress, late, comp, missed, dt, perf)
+        finally:
+            if realtime:
+                sys.setswitchinterval(old_switch)
+                if gc_was_enabled:
+                    gc.enable()
+        if ran < n_ticks:
+            stats.lateness_s, stats.compute_s, stats.missed = late[:ran], comp[:ran], missed[:ran]
+        return stats
+
+    def _loop(self, n_ticks, tick, progress, late, comp, missed, dt, perf) -> int:
         for k in range(n_ticks):
             late[k] = self.clock.wait_for_tick(k)
             t0 = perf()
@@ -225,13 +266,10 @@ class ControlLoop:
             comp[k] = t1 - t0
             missed[k] = late[k] + comp[k] > dt
             if result is False:
-                ran = k + 1
-                break
+                return k + 1
             if progress is not None and k % 100 == 0:
                 progress(k)
-        if ran < n_ticks:
-            stats.lateness_s, stats.compute_s, stats.missed = late[:ran], comp[:ran], missed[:ran]
-        return stats
+        return n_ticks
 
 
 @dataclass
@@ -314,7 +352,11 @@ class UpdateWorker:
 
     # -------------------------------------------------------------- loop side
     def submit(self, batch, tick: int, info=None) -> int:
-        """Hand a full batch to the learner; returns its batch id. Never blocks (threaded)."""
+        """Hand a full batch to the learner; returns its batch id. Never blocks (threaded).
+
+        ``info`` is stored with the record; a callable is called on the worker and its result
+        stored instead (for bookkeeping that should not run inside a tick).
+        """
         bid = self._n_submitted
         self._n_submitted += 1
         if self.stats is not None:
@@ -372,6 +414,8 @@ class UpdateWorker:
     # -------------------------------------------------------------- worker side
     def _learn(self, bid, batch, tick, info) -> UpdateRecord:
         t0 = time.perf_counter()
+        if callable(info):  # bookkeeping the submitter wants done here, off the control thread
+            info = info()
         try:
             new = self.update(self._latest, batch)
         except Exception as e:  # reported, and the last good model stays in use

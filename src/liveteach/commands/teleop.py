@@ -31,6 +31,9 @@ def register(subparsers) -> None:
     p.add_argument("--workload-cycles", type=int, default=3,
                    help="cycles per workload run (3)")
     p.add_argument("--seed", type=int, default=0, help="random seed (0)")
+    p.add_argument("--realtime", action="store_true",
+                   help="pace the supervised execution on the wall clock at 1 kHz (learning on a "
+                        "worker thread) and print its tick timing")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     p.add_argument("--out", required=True, help="output folder")
     p.set_defaults(func=run)
@@ -45,8 +48,26 @@ def run(args: argparse.Namespace) -> int:
                         coupling=not args.no_coupling, seed=args.seed,
                         workload=not args.no_workload, progress=not args.no_progress,
                         workload_operators=args.workload_operators,
-                        workload_cycles=args.workload_cycles)
+                        workload_cycles=args.workload_cycles, realtime=args.realtime)
     brief = {k: s[k] for k in ("holes", "locality_rms_mm", "updates", "update_ms",
                                "dominance_max", "timing")}
     print(json.dumps(brief, indent=1))
+    if args.realtime:
+        print(format_realtime(s["realtime"]))
     return 0
+
+
+def format_realtime(r: dict) -> str:
+    """The tick-timing table of a real-time run (``summary["realtime"]``)."""
+    lines = [f"tick timing, {r['clock']}, {r['ticks']} ticks of {r['dt_ms']:g} ms",
+             f"{'':34s} {'p50':>8s} {'p99':>8s} {'max':>8s}"]
+    rows = [("compute time (ms)", r["compute_ms"]), ("start lateness (ms)", r["lateness_ms"])]
+    for name in ("handoff", "swap"):
+        if r.get(f"compute_ms_at_{name}"):
+            rows.append((f"compute at {r[name + '_count']} {name} tick(s) (ms)",
+                         r[f"compute_ms_at_{name}"]))
+    for label, p in rows:
+        lines.append(f"{label:34s} {p['p50']:8.4f} {p['p99']:8.4f} {p['max']:8.4f}")
+    lines.append(f"missed deadlines: {r['missed_deadlines']} ({100 * r['missed_fraction']:.3f}% of "
+                 f"ticks); failed updates: {len(r.get('update_errors', []))}")
+    return "\n".join(lines)

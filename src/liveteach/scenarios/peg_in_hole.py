@@ -43,6 +43,8 @@ from .. import io as lio
 from ..authority import DynamicAuthority
 from ..coupling import KinestheticCoupling
 from ..gmm import GMM
+from ..learner_thread import ThreadedLearner
+from ..runtime import ControlLoop, RealClock, SimClock
 from ..learner import GMRAgent, OnlineLearner, check_learning_params, contiguous_arcs, in_arcs
 from ..sim.operator import OperatorParams, SimulatedOperator, TaskPlan, demonstrate
 from ..sim.rig import HOLE_CENTERS, MASTER_MAX_FORCE, TIMESTEP, SimulatedRig, check_hole
@@ -207,7 +209,8 @@ def supervise(models, period: float, *, cycles: int, blocked=(), cap_time: float
               coupling: bool = True, learning: bool = True, batch_size: int = 3000,
               alpha: float = 10.0, threshold: float = 0.7, op_params: OperatorParams | None = None,
               seed: int = 0, plan: TaskPlan | None = None, progress: Progress | None = None,
-              label: str = "", flush_on_release: bool | None = None) -> RunLog:
+              label: str = "", flush_on_release: bool | None = None, clock=None,
+              threaded: bool = False) -> RunLog:
     """Supervised execution on the rig: agent, DAD, coupling, simulated operator, learner.
 
     Parameters
@@ -228,10 +231,17 @@ def supervise(models, period: float, *, cycles: int, blocked=(), cap_time: float
         Seed of the operator's noise.
     flush_on_release : bool, optional
         Learner option (see :class:`OnlineLearner`); default ``FLUSH_ON_RELEASE``.
+    clock : liveteach.runtime.SimClock or RealClock, optional
+        Simulated time by default; a ``RealClock`` paces every tick (the world's step included)
+        on the wall clock.
+    threaded : bool
+        Learn on a worker thread (:class:`liveteach.learner_thread.ThreadedLearner`), the agent's
+        new reference tabulated there too; for real time. The default learns at the tick a batch
+        closes, which is deterministic.
 
     Returns
     -------
-    RunLog
+    RunLog, with the tick timing (:class:`liveteach.runtime.TickStats`) in ``extra["ticks"]``
     """
     plan = plan or TaskPlan()
     op_params = op_params or OperatorParams()
@@ -247,8 +257,15 @@ def supervise(models, period: float, *, cycles: int, blocked=(), cap_time: float
     op = SimulatedOperator(op_params, coupling, rng, plan, learning_expected=learning)
     if flush_on_release is None:
         flush_on_release = FLUSH_ON_RELEASE
-    learner = OnlineLearner({DAD_AXIS: models[DAD_AXIS]}, batch_size, alpha, threshold,
-                            flush_on_release=flush_on_release) if learning else None
+    learner = None
+    if learning and threaded:
+        learner = ThreadedLearner({DAD_AXIS: models[DAD_AXIS]}, batch_size, alpha, threshold,
+                                  dt=TIMESTEP, prepare=lambda axis, m: agent.tabulate(m),
+                                  flush_on_release=flush_on_release)
+    elif learning:
+        learner = OnlineLearner({DAD_AXIS: models[DAD_AXIS]}, batch_size, alpha, threshold,
+                                flush_on_release=flush_on_release)
+    prepared = getattr(learner, "prepared", {})
     rate = 2 * np.pi / period
     n = int(round(cycles * period / TIMESTEP))
     L = {k: np.empty((n, 3)) for k in ("gamma", "master", "slave", "ref", "hand", "mvel",
@@ -263,9 +280,14 @@ def supervise(models, period: float, *, cycles: int, blocked=(), cap_time: float
     fmax = MASTER_MAX_FORCE
     chunk = max(n // 50, 1)
     wall0 = time.perf_counter()
-    for k in range(n):
+
+    def tick(k):
+        nonlocal caps_pending
         st = rig.read()
         t = st.t
+        if learner is not None:  # a finished update is swapped in at the start of a tick
+            for v in learner.poll(t):
+                agent.set_model(v.axis, v.model, prepared.get(v.axis))
         if caps_pending and t >= cap_time:
             for h in blocked:
                 rig.set_cap(h)
@@ -283,8 +305,6 @@ def supervise(models, period: float, *, cycles: int, blocked=(), cap_time: float
         rig.step()
         if learner is not None:
             learner.offer(t, s, st.slave_pos, gamma)
-            for v in learner.poll(t):
-                agent.set_model(v.axis, v.model)
         ts[k], ph[k] = t, s
         L["gamma"][k], L["master"][k], L["slave"][k], L["ref"][k] = gamma, st.master_pos, \
             st.slave_pos, ref
@@ -292,11 +312,19 @@ def supervise(models, period: float, *, cycles: int, blocked=(), cap_time: float
             st.contact_force
         if progress is not None and (k + 1) % chunk == 0:
             progress.advance(chunk, label)
+
+    watch = list(learner.workers.values()) if threaded and learner is not None else []
+    clock = clock if clock is not None else SimClock(TIMESTEP)
+    stats = ControlLoop(clock, watch=watch).run(n, tick)
+    if threaded and learner is not None:
+        learner.drain()
+        learner.close()
     if progress is not None:
         progress.advance(n % chunk, label)
     return RunLog(ts, ph, L["gamma"], L["master"] + offset, L["slave"], L["ref"], L["hand"],
                   L["mvel"], L["display"], L["contact"], period, learner, op,
-                  cap_time if blocked else None, time.perf_counter() - wall0)
+                  cap_time if blocked else None, time.perf_counter() - wall0,
+                  extra={"ticks": stats})
 
 
 # ---------------------------------------------------------------------- measures
@@ -415,7 +443,7 @@ def run_peg_in_hole(out_dir, *, blocked=(1,), cycles: int = 3, batch_size: int =
                     seed: int = 0, workload: bool = True, progress: bool = True,
                     workload_operators: int = 3, workload_cycles: int = 3,
                     time_scale: float = 1.0, figures: bool = True,
-                    n_components: int = N_COMPONENTS) -> dict:
+                    n_components: int = N_COMPONENTS, realtime: bool = False) -> dict:
     """Run the experiment and write its outputs; returns the summary (also ``summary.json``).
 
     Parameters
@@ -444,6 +472,10 @@ def run_peg_in_hole(out_dir, *, blocked=(1,), cycles: int = 3, batch_size: int =
         Write the PNG figures.
     n_components : int
         Components of each axis's GMM.
+    realtime : bool
+        Pace the supervised execution on the wall clock at 1 kHz (the world stepping inside each
+        tick, learning on a worker thread) and add its tick timing to the summary under
+        ``realtime``. The demonstration and the workload runs stay in simulated time.
 
     Returns
     -------
@@ -486,7 +518,9 @@ def run_peg_in_hole(out_dir, *, blocked=(1,), cycles: int = 3, batch_size: int =
     log = supervise(models, period, cycles=cycles, blocked=blocked, cap_time=cap_t,
                     coupling=coupling, learning=True, batch_size=batch_size, alpha=alpha,
                     threshold=threshold, seed=seed, plan=plan, progress=bar,
-                    label="supervised execution")
+                    label="supervised execution (real time)" if realtime else
+                    "supervised execution", clock=RealClock(TIMESTEP) if realtime else None,
+                    threaded=realtime)
     learner = log.learner
     ups = learner.updates(DAD_AXIS)
     final = learner.models[DAD_AXIS]
@@ -580,6 +614,9 @@ def run_peg_in_hole(out_dir, *, blocked=(1,), cycles: int = 3, batch_size: int =
     wall = time.perf_counter() - wall0
     summary["timing"] = {"wall_s": wall, "simulated_s": sim_s,
                          "faster_than_real_time": sim_s / wall}
+    if realtime:
+        summary["realtime"] = log.extra["ticks"].summary()
+        summary["realtime"]["update_errors"] = [e.error for e in learner.errors]
     lio.write_json(out / "summary.json", summary)
     return summary
 
