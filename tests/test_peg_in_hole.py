@@ -42,7 +42,8 @@ def test_default_run_meets_the_seed_claims(default_run):
                for iv in s["operator"]["interventions"])
     assert s["rejected_samples"] == 0
     v = s["update_versions"][0]
-    assert v["n_points"] == 3000 and v["t_swapped_s"] == v["t_closed_s"]
+    # learned when the batch closed, swapped in at the start of the next tick
+    assert v["n_points"] == 3000 and v["t_swapped_s"] == pytest.approx(v["t_closed_s"] + 1e-3)
     assert s["update_ms"]["max"] < 100  # one modified-EM step, well inside a few control ticks
 
 
