@@ -44,6 +44,7 @@ from typing import Callable
 
 import numpy as np
 
+from liveteach.datasets import min_jerk_profile
 from liveteach.io import write_json
 from liveteach.observer import MomentumObserver, contact_wrench
 from liveteach.sim.arm import JOINT_LIMITS, N_DOF, VELOCITY_LIMITS, LWR4Arm
@@ -106,8 +107,8 @@ class Reference:
 
 def minimum_jerk(x0, x1, t, t0: float, t1: float) -> np.ndarray:
     """Minimum-jerk interpolation from ``x0`` (at ``t0``) to ``x1`` (at ``t1``), shape (len(t), D)."""
-    s = np.clip((np.asarray(t, dtype=float) - t0) / (t1 - t0), 0.0, 1.0)[:, None]
-    return np.asarray(x0) + (np.asarray(x1) - np.asarray(x0)) * (10 * s ** 3 - 15 * s ** 4 + 6 * s ** 5)
+    s = min_jerk_profile((np.asarray(t, dtype=float) - t0) / (t1 - t0))[:, None]
+    return np.asarray(x0) + (np.asarray(x1) - np.asarray(x0)) * s
 
 
 # ----------------------------------------------------------------------------- the person
