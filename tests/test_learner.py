@@ -140,15 +140,16 @@ def test_flush_on_release_learns_the_partial_buffer(model):
     # an intervention of 130 ticks: one full batch, then 30 points flushed on release
     k = 0
     for g in [0.9] * 130 + [0.5] * 5 + [0.9] * 15 + [0.5] * 5:
-        L.offer(k * 1e-3, 0.001 * k, [0, 0.01 + 1e-5 * k, 0], [0, g, 0])
+        # 2 mrad a tick: the flushed 30 points span 0.06 rad, above the guard's 0.05 minimum
+        L.offer(k * 1e-3, 0.002 * k, [0, 0.01 + 1e-5 * k, 0], [0, g, 0])
         L.poll(k * 1e-3)
         k += 1
     assert [len(c) for c in calls] == [100, 30]
-    np.testing.assert_allclose(calls[1][:, 0], 0.001 * np.arange(100, 130))
+    np.testing.assert_allclose(calls[1][:, 0], 0.002 * np.arange(100, 130))
     ups = L.updates(1)
     assert [v.n_points for v in ups] == [100, 30]
     assert ups[1].t_first == pytest.approx(0.100) and ups[1].t_closed == pytest.approx(0.129)
-    assert ups[1].phase_range == pytest.approx((0.100, 0.129))
+    assert ups[1].phase_range == pytest.approx((0.200, 0.258))
     # a 15-point excursion is below min_flush: kept, it joins the next batch
     assert L.buffered(1) == 15
     # the flushed batch is the same update as a full one, on the partial data

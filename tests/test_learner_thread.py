@@ -55,3 +55,22 @@ def test_failed_update_keeps_last_good_model():
     tl.poll(1.0)
     tl.close()
     assert tl.models[1] is model and tl.errors and "boom" in tl.errors[0].error
+
+
+def test_guard_rejects_a_batch_with_no_phase_extent_and_keeps_the_model():
+    model = lt.GMM(4, periodic={0: TWO_PI}).fit(rhythmic_demo(500))
+    for cls in (OnlineLearner, ThreadedLearner):
+        learner = cls({1: model}, 100, 10.0, 0.7)
+        frozen = np.c_[np.full(100, 1.0), np.full(100, 0.05)]  # a frozen phase clock
+        learner._times = np.arange(100) * 1e-3
+        learner.submit(1, frozen, 0.0, 0.099)
+        if cls is ThreadedLearner:
+            learner.drain()
+            learner.poll(1.0)
+            learner.close()
+            reasons = [e.error for e in learner.errors]
+        else:
+            learner.poll(1.0)
+            reasons = [r.reason for r in learner.rejections]
+        assert learner.models[1] is model and not learner.updates()
+        assert len(reasons) == 1 and "phase" in reasons[0]

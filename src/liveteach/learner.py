@@ -45,6 +45,8 @@ from typing import Callable, Sequence
 
 import numpy as np
 
+from .guard import guarded_update
+
 from .phase import wrap
 
 TWO_PI = 2.0 * np.pi
@@ -141,6 +143,17 @@ class ModelVersion:
     phase_ranges: tuple = ()
 
 
+@dataclass
+class Rejection:
+    """A batch the learner refused (:func:`liveteach.guard.guarded_update`), with the reason."""
+
+    axis: int
+    t_first: float | None
+    t_closed: float | None
+    n_points: int
+    reason: str
+
+
 class OnlineLearner:
     """Per-axis mini-batch learner.
 
@@ -204,6 +217,7 @@ class OnlineLearner:
         self._times = None  # control-loop times of the batch being submitted
         self._count = {a: 0 for a in self.models}
         self.versions = [ModelVersion(0, a, m) for a, m in self.models.items()]
+        self.rejections: list[Rejection] = []
         self.rejected = 0
 
     def offer(self, t: float, s: float, x: Sequence[float], gamma: Sequence[float]) -> None:
@@ -289,9 +303,12 @@ class OnlineLearner:
             Control-loop times of the batch's first and last samples, s.
         """
         t0 = self._clock()
-        new = self._update(self.models[axis], batch, alpha=self.alpha)
+        new, reason = guarded_update(self.models[axis], batch, self._update, alpha=self.alpha)
         ms = (self._clock() - t0) * 1e3
         ranges = self._batch_ranges(batch)
+        if new is None:  # the model in use stays; the reason is kept
+            self.rejections.append(Rejection(axis, t_first, t_closed, len(batch), reason))
+            return
         self._pending.append(ModelVersion(0, axis, new, phase_arc(batch[:, 0]), t_first, t_closed,
                                           None, ms, len(batch), ranges))
 

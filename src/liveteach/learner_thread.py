@@ -19,8 +19,13 @@ from __future__ import annotations
 
 from typing import Callable
 
+from .guard import guarded_update
 from .learner import ModelVersion, OnlineLearner, contiguous_arcs, phase_arc
 from .runtime import UpdateWorker
+
+
+class BatchRejected(ValueError):
+    """A batch refused by :func:`liveteach.guard.guarded_update`; the message is the reason."""
 
 
 class ThreadedLearner(OnlineLearner):
@@ -42,7 +47,8 @@ class ThreadedLearner(OnlineLearner):
     Attributes
     ----------
     workers : dict axis -> UpdateWorker
-    errors : list of failed updates (``UpdateRecord`` with ``error`` and ``traceback``)
+    errors : list of failed updates (``UpdateRecord`` with ``error`` and ``traceback``); a batch
+        the guard refused is one, its error ``"BatchRejected: <reason>"``
     """
 
     def __init__(self, models, batch_size: int = 3000, alpha: float = 10.0,
@@ -51,8 +57,15 @@ class ThreadedLearner(OnlineLearner):
         super().__init__(models, batch_size, alpha, threshold, **kwargs)
         self.dt = float(dt)
         update, a_ = self._update, self.alpha
+
+        def guarded(model, batch):
+            new, reason = guarded_update(model, batch, update, alpha=a_)
+            if new is None:
+                raise BatchRejected(reason)
+            return new
+
         self.workers = {
-            axis: UpdateWorker(lambda m, b, _u=update: _u(m, b, alpha=a_), model,
+            axis: UpdateWorker(guarded, model,
                                threaded=threaded, latency_ticks=latency_ticks,
                                prepare=(lambda mod, _ax=axis: prepare(_ax, mod)) if prepare else None)
             for axis, model in self.models.items()}

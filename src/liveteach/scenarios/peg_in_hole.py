@@ -601,6 +601,9 @@ def run_peg_in_hole(out_dir, *, blocked=(1,), cycles: int = 3, batch_size: int =
             for a, b, h, kind in log.operator.log.interventions]},
         "buffered_unlearned": learner.buffered(DAD_AXIS),
         "rejected_samples": learner.rejected,
+        "rejected_batches": [{"axis": r.axis, "t_closed_s": r.t_closed, "n_points": r.n_points,
+                              "reason": r.reason} for r in getattr(learner, "rejections", [])]
+        + [{"reason": e.error} for e in getattr(learner, "errors", [])],
     }
     if figures:
         from ..plots import teleop as tplots
