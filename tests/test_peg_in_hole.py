@@ -160,3 +160,17 @@ def test_cli_reports_bad_input(tmp_path, capsys):
     args = cli.build_parser().parse_args(["peg-in-hole", "--out", "x"])
     assert (args.blocked, args.cycles, args.batch_size, args.alpha, args.threshold,
             args.no_coupling, args.seed) == ("1", 3, 3000, 10.0, 0.7, False, 0)
+
+
+def test_fault_cells_are_measured(tmp_path):
+    from liveteach.scenarios.faults import outcome, run_fault_table
+    rows = run_fault_table(tmp_path, grid=(("dropout", ("dropout:0.05",)),
+                                           ("stale", ("stale:0.2",))), progress=False)
+    assert [r["spec"] for r in rows] == ["dropout:0.05", "stale:0.2"]
+    assert rows[0]["outcome"] == "ok"  # 5 % lost samples: the experiment still works
+    assert rows[1]["fault_episodes"] > 10
+    summary = json.loads((tmp_path / "runs" / "stale_0.2" / "summary.json").read_text())
+    assert summary["config"]["faults"] and outcome(summary) == (
+        [] if rows[1]["outcome"] == "ok" else rows[1]["outcome"].split("; "))
+    text = (tmp_path / "faults.md").read_text()
+    assert "`dropout:0.05`" in text and "`stale:0.2`" in text

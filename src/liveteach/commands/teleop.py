@@ -31,12 +31,23 @@ def register(subparsers) -> None:
     p.add_argument("--workload-cycles", type=int, default=3,
                    help="cycles per workload run (3)")
     p.add_argument("--seed", type=int, default=0, help="random seed (0)")
+    p.add_argument("--fault", action="append", default=None, metavar="SPEC",
+                   help="inject a fault into the supervised execution, e.g. dropout:0.05, "
+                        "stale:0.2, delay:0.05, jitter:0.02, spike:20, letgo:1.5 (repeatable)")
     p.add_argument("--realtime", action="store_true",
                    help="pace the supervised execution on the wall clock at 1 kHz (learning on a "
                         "worker thread) and print its tick timing")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     p.add_argument("--out", required=True, help="output folder")
     p.set_defaults(func=run)
+
+    p = subparsers.add_parser(
+        "faults", help="the peg-in-hole experiment under each injected fault (a measured table)",
+        description="Runs the default experiment (hole 1 blocked, no workload) once per fault "
+                    "kind and intensity and writes faults.md and faults.json to --out.")
+    p.add_argument("--seed", type=int, default=0, help="random seed (0)")
+    p.add_argument("--out", required=True, help="output folder")
+    p.set_defaults(func=run_faults)
 
 
 def run(args: argparse.Namespace) -> int:
@@ -48,7 +59,8 @@ def run(args: argparse.Namespace) -> int:
                         coupling=not args.no_coupling, seed=args.seed,
                         workload=not args.no_workload, progress=not args.no_progress,
                         workload_operators=args.workload_operators,
-                        workload_cycles=args.workload_cycles, realtime=args.realtime)
+                        workload_cycles=args.workload_cycles, realtime=args.realtime,
+                        faults=args.fault)
     brief = {k: s[k] for k in ("holes", "locality_rms_mm", "updates", "update_ms",
                                "dominance_max", "timing")}
     print(json.dumps(brief, indent=1))
@@ -71,3 +83,12 @@ def format_realtime(r: dict) -> str:
     lines.append(f"missed deadlines: {r['missed_deadlines']} ({100 * r['missed_fraction']:.3f}% of "
                  f"ticks); failed updates: {len(r.get('update_errors', []))}")
     return "\n".join(lines)
+
+
+def run_faults(args: argparse.Namespace) -> int:
+    """Run the fault table; prints where it is; returns 0."""
+    from ..scenarios.faults import run_fault_table
+    rows = run_fault_table(args.out, seed=args.seed)
+    ok = sum(r["outcome"] == "ok" for r in rows)
+    print(f"{ok} of {len(rows)} fault cells meet every criterion; table in {args.out}/faults.md")
+    return 0

@@ -45,9 +45,12 @@ from ..coupling import KinestheticCoupling
 from ..gmm import GMM
 from ..learner_thread import ThreadedLearner
 from ..runtime import ControlLoop, RealClock, SimClock
+from ..safety import HoldLast, MasterWatchdog, SafeCommand, limit_force
+from ..sim.faults import FaultyDevices, parse_faults
 from ..learner import GMRAgent, OnlineLearner, check_learning_params, contiguous_arcs, in_arcs
 from ..sim.operator import OperatorParams, SimulatedOperator, TaskPlan, demonstrate
-from ..sim.rig import HOLE_CENTERS, MASTER_MAX_FORCE, TIMESTEP, SimulatedRig, check_hole
+from ..sim.rig import (HOLE_CENTERS, MASTER_MAX_FORCE, SLAVE_WORKSPACE, SLAVE_Y_RANGE, TIMESTEP,
+                       SimulatedRig, check_hole)
 
 AXES = "xyz"
 DAD_AXIS = 1  #: y, vertical: the insertion direction
@@ -210,7 +213,7 @@ def supervise(models, period: float, *, cycles: int, blocked=(), cap_time: float
               alpha: float = 10.0, threshold: float = 0.7, op_params: OperatorParams | None = None,
               seed: int = 0, plan: TaskPlan | None = None, progress: Progress | None = None,
               label: str = "", flush_on_release: bool | None = None, clock=None,
-              threaded: bool = False) -> RunLog:
+              threaded: bool = False, faults=None) -> RunLog:
     """Supervised execution on the rig: agent, DAD, coupling, simulated operator, learner.
 
     Parameters
@@ -238,6 +241,14 @@ def supervise(models, period: float, *, cycles: int, blocked=(), cap_time: float
         Learn on a worker thread (:class:`liveteach.learner_thread.ThreadedLearner`), the agent's
         new reference tabulated there too; for real time. The default learns at the tick a batch
         closes, which is deterministic.
+    faults : str, list of str or FaultConfig, optional
+        Fault injection (:mod:`liveteach.sim.faults`, e.g. ``"dropout:0.05"``). With faults the
+        controller reads the devices through :class:`FaultyDevices` and commands the slave
+        through :class:`liveteach.safety.SafeCommand`: stale or missing master data hands the
+        authority back to the agent smoothly (watchdog timeout: the configured delay and jitter
+        plus 50 ms), non-finite samples are held and never learned, the command and the displayed
+        force are limited and the slave kept in its workspace. Without faults the loop is the
+        plain one (its results are those the experiment's tests pin down).
 
     Returns
     -------
@@ -250,6 +261,16 @@ def supervise(models, period: float, *, cycles: int, blocked=(), cap_time: float
     r0, _ = agent.reference(0.0)
     rig = SimulatedRig(slave_start=r0, master_start=r0)
     offset = r0 - rig.read().master_pos
+    dev, safe = rig, None
+    if faults is not None:
+        cfg = parse_faults(faults)
+        dev = FaultyDevices(rig, cfg, rng=np.random.default_rng([seed, 3]))
+        half_x, half_z = SLAVE_WORKSPACE[0] / 2, SLAVE_WORKSPACE[2] / 2
+        safe = SafeCommand(np.array([-half_x, SLAVE_Y_RANGE[0], -half_z]),
+                           np.array([half_x, SLAVE_Y_RANGE[1], half_z]),
+                           MasterWatchdog(timeout=cfg.delay + cfg.jitter + 0.05, dt=TIMESTEP))
+        hold_x, hold_mv, hold_fc = HoldLast(r0), HoldLast(np.zeros(3)), HoldLast(np.zeros(3))
+        no_force = np.zeros(3)
     auth = DynamicAuthority(enabled=[i == DAD_AXIS for i in range(3)], dt=TIMESTEP,
                             n_max=N_MAX, power_deadband=POWER_DEADBAND,
                             outflow_deadband=OUTFLOW_DEADBAND)
@@ -283,17 +304,19 @@ def supervise(models, period: float, *, cycles: int, blocked=(), cap_time: float
 
     def tick(k):
         nonlocal caps_pending
-        st = rig.read()
+        st = dev.read()
         t = st.t
         if learner is not None:  # a finished update is swapped in at the start of a tick
             for v in learner.poll(t):
                 agent.set_model(v.axis, v.model, prepared.get(v.axis))
         if caps_pending and t >= cap_time:
             for h in blocked:
-                rig.set_cap(h)
+                dev.set_cap(h)
                 op.cap_placed(h, t)
             caps_pending = False
         s = (rate * t) % (2 * np.pi)
+        if safe is not None:
+            return faulty_tick(k, st, t, s)
         v_a, ref = agent.velocity(s, rate, st.slave_pos)
         gamma = auth.update(st.hand_force, st.master_vel)
         v_cmd = gamma * st.master_vel + (1.0 - gamma) * v_a
@@ -313,6 +336,31 @@ def supervise(models, period: float, *, cycles: int, blocked=(), cap_time: float
         if progress is not None and (k + 1) % chunk == 0:
             progress.advance(chunk, label)
 
+    def faulty_tick(k, st, t, s):
+        x_s = hold_x(st.slave_pos)
+        v_a, ref = agent.velocity(s, rate, x_s)
+        ok = st.master_valid
+        # DAD sees only valid master data; the safety layer caps the authority when it is stale
+        g_raw = auth.update(st.hand_force if ok else no_force, st.master_vel if ok else no_force)
+        v_cmd = safe(g_raw, st.master_vel, v_a, x_s, st.master_age, ok)
+        gamma = safe.gamma
+        f_m = limit_force(np.minimum(np.maximum(
+            coup(gamma, v_a, hold_mv(st.master_vel), hold_fc(st.contact_force)), -fmax), fmax))
+        dev.command(v_cmd, f_m)
+        f_h = op.act(dev.truth, f_m)  # the person feels the real handle, not the faulty reading
+        dev.apply_hand_force(f_h)
+        dev.step()
+        if learner is not None and safe.clear and st.slave_valid:
+            learner.offer(t, s, x_s, gamma)
+        tr = dev.truth
+        ts[k], ph[k] = t, s
+        L["gamma"][k], L["master"][k], L["slave"][k], L["ref"][k] = gamma, tr.master_pos, \
+            tr.slave_pos, ref
+        L["hand"][k], L["mvel"][k], L["display"][k], L["contact"][k] = f_h, tr.master_vel, f_m, \
+            tr.contact_force
+        if progress is not None and (k + 1) % chunk == 0:
+            progress.advance(chunk, label)
+
     watch = list(learner.workers.values()) if threaded and learner is not None else []
     clock = clock if clock is not None else SimClock(TIMESTEP)
     stats = ControlLoop(clock, watch=watch).run(n, tick)
@@ -324,7 +372,9 @@ def supervise(models, period: float, *, cycles: int, blocked=(), cap_time: float
     return RunLog(ts, ph, L["gamma"], L["master"] + offset, L["slave"], L["ref"], L["hand"],
                   L["mvel"], L["display"], L["contact"], period, learner, op,
                   cap_time if blocked else None, time.perf_counter() - wall0,
-                  extra={"ticks": stats})
+                  extra={"ticks": stats,
+                         "fault_episodes": list(getattr(dev, "episodes", [])),
+                         "fault_config": cfg.describe() if faults is not None else None})
 
 
 # ---------------------------------------------------------------------- measures
@@ -443,7 +493,8 @@ def run_peg_in_hole(out_dir, *, blocked=(1,), cycles: int = 3, batch_size: int =
                     seed: int = 0, workload: bool = True, progress: bool = True,
                     workload_operators: int = 3, workload_cycles: int = 3,
                     time_scale: float = 1.0, figures: bool = True,
-                    n_components: int = N_COMPONENTS, realtime: bool = False) -> dict:
+                    n_components: int = N_COMPONENTS, realtime: bool = False,
+                    faults=None) -> dict:
     """Run the experiment and write its outputs; returns the summary (also ``summary.json``).
 
     Parameters
@@ -472,6 +523,9 @@ def run_peg_in_hole(out_dir, *, blocked=(1,), cycles: int = 3, batch_size: int =
         Write the PNG figures.
     n_components : int
         Components of each axis's GMM.
+    faults : str, list of str or FaultConfig, optional
+        Faults injected into the supervised execution (see :func:`supervise`); the
+        demonstration and the workload runs stay fault-free.
     realtime : bool
         Pace the supervised execution on the wall clock at 1 kHz (the world stepping inside each
         tick, learning on a worker thread) and add its tick timing to the summary under
@@ -520,7 +574,7 @@ def run_peg_in_hole(out_dir, *, blocked=(1,), cycles: int = 3, batch_size: int =
                     threshold=threshold, seed=seed, plan=plan, progress=bar,
                     label="supervised execution (real time)" if realtime else
                     "supervised execution", clock=RealClock(TIMESTEP) if realtime else None,
-                    threaded=realtime)
+                    threaded=realtime, faults=faults)
     learner = log.learner
     ups = learner.updates(DAD_AXIS)
     final = learner.models[DAD_AXIS]
@@ -576,7 +630,9 @@ def run_peg_in_hole(out_dir, *, blocked=(1,), cycles: int = 3, batch_size: int =
                    "cap_time_s": cap_t, "power_deadband_W": POWER_DEADBAND,
                    "outflow_deadband_W": OUTFLOW_DEADBAND, "flush_on_release": FLUSH_ON_RELEASE,
                    "workload_operators": workload_operators if workload else 0,
-                   "workload_cycles": workload_cycles if workload else 0},
+                   "workload_cycles": workload_cycles if workload else 0,
+                   "faults": log.extra["fault_config"]},
+        "fault_episodes": [list(e) for e in log.extra["fault_episodes"]],
         "demonstration": {"duration_s": period, "samples": int(len(t_demo)),
                           "fit": {AXES[i]: fit_info[i] for i in range(3)}},
         "holes": holes,
