@@ -31,6 +31,21 @@ no text rounding) and a reader never has to repair a half-written last line; the
 files is itself the index (no second file that could lag behind). A kill loses at most the rows
 since the last flush, i.e. at most ``flush_every`` seconds. :func:`read_log` concatenates the
 chunks in order. A log reopened on the same folder continues the numbering.
+
+Wiring into the peg-in-hole scenario (not done yet; issue 7)
+-----------------------------------------------------------
+In ``run_peg_in_hole``: ``hist = ModelHistory(out); slog = SessionLog(out)`` and
+``write_config(out, {...the run's arguments, faults included...})``; add the original models with
+``hist.add(m, axis, note="original")``. In ``supervise``'s tick: ``slog.append(t, s, gamma,
+master, slave, ref, hand)``; for each version returned by ``learner.poll(t)``:
+``rec = hist.add(v.model, v.axis, phase_range=v.phase_range, n_points=v.n_points,
+alpha=learner.alpha, t=t)`` and ``slog.event("update", t, version=rec.id, ...)``; refused batches
+and fault episodes as ``slog.event("rejection" | "fault", t, ...)``; ``slog.close()`` at the end.
+``hist.add`` fsyncs (a few ms): in real time call it from the learner's worker (``prepare``) and
+use ``SessionLog(background=True)``. ``liveteach resume DIR``: ``read_config(DIR)``,
+``ModelHistory(DIR, create=False)``, the current model of each axis, then ``supervise`` with that
+configuration, the same history and ``SessionLog(DIR)`` (it continues the chunk numbering); log a
+``"resume"`` event first, since simulated time restarts at 0.
 """
 from __future__ import annotations
 
