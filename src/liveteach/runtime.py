@@ -170,18 +170,23 @@ class TickStats:
 
     def table(self) -> str:
         """A plain-text table of :meth:`summary` for the terminal."""
-        s = self.summary()
-        rows = [("compute time (ms)", s["compute_ms"]), ("start lateness (ms)", s["lateness_ms"])]
-        for name in self.events:
-            if s.get(f"compute_ms_at_{name}"):
-                rows.append((f"compute at {name} ticks (ms)", s[f"compute_ms_at_{name}"]))
-        lines = [f"tick timing, {s['clock']}, {s['ticks']} ticks of {s['dt_ms']:g} ms",
-                 f"{'':32s} {'p50':>8s} {'p99':>8s} {'max':>8s}"]
-        for label, p in rows:
-            lines.append(f"{label:32s} {p['p50']:8.4f} {p['p99']:8.4f} {p['max']:8.4f}")
-        lines.append(f"missed deadlines: {s['missed_deadlines']} "
-                     f"({100 * s['missed_fraction']:.3f}% of ticks)")
-        return "\n".join(lines)
+        return format_tick_summary(self.summary())
+
+
+def format_tick_summary(s: dict) -> str:
+    """A plain-text table of a :meth:`TickStats.summary` (also as read back from JSON)."""
+    rows = [("compute time (ms)", s["compute_ms"]), ("start lateness (ms)", s["lateness_ms"])]
+    for key in s:
+        if key.startswith("compute_ms_at_") and s[key]:
+            name = key[len("compute_ms_at_"):]
+            rows.append((f"compute at {s.get(name + '_count', '')} {name} tick(s) (ms)", s[key]))
+    lines = [f"tick timing, {s['clock']}, {s['ticks']} ticks of {s['dt_ms']:g} ms",
+             f"{'':34s} {'p50':>8s} {'p99':>8s} {'max':>8s}"]
+    for label, p in rows:
+        lines.append(f"{label:34s} {p['p50']:8.4f} {p['p99']:8.4f} {p['max']:8.4f}")
+    lines.append(f"missed deadlines: {s['missed_deadlines']} "
+                 f"({100 * s['missed_fraction']:.3f}% of ticks)")
+    return "\n".join(lines)
 
 
 def _percentiles(x: np.ndarray) -> dict:

@@ -71,18 +71,9 @@ def run(args: argparse.Namespace) -> int:
 
 def format_realtime(r: dict) -> str:
     """The tick-timing table of a real-time run (``summary["realtime"]``)."""
-    lines = [f"tick timing, {r['clock']}, {r['ticks']} ticks of {r['dt_ms']:g} ms",
-             f"{'':34s} {'p50':>8s} {'p99':>8s} {'max':>8s}"]
-    rows = [("compute time (ms)", r["compute_ms"]), ("start lateness (ms)", r["lateness_ms"])]
-    for name in ("handoff", "swap"):
-        if r.get(f"compute_ms_at_{name}"):
-            rows.append((f"compute at {r[name + '_count']} {name} tick(s) (ms)",
-                         r[f"compute_ms_at_{name}"]))
-    for label, p in rows:
-        lines.append(f"{label:34s} {p['p50']:8.4f} {p['p99']:8.4f} {p['max']:8.4f}")
-    lines.append(f"missed deadlines: {r['missed_deadlines']} ({100 * r['missed_fraction']:.3f}% of "
-                 f"ticks); failed updates: {len(r.get('update_errors', []))}")
-    return "\n".join(lines)
+    from ..runtime import format_tick_summary
+    return (format_tick_summary({k: v for k, v in r.items() if k != "update_errors"})
+            + f"; failed updates: {len(r.get('update_errors', []))}")
 
 
 def run_faults(args: argparse.Namespace) -> int:

@@ -328,6 +328,10 @@ def supervise(models, period: float, *, cycles: int, blocked=(), cap_time: float
         rig.step()
         if learner is not None:
             learner.offer(t, s, st.slave_pos, gamma)
+        record(k, t, s, gamma, st, ref, f_h, f_m)
+
+    def record(k, t, s, gamma, st, ref, f_h, f_m):
+        """Log tick k (``st``: the devices' true state) and advance the progress bar."""
         ts[k], ph[k] = t, s
         L["gamma"][k], L["master"][k], L["slave"][k], L["ref"][k] = gamma, st.master_pos, \
             st.slave_pos, ref
@@ -352,14 +356,7 @@ def supervise(models, period: float, *, cycles: int, blocked=(), cap_time: float
         dev.step()
         if learner is not None and safe.clear and st.slave_valid:
             learner.offer(t, s, x_s, gamma)
-        tr = dev.truth
-        ts[k], ph[k] = t, s
-        L["gamma"][k], L["master"][k], L["slave"][k], L["ref"][k] = gamma, tr.master_pos, \
-            tr.slave_pos, ref
-        L["hand"][k], L["mvel"][k], L["display"][k], L["contact"][k] = f_h, tr.master_vel, f_m, \
-            tr.contact_force
-        if progress is not None and (k + 1) % chunk == 0:
-            progress.advance(chunk, label)
+        record(k, t, s, gamma, dev.truth, ref, f_h, f_m)
 
     watch = list(learner.workers.values()) if threaded and learner is not None else []
     clock = clock if clock is not None else SimClock(TIMESTEP)
