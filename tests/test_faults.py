@@ -99,6 +99,17 @@ def test_jitter_keeps_order_and_bounds_the_age():
     new = np.array([st.master_pos[0] for st in out if st.master_valid])
     assert np.all(np.diff(new) > 0)
     assert 0.05 < len(new) / len(out) < 1.0
+    # ... and every sample of a bunch is handed over for the energy monitor: each sample sent
+    # arrives exactly once, in order, the reading being the last of its tick's bunch
+    burst = [st for st in out if len(st.master_velocities)]
+    assert all(st.master_valid for st in burst) and len(burst) == len(new)
+    assert max(len(st.master_velocities) for st in burst) > 3
+    for st in out:
+        if len(st.master_hand_forces):
+            np.testing.assert_array_equal(st.master_velocities[-1], st.master_vel)
+            np.testing.assert_array_equal(st.master_hand_forces[-1], st.hand_force)
+    n_arrived = sum(len(st.master_velocities) for st in out)
+    assert n_arrived == sum(1 for st in out if st.t <= new[-1] + 1e-12)  # none lost or twice
 
 
 @pytest.mark.parametrize("p", [0.05, 0.3])

@@ -93,9 +93,10 @@ def test_watchdog_hand_back_and_recovery_timing():
     assert t[k1] == pytest.approx(0.9, abs=1.5e-3)
     np.testing.assert_allclose(np.diff(ceil[k1:k1 + 499]), 0.002, atol=1e-12)
     assert np.all(ceil[t >= 1.401] == 1.0)
-    # learning: allowed before, not from the timeout until the ceiling is back at 1
-    assert clear[t < 0.55].all() and not clear[(t >= 0.551) & (t < 1.398)].any()
-    assert clear[t >= 1.401].all()
+    # learning: allowed before, not from the timeout until the data has been fresh for 0.1 s
+    # (during the ramp the dominance in use, min(gamma, ceiling), gates the learner)
+    assert clear[t < 0.5495].all() and not clear[(t >= 0.5505) & (t < 0.8975)].any()
+    assert clear[t >= 0.8985].all()
     assert np.abs(np.diff(ceil)).max() <= 0.01 + 1e-12  # bounded rate
 
 
@@ -112,8 +113,8 @@ def test_watchdog_properties(seq):
         assert abs(c - prev) <= 0.01 + 1e-12  # bounded rate
         if not age <= 0.05:
             assert c <= prev and wd.stale and not wd.clear
-        if wd.clear:
-            assert c == 1.0 and age <= 0.05
+        if wd.clear:  # fresh for the recovery time: the last 100 ticks within the timeout
+            assert age <= 0.05 and not wd.stale
         prev = c
 
 
@@ -236,3 +237,57 @@ def test_safety_is_a_control_law_layer():
         elif isinstance(node, ast.Import):
             mods.update(a.name for a in node.names)
     assert mods <= {"__future__", "math", "numpy"}, mods
+
+
+# ---------------------------------------------------------------- safe stop
+def test_link_monitor_trips_on_a_long_outage_with_its_numbers():
+    from liveteach.safety import LinkMonitor
+    mon = LinkMonitor(dt=DT, window=10.0, max_stale_fraction=0.3, max_outage=1.0)
+    out = [mon.update(False) for _ in range(500)] + [mon.update(True) for _ in range(1500)]
+    tripped = [k for k, r in enumerate(out) if r is not None]
+    assert tripped == [500 + 1000]  # the 1001st stale tick is more than 1 s
+    assert mon.reason.startswith("master link down for more than 1 s")
+    assert mon.update(True) is None and mon.reason == out[1500]  # reported once, kept
+
+
+def test_link_monitor_trips_on_the_stale_share_only_over_a_full_window():
+    from liveteach.safety import LinkMonitor
+    mon = LinkMonitor(dt=DT, window=1.0, max_stale_fraction=0.3, max_outage=5.0)
+    pattern = [True] * 40 + [False] * 60  # 40 % stale in bursts of 40 ms
+    res = [mon.update(s) for _ in range(20) for s in pattern]
+    k = next(i for i, r in enumerate(res) if r is not None)
+    assert k == 999  # the first tick with a whole window
+    assert "stale 40.0 % of the last 1 s" in res[k] and "limit 30 %" in res[k]
+    calm = LinkMonitor(dt=DT, window=1.0, max_stale_fraction=0.5, max_outage=5.0)
+    assert all(calm.update(s) is None for _ in range(50) for s in pattern)
+    for kw in ({"window": 0}, {"max_outage": -1}, {"max_stale_fraction": 0},
+               {"max_stale_fraction": 1.5}):
+        with pytest.raises(ValueError, match=next(iter(kw))):
+            LinkMonitor(**kw)
+
+
+def test_safe_stop_halts_the_slave_without_a_jump_and_stops_learning():
+    safe = SafeCommand(LO, HI, MasterWatchdog(timeout=0.05), dt=DT)
+    x = np.array([0.0, 0.1, 0.0])
+    v_agent = np.array([0.02, -0.025, 0.01])
+    gamma = np.array([0.0, 0.86, 0.0])
+    v_master = np.array([0.0, 0.03, 0.0])
+    for _ in range(300):  # the operator in control on y, fresh data
+        safe(gamma, v_master, v_agent, x, 0.0, True)
+    assert safe.clear and not safe.stopped
+    safe.stop("test reason")
+    safe.stop("a later reason is ignored")
+    V, C = [], []
+    for _ in range(400):
+        V.append(safe(gamma, v_master, v_agent, x, 0.0, True))
+        C.append(safe.clear)
+    V = np.array(V)
+    dv = np.abs(np.diff(V, axis=0)).max()
+    # ceiling 1 -> 0 in 0.1 s (|v_master - v_agent| = 55 mm/s on y) and the agent 1 -> 0 in 0.25 s
+    assert dv <= 0.01 * 0.055 + 0.004 * 0.025 + 1e-12
+    assert safe.stopped and safe.stop_reason == "test reason" and not any(C)
+    k = int(np.flatnonzero(np.all(V == 0, axis=1))[0])
+    assert k == 249  # the agent's ramp is the longer one: 250 ticks
+    assert np.all(V[k:] == 0)
+    with pytest.raises(ValueError, match="stop_time"):
+        safe.stop("x", stop_time=0)

@@ -34,6 +34,18 @@ authority law and the agent change on their own (see :meth:`SafeCommand.jump_bou
 Nothing of a stale period should reach the learner: :attr:`MasterWatchdog.clear` is False from
 the tick the age exceeds the timeout until the ceiling is back at 1.
 
+Safe stop (:class:`LinkMonitor`, :meth:`SafeCommand.stop`)
+----------------------------------------------------------
+Shared control is safe only while the person can take over. :class:`LinkMonitor` watches the
+watchdog's stale flag and trips when the master link is down for longer than ``max_outage``
+(default :data:`MAX_OUTAGE` = 1 s in one stretch) or for more than ``max_stale_fraction``
+(:data:`MAX_STALE_FRACTION` = 30 %) of the last ``window`` (10 s). Its reason is a sentence
+naming the measured value and the limit. :meth:`SafeCommand.stop` then brings the slave to a
+halt without a jump: the ceiling falls at its usual rate and the agent's velocity is scaled down
+linearly over ``stop_time`` (:data:`STOP_TIME` = 0.25 s, i.e. at most 25 mm/s / 0.25 s =
+0.1 m/s^2 at the task's speeds); :attr:`SafeCommand.stopped` is True once both are at zero and
+from then on the command is exactly zero.
+
 Workspace clamp (:func:`workspace_clamp`)
 -----------------------------------------
 The velocity component toward a wall of the box ``[lo, hi]`` is scaled by
@@ -51,6 +63,9 @@ OMNI_MAX_FORCE = 3.3  #: N, PHANToM Omni peak force
 PREMIUM_MAX_VELOCITY = 0.5  #: m/s, commanded slave speed limit (see the module docstring)
 DEFAULT_TIMEOUT = 0.05  #: s, age of master data beyond which it is stale
 DEFAULT_MARGIN = 0.01  #: m, distance to a workspace wall over which the velocity is scaled
+MAX_OUTAGE = 1.0  #: s, longest stretch of stale master data before teaching stops
+MAX_STALE_FRACTION = 0.3  #: largest share of stale ticks over the monitor's window
+STOP_TIME = 0.25  #: s, the agent's velocity ramps to zero over this time on a safe stop
 
 
 def limit_norm(v, limit: float) -> np.ndarray:
@@ -173,15 +188,18 @@ class MasterWatchdog:
             Seconds since the last valid master sample was taken (``inf`` if none yet; NaN counts
             as stale).
         valid : bool
-            A new valid master sample arrived this tick.
+            A new valid master sample arrived this tick (kept for the callers' record; the age
+            alone decides, since it grows from the last valid sample).
 
         Returns
         -------
         float, the ceiling in [0, 1].
         """
-        fresh = bool(valid) and age <= self.timeout  # False for NaN age
-        self.stale = not (age <= self.timeout)
-        if fresh:
+        # fresh = within the timeout, whether or not a sample arrived on this very tick: a
+        # jittery link delivers in bursts (measured: 20 ms jitter leaves 3 ticks in 4 without a
+        # new sample), and demanding one per tick kept the ceiling from ever recovering
+        self.stale = not (age <= self.timeout)  # True for NaN age
+        if not self.stale:
             self._fresh_for += self.dt
         else:
             self._fresh_for = 0.0
@@ -189,7 +207,9 @@ class MasterWatchdog:
             self.ceiling = max(0.0, self.ceiling - self.down_step)
         elif self._fresh_for >= self.recover_time and self.ceiling < 1.0:
             self.ceiling = min(1.0, self.ceiling + self.up_step)
-        self.clear = bool(age <= self.learn_timeout) and not self.stale and self.ceiling >= 1.0
+        # learnable once the data has been fresh for recover_time; during the ceiling's ramp the
+        # dominance actually used (min(gamma, ceiling)) still gates what the learner takes
+        self.clear = bool(age <= self.learn_timeout) and self._fresh_for >= self.recover_time
         return self.ceiling
 
 
@@ -257,11 +277,37 @@ class SafeCommand:
             float(dt)
         self.v_master = np.zeros(self.lo.shape)
         self.gamma = np.zeros(self.lo.shape)
+        self.stop_reason: str | None = None
+        self._agent_scale = 1.0
+        self._stop_step = 0.0
+        self._stopped = False
+
+    def stop(self, reason: str, stop_time: float = STOP_TIME) -> None:
+        """Bring the slave to a halt smoothly (module docstring); the first reason is kept.
+
+        Parameters
+        ----------
+        reason : str
+            Why, for the log and the user.
+        stop_time : float
+            Time over which the agent's velocity ramps to zero, s (> 0).
+        """
+        if not (math.isfinite(stop_time) and stop_time > 0):
+            raise ValueError(f"stop_time must be > 0 s, got {stop_time!r}")
+        if self.stop_reason is None:
+            self.stop_reason = str(reason)
+            self._stop_step = self.dt / float(stop_time)
+
+    @property
+    def stopped(self) -> bool:
+        """A stop was asked and the command has reached zero."""
+        return self._stopped
 
     @property
     def clear(self) -> bool:
-        """Samples of this tick may be learned (see :attr:`MasterWatchdog.clear`)."""
-        return self.watchdog.clear
+        """Samples of this tick may be learned (see :attr:`MasterWatchdog.clear`); never after
+        a stop was asked."""
+        return self.watchdog.clear and self.stop_reason is None
 
     def __call__(self, gamma, v_master, v_agent, x_slave, age: float, valid: bool) -> np.ndarray:
         """The safe slave velocity command, m/s, shape (3,).
@@ -281,13 +327,21 @@ class SafeCommand:
         valid : bool
             A new valid master sample arrived this tick.
         """
+        prev = self.watchdog.ceiling
         c = self.watchdog.update(age, valid)
+        if self.stop_reason is not None:  # the ceiling only falls from here on
+            self.watchdog.ceiling = c = max(0.0, prev - self.watchdog.down_step)
+            self._agent_scale = max(0.0, self._agent_scale - self._stop_step)
+            if self._stopped or (c == 0.0 and self._agent_scale == 0.0):
+                self._stopped = True
+                self.gamma = np.zeros(self.lo.shape)
+                return np.zeros(self.lo.shape)
         if valid:
             target = limit_norm(v_master, self.v_max)
             step = target - self.v_master
             self.v_master = self.v_master + limit_norm(step, self.a_max * self.dt)
         va = np.asarray(v_agent, dtype=float)
-        va = limit_norm(np.where(np.isfinite(va), va, 0.0), self.v_max)
+        va = limit_norm(np.where(np.isfinite(va), va, 0.0), self.v_max) * self._agent_scale
         g = np.minimum(np.asarray(gamma, dtype=float), c)
         g = np.where(np.isfinite(g), g, 0.0)
         self.gamma = g
@@ -306,3 +360,65 @@ class SafeCommand:
         """
         return (2 * self.v_max * (self.watchdog.down_step + d_gamma_max)
                 + self.a_max * self.dt + d_agent_max)
+
+
+class LinkMonitor:
+    """Trips when the master link is unusable for teaching (module docstring, "Safe stop").
+
+    Parameters
+    ----------
+    dt : float
+        Control period, s.
+    window : float
+        Length of the sliding window for the stale share, s.
+    max_stale_fraction : float
+        Largest share of stale ticks in the window, in (0, 1].
+    max_outage : float
+        Longest stretch of consecutive stale ticks, s.
+
+    Attributes
+    ----------
+    reason : str or None
+        Set on the tick the monitor trips; stays set.
+    """
+
+    def __init__(self, dt: float = 1e-3, window: float = 10.0,
+                 max_stale_fraction: float = MAX_STALE_FRACTION, max_outage: float = MAX_OUTAGE):
+        for name, v in (("dt", dt), ("window", window), ("max_outage", max_outage)):
+            if not (math.isfinite(v) and v > 0):
+                raise ValueError(f"{name} must be a finite number of seconds > 0, got {v!r}")
+        if not (0 < max_stale_fraction <= 1):
+            raise ValueError(f"max_stale_fraction must lie in (0, 1], got {max_stale_fraction!r}")
+        self.dt, self.window = float(dt), float(window)
+        self.max_stale_fraction, self.max_outage = float(max_stale_fraction), float(max_outage)
+        self._ring = np.zeros(max(int(round(window / dt)), 1), dtype=bool)
+        self._i = 0
+        self._n_stale = 0
+        self._filled = 0
+        self._run = 0
+        self.reason: str | None = None
+
+    def update(self, stale: bool) -> str | None:
+        """One tick; returns the reason on the tick the monitor trips, else None."""
+        stale = bool(stale)
+        ring, i = self._ring, self._i
+        self._n_stale += int(stale) - int(ring[i])
+        ring[i] = stale
+        self._i = (i + 1) % ring.size
+        self._filled = min(self._filled + 1, ring.size)
+        self._run = self._run + 1 if stale else 0
+        if self.reason is not None:
+            return None
+        outage = self._run * self.dt
+        if outage > self.max_outage:
+            self.reason = (f"master link down for more than {self.max_outage:g} s in one "
+                           f"stretch: the operator cannot take over")
+            return self.reason
+        if self._filled == ring.size:
+            share = self._n_stale / ring.size
+            if share > self.max_stale_fraction:
+                self.reason = (f"master link stale {100 * share:.1f} % of the last "
+                               f"{self.window:g} s (limit {100 * self.max_stale_fraction:.0f} %): "
+                               f"the operator cannot take over reliably")
+                return self.reason
+        return None

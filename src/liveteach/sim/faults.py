@@ -10,7 +10,8 @@ velocity and the hand-force sensor) travels over a link to it. Per control tick:
   probability ``p``; the controller sees the last sample it received again, flagged
   (``master_valid`` / ``slave_valid`` False) and ageing.
 - ``nan:p``: each sample arrives corrupted with probability ``p``: its values are NaN (as a driver
-  reports a failed read), flagged.
+  reports a failed read), flagged. A tick on which only corrupted master samples arrived reads
+  NaN; a valid sample arriving in the same tick wins.
 - ``stale:D``: the master stops sending for ``D`` seconds (a cable or network hiccup; the issue's
   range is 20-500 ms) at random times, one episode every ``every`` seconds on average
   (exponential gaps, default 2 s).
@@ -213,12 +214,19 @@ class FaultyState(RigState):
     faults : frozenset of str
         Fault kinds acting on this tick (``"dropout"``, ``"nan"``, ``"stale"``, ``"delay"``,
         ``"spike"``, ``"letgo"``).
+    master_hand_forces, master_velocities : array, shape (m, 3)
+        Hand force (N) and handle velocity (m/s) of every valid master sample that arrived this
+        tick, oldest first (``m = 0`` when none did; a jittery link delivers bursts). The
+        reading above is the last of them. An energy monitor should take every one, so that its
+        counter advances per master sample, not per tick that happened to receive one.
     """
 
     master_valid: bool = True
     master_age: float = 0.0
     slave_valid: bool = True
     faults: frozenset = field(default_factory=frozenset)
+    master_hand_forces: np.ndarray = field(default_factory=lambda: np.empty((0, 3)))
+    master_velocities: np.ndarray = field(default_factory=lambda: np.empty((0, 3)))
 
 
 @dataclass
@@ -336,24 +344,30 @@ class FaultyDevices:
             self.counts["dropout"] += 1
         if c.delay > 0 or c.jitter > 0:
             active.add("delay")
-        # ---- slave side: the newest arrived sample
-        got = None
+        # ---- slave side: every sample that arrived; the newest valid one is the reading
         link = self._link
+        got, corrupt_seen = [], False
         while link and link[0][1] <= t + 1e-12:
-            got = link.popleft()
+            item = link.popleft()
+            if item[5]:
+                corrupt_seen = True
+            else:
+                got.append(item)
         nan3 = np.full(3, np.nan)
-        if got is not None and got[5]:
+        if corrupt_seen:
             active.add("nan")
             self.counts["nan"] += 1
-            mpos, mvel, hand, m_valid = nan3, nan3.copy(), nan3.copy(), False
-        elif got is not None:
-            self._master = got[2:5]
-            self._master_t = got[0]
+        if got:
+            newest = got[-1]
+            self._master = newest[2:5]
+            self._master_t = newest[0]
             mpos, mvel, hand = (a.copy() for a in self._master)
             m_valid = True
+            batch = (np.array([g[4] for g in got]), np.array([g[3] for g in got]))
         else:
             m_valid = False
-            if self._master is None:
+            batch = (np.empty((0, 3)), np.empty((0, 3)))
+            if self._master is None or corrupt_seen:
                 mpos, mvel, hand = nan3, nan3.copy(), nan3.copy()
             else:
                 mpos, mvel, hand = (a.copy() for a in self._master)
@@ -373,7 +387,8 @@ class FaultyDevices:
             self._slave = (st.slave_pos, st.slave_vel, st.contact_force)
             spos, svel, fc = st.slave_pos.copy(), st.slave_vel.copy(), st.contact_force.copy()
         # ---- force spikes in the readings
-        if self._spike is not None and self._spike.active(t, rng, self.episodes, "spike"):
+        spiking = self._spike is not None and self._spike.active(t, rng, self.episodes, "spike")
+        if spiking:
             if self._spike_t != self._spike.until:
                 self._spike_t = self._spike.until
                 d = rng.standard_normal((2, 3))
@@ -382,8 +397,10 @@ class FaultyDevices:
             active.add("spike")
             hand = hand + self._spike_dir[0]
             fc = fc + self._spike_dir[1]
+        if spiking and len(batch[0]):
+            batch = (batch[0] + self._spike_dir[0], batch[1])
         out = FaultyState(t, mpos, mvel, hand, spos, svel, fc, m_valid, t - self._master_t,
-                          s_valid, frozenset(active))
+                          s_valid, frozenset(active), batch[0], batch[1])
         self._cache_t, self._cache = t, out
         return out
 
