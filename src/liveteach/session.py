@@ -32,20 +32,16 @@ files is itself the index (no second file that could lag behind). A kill loses a
 since the last flush, i.e. at most ``flush_every`` seconds. :func:`read_log` concatenates the
 chunks in order. A log reopened on the same folder continues the numbering.
 
-Wiring into the peg-in-hole scenario (not done yet; issue 7)
------------------------------------------------------------
-In ``run_peg_in_hole``: ``hist = ModelHistory(out); slog = SessionLog(out)`` and
-``write_config(out, {...the run's arguments, faults included...})``; add the original models with
-``hist.add(m, axis, note="original")``. In ``supervise``'s tick: ``slog.append(t, s, gamma,
-master, slave, ref, hand)``; for each version returned by ``learner.poll(t)``:
-``rec = hist.add(v.model, v.axis, phase_range=v.phase_range, n_points=v.n_points,
-alpha=learner.alpha, t=t)`` and ``slog.event("update", t, version=rec.id, ...)``; refused batches
-and fault episodes as ``slog.event("rejection" | "fault", t, ...)``; ``slog.close()`` at the end.
-``hist.add`` fsyncs (a few ms): in real time call it from the learner's worker (``prepare``) and
-use ``SessionLog(background=True)``. ``liveteach resume DIR``: ``read_config(DIR)``,
-``ModelHistory(DIR, create=False)``, the current model of each axis, then ``supervise`` with that
-configuration, the same history and ``SessionLog(DIR)`` (it continues the chunk numbering); log a
-``"resume"`` event first, since simulated time restarts at 0.
+Recording a running session (:class:`SessionRecorder`)
+-----------------------------------------------------
+The history and the log together, as a control loop uses them: :meth:`SessionRecorder.tick`
+appends the tick's signals, :meth:`SessionRecorder.version` adds a swapped-in model to the history
+and logs an ``"update"`` event naming its version id, :meth:`SessionRecorder.event` logs faults,
+rejections, stops. With ``background=True`` (a real-time loop) the history's writes (a model file
+and ``history.json``, each fsynced: a few ms) and the log's chunk writes run on writer threads, so
+a tick only queues them. ``liveteach peg-in-hole`` records its supervised execution into its
+output folder this way, and ``liveteach resume DIR`` continues from the current versions, with
+the same history and log (it logs a ``"resume"`` event first, since simulated time restarts at 0).
 """
 from __future__ import annotations
 
@@ -56,6 +52,7 @@ import queue
 import re
 import threading
 import time
+from collections import deque
 from dataclasses import asdict, dataclass
 from pathlib import Path
 from typing import Any, Callable, Mapping
@@ -527,3 +524,124 @@ def read_config(folder) -> dict:
             or not isinstance(doc.get("config"), dict):
         raise SessionError(f"{path}: not a liveteach session settings file")
     return doc["config"]
+
+
+class SessionRecorder:
+    """A session's history and log, written while a control loop runs (module docstring).
+
+    Parameters
+    ----------
+    folder : path
+        The session folder (created).
+    background : bool
+        Write model versions and log chunks on writer threads (for the wall clock).
+    flush_every : float
+        Wall-clock seconds between log flushes (<= 1 s).
+    signals : mapping name -> width, optional
+        Per-tick signals (default :data:`FIG4_SIGNALS`).
+
+    Attributes
+    ----------
+    history : ModelHistory
+    log : SessionLog
+    """
+
+    def __init__(self, folder, background: bool = False, flush_every: float = 1.0,
+                 signals: Mapping[str, int] | None = None):
+        self.history = ModelHistory(folder)
+        self.log = SessionLog(folder, signals=signals, flush_every=flush_every,
+                              background=background)
+        # update events made on the history's writer thread, logged by the loop's thread
+        # (deque appends and pops are thread-safe)
+        self._pending_events: deque = deque()
+        self._queue = None
+        self._error: BaseException | None = None
+        if background:
+            self._queue = queue.Queue()
+            self._thread = threading.Thread(target=self._writer, name="ModelHistory writer",
+                                            daemon=True)
+            self._thread.start()
+
+    def _writer(self) -> None:
+        while True:
+            item = self._queue.get()
+            if item is None:
+                return
+            try:
+                self._add(*item)
+            except BaseException as e:  # noqa: BLE001 - reported by close()
+                self._error = e
+
+    def _add(self, model, axis, phase_range, n_points, alpha, t, note) -> None:
+        rec = self.history.add(model, axis, phase_range=phase_range, n_points=n_points,
+                               alpha=alpha, t=t, note=note)
+        # the event goes through the log's own buffer: the writer threads never share a file
+        self._pending_events.append(("update", t, {"version": rec.id, "axis": rec.axis,
+                                                   "parent": rec.parent, "n_points": n_points,
+                                                   "phase_range": rec.phase_range}))
+
+    def original(self, model, axis: int, note: str = "original") -> VersionRecord:
+        """Add an original (unlearned) model; always synchronous (before the loop starts)."""
+        rec = self.history.add(model, axis, parent=None, note=note)
+        self.log.event("original", None, version=rec.id, axis=int(axis))
+        return rec
+
+    def version(self, model, axis: int, *, phase_range=None, n_points: int = 0,
+                alpha: float | None = None, t: float | None = None, note: str = "") -> None:
+        """A model swapped in at loop time ``t``: a new version of ``axis``, child of its
+        current one (queued with ``background``)."""
+        item = (model, int(axis), phase_range, int(n_points), alpha, t, note)
+        if self._queue is not None:
+            self._queue.put(item)
+        else:
+            self._add(*item)
+            self._drain_events()
+
+    def _drain_events(self) -> None:
+        while self._pending_events:
+            kind, t, info = self._pending_events.popleft()
+            self.log.event(kind, t, **info)
+
+    def tick(self, *values) -> None:
+        """One tick's signals, in the order of the log's signals."""
+        if self._pending_events:
+            self._drain_events()
+        self.log.append(*values)
+
+    def event(self, kind: str, t: float | None = None, **info: Any) -> None:
+        """Log an event (see :meth:`SessionLog.event`)."""
+        self.log.event(kind, t, **info)
+
+    def close(self) -> None:
+        """Write everything queued, flush the log, stop the writer threads."""
+        if self._queue is not None:
+            self._queue.put(None)
+            self._thread.join()
+            self._queue = None
+        self._drain_events()
+        self.log.close()
+        if self._error is not None:
+            e, self._error = self._error, None
+            raise OSError(f"{self.history.folder}: writing a model version failed ({e})") from e
+
+
+def clear_session(folder) -> None:
+    """Remove a session's files from ``folder`` (``session.json``, ``history.json``, the
+    version files ``models/v*_axis*.npz`` and ``log/``), leaving everything else; for a new run
+    that replaces an earlier one in the same output folder."""
+    folder = Path(folder)
+    for name in ("session.json", "history.json"):
+        (folder / name).unlink(missing_ok=True)
+    models = folder / "models"
+    if models.is_dir():
+        for f in models.glob("v[0-9][0-9][0-9][0-9]*_axis*.npz"):
+            f.unlink()
+    log = folder / "log"
+    if log.is_dir():
+        for f in log.iterdir():
+            if _CHUNK.match(f.name) or f.name.startswith("."):
+                f.unlink()
+        try:
+            log.rmdir()
+        except OSError:
+            pass  # something else lives there: leave it

@@ -1,4 +1,5 @@
-"""``liveteach history`` and ``liveteach revert``: a teaching session's model versions."""
+"""``liveteach history``, ``liveteach revert`` and ``liveteach resume``: a teaching session's
+model versions, undo, and continuing it."""
 from __future__ import annotations
 
 import argparse
@@ -21,6 +22,17 @@ def register(subparsers) -> None:
     p.add_argument("session", metavar="SESSION_DIR", help="session folder")
     p.add_argument("version", metavar="VERSION", type=int, help="version id (see history)")
     p.set_defaults(func=revert)
+    p = subparsers.add_parser(
+        "resume", help="continue a recorded peg-in-hole session from its current versions",
+        description="Run more supervised cycles of the session in SESSION_DIR (written by "
+                    "'liveteach peg-in-hole --out SESSION_DIR') from the current model of each "
+                    "axis, with the session's settings and faults; new versions go into the same "
+                    "history, the log continues, the measures go to resume_NN.json.")
+    p.add_argument("session", metavar="SESSION_DIR", help="session folder")
+    p.add_argument("--cycles", type=int, default=2, help="supervised cycles to run (2)")
+    p.add_argument("--realtime", action="store_true", help="pace the cycles on the wall clock")
+    p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    p.set_defaults(func=resume)
 
 
 def format_history(h) -> str:
@@ -54,4 +66,22 @@ def revert(args: argparse.Namespace) -> int:
     r = h.revert(args.version)
     print(f"axis {'xyz'[r.axis] if 0 <= r.axis < 3 else r.axis}: current version {before} -> "
           f"{r.id}")
+    return 0
+
+
+def resume(args: argparse.Namespace) -> int:
+    """Resume a session; prints what it started from and the measures; 0, or 3 after a safe
+    stop."""
+    import json
+    import sys
+
+    from ..scenarios.resume import resume_session
+    s = resume_session(args.session, cycles=args.cycles, progress=not args.no_progress,
+                       realtime=args.realtime)
+    print(json.dumps({k: s[k] for k in ("resume", "started_from", "new_versions", "current",
+                                        "holes", "locality_outside_interventions_mm",
+                                        "stopped")}, indent=1))
+    if s["stopped"]:
+        print(f"liveteach resume: stopped safely: {s['stopped']['reason']}", file=sys.stderr)
+        return 3
     return 0

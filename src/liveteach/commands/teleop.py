@@ -3,6 +3,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import sys
 
 
 def register(subparsers) -> None:
@@ -33,7 +34,8 @@ def register(subparsers) -> None:
     p.add_argument("--seed", type=int, default=0, help="random seed (0)")
     p.add_argument("--fault", action="append", default=None, metavar="SPEC",
                    help="inject a fault into the supervised execution, e.g. dropout:0.05, "
-                        "stale:0.2, delay:0.05, jitter:0.02, spike:20, letgo:1.5 (repeatable)")
+                        "stale:0.2, delay:0.05, jitter:0.02, spike:20, letgo:1.5 (repeatable); "
+                        "if the master link becomes unusable the run stops safely, exit code 3")
     p.add_argument("--realtime", action="store_true",
                    help="pace the supervised execution on the wall clock at 1 kHz (learning on a "
                         "worker thread) and print its tick timing")
@@ -51,7 +53,8 @@ def register(subparsers) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    """Run the scenario with the parsed arguments; prints the main numbers; returns 0."""
+    """Run the scenario with the parsed arguments; prints the main numbers; returns 0, or 3
+    after a safe stop (the master link unusable under an injected fault; reason on stderr)."""
     from ..scenarios.peg_in_hole import run_peg_in_hole
 
     s = run_peg_in_hole(args.out, blocked=args.blocked, cycles=args.cycles,
@@ -62,10 +65,16 @@ def run(args: argparse.Namespace) -> int:
                         workload_cycles=args.workload_cycles, realtime=args.realtime,
                         faults=args.fault)
     brief = {k: s[k] for k in ("holes", "locality_rms_mm", "updates", "update_ms",
-                               "dominance_max", "timing")}
+                               "dominance_max", "timing", "stopped")}
     print(json.dumps(brief, indent=1))
     if args.realtime:
         print(format_realtime(s["realtime"]))
+    if s["stopped"]:
+        st = s["stopped"]
+        print(f"liveteach peg-in-hole: stopped safely at t = {st['t_s']:.2f} s (command at zero at "
+              f"{st['halted_t_s']:.2f} s): {st['reason']}; outputs up to the stop in {args.out}",
+              file=sys.stderr)
+        return 3
     return 0
 
 
@@ -81,5 +90,7 @@ def run_faults(args: argparse.Namespace) -> int:
     from ..scenarios.faults import run_fault_table
     rows = run_fault_table(args.out, seed=args.seed)
     ok = sum(r["outcome"] == "ok" for r in rows)
-    print(f"{ok} of {len(rows)} fault cells meet every criterion; table in {args.out}/faults.md")
+    stops = sum(r["outcome"].startswith("stopped safely") for r in rows)
+    print(f"{len(rows)} fault cells: {ok} meet every criterion, {stops} stopped safely, "
+          f"{len(rows) - ok - stops} failed; table in {args.out}/faults.md")
     return 0

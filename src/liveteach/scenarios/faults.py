@@ -10,9 +10,9 @@ from .peg_in_hole import run_peg_in_hole
 
 #: (fault kind, intensities as fault specs); see liveteach.sim.faults for the spec syntax
 DEFAULT_GRID = (
-    ("dropout", ("dropout:0.01", "dropout:0.05", "dropout:0.2")),
+    ("dropout", ("dropout:0.01", "dropout:0.05", "dropout:0.2", "dropout:0.6")),
     ("nan", ("nan:0.01", "nan:0.05")),
-    ("stale", ("stale:0.05", "stale:0.2", "stale:0.5")),
+    ("stale", ("stale:0.05", "stale:0.2", "stale:0.5", "stale:2:20")),
     ("delay", ("delay:0.02", "delay:0.05", "delay:0.1")),
     ("jitter", ("delay:0.02,jitter:0.02", "delay:0.02,jitter:0.08")),
     ("spike", ("spike:5", "spike:20")),
@@ -23,25 +23,43 @@ DEFAULT_GRID = (
 def outcome(summary: dict, threshold: float = 0.7) -> list[str]:
     """The experiment's criteria that a run fails (empty: the run meets all of them).
 
-    Blocked holes: the agent's last-cycle reference at least 2 mm above the plate; open holes:
-    at least 80 % of the first cycle's depth; locality under 2 mm; dominance under the
-    threshold in the first and the last cycle; at least one update.
+    The run must end with the blocked holes avoided and the open ones inserted, judged on the
+    final models' reference over a whole cycle (``depth_final_model_mm``): blocked holes at
+    least 2 mm above the plate, open holes at least 80 % of the first cycle's depth. Besides:
+    locality under 2 mm outside the person's interventions and the recorded modified ranges
+    (``locality_outside_interventions_mm``), the operator's dominance under the threshold in the
+    first cycle (no takeover before the caps), at least one update. A run that stopped safely
+    fails none of these: its outcome is the stop (see :func:`cell_outcome`).
     """
     fails = []
     for h in summary["holes"]:
-        first, last = h["depth_first_cycle_mm"], h["depth_last_cycle_mm"]
-        if h["blocked"] and not (last is not None and last <= -2.0):
+        first, fin = h["depth_first_cycle_mm"], h["depth_final_model_mm"]
+        if h["blocked"] and not (fin is not None and fin <= -2.0):
             fails.append(f"hole {h['hole']} not avoided")
-        if not h["blocked"] and first and not (last is not None and last >= 0.8 * first):
+        if not h["blocked"] and first and not (fin is not None and fin >= 0.8 * first):
             fails.append(f"hole {h['hole']} lost depth")
-    if not summary["locality_rms_mm"] < 2.0:
-        fails.append(f"locality {summary['locality_rms_mm']:.1f} mm")
-    dom = summary["dominance_max"]
-    if not (dom["first_cycle"] < threshold and dom["last_cycle"] < threshold):
-        fails.append("operator still in control in the first or last cycle")
+    loc = summary["locality_outside_interventions_mm"]
+    if not (loc is not None and loc < 2.0):
+        fails.append("locality " + ("-" if loc is None else f"{loc:.1f} mm"))
+    if not summary["dominance_max"]["first_cycle"] < threshold:
+        fails.append("operator in control in the first cycle")
     if summary["updates"] < 1:
         fails.append("nothing learned")
     return fails
+
+
+def cell_outcome(summary: dict, threshold: float = 0.7) -> str:
+    """One cell of the fault table: ``"ok"``, ``"stopped safely at T s: REASON"`` or the failed
+    criteria of :func:`outcome` joined by ``"; "``."""
+    if summary.get("stopped"):
+        st = summary["stopped"]
+        return f"stopped safely at {st['t_s']:.1f} s: {st['reason']}"
+    fails = outcome(summary, threshold)
+    return "ok" if not fails else "; ".join(fails)
+
+
+def _yes_no(v) -> str:
+    return "-" if v is None else ("yes" if v else "no")
 
 
 def run_fault_table(out_dir, grid=DEFAULT_GRID, seed: int = 0, progress: bool = True) -> list[dict]:
@@ -70,11 +88,11 @@ def run_fault_table(out_dir, grid=DEFAULT_GRID, seed: int = 0, progress: bool = 
             s = run_peg_in_hole(out / "runs" / spec.replace(":", "_").replace(",", "+"),
                                 faults=spec.split(","), seed=seed, workload=False,
                                 figures=False, progress=False)
-            fails = outcome(s)
-            rows.append({"kind": kind, "spec": spec, "outcome": "ok" if not fails else
-                         "; ".join(fails),
-                         "depth_last_cycle_mm": [h["depth_last_cycle_mm"] for h in s["holes"]],
-                         "locality_rms_mm": s["locality_rms_mm"],
+            rows.append({"kind": kind, "spec": spec, "outcome": cell_outcome(s),
+                         "depth_final_model_mm": [h["depth_final_model_mm"] for h in s["holes"]],
+                         "locality_rms_mm": s["locality_outside_interventions_mm"],
+                         "corrected_in_last_cycle": None if s["stopped"] else bool(
+                             s["dominance_max"]["per_cycle"][-1] > 0.7),
                          "dominance_last_cycle": s["dominance_max"]["last_cycle"],
                          "updates": s["updates"], "rejected_batches": len(s["rejected_batches"]),
                          "fault_episodes": len(s["fault_episodes"]),
@@ -82,15 +100,19 @@ def run_fault_table(out_dir, grid=DEFAULT_GRID, seed: int = 0, progress: bool = 
             if progress:
                 print(f"{spec:28s} {rows[-1]['outcome']}", file=sys.stderr, flush=True)
             lio.write_json(out / "faults.json", rows)
-    lines = ["| fault | spec | outcome | last-cycle depth at holes 1-4 (mm) | locality (mm) | "
-             "updates | refused batches | fault episodes |", "|---|---|---|---|---|---|---|---|"]
+    lines = ["| fault | spec | outcome | final-model depth at holes 1-4 (mm) | locality (mm) | "
+             "corrected again in the last cycle | updates | refused batches | fault episodes |",
+             "|---|---|---|---|---|---|---|---|---|"]
     for r in rows:
-        depths = ", ".join("-" if d is None else f"{d:.1f}" for d in r["depth_last_cycle_mm"])
-        lines.append(f"| {r['kind']} | `{r['spec']}` | {r['outcome']} | {depths} | "
-                     f"{r['locality_rms_mm']:.2f} | {r['updates']} | {r['rejected_batches']} | "
-                     f"{r['fault_episodes']} |")
-    lio.atomic_write_text(out / "faults.md", "Peg-in-hole (hole 1 blocked, seed "
-                          f"{seed}) under injected faults; every cell measured by "
-                          "`liveteach faults`. Negative depth: above the plate.\n\n"
-                          + "\n".join(lines) + "\n")
+        depths = ", ".join("-" if d is None else f"{d:.1f}" for d in r["depth_final_model_mm"])
+        loc = "-" if r["locality_rms_mm"] is None else f"{r['locality_rms_mm']:.2f}"
+        lines.append(f"| {r['kind']} | `{r['spec']}` | {r['outcome']} | {depths} | {loc} | "
+                     f"{_yes_no(r['corrected_in_last_cycle'])} | {r['updates']} | "
+                     f"{r['rejected_batches']} | {r['fault_episodes']} |")
+    head = (f"Peg-in-hole (hole 1 blocked, seed {seed}) under injected faults; every cell "
+            "measured by `liveteach faults`. Depth: how far the final models' reference goes "
+            "into each hole (negative: above the plate). Locality: RMS change of the reference "
+            "outside the person's interventions. \"Stopped safely\": the link monitor "
+            "(liveteach.safety.LinkMonitor) halted the slave.\n\n")
+    lio.atomic_write_text(out / "faults.md", head + "\n".join(lines) + "\n")
     return rows

@@ -45,7 +45,9 @@ from ..coupling import KinestheticCoupling
 from ..gmm import GMM
 from ..learner_thread import ThreadedLearner
 from ..runtime import ControlLoop, RealClock, SimClock
-from ..safety import HoldLast, MasterWatchdog, SafeCommand, limit_force
+from ..session import SessionRecorder, clear_session, write_config
+from ..safety import (DEFAULT_TIMEOUT, HoldLast, LinkMonitor, MasterWatchdog, SafeCommand,
+                      limit_force)
 from ..sim.faults import FaultyDevices, parse_faults
 from ..learner import GMRAgent, OnlineLearner, check_learning_params, contiguous_arcs, in_arcs
 from ..sim.operator import OperatorParams, SimulatedOperator, TaskPlan, demonstrate
@@ -88,6 +90,9 @@ MERGE_GAP_S = 0.5
 #: agent then still heads into a blocked hole in the last cycle (e.g. holes 2 and 3 blocked), and
 #: across seeds 0-4 about a third of the two-hole runs fail without it.
 FLUSH_ON_RELEASE = True
+#: after a safe stop the command is zero; the run goes on this many ticks so the slave comes to
+#: rest (its velocity loop lags the command by ~10 ms) before it ends
+SETTLE_TICKS = 200
 CONTROL_RADIUS_MM = 2.0  #: lateral distance from a hole centre that counts as "at the hole"
 CONDITIONS = ("shared_teleoperation", "incremental_no_coupling", "incremental_coupling")
 
@@ -213,7 +218,7 @@ def supervise(models, period: float, *, cycles: int, blocked=(), cap_time: float
               alpha: float = 10.0, threshold: float = 0.7, op_params: OperatorParams | None = None,
               seed: int = 0, plan: TaskPlan | None = None, progress: Progress | None = None,
               label: str = "", flush_on_release: bool | None = None, clock=None,
-              threaded: bool = False, faults=None) -> RunLog:
+              threaded: bool = False, faults=None, recorder=None) -> RunLog:
     """Supervised execution on the rig: agent, DAD, coupling, simulated operator, learner.
 
     Parameters
@@ -242,17 +247,28 @@ def supervise(models, period: float, *, cycles: int, blocked=(), cap_time: float
         new reference tabulated there too; for real time. The default learns at the tick a batch
         closes, which is deterministic.
     faults : str, list of str or FaultConfig, optional
-        Fault injection (:mod:`liveteach.sim.faults`, e.g. ``"dropout:0.05"``). With faults the
-        controller reads the devices through :class:`FaultyDevices` and commands the slave
-        through :class:`liveteach.safety.SafeCommand`: stale or missing master data hands the
-        authority back to the agent smoothly (watchdog timeout: the configured delay and jitter
-        plus 50 ms), non-finite samples are held and never learned, the command and the displayed
-        force are limited and the slave kept in its workspace. Without faults the loop is the
-        plain one (its results are those the experiment's tests pin down).
+        Fault injection (:mod:`liveteach.sim.faults`, e.g. ``"dropout:0.05"``): the controller
+        then reads the devices through :class:`FaultyDevices`.
+
+    recorder : liveteach.session.SessionRecorder, optional
+        Records the run while it goes: every tick's Fig. 4 signals, every swapped-in model as a
+        version of the history, fault episodes, refused batches and a safe stop as events. The
+        caller closes it.
+
+    The safety laws (:mod:`liveteach.safety`) act on every run, faults or not: the slave is
+    commanded through :class:`~liveteach.safety.SafeCommand` (stale or missing master data hands
+    the authority back to the agent smoothly, watchdog timeout the link's delay and jitter plus
+    50 ms; non-finite samples are held and never learned; command and displayed force limited;
+    the slave kept in its workspace), and a :class:`~liveteach.safety.LinkMonitor` stops the run
+    safely (the slave brought to a halt, learning off) when the master link is unusable; the
+    reason is in ``extra["stopped"]``. Without faults none of them binds.
 
     Returns
     -------
     RunLog, with the tick timing (:class:`liveteach.runtime.TickStats`) in ``extra["ticks"]``
+    and ``extra["stopped"]`` (None, or ``t_s``, ``halted_t_s`` (command at zero) and ``reason``
+    of a safe stop; the run then goes on ``SETTLE_TICKS`` so that the slave comes to rest);
+    after a stop its arrays end there.
     """
     plan = plan or TaskPlan()
     op_params = op_params or OperatorParams()
@@ -261,16 +277,17 @@ def supervise(models, period: float, *, cycles: int, blocked=(), cap_time: float
     r0, _ = agent.reference(0.0)
     rig = SimulatedRig(slave_start=r0, master_start=r0)
     offset = r0 - rig.read().master_pos
-    dev, safe = rig, None
-    if faults is not None:
-        cfg = parse_faults(faults)
-        dev = FaultyDevices(rig, cfg, rng=np.random.default_rng([seed, 3]))
-        half_x, half_z = SLAVE_WORKSPACE[0] / 2, SLAVE_WORKSPACE[2] / 2
-        safe = SafeCommand(np.array([-half_x, SLAVE_Y_RANGE[0], -half_z]),
-                           np.array([half_x, SLAVE_Y_RANGE[1], half_z]),
-                           MasterWatchdog(timeout=cfg.delay + cfg.jitter + 0.05, dt=TIMESTEP))
-        hold_x, hold_mv, hold_fc = HoldLast(r0), HoldLast(np.zeros(3)), HoldLast(np.zeros(3))
-        no_force = np.zeros(3)
+    cfg = parse_faults(faults)
+    faulty = bool(cfg.active)
+    dev = FaultyDevices(rig, cfg, rng=np.random.default_rng([seed, 3])) if faulty else rig
+    half_x, half_z = SLAVE_WORKSPACE[0] / 2, SLAVE_WORKSPACE[2] / 2
+    # a link with a known delay and jitter delivers data up to delay + jitter old: the timeout
+    # counts from there
+    safe = SafeCommand(np.array([-half_x, SLAVE_Y_RANGE[0], -half_z]),
+                       np.array([half_x, SLAVE_Y_RANGE[1], half_z]),
+                       MasterWatchdog(timeout=cfg.delay + cfg.jitter + DEFAULT_TIMEOUT, dt=TIMESTEP))
+    monitor = LinkMonitor(dt=TIMESTEP)
+    hold_x, hold_fc = HoldLast(r0), HoldLast(np.zeros(3))
     auth = DynamicAuthority(enabled=[i == DAD_AXIS for i in range(3)], dt=TIMESTEP,
                             n_max=N_MAX, power_deadband=POWER_DEADBAND,
                             outflow_deadband=OUTFLOW_DEADBAND)
@@ -300,35 +317,76 @@ def supervise(models, period: float, *, cycles: int, blocked=(), cap_time: float
         caps_pending = False
     fmax = MASTER_MAX_FORCE
     chunk = max(n // 50, 1)
+    stop_tick = halt_tick = None
+    episodes = getattr(dev, "episodes", [])
+    seen = [0, 0]  # fault episodes and refused batches already sent to the recorder
     wall0 = time.perf_counter()
 
     def tick(k):
-        nonlocal caps_pending
+        nonlocal caps_pending, stop_tick, halt_tick
         st = dev.read()
         t = st.t
         if learner is not None:  # a finished update is swapped in at the start of a tick
             for v in learner.poll(t):
                 agent.set_model(v.axis, v.model, prepared.get(v.axis))
+                if recorder is not None:
+                    recorder.version(v.model, v.axis, phase_range=v.phase_range,
+                                     n_points=v.n_points, alpha=alpha, t=t)
         if caps_pending and t >= cap_time:
             for h in blocked:
                 dev.set_cap(h)
                 op.cap_placed(h, t)
             caps_pending = False
         s = (rate * t) % (2 * np.pi)
-        if safe is not None:
-            return faulty_tick(k, st, t, s)
-        v_a, ref = agent.velocity(s, rate, st.slave_pos)
-        gamma = auth.update(st.hand_force, st.master_vel)
-        v_cmd = gamma * st.master_vel + (1.0 - gamma) * v_a
-        f_m = np.minimum(np.maximum(coup(gamma, v_a, st.master_vel, st.contact_force), -fmax),
-                         fmax)
-        rig.command(v_cmd, f_m)
-        f_h = op.act(st, f_m)
-        rig.apply_hand_force(f_h)
-        rig.step()
-        if learner is not None:
-            learner.offer(t, s, st.slave_pos, gamma)
-        record(k, t, s, gamma, st, ref, f_h, f_m)
+        if faulty:  # what the controller receives over the faulty link, and the real handle
+            truth, age, ok, s_ok = dev.truth, st.master_age, st.master_valid, st.slave_valid
+            # DAD counts every valid master sample that arrived (a jittery link delivers
+            # bursts) and nothing else
+            for f_s, v_s in zip(st.master_hand_forces, st.master_velocities):
+                auth.update(f_s, v_s)
+        else:
+            truth, age, ok, s_ok = st, 0.0, True, True
+            auth.update(st.hand_force, st.master_vel)
+        x_s = hold_x(st.slave_pos)
+        v_a, ref = agent.velocity(s, rate, x_s)
+        v_cmd = safe(auth.gamma, st.master_vel, v_a, x_s, age, ok)
+        gamma = safe.gamma
+        reason = monitor.update(safe.watchdog.stale)
+        if reason is not None:
+            safe.stop(reason)
+            stop_tick = k
+            if recorder is not None:
+                recorder.event("stop", t, reason=reason)
+        # the coupling's damping runs in the master's own haptic loop, on its local velocity: fed
+        # with the link's delayed velocity it is a delayed damper, which shakes the handle
+        # (measured: 20 ms at K_c = 30 N s/m oscillates at ~3 Hz, the hand's power always < 0)
+        f_m = limit_force(np.minimum(np.maximum(
+            coup(gamma, v_a, truth.master_vel, hold_fc(st.contact_force)), -fmax), fmax))
+        dev.command(v_cmd, f_m)
+        f_h = op.act(truth, f_m)  # the person feels the real handle, not the faulty reading
+        dev.apply_hand_force(f_h)
+        dev.step()
+        if learner is not None and safe.clear and s_ok:
+            learner.offer(t, s, x_s, gamma)
+        record(k, t, s, gamma, truth, ref, f_h, f_m)
+        if recorder is not None:
+            recorder.tick(t, s, gamma, truth.master_pos + offset, truth.slave_pos, ref, f_h)
+            if len(episodes) > seen[0]:
+                for kind, a, b in episodes[seen[0]:]:
+                    recorder.event("fault", t, fault=kind, t_start=a, t_end=b)
+                seen[0] = len(episodes)
+            if k % 100 == 0 and learner is not None:
+                refused = list(getattr(learner, "rejections", [])) + list(
+                    getattr(learner, "errors", []))
+                for r in refused[seen[1]:]:
+                    recorder.event("rejection", t, reason=getattr(r, "reason", None) or
+                                   getattr(r, "error", ""))
+                seen[1] = len(refused)
+        if safe.stopped:  # command at zero: let the slave settle, then end the run
+            if halt_tick is None:
+                halt_tick = k
+            if k - halt_tick >= SETTLE_TICKS:
+                return False
 
     def record(k, t, s, gamma, st, ref, f_h, f_m):
         """Log tick k (``st``: the devices' true state) and advance the progress bar."""
@@ -340,38 +398,33 @@ def supervise(models, period: float, *, cycles: int, blocked=(), cap_time: float
         if progress is not None and (k + 1) % chunk == 0:
             progress.advance(chunk, label)
 
-    def faulty_tick(k, st, t, s):
-        x_s = hold_x(st.slave_pos)
-        v_a, ref = agent.velocity(s, rate, x_s)
-        ok = st.master_valid
-        # DAD sees only valid master data; the safety layer caps the authority when it is stale
-        g_raw = auth.update(st.hand_force if ok else no_force, st.master_vel if ok else no_force)
-        v_cmd = safe(g_raw, st.master_vel, v_a, x_s, st.master_age, ok)
-        gamma = safe.gamma
-        f_m = limit_force(np.minimum(np.maximum(
-            coup(gamma, v_a, hold_mv(st.master_vel), hold_fc(st.contact_force)), -fmax), fmax))
-        dev.command(v_cmd, f_m)
-        f_h = op.act(dev.truth, f_m)  # the person feels the real handle, not the faulty reading
-        dev.apply_hand_force(f_h)
-        dev.step()
-        if learner is not None and safe.clear and st.slave_valid:
-            learner.offer(t, s, x_s, gamma)
-        record(k, t, s, gamma, dev.truth, ref, f_h, f_m)
-
     watch = list(learner.workers.values()) if threaded and learner is not None else []
     clock = clock if clock is not None else SimClock(TIMESTEP)
     stats = ControlLoop(clock, watch=watch).run(n, tick)
     if threaded and learner is not None:
         learner.drain()
         learner.close()
+    if recorder is not None and learner is not None:
+        refused = list(getattr(learner, "rejections", [])) + list(getattr(learner, "errors", []))
+        for r in refused[seen[1]:]:
+            recorder.event("rejection", None, reason=getattr(r, "reason", None) or
+                           getattr(r, "error", ""))
+    ran = len(stats.compute_s)
     if progress is not None:
-        progress.advance(n % chunk, label)
-    return RunLog(ts, ph, L["gamma"], L["master"] + offset, L["slave"], L["ref"], L["hand"],
-                  L["mvel"], L["display"], L["contact"], period, learner, op,
-                  cap_time if blocked else None, time.perf_counter() - wall0,
-                  extra={"ticks": stats,
+        progress.advance(n - (ran // chunk) * chunk, label)
+    stopped = None
+    if safe.stop_reason is not None:
+        stopped = {"t_s": float(ts[stop_tick]),
+                   "halted_t_s": float(ts[halt_tick if halt_tick is not None else ran - 1]),
+                   "reason": safe.stop_reason}
+    cut = slice(0, ran)
+    return RunLog(ts[cut], ph[cut], L["gamma"][cut], L["master"][cut] + offset, L["slave"][cut],
+                  L["ref"][cut], L["hand"][cut], L["mvel"][cut], L["display"][cut],
+                  L["contact"][cut], period, learner, op, cap_time if blocked else None,
+                  time.perf_counter() - wall0,
+                  extra={"ticks": stats, "stopped": stopped,
                          "fault_episodes": list(getattr(dev, "episodes", [])),
-                         "fault_config": cfg.describe() if faults is not None else None})
+                         "fault_config": cfg.describe() if faulty else None})
 
 
 # ---------------------------------------------------------------------- measures
@@ -381,7 +434,7 @@ def measure_run(log: RunLog, agent0: GMRAgent, blocked, threshold: float) -> dic
     Parameters
     ----------
     log : RunLog
-        With its learner.
+        With its learner and operator; may end early (a safe stop).
     agent0 : GMRAgent
         The agent of the original models.
     blocked : tuple of int
@@ -389,29 +442,53 @@ def measure_run(log: RunLog, agent0: GMRAgent, blocked, threshold: float) -> dic
 
     Returns
     -------
-    dict with ``holes`` (see :func:`run_peg_in_hole`), ``modified_phase_ranges`` (the phase arcs
-    of every run of ticks with the operator's dominance above the threshold),
-    ``locality_rms_mm`` (RMS difference of the y reference between the original and the final
-    model outside those ranges, over the phase grid), ``dominance_max`` per cycle, ``updates``.
+    dict with
+
+    - ``holes``: per hole ``depth_first_cycle_mm`` and ``depth_last_cycle_mm`` (how far the
+      executed reference went into the hole in the first and in the last cycle that ran,
+      see :func:`hole_depths_mm`) and ``depth_final_model_mm`` (the same for the reference of
+      the final models over one whole cycle: what the robot does from now on);
+    - ``modified_phase_ranges``: the phase arcs of every run of ticks with the operator's
+      dominance above the threshold;
+    - ``locality_rms_mm``: RMS difference of the y reference between the original and the final
+      model outside those ranges, over the phase grid;
+    - ``locality_outside_interventions_mm``: the same outside the phase arcs of the simulated
+      person's interventions (from the decision to push to letting go). Under faults that cut
+      a correction short (a stale link hands the authority back mid-push) the model also moves
+      in the rest of the region the person was correcting; the first measure counts that, this
+      one does not. Without faults the two differ little;
+    - ``dominance_max`` per cycle that ran, ``updates``, ``cycles_run``.
     """
-    cycles = int(round(log.t[-1] / log.period + 0.5))
+    cycles = max(int(np.ceil(log.t[-1] / log.period - 1e-9)), 1)
     d_first = hole_depths_mm(log.ref[log.cycle_mask(0)])
     d_last = hole_depths_mm(log.ref[log.cycle_mask(cycles - 1)])
-    holes = [{"hole": h + 1, "blocked": (h + 1) in blocked, "depth_first_cycle_mm": d_first[h],
-              "depth_last_cycle_mm": d_last[h]} for h in range(4)]
-    rec = log.gamma[:, DAD_AXIS] > threshold
-    # one intervention is one region even if the dominance dips under the threshold for a moment
-    arcs = contiguous_arcs(log.phase[rec], log.t[rec], gap=MERGE_GAP_S)
     grid = agent0.phases
     y0 = agent0.table(DAD_AXIS)
     y1 = GMRAgent([log.learner.models[DAD_AXIS]]).table(0)
-    outside = ~in_arcs(grid, arcs) if arcs else np.ones(grid.shape, bool)
-    locality = float(np.sqrt(np.mean((y1[outside] - y0[outside]) ** 2)) * 1000) \
-        if outside.any() else None
-    return {"holes": holes, "modified_phase_ranges": arcs, "locality_rms_mm": locality,
+    final_ref = np.column_stack([agent0.table(i) if i != DAD_AXIS else y1 for i in range(3)])
+    d_final = hole_depths_mm(final_ref)
+    holes = [{"hole": h + 1, "blocked": (h + 1) in blocked, "depth_first_cycle_mm": d_first[h],
+              "depth_last_cycle_mm": d_last[h], "depth_final_model_mm": d_final[h]}
+             for h in range(4)]
+    rec = log.gamma[:, DAD_AXIS] > threshold
+    # one intervention is one region even if the dominance dips under the threshold for a moment
+    arcs = contiguous_arcs(log.phase[rec], log.t[rec], gap=MERGE_GAP_S)
+
+    def rms_outside(a):
+        outside = ~in_arcs(grid, a) if a else np.ones(grid.shape, bool)
+        return float(np.sqrt(np.mean((y1[outside] - y0[outside]) ** 2)) * 1000) \
+            if outside.any() else None
+
+    pushing = np.zeros(len(log.t), dtype=bool)
+    for t0, t1, *_ in log.operator.log.interventions:
+        pushing |= (log.t >= t0) & (log.t <= (log.t[-1] if t1 is None else t1))
+    person = contiguous_arcs(log.phase[pushing], log.t[pushing], gap=MERGE_GAP_S)
+    return {"holes": holes, "modified_phase_ranges": arcs, "locality_rms_mm": rms_outside(arcs),
+            "intervention_phase_ranges": person,
+            "locality_outside_interventions_mm": rms_outside(arcs + person),
             "dominance_max": [float(log.gamma[log.cycle_mask(c), DAD_AXIS].max())
                               for c in range(cycles)],
-            "updates": len(log.learner.updates(DAD_AXIS))}
+            "updates": len(log.learner.updates(DAD_AXIS)), "cycles_run": cycles}
 
 
 def hole_depths_mm(ref: np.ndarray) -> list[float | None]:
@@ -546,9 +623,11 @@ def run_peg_in_hole(out_dir, *, blocked=(1,), cycles: int = 3, batch_size: int =
                                                                  workload_cycles)):
         if isinstance(v, bool) or not isinstance(v, (int, np.integer)) or v < 1:
             raise ValueError(f"{name} must be an integer >= 1, got {v!r}")
+    fault_cfg = parse_faults(faults)  # a bad spec fails before anything is written
     plan = TaskPlan().scaled(time_scale)
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
+    clear_session(out)  # a new run replaces the session of an earlier one in this folder
     wall0 = time.perf_counter()
 
     demo_ticks = int(round(plan.period * 1.1 / TIMESTEP))
@@ -566,32 +645,49 @@ def run_peg_in_hole(out_dir, *, blocked=(1,), cycles: int = 3, batch_size: int =
     if cap_t >= period:
         raise ValueError("internal: the last insertion ends too late in the cycle to cap in cycle 1")
 
-    log = supervise(models, period, cycles=cycles, blocked=blocked, cap_time=cap_t,
-                    coupling=coupling, learning=True, batch_size=batch_size, alpha=alpha,
-                    threshold=threshold, seed=seed, plan=plan, progress=bar,
-                    label="supervised execution (real time)" if realtime else
-                    "supervised execution", clock=RealClock(TIMESTEP) if realtime else None,
-                    threaded=realtime, faults=faults)
+    write_config(out, {"scenario": "peg-in-hole", "blocked": list(blocked), "cycles": cycles,
+                       "batch_size": batch_size, "alpha": alpha, "threshold": threshold,
+                       "coupling": coupling, "seed": seed, "n_components": n_components,
+                       "time_scale": time_scale, "period_s": period, "cap_time_s": cap_t,
+                       "faults": fault_cfg.describe() if fault_cfg.active else None,
+                       "resumes": 0})
+    recorder = SessionRecorder(out, background=realtime)
+    for i, mod in enumerate(models):
+        recorder.original(mod, i, note=f"original {AXES[i]}")
+    try:
+        log = supervise(models, period, cycles=cycles, blocked=blocked, cap_time=cap_t,
+                        coupling=coupling, learning=True, batch_size=batch_size, alpha=alpha,
+                        threshold=threshold, seed=seed, plan=plan, progress=bar,
+                        label="supervised execution (real time)" if realtime else
+                        "supervised execution", clock=RealClock(TIMESTEP) if realtime else None,
+                        threaded=realtime, faults=fault_cfg if fault_cfg.active else None,
+                        recorder=recorder)
+    finally:
+        recorder.close()
     learner = log.learner
     ups = learner.updates(DAD_AXIS)
     final = learner.models[DAD_AXIS]
 
     # ---- measures
-    m = measure_run(log, agent0, blocked, threshold)
-    holes, arcs, locality = m["holes"], m["modified_phase_ranges"], m["locality_rms_mm"]
-    first, last = log.cycle_mask(0), log.cycle_mask(cycles - 1)
+    meas = measure_run(log, agent0, blocked, threshold)
+    holes, arcs, locality = meas["holes"], meas["modified_phase_ranges"], meas["locality_rms_mm"]
+    first, last = log.cycle_mask(0), log.cycle_mask(meas["cycles_run"] - 1)
+    stopped = log.extra["stopped"]
     y0 = agent0.table(DAD_AXIS)
     ums = [v.update_ms for v in ups]
 
     # ---- latency: full-demonstration refit vs mini batch (all measured here)
     c2 = log.cycle_mask(1)
-    X_full = np.column_stack([log.phase[c2], log.slave[c2, DAD_AXIS]])
-    t0 = time.perf_counter()
-    refit = GMM(n_components, periodic={0: 2 * np.pi}, tol=FIT_TOL).fit(X_full)
-    refit_s = time.perf_counter() - t0
-    latency = {"full_demo": {"total_s": float(period + refit_s),
-                             "em_iterations": int(refit.n_iter_), "idle_s": float(refit_s),
-                             "recording_s": float(period)}}
+    latency = {"full_demo": None}
+    if c2.sum() >= 10 * n_components:  # (a run stopped in cycle 1 has no correction cycle)
+        X_full = np.column_stack([log.phase[c2], log.slave[c2, DAD_AXIS]])
+        t0 = time.perf_counter()
+        refit = GMM(n_components, periodic={0: 2 * np.pi}, tol=FIT_TOL).fit(X_full)
+        refit_s = time.perf_counter() - t0
+        rec_s = float(period if stopped is None else c2.sum() * TIMESTEP)
+        latency["full_demo"] = {"total_s": rec_s + float(refit_s),
+                                "em_iterations": int(refit.n_iter_), "idle_s": float(refit_s),
+                                "recording_s": rec_s}
     if ups:
         u = ups[0]
         rec = float(u.t_closed - u.t_first)
@@ -615,11 +711,12 @@ def run_peg_in_hole(out_dir, *, blocked=(1,), cycles: int = 3, batch_size: int =
     for v in ups:
         v.model.save(mdir / f"{AXES[v.axis]}_update_{v.version:02d}.npz")
     final.save(mdir / f"final_{AXES[DAD_AXIS]}.npz")
-    refit.save(mdir / f"full_demo_refit_{AXES[DAD_AXIS]}.npz")
+    if latency["full_demo"] is not None:
+        refit.save(mdir / f"full_demo_refit_{AXES[DAD_AXIS]}.npz")
     lio.atomic_write_text(out / "table1.md", table1_markdown(latency, batch_size))
 
-    sim_s = float(period * (1.1 + cycles + (len(CONDITIONS) * workload_operators *
-                                             workload_cycles if workload else 0)))
+    wl_cycles = len(CONDITIONS) * workload_operators * workload_cycles if workload else 0
+    sim_s = float(period * (1.1 + wl_cycles) + len(log.t) * TIMESTEP)
     summary = {
         "config": {"blocked": list(blocked), "cycles": cycles, "batch_size": batch_size,
                    "alpha": alpha, "threshold": threshold, "coupling": coupling, "seed": seed,
@@ -632,8 +729,12 @@ def run_peg_in_hole(out_dir, *, blocked=(1,), cycles: int = 3, batch_size: int =
         "fault_episodes": [list(e) for e in log.extra["fault_episodes"]],
         "demonstration": {"duration_s": period, "samples": int(len(t_demo)),
                           "fit": {AXES[i]: fit_info[i] for i in range(3)}},
+        "stopped": stopped,
+        "cycles_run": meas["cycles_run"],
         "holes": holes,
         "locality_rms_mm": locality,
+        "locality_outside_interventions_mm": meas["locality_outside_interventions_mm"],
+        "intervention_phase_ranges": [list(a) for a in meas["intervention_phase_ranges"]],
         "updates": len(ups),
         "modified_phase_ranges": [list(a) for a in arcs],
         "update_versions": [{"version": v.version, "phase_range": list(v.phase_range),
@@ -645,8 +746,7 @@ def run_peg_in_hole(out_dir, *, blocked=(1,), cycles: int = 3, batch_size: int =
                       "max": float(np.max(ums)) if ums else None},
         "dominance_max": {"first_cycle": float(log.gamma[first, DAD_AXIS].max()),
                           "last_cycle": float(log.gamma[last, DAD_AXIS].max()),
-                          "per_cycle": [float(log.gamma[log.cycle_mask(c), DAD_AXIS].max())
-                                        for c in range(cycles)]},
+                          "per_cycle": meas["dominance_max"]},
         "latency": latency,
         "workload": wl,
         "operator": {"interventions": [
@@ -681,13 +781,19 @@ def table1_markdown(latency: dict, batch_size: int) -> str:
     """Table I of the seed from the measured latencies (markdown)."""
     rows = ["| | Total time (s) | EM iteration(s) | Idle time (s) |", "|---|---:|---:|---:|"]
     f = latency["full_demo"]
-    rows.append(f"| Full demo. | {f['total_s']:.3f} | {f['em_iterations']} | {f['idle_s']:.4f} |")
+    if f:
+        rows.append(f"| Full demo. | {f['total_s']:.3f} | {f['em_iterations']} | "
+                    f"{f['idle_s']:.4f} |")
+    else:
+        rows.append("| Full demo. | (the run stopped before the correction cycle) | | |")
     m = latency.get("mini_batch")
     if m:
         rows.append(f"| Mini-batch | {m['total_s']:.3f} | {m['em_iterations']} | "
                     f"{m['idle_s']:.4f} |")
     else:
         rows.append("| Mini-batch | (no batch filled in this run) | | |")
+    if not f:
+        return "\n".join(rows) + "\n"
     note = (f"\nTable I: latency, full demonstration vs. mini-batched incremental learning, "
             f"measured in this run. Total time: from the first modified sample recorded until the "
             f"updated model is available (recording in control-loop time, {f['recording_s']:.3f} s "

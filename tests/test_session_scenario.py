@@ -1,0 +1,129 @@
+"""A real teaching session on disk: the peg-in-hole run records its history and log while it runs,
+survives SIGKILL at random moments, and resumes from its current (or a reverted) version."""
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+
+import numpy as np
+import pytest
+
+from liveteach import cli
+from liveteach.scenarios.peg_in_hole import run_peg_in_hole
+from liveteach.scenarios.resume import resume_session
+from liveteach.session import ModelHistory, SessionError, read_config, read_log
+
+
+@pytest.fixture(scope="module")
+def session(tmp_path_factory):
+    folder = tmp_path_factory.mktemp("session") / "run"
+    summary = run_peg_in_hole(folder, workload=False, figures=False, progress=False)
+    return folder, summary
+
+
+def test_the_run_is_recorded_while_it_runs(session):
+    folder, s = session
+    h = ModelHistory(folder, create=False)
+    originals = [r for r in h.versions() if r.parent is None]
+    assert [r.axis for r in originals] == [0, 1, 2]
+    ups = h.versions(1)[1:]
+    assert len(ups) == s["updates"] == 2
+    assert [r.n_points for r in ups] == [v["n_points"] for v in s["update_versions"]]
+    assert [r.parent for r in ups] == [originals[1].id, ups[0].id]
+    assert all(r.alpha == 10.0 for r in ups)
+    # the final model of the run is the current version, bit for bit
+    from liveteach.gmm import GMM
+    final = GMM.load(folder / "models" / "final_y.npz")
+    cur = h.current_model(1)
+    np.testing.assert_array_equal(cur.means, final.means)
+    np.testing.assert_array_equal(cur.covariances, final.covariances)
+    log = read_log(folder)
+    n = int(round(3 * s["config"]["period_s"] / 1e-3))
+    assert log.rows == n and log.chunks > 3  # flushed while running
+    np.testing.assert_allclose(np.diff(log["t"]), 1e-3, atol=1e-9)
+    logged = [e["version"] for e in log.events if e["kind"] == "update"]
+    assert logged == [r.id for r in ups]
+    assert read_config(folder)["blocked"] == [1] and read_config(folder)["faults"] is None
+
+
+def test_revert_then_resume_learns_from_the_reverted_version(session, tmp_path):
+    import shutil
+    folder = tmp_path / "copy"
+    shutil.copytree(session[0], folder)
+    h = ModelHistory(folder, create=False)
+    first_update = h.versions(1)[1]
+    assert cli.main(["revert", str(folder), str(first_update.id)]) == 0
+    s = resume_session(folder, cycles=1, progress=False)
+    assert s["resume"] == 1 and s["started_from"]["y"] == first_update.id
+    h2 = ModelHistory(folder, create=False)  # the history survives a restart
+    new = [h2.get(i) for i in s["new_versions"]]
+    assert new and new[0].parent == first_update.id
+    assert h2.current(1).id == new[-1].id == s["current"]["y"]
+    # the resumed run ends with hole 1 still avoided and the open holes intact
+    assert s["holes"][0]["depth_final_model_mm"] < -10
+    assert all(h["depth_final_model_mm"] > 9 for h in s["holes"][1:])
+    log = read_log(folder)
+    resumes = [e for e in log.events if e["kind"] == "resume"]
+    assert len(resumes) == 1 and resumes[0]["from_versions"]["y"] == first_update.id
+    assert json.loads((folder / "resume_01.json").read_text())["resume"] == 1
+    assert read_config(folder)["resumes"] == 1
+    # a second resume continues the same history
+    s2 = resume_session(folder, cycles=1, progress=False)
+    assert s2["resume"] == 2 and s2["started_from"]["y"] == new[-1].id
+    with pytest.raises(SessionError, match="session settings"):
+        resume_session(tmp_path / "nothing", cycles=1)
+    with pytest.raises(ValueError, match="cycles"):
+        resume_session(folder, cycles=0)
+
+
+def _kill_scenario(folder, delay):
+    env = dict(os.environ, PYTHONUNBUFFERED="1", MPLBACKEND="Agg")
+    p = subprocess.Popen([sys.executable, "-m", "liveteach.cli", "peg-in-hole", "--no-workload",
+                          "--no-progress", "--out", str(folder)], stdout=subprocess.DEVNULL,
+                         stderr=subprocess.PIPE, text=True, env=env)
+    t0 = time.monotonic()  # the kill comes `delay` after the session began recording
+    while not (folder / "history.json").exists() and p.poll() is None \
+            and time.monotonic() - t0 < 120:
+        time.sleep(0.01)
+    time.sleep(delay)
+    p.send_signal(signal.SIGKILL)
+    _, err = p.communicate()
+    return p.returncode, err
+
+
+def test_sigkill_of_a_real_session_at_random_moments(tmp_path):
+    from concurrent.futures import ThreadPoolExecutor
+    rng = np.random.default_rng(11)
+    delays = rng.uniform(0.0, 4.0, 6)  # the supervised execution takes ~4-5 s
+    folders = [tmp_path / f"kill{i}" for i in range(len(delays))]
+    with ThreadPoolExecutor(max_workers=2) as pool:
+        codes = list(pool.map(_kill_scenario, folders, delays))
+    seen = {"sessions": 0, "versions": 0, "rows": 0}
+    for folder, (code, err) in zip(folders, codes):
+        assert code in (-signal.SIGKILL, 0), err
+        seen["sessions"] += 1
+        h = ModelHistory(folder, create=False)
+        ids = [r.id for r in h.versions()]
+        assert ids == list(range(len(ids))) and len(ids) >= 3
+        for r in h.versions():  # every completed version loads, valid
+            m = h.model(r.id)
+            assert np.all(np.isfinite(m.means)) and np.all(np.isfinite(m.priors))
+            np.linalg.cholesky(m.covariances)
+            assert r.parent is None or r.parent in ids
+        log = read_log(folder)  # readable up to its last flush, rows contiguous from t = 0
+        if log.rows:
+            np.testing.assert_allclose(log["t"], np.arange(log.rows) * 1e-3, atol=1e-9)
+        assert {e["version"] for e in log.events if e["kind"] == "update"} <= set(ids)
+        seen["versions"] += len(ids)
+        seen["rows"] += log.rows
+    print(f"\n{len(folders)} SIGKILLed peg-in-hole sessions (kills {np.round(delays, 2)} s "
+          f"into the recording): {seen['versions']} versions and {seen['rows']} log rows "
+          f"read back")
+    assert seen["sessions"] == len(folders) and seen["rows"] > 10000
+    # a killed session resumes from its last completed version
+    folder = folders[0]
+    last = ModelHistory(folder, create=False).current(1).id
+    s = resume_session(folder, cycles=1, progress=False)
+    assert s["started_from"]["y"] == last
