@@ -2,7 +2,8 @@
 
 The tick is what runs at 1 kHz, without the world's physics step: the phase, the agent (GMR
 reference of the three axes, tabulated at each model swap; and, as a variant, three direct scalar
-GMR queries), DAD, the velocity blend, the coupling force, and the learner's offer of the sample.
+GMR queries), DAD, the velocity blend, the coupling force, and the learner's offer of the sample;
+a third row adds the safety layer that every scenario run has (:mod:`liveteach.safety`).
 The peer is the same tick written as users glue it today, with gmr's ``GMM.predict`` for the
 three axes. The scenario row runs ``run_peg_in_hole`` with its defaults (workload included) and
 reports simulated seconds per wall second.
@@ -70,6 +71,25 @@ def tick_rows(repeats: int) -> list[dict]:
         learner.offer(t, s, x, gamma)
         return v_cmd, f_m
 
+    from liveteach.safety import HoldLast, LinkMonitor, MasterWatchdog, SafeCommand, limit_force
+    safe = SafeCommand(np.array([-0.0975, -0.035, -0.1875]), np.array([0.0975, 0.235, 0.1875]),
+                       MasterWatchdog(timeout=0.05))
+    monitor, hold_x, hold_f = LinkMonitor(), HoldLast(x), HoldLast(f_c)
+
+    def tick_safe():
+        k = state["k"] = (state["k"] + 1) % 1000
+        t = k * 1e-3
+        s = (rate * t) % TWO_PI
+        xs = hold_x(x)
+        v_a, ref = agent.velocity(s, rate, xs)
+        auth.update(f_hand[k], v_m[k])
+        v_cmd = safe(auth.gamma, v_m[k], v_a, xs, 0.0, True)
+        monitor.update(safe.watchdog.stale)
+        f_m = limit_force(coup(safe.gamma, v_a, v_m[k], hold_f(f_c)))
+        if safe.clear:
+            learner.offer(t, s, xs, safe.gamma)
+        return v_cmd, f_m
+
     ours_direct = lambda: tick_direct(lambda a, s: models[a].predict(s)[0])
     peer_direct = lambda: tick_direct(lambda a, s: peers[a].predict(idx, np.array([[s]]))[0, 0])
     peer = median_spread(peer_direct, repeats, 100)
@@ -78,6 +98,9 @@ def tick_rows(repeats: int) -> list[dict]:
              median_spread(tick_tabulated, repeats, 1000), "same tick with gmr predict x3", peer),
         _row("one control tick with three direct scalar GMR queries", median_spread(
             ours_direct, repeats, 1000), "same tick with gmr predict x3", peer),
+        _row("the tabulated tick with the safety layer (watchdog, limits, workspace clamp, "
+             "link monitor, held samples), as the scenario runs it", median_spread(
+                 tick_safe, repeats, 1000), "same tick with gmr predict x3", peer),
     ]
 
 

@@ -126,6 +126,14 @@ def workspace_clamp(x, v, lo, hi, margin: float = DEFAULT_MARGIN) -> np.ndarray:
     return v * scale
 
 
+def _limit_list(v: list, limit: float) -> list:
+    """:func:`limit_norm` on a list of floats (zeros for a non-finite norm)."""
+    n = math.sqrt(sum(x * x for x in v))
+    if not math.isfinite(n):
+        return [0.0] * len(v)
+    return [x * (limit / n) for x in v] if n > limit else v
+
+
 class MasterWatchdog:
     """Authority ceiling from the age of the master data (see the module docstring).
 
@@ -275,7 +283,8 @@ class SafeCommand:
         self.watchdog = watchdog or MasterWatchdog(dt=dt)
         self.v_max, self.a_max, self.margin, self.dt = float(v_max), float(a_max), float(margin), \
             float(dt)
-        self.v_master = np.zeros(self.lo.shape)
+        self._vm = [0.0] * self.lo.size
+        self._lo, self._hi = [float(v) for v in self.lo], [float(v) for v in self.hi]
         self.gamma = np.zeros(self.lo.shape)
         self.stop_reason: str | None = None
         self._agent_scale = 1.0
@@ -329,24 +338,42 @@ class SafeCommand:
         """
         prev = self.watchdog.ceiling
         c = self.watchdog.update(age, valid)
+        n = len(self._vm)
         if self.stop_reason is not None:  # the ceiling only falls from here on
             self.watchdog.ceiling = c = max(0.0, prev - self.watchdog.down_step)
             self._agent_scale = max(0.0, self._agent_scale - self._stop_step)
             if self._stopped or (c == 0.0 and self._agent_scale == 0.0):
                 self._stopped = True
-                self.gamma = np.zeros(self.lo.shape)
-                return np.zeros(self.lo.shape)
+                self.gamma = np.zeros(n)
+                return np.zeros(n)
+        # plain floats: this runs every 1 ms tick on 3-vectors, where numpy calls cost more
+        # than the arithmetic (same laws as limit_norm and workspace_clamp)
+        vm = self._vm
         if valid:
-            target = limit_norm(v_master, self.v_max)
-            step = target - self.v_master
-            self.v_master = self.v_master + limit_norm(step, self.a_max * self.dt)
-        va = np.asarray(v_agent, dtype=float)
-        va = limit_norm(np.where(np.isfinite(va), va, 0.0), self.v_max) * self._agent_scale
-        g = np.minimum(np.asarray(gamma, dtype=float), c)
-        g = np.where(np.isfinite(g), g, 0.0)
-        self.gamma = g
-        v = limit_norm(g * self.v_master + (1.0 - g) * va, self.v_max)
-        return workspace_clamp(x_slave, v, self.lo, self.hi, self.margin)
+            target = _limit_list([float(v) for v in v_master], self.v_max)
+            step = _limit_list([t - v for t, v in zip(target, vm)], self.a_max * self.dt)
+            vm = self._vm = [v + d for v, d in zip(vm, step)]
+        sa = self._agent_scale
+        va = _limit_list([float(v) if math.isfinite(v) else 0.0 for v in v_agent], self.v_max)
+        gl = []
+        for gi in gamma:
+            gi = float(gi)
+            gl.append((gi if gi < c else c) if math.isfinite(gi) else 0.0)
+        self.gamma = np.array(gl)
+        v = _limit_list([g * m + (1.0 - g) * a * sa for g, m, a in zip(gl, vm, va)], self.v_max)
+        lo, hi, margin = self._lo, self._hi, self.margin
+        for i, x in enumerate(x_slave):
+            vi = v[i]
+            room = (hi[i] - x) if vi > 0 else (x - lo[i])
+            scale = room / margin
+            if math.isfinite(scale):
+                v[i] = vi * (0.0 if scale < 0.0 else 1.0 if scale > 1.0 else scale)
+        return np.array(v)
+
+    @property
+    def v_master(self) -> np.ndarray:
+        """The master velocity in use (held and rate-limited), m/s, shape (3,)."""
+        return np.array(self._vm)
 
     def jump_bound(self, d_gamma_max: float = 0.0, d_agent_max: float = 0.0) -> float:
         """Bound on the change of the command between two ticks away from the walls, m/s.
