@@ -11,12 +11,12 @@ from .peg_in_hole import run_peg_in_hole
 #: (fault kind, intensities as fault specs); see liveteach.sim.faults for the spec syntax
 DEFAULT_GRID = (
     ("dropout", ("dropout:0.01", "dropout:0.05", "dropout:0.2", "dropout:0.6")),
-    ("nan", ("nan:0.01", "nan:0.05")),
+    ("nan", ("nan:0.01", "nan:0.05", "nan:0.2")),
     ("stale", ("stale:0.05", "stale:0.2", "stale:0.5", "stale:2:20")),
     ("delay", ("delay:0.02", "delay:0.05", "delay:0.1")),
     ("jitter", ("delay:0.02,jitter:0.02", "delay:0.02,jitter:0.08")),
-    ("spike", ("spike:5", "spike:20")),
-    ("letgo", ("letgo:0.5", "letgo:1.5")),
+    ("spike", ("spike:5", "spike:20", "spike:100")),
+    ("letgo", ("letgo:0.5", "letgo:1.5", "letgo:4:8")),
 )
 
 

@@ -24,6 +24,14 @@
    peak hand force and the number of its interventions (pushes it decided on). These physical
    measures replace the seed's NASA-TLX questionnaire.
 
+5. **Session and safety.** The supervised execution is recorded into the output folder while it
+   runs (:class:`liveteach.session.SessionRecorder`: every model version with its parent, the
+   Fig. 4 signals, updates, faults, refused batches, flushed every second), so ``liveteach
+   history``, ``revert`` and ``resume`` work on it. Every tick goes through the safety layer
+   (:mod:`liveteach.safety`); with faults injected (``faults=``) the controller reads the devices
+   through :class:`liveteach.sim.faults.FaultyDevices`, and an unusable master link stops the run
+   safely (``summary["stopped"]``).
+
 Choices where the seed is silent are documented where they are made: the rig
 (:mod:`liveteach.sim.rig`), the person (:mod:`liveteach.sim.operator`), the control laws
 (:mod:`liveteach.authority`; here ``n_max = 1.5``, a 0.5 mW inflow and a 0.3 mW outflow power
