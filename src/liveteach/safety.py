@@ -128,10 +128,13 @@ def workspace_clamp(x, v, lo, hi, margin: float = DEFAULT_MARGIN) -> np.ndarray:
 
 def _limit_list(v: list, limit: float) -> list:
     """:func:`limit_norm` on a list of floats (zeros for a non-finite norm)."""
-    n = math.sqrt(sum(x * x for x in v))
+    n = math.hypot(*v)
+    if n <= limit:
+        return v
     if not math.isfinite(n):
         return [0.0] * len(v)
-    return [x * (limit / n) for x in v] if n > limit else v
+    f = limit / n
+    return [x * f for x in v]
 
 
 class MasterWatchdog:
@@ -236,8 +239,10 @@ class HoldLast:
     def __call__(self, x) -> np.ndarray:
         """The signal with holes filled, shape (n,)."""
         x = np.asarray(x, dtype=float)
-        ok = np.isfinite(x)
-        self.value = np.where(ok, x, self.value)
+        if x.ndim == 1 and x.size <= 8 and all(map(math.isfinite, x.tolist())):
+            self.value = x.copy()  # the usual case, without numpy's per-call overhead
+        else:
+            self.value = np.where(np.isfinite(x), x, self.value)
         return self.value.copy()
 
 
