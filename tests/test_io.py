@@ -45,3 +45,33 @@ def test_model_file_checks(tmp_path):
         '{"format": "liveteach-model", "format_version": 99, "class": "Thing"}'))
     with pytest.raises(ModelFileError, match="format version 99"):
         load_arrays(tmp_path / "v.npz")
+
+
+def test_hand_written_npz_reads_back_as_numpy_writes_it(tmp_path):
+    """save_arrays writes the zip itself (no zipfile per member, see io._npz_buffers): every
+    dtype and shape a model or a log chunk uses reads back exactly, through np.load and zipfile,
+    member for member identical to np.savez's .npy bytes."""
+    import io as stdio
+    import zipfile
+
+    from liveteach import io as lio
+    rng = np.random.default_rng(0)
+    arrays = {"f8": rng.random((100, 3)), "i8": np.arange(5), "empty": np.zeros((0, 3)),
+              "scalar": np.array(3.5), "fortran": rng.random((4, 3)).T, "bool": np.array([1, 0],
+                                                                                          bool),
+              "text": np.array(["ab", "c"]), "big_endian": np.arange(6, dtype=">i4"),
+              "f4_3d": rng.random((2, 3, 4)).astype(np.float32)}
+    path = lio.save_arrays(tmp_path / "x", "Thing", arrays, meta={"note": "é", "n": [1, 2]})
+    assert path.name == "x.npz" and not list(tmp_path.glob(".*tmp"))
+    header, back = lio.load_arrays(path, "Thing")
+    assert header["note"] == "é" and header["n"] == [1, 2]
+    for k, a in arrays.items():
+        assert back[k].dtype == a.dtype and back[k].shape == a.shape
+        np.testing.assert_array_equal(back[k], a)
+    with zipfile.ZipFile(path) as z:
+        assert z.testzip() is None  # every CRC right
+        for k, a in arrays.items():
+            ref = stdio.BytesIO()
+            # (a Fortran-ordered array is written in C order: same values, other bytes)
+            np.lib.format.write_array(ref, a.copy(order="C"), allow_pickle=False)
+            assert z.read(k + ".npy") == ref.getvalue(), k

@@ -18,8 +18,11 @@ import csv
 import io as _stdio
 import json
 import os
+import struct
 import tempfile
+import threading
 import zipfile
+import zlib
 from pathlib import Path
 from typing import Any, Mapping
 
@@ -46,6 +49,37 @@ def atomic_write_bytes(path: str | os.PathLike, data: bytes) -> None:
             f.write(data)
             f.flush()
             os.fsync(f.fileno())
+        os.replace(tmp, path)
+    except BaseException:
+        if os.path.exists(tmp):
+            os.unlink(tmp)
+        raise
+
+
+def atomic_write_buffers(path: str | os.PathLike, buffers: list) -> None:
+    """Write the concatenation of ``buffers`` (bytes-like) to ``path`` atomically, in one
+    ``os.writev`` where possible: a temporary name in the same folder, fsync, rename."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.parent / f".{path.name}.{os.getpid()}.{threading.get_ident()}.tmp"
+    fd = os.open(tmp, os.O_WRONLY | os.O_CREAT | os.O_TRUNC, 0o666)
+    try:
+        try:
+            views = [memoryview(b) for b in buffers if len(b)]
+            total = sum(v.nbytes for v in views)
+            done = os.writev(fd, views) if views else 0
+            if done < total:  # a short write (or too many buffers): the rest piece by piece
+                for v in views:
+                    if done >= v.nbytes:
+                        done -= v.nbytes
+                        continue
+                    v = v[done:]
+                    done = 0
+                    while v.nbytes:
+                        v = v[os.write(fd, v):]
+            os.fsync(fd)
+        finally:
+            os.close(fd)
         os.replace(tmp, path)
     except BaseException:
         if os.path.exists(tmp):
@@ -100,10 +134,56 @@ def save_arrays(path: str | os.PathLike, cls: str, arrays: Mapping[str, np.ndarr
         if arr.dtype == object:
             raise TypeError(f"array {name!r} has dtype object, which would need pickle")
         payload[name] = arr
-    buf = _stdio.BytesIO()
-    np.savez(buf, **payload)
-    atomic_write_bytes(path, buf.getvalue())
+    atomic_write_buffers(path, _npz_buffers(payload))
     return path
+
+
+def _npy_header(arr: np.ndarray) -> bytes:
+    """The ``.npy`` format 1.0 header of a C-contiguous array (numpy's layout: the dict literal
+    padded with spaces to a multiple of 64 bytes, ending in a newline)."""
+    d = "{'descr': %r, 'fortran_order': False, 'shape': %r, }" % (
+        np.lib.format.dtype_to_descr(arr.dtype), tuple(arr.shape))
+    n = 10 + len(d) + 1
+    d += " " * ((64 - n % 64) % 64) + "\n"
+    if len(d) > 65535:
+        raise ValueError("array header too long for the .npy 1.0 format")
+    return b"\x93NUMPY\x01\x00" + struct.pack("<H", len(d)) + d.encode("latin1")
+
+
+def _npz_buffers(arrays: Mapping[str, np.ndarray]) -> list:
+    """An uncompressed ``.npz`` (a zip of ``.npy`` members, what ``numpy.savez`` writes) as a
+    list of byte buffers, the arrays' memory used in place.
+
+    Written by hand rather than with ``np.savez``: ``zipfile`` runs a lot of Python per member,
+    which, on a writer thread beside a 1 kHz control loop, holds the GIL long enough to make ticks
+    miss their deadline (measured: a session log chunk every second cost ~1 missed tick in
+    1000). Here the per-member work is two small headers and ``zlib.crc32`` (which releases the
+    GIL on large buffers); the buffers then go to the file in one ``os.writev``.
+    """
+    bufs, central, offset = [], [], 0
+    for name, arr in arrays.items():
+        arr = np.asarray(arr)
+        if not arr.flags.c_contiguous:  # (np.ascontiguousarray would make 0-d arrays 1-d)
+            arr = arr.copy(order="C")
+        head = _npy_header(arr)
+        body = memoryview(arr.reshape(-1).view(np.uint8)) if arr.size else b""
+        crc = zlib.crc32(body, zlib.crc32(head))
+        size = len(head) + len(body)
+        if size >= 0xFFFFFFFF:
+            raise ValueError(f"array {name!r} too large for this writer (>= 4 GiB)")
+        fname = (name + ".npy").encode("utf-8")
+        # local file header: version 2.0, no flags, stored, DOS time/date 1980-01-01 00:00
+        local = struct.pack("<IHHHHHIIIHH", 0x04034B50, 20, 0, 0, 0, 0x21, crc, size, size,
+                            len(fname), 0) + fname
+        central.append(struct.pack("<IHHHHHHIIIHHHHHII", 0x02014B50, 20, 20, 0, 0, 0, 0x21,
+                                   crc, size, size, len(fname), 0, 0, 0, 0, 0o600 << 16,
+                                   offset) + fname)
+        bufs += [local, head, body]
+        offset += len(local) + size
+    cd = b"".join(central)
+    end = struct.pack("<IHHHHIIH", 0x06054B50, 0, 0, len(central), len(central), len(cd),
+                      offset, 0)
+    return bufs + [cd, end]
 
 
 def load_arrays(path: str | os.PathLike, cls: str | None = None,
