@@ -127,6 +127,26 @@ def save_arrays(path: str | os.PathLike, cls: str, arrays: Mapping[str, np.ndarr
     path = Path(path)
     if path.suffix == "":
         path = path.with_suffix(".npz")
+    atomic_write_buffers(path, encode_arrays(cls, arrays, meta))
+    return path
+
+
+def encode_arrays(cls: str, arrays: Mapping[str, np.ndarray],
+                  meta: Mapping[str, Any] | None = None) -> list:
+    """The bytes :func:`save_arrays` writes, as a list of buffers (for
+    :func:`atomic_write_buffers`); lets a caller encode in one thread and write in another.
+
+    The arrays' memory is referenced, not copied: do not modify them until written.
+    """
+    *_, buffers = iter_encode_arrays(cls, arrays, meta)
+    return buffers
+
+
+def iter_encode_arrays(cls: str, arrays: Mapping[str, np.ndarray],
+                       meta: Mapping[str, Any] | None = None):
+    """:func:`encode_arrays` in steps: a generator that yields None after the header and after
+    each array, then the list of buffers. For a real-time loop that spreads one file's encoding
+    over the idle time of several ticks."""
     header = {"format": FORMAT, "format_version": FORMAT_VERSION, "class": cls, **(meta or {})}
     payload = {"header": np.array(json.dumps(header, default=_json_default))}
     for name, arr in arrays.items():
@@ -134,8 +154,8 @@ def save_arrays(path: str | os.PathLike, cls: str, arrays: Mapping[str, np.ndarr
         if arr.dtype == object:
             raise TypeError(f"array {name!r} has dtype object, which would need pickle")
         payload[name] = arr
-    atomic_write_buffers(path, _npz_buffers(payload))
-    return path
+    yield None
+    yield from _npz_steps(payload)
 
 
 def _npy_header(arr: np.ndarray) -> bytes:
@@ -160,6 +180,12 @@ def _npz_buffers(arrays: Mapping[str, np.ndarray]) -> list:
     1000). Here the per-member work is two small headers and ``zlib.crc32`` (which releases the
     GIL on large buffers); the buffers then go to the file in one ``os.writev``.
     """
+    *_, bufs = _npz_steps(arrays)
+    return bufs
+
+
+def _npz_steps(arrays: Mapping[str, np.ndarray]):
+    """:func:`_npz_buffers` as a generator: None after each member, then the buffers."""
     bufs, central, offset = [], [], 0
     for name, arr in arrays.items():
         arr = np.asarray(arr)
@@ -180,10 +206,11 @@ def _npz_buffers(arrays: Mapping[str, np.ndarray]) -> list:
                                    offset) + fname)
         bufs += [local, head, body]
         offset += len(local) + size
+        yield None
     cd = b"".join(central)
     end = struct.pack("<IHHHHIIH", 0x06054B50, 0, 0, len(central), len(central), len(cd),
                       offset, 0)
-    return bufs + [cd, end]
+    yield bufs + [cd, end]
 
 
 def load_arrays(path: str | os.PathLike, cls: str | None = None,

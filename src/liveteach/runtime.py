@@ -216,7 +216,8 @@ class ControlLoop:
         self.watch = list(watch or [])
 
     def run(self, n_ticks: int, tick: Callable[[int], Any],
-            progress: Callable[[int], None] | None = None) -> TickStats:
+            progress: Callable[[int], None] | None = None,
+            idle: Callable[[int], None] | None = None) -> TickStats:
         """Run ``tick(k)`` for ``k = 0 .. n_ticks - 1``.
 
         Parameters
@@ -224,6 +225,10 @@ class ControlLoop:
         n_ticks : int
         tick : callable(k) -> anything; returning ``False`` stops the loop early.
         progress : callable(k), optional, called every 100 ticks (outside the timed part).
+        idle : callable(k), optional
+            Called after every tick, outside its compute time, in the rest of its slot: work
+            that must happen in the loop's thread but not inside a tick (a session log's flush).
+            Keep it well under a slot: what it overruns shows as the next tick's lateness.
 
         Returns
         -------
@@ -250,7 +255,7 @@ class ControlLoop:
         perf = time.perf_counter
         ran = n_ticks
         try:
-            ran = self._loop(n_ticks, tick, progress, late, comp, missed, dt, perf)
+            ran = self._loop(n_ticks, tick, progress, late, comp, missed, dt, perf, idle)
         finally:
             if realtime:
                 sys.setswitchinterval(old_switch)
@@ -260,7 +265,7 @@ class ControlLoop:
             stats.lateness_s, stats.compute_s, stats.missed = late[:ran], comp[:ran], missed[:ran]
         return stats
 
-    def _loop(self, n_ticks, tick, progress, late, comp, missed, dt, perf) -> int:
+    def _loop(self, n_ticks, tick, progress, late, comp, missed, dt, perf, idle=None) -> int:
         for k in range(n_ticks):
             late[k] = self.clock.wait_for_tick(k)
             t0 = perf()
@@ -272,6 +277,8 @@ class ControlLoop:
             missed[k] = late[k] + comp[k] > dt
             if result is False:
                 return k + 1
+            if idle is not None:
+                idle(k)
             if progress is not None and k % 100 == 0:
                 progress(k)
         return n_ticks

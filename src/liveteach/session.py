@@ -288,9 +288,13 @@ class SessionLog:
     clock : callable
         Wall clock for the flush schedule (``time.monotonic``).
     background : bool
-        Write the chunks on a writer thread (for a real-time loop: a flush then only copies the
-        buffer, ~1000 rows in tens of microseconds, instead of writing and fsyncing the file,
-        a few ms). A write error is raised by the next :meth:`flush` or :meth:`close`.
+        Write the chunks on a writer thread (for a real-time loop: a flush then only encodes
+        the buffer, ~0.1 ms for a second of ticks, instead of also writing and fsyncing the
+        file, a few ms). A write error is raised by the next :meth:`flush` or :meth:`close`.
+    auto_flush : bool
+        :meth:`append` and :meth:`event` flush when ``flush_every`` has passed (default). False:
+        the caller calls :meth:`maybe_flush` (a real-time loop between ticks, so that no tick
+        pays for a flush); a full buffer still flushes at once.
 
     Attributes
     ----------
@@ -302,8 +306,10 @@ class SessionLog:
 
     def __init__(self, folder, signals: Mapping[str, int] | None = None,
                  flush_every: float = 1.0, capacity: int = 4096,
-                 clock: Callable[[], float] = time.monotonic, background: bool = False):
+                 clock: Callable[[], float] = time.monotonic, background: bool = False,
+                 auto_flush: bool = True):
         self.folder = Path(folder)
+        self.auto_flush = bool(auto_flush)
         self.dir = self.folder / "log"
         self.signals = dict(FIG4_SIGNALS if signals is None else signals)
         for name, w in self.signals.items():
@@ -331,6 +337,7 @@ class SessionLog:
         self.rows_flushed = 0
         self.rows_written = 0
         self._last_flush = clock()
+        self._encoding = None  # a chunk being encoded in steps by maybe_flush
         self._queue = None
         self._error: BaseException | None = None
         if background:
@@ -339,14 +346,39 @@ class SessionLog:
                                             daemon=True)
             self._thread.start()
 
-    def _write_chunk(self, seq: int, arrays: dict, events: list) -> None:
+    def _encode_steps(self, seq: int, arrays: dict, events: list):
+        """Generator: None per encoding step, then the item for :meth:`_write_chunk`."""
         rows = len(next(iter(arrays.values()))) if arrays else 0
-        lio.save_arrays(self.dir / f"chunk_{seq:06d}.npz", LOG_FORMAT_CLASS, arrays,
-                        meta={"seq": seq, "rows": rows, "events": events,
-                              "signals": self.signals, "wall_time": time.time()})
+        buffers = None
+        for buffers in lio.iter_encode_arrays(
+                LOG_FORMAT_CLASS, arrays, meta={"seq": seq, "rows": rows, "events": events,
+                                                "signals": self.signals,
+                                                "wall_time": time.time()}):
+            if buffers is None:
+                yield None
+        yield self.dir / f"chunk_{seq:06d}.npz", buffers, rows
+
+    def _finish_encoding(self) -> None:
+        """Complete a chunk being encoded in steps and hand it on (keeps the chunks in order)."""
+        if self._encoding is not None:
+            *_, item = self._encoding
+            self._encoding = None
+            self._hand_on(item)
+
+    def _hand_on(self, item) -> None:
+        if self._queue is not None:
+            self._queue.put(item)
+        else:
+            self._write_chunk(*item)
+
+    def _write_chunk(self, path, buffers, rows) -> None:
+        lio.atomic_write_buffers(path, buffers)
         self.rows_written += rows
 
     def _writer(self) -> None:
+        # only system calls here (open, writev, fsync, rename), which release the GIL: the
+        # encoding is done by flush() in the loop's thread (~0.1 ms for a second of ticks),
+        # since Python work on this thread holds the GIL against the 1 kHz loop
         while True:
             item = self._queue.get()
             if item is None:
@@ -367,8 +399,39 @@ class SessionLog:
         for (a, b), v in zip(self._cols, values):
             row[a:b] = v
         self._n += 1
-        if self._n == self.capacity or self._clock() - self._last_flush >= self.flush_every:
+        if self._n == self.capacity or (self.auto_flush and self._clock() - self._last_flush
+                                        >= self.flush_every):
             self.flush()
+
+    def maybe_flush(self) -> None:
+        """One step of a flush, for a loop that flushes between ticks (``auto_flush=False``).
+
+        When ``flush_every`` has passed, the rows and events are taken (a copy) and their chunk
+        is encoded over the following calls, one array per call (~40 us each), then handed to
+        the writer: no call does more than a small part of a flush."""
+        if self._encoding is not None:
+            item = next(self._encoding)
+            if item is not None:
+                self._encoding = None
+                self._hand_on(item)
+            return
+        if self._clock() - self._last_flush >= self.flush_every:
+            self._last_flush = self._clock()
+            self._raise_pending()
+            if self._n == 0 and not self._events:
+                return
+            self._encoding = self._encode_steps(self.seq, *self._take())
+            next(self._encoding)
+
+    def _take(self):
+        """The buffered rows (copies) and events; the buffer starts over."""
+        arrays = {n: self._buf[:self._n, a:b].copy() for n, (a, b) in zip(self._names, self._cols)}
+        events = self._events
+        self.seq += 1
+        self.rows_flushed += self._n
+        self._n = 0
+        self._events = []
+        return arrays, events
 
     def record(self, **values) -> None:
         """Add one tick by signal name; every signal must be given."""
@@ -390,26 +453,20 @@ class SessionLog:
         """
         self._events.append({"kind": str(kind), "t": None if t is None else float(t),
                              "wall_time": time.time(), **info})
-        if self._clock() - self._last_flush >= self.flush_every:
+        if self.auto_flush and self._clock() - self._last_flush >= self.flush_every:
             self.flush()
 
     def flush(self) -> Path | None:
         """Write the rows and events since the last flush as one chunk; returns its path."""
         self._last_flush = self._clock()
         self._raise_pending()
+        self._finish_encoding()
         if self._n == 0 and not self._events:
             return None
-        arrays = {n: self._buf[:self._n, a:b].copy() for n, (a, b) in zip(self._names, self._cols)}
-        path = self.dir / f"chunk_{self.seq:06d}.npz"
-        if self._queue is not None:
-            self._queue.put((self.seq, arrays, self._events))
-        else:
-            self._write_chunk(self.seq, arrays, self._events)
-        self.seq += 1
-        self.rows_flushed += self._n
-        self._n = 0
-        self._events = []
-        return path
+        seq = self.seq
+        *_, item = self._encode_steps(seq, *self._take())
+        self._hand_on(item)
+        return item[0]
 
     def close(self) -> None:
         """Flush what is left (and wait for the writer thread)."""
@@ -534,7 +591,8 @@ class SessionRecorder:
     folder : path
         The session folder (created).
     background : bool
-        Write model versions and log chunks on writer threads (for the wall clock).
+        Write model versions and log chunks on writer threads, and flush the log only from
+        :meth:`idle` (for the wall clock: call it between ticks).
     flush_every : float
         Wall-clock seconds between log flushes (<= 1 s).
     signals : mapping name -> width, optional
@@ -550,7 +608,7 @@ class SessionRecorder:
                  signals: Mapping[str, int] | None = None):
         self.history = ModelHistory(folder)
         self.log = SessionLog(folder, signals=signals, flush_every=flush_every,
-                              background=background)
+                              background=background, auto_flush=not background)
         # update events made on the history's writer thread, logged by the loop's thread
         # (deque appends and pops are thread-safe)
         self._pending_events: deque = deque()
@@ -611,6 +669,12 @@ class SessionRecorder:
     def event(self, kind: str, t: float | None = None, **info: Any) -> None:
         """Log an event (see :meth:`SessionLog.event`)."""
         self.log.event(kind, t, **info)
+
+    def idle(self, k: int | None = None) -> None:
+        """Between ticks (``ControlLoop.run(idle=...)``): with ``background``, flush the log when
+        it is due (without ``background`` the log flushes itself)."""
+        if not self.log.auto_flush:
+            self.log.maybe_flush()
 
     def close(self) -> None:
         """Write everything queued, flush the log, stop the writer threads."""

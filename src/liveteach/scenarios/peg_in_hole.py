@@ -408,7 +408,8 @@ def supervise(models, period: float, *, cycles: int, blocked=(), cap_time: float
 
     watch = list(learner.workers.values()) if threaded and learner is not None else []
     clock = clock if clock is not None else SimClock(TIMESTEP)
-    stats = ControlLoop(clock, watch=watch).run(n, tick)
+    idle = recorder.idle if recorder is not None and not recorder.log.auto_flush else None
+    stats = ControlLoop(clock, watch=watch).run(n, tick, idle=idle)
     if threaded and learner is not None:
         learner.drain()
         learner.close()
