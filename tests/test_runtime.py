@@ -143,3 +143,19 @@ def test_threaded_learning_in_the_supervised_loop():
         assert v.t_swapped > v.t_closed
     # the last model in use is the worker's last result
     assert log.learner.models[1] is log.learner.workers[1]._latest
+
+
+def test_idle_hook_runs_between_ticks_outside_their_compute_time():
+    calls = []
+
+    def idle(k):
+        calls.append(k)
+        t = time.perf_counter()
+        while time.perf_counter() - t < 3e-4:  # 0.3 ms of work between ticks
+            pass
+
+    stats = ControlLoop(RealClock(1e-3)).run(200, lambda k: None, idle=idle)
+    assert calls == list(range(200))
+    assert np.median(stats.compute_s) < 1e-4  # the idle work is not in the ticks
+    stops = ControlLoop(SimClock()).run(10, lambda k: False if k == 4 else None, idle=calls.append)
+    assert len(stops.compute_s) == 5 and calls[-1] == 3  # not after the tick that stopped

@@ -151,6 +151,38 @@ def test_background_writer(tmp_path):
     assert d.chunks == 11 and d.events[0]["kind"] == "fault" and d.events[0]["end"] == 1.2
 
 
+def test_flush_between_ticks_in_steps_keeps_every_row_in_order(tmp_path):
+    """auto_flush=False: the loop calls maybe_flush between ticks; a due chunk is encoded one
+    array per call (never a whole flush in one call), chunks stay in order even when a forced
+    flush (a full buffer, close) comes in the middle of one."""
+    now = [0.0]
+    log = SessionLog(tmp_path, signals={"t": 1, "x": 2}, flush_every=0.1, capacity=500,
+                     background=True, auto_flush=False, clock=lambda: now[0])
+    for k in range(3000):
+        now[0] = k * 1e-3  # one tick per ms of this fake clock
+        log.append(k * 1e-3, (k, -k))
+        if k == 1234:
+            log.event("update", t=k * 1e-3, version=7)
+        log.maybe_flush()
+    log.close()
+    d = read_log(tmp_path)
+    np.testing.assert_array_equal(d["t"], np.arange(3000) * 1e-3)
+    np.testing.assert_array_equal(d["x"][:, 0], np.arange(3000.0))
+    assert [e["version"] for e in d.events if e["kind"] == "update"] == [7]
+    assert d.chunks >= 25  # every ~0.1 s of the fake clock
+    # a forced flush while a chunk is being encoded in steps: the older chunk goes first
+    log = SessionLog(tmp_path / "b", signals={"t": 1}, flush_every=1e-9, capacity=10**4,
+                     auto_flush=False)
+    for k in range(10):
+        log.append(float(k))
+    log.maybe_flush()  # rows 0-9 taken, their chunk half encoded
+    assert log._encoding is not None
+    for k in range(10, 15):
+        log.append(float(k))
+    log.close()
+    np.testing.assert_array_equal(read_log(tmp_path / "b")["t"], np.arange(15.0))
+
+
 def test_config_roundtrip(tmp_path):
     write_config(tmp_path, {"faults": "dropout:0.05", "seed": np.int64(3), "alpha": 10.0})
     assert read_config(tmp_path) == {"faults": "dropout:0.05", "seed": 3, "alpha": 10.0}
