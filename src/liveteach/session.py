@@ -612,6 +612,7 @@ class SessionRecorder:
         # update events made on the history's writer thread, logged by the loop's thread
         # (deque appends and pops are thread-safe)
         self._pending_events: deque = deque()
+        self._versions_pending: deque = deque()  # background: waiting for idle()
         self._queue = None
         self._error: BaseException | None = None
         if background:
@@ -650,7 +651,9 @@ class SessionRecorder:
         current one (queued with ``background``)."""
         item = (model, int(axis), phase_range, int(n_points), alpha, t, note)
         if self._queue is not None:
-            self._queue.put(item)
+            # handed to the writer by idle(): a writer woken inside the tick competes with
+            # it for the GIL (measured: the swap tick took 0.56 ms instead of 0.2)
+            self._versions_pending.append(item)
         else:
             self._add(*item)
             self._drain_events()
@@ -671,14 +674,19 @@ class SessionRecorder:
         self.log.event(kind, t, **info)
 
     def idle(self, k: int | None = None) -> None:
-        """Between ticks (``ControlLoop.run(idle=...)``): with ``background``, flush the log when
-        it is due (without ``background`` the log flushes itself)."""
+        """Between ticks (``ControlLoop.run(idle=...)``): with ``background``, hand one new
+        version to the writer and advance the log's flush (without ``background`` both happen
+        at once in :meth:`version` and the log flushes itself)."""
+        if self._versions_pending:
+            self._queue.put(self._versions_pending.popleft())
         if not self.log.auto_flush:
             self.log.maybe_flush()
 
     def close(self) -> None:
         """Write everything queued, flush the log, stop the writer threads."""
         if self._queue is not None:
+            while self._versions_pending:
+                self._queue.put(self._versions_pending.popleft())
             self._queue.put(None)
             self._thread.join()
             self._queue = None
