@@ -133,6 +133,7 @@ def _demo(args) -> int:
           f"the cycle moved {lib['updates']['update']['rms_change_outside_mm']:.2f} mm RMS "
           f"(seed M-step), {lib['updates']['keep']['rms_change_outside_mm']:.2f} mm "
           f"(input_marginal='keep')")
-    print(f"wrote {out}/ (fig3.png, fig4.png, fig5.png, table1.md, summary.json, models/) and "
+    print(f"wrote {out}/ (fig3.png, fig4.png, fig5.png, table1.md, summary.json, models/, and "
+          f"the session: history.json, log/; see liveteach history {out}) and "
           f"{out / 'model_demo'}/", file=sys.stderr)
     return 0
