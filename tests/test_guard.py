@@ -219,15 +219,3 @@ def test_fuzz_a_chain_of_updates_stays_valid(model, seed):
 def test_min_phase_range_default_is_documented():
     assert MIN_PHASE_RANGE == 0.05
 
-
-def test_guard_is_in_the_models_layer():
-    import ast
-    from pathlib import Path
-    src = Path(lt.__file__).parent / "guard.py"
-    mods = set()
-    for node in ast.walk(ast.parse(src.read_text())):
-        if isinstance(node, ast.ImportFrom):
-            mods.add(("." * node.level) + (node.module or ""))
-        elif isinstance(node, ast.Import):
-            mods.update(a.name for a in node.names)
-    assert mods <= {"__future__", "typing", "numpy", ".partial"}, mods

@@ -47,6 +47,19 @@ def test_control_laws_take_arrays(module):
     assert not bad, f"{module} imports {bad}"
 
 
+#: modules held to a closer list than their layer's (names and what they import under them)
+EXACT_IMPORTS = {"guard": ("__future__", "typing", "numpy", "liveteach.partial"),
+                 "safety": ("__future__", "math", "numpy")}
+
+
+@pytest.mark.parametrize("module", sorted(EXACT_IMPORTS))
+def test_modules_import_only_their_list(module):
+    allowed = EXACT_IMPORTS[module]
+    bad = [n for n in _imports(module) if not any(n == a or n.startswith(a + ".")
+                                                 for a in allowed)]
+    assert not bad, f"{module} imports {bad}"
+
+
 def test_import_liveteach_does_not_load_mujoco():
     code = "import sys, liveteach; print('mujoco' in sys.modules)"
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)

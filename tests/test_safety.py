@@ -225,20 +225,6 @@ def test_command_respects_limits_and_walls():
     np.testing.assert_allclose(v, [0.0, 0.1, 0.0])
 
 
-def test_safety_is_a_control_law_layer():
-    import ast
-    from pathlib import Path
-    import liveteach
-    src = Path(liveteach.__file__).parent / "safety.py"
-    mods = set()
-    for node in ast.walk(ast.parse(src.read_text())):
-        if isinstance(node, ast.ImportFrom):
-            mods.add(("." * node.level) + (node.module or ""))
-        elif isinstance(node, ast.Import):
-            mods.update(a.name for a in node.names)
-    assert mods <= {"__future__", "math", "numpy"}, mods
-
-
 # ---------------------------------------------------------------- safe stop
 def test_link_monitor_trips_on_a_long_outage_with_its_numbers():
     from liveteach.safety import LinkMonitor

@@ -19,7 +19,6 @@ import io as _stdio
 import json
 import os
 import struct
-import tempfile
 import threading
 import zipfile
 import zlib
@@ -30,8 +29,6 @@ import numpy as np
 
 FORMAT = "liveteach-model"
 FORMAT_VERSION = 1
-_UMASK = os.umask(0)
-os.umask(_UMASK)
 
 
 class ModelFileError(ValueError):
@@ -39,21 +36,9 @@ class ModelFileError(ValueError):
 
 
 def atomic_write_bytes(path: str | os.PathLike, data: bytes) -> None:
-    """Write ``data`` to ``path`` through a temporary file and a rename (atomic on POSIX)."""
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
-    try:
-        os.fchmod(fd, 0o666 & ~_UMASK)  # mkstemp makes 0600; a saved file is a normal file
-        with os.fdopen(fd, "wb") as f:
-            f.write(data)
-            f.flush()
-            os.fsync(f.fileno())
-        os.replace(tmp, path)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise
+    """Write ``data`` to ``path`` through a temporary file and a rename (atomic on POSIX); see
+    :func:`atomic_write_buffers`."""
+    atomic_write_buffers(path, [data])
 
 
 def atomic_write_buffers(path: str | os.PathLike, buffers: list) -> None:
@@ -170,9 +155,10 @@ def _npy_header(arr: np.ndarray) -> bytes:
     return b"\x93NUMPY\x01\x00" + struct.pack("<H", len(d)) + d.encode("latin1")
 
 
-def _npz_buffers(arrays: Mapping[str, np.ndarray]) -> list:
+def _npz_steps(arrays: Mapping[str, np.ndarray]):
     """An uncompressed ``.npz`` (a zip of ``.npy`` members, what ``numpy.savez`` writes) as a
-    list of byte buffers, the arrays' memory used in place.
+    list of byte buffers, the arrays' memory used in place; a generator that yields None after
+    each member, then the list.
 
     Written by hand rather than with ``np.savez``: ``zipfile`` runs a lot of Python per member,
     which, on a writer thread beside a 1 kHz control loop, holds the GIL long enough to make ticks
@@ -180,12 +166,6 @@ def _npz_buffers(arrays: Mapping[str, np.ndarray]) -> list:
     1000). Here the per-member work is two small headers and ``zlib.crc32`` (which releases the
     GIL on large buffers); the buffers then go to the file in one ``os.writev``.
     """
-    *_, bufs = _npz_steps(arrays)
-    return bufs
-
-
-def _npz_steps(arrays: Mapping[str, np.ndarray]):
-    """:func:`_npz_buffers` as a generator: None after each member, then the buffers."""
     bufs, central, offset = [], [], 0
     for name, arr in arrays.items():
         arr = np.asarray(arr)

@@ -271,6 +271,42 @@ class ModelHistory:
         return rec
 
 
+class _WriterThread:
+    """A daemon thread that runs ``work(*item)`` for every item put on its queue, in order; the
+    first error is kept for the owner to raise (:meth:`take_error`)."""
+
+    def __init__(self, work: Callable, name: str):
+        self._work = work
+        self._queue: queue.Queue = queue.Queue()
+        self._error: BaseException | None = None
+        self._thread = threading.Thread(target=self._run, name=name, daemon=True)
+        self._thread.start()
+
+    def _run(self) -> None:
+        while True:
+            item = self._queue.get()
+            if item is None:
+                return
+            try:
+                self._work(*item)
+            except BaseException as e:  # noqa: BLE001 - raised by the owner's next call
+                self._error = e
+
+    def put(self, item) -> None:
+        """Queue one item (a tuple of ``work``'s arguments)."""
+        self._queue.put(item)
+
+    def take_error(self) -> BaseException | None:
+        """The error of a failed item since the last call, if any."""
+        e, self._error = self._error, None
+        return e
+
+    def close(self) -> None:
+        """Finish every queued item, then stop."""
+        self._queue.put(None)
+        self._thread.join()
+
+
 class SessionLog:
     """Per-tick signals and events of a session, flushed to numbered chunk files (module
     docstring).
@@ -338,13 +374,11 @@ class SessionLog:
         self.rows_written = 0
         self._last_flush = clock()
         self._encoding = None  # a chunk being encoded in steps by maybe_flush
-        self._queue = None
-        self._error: BaseException | None = None
-        if background:
-            self._queue = queue.Queue()
-            self._thread = threading.Thread(target=self._writer, name="SessionLog writer",
-                                            daemon=True)
-            self._thread.start()
+        # only system calls on the writer (open, writev, fsync, rename), which release the GIL:
+        # the encoding is done in the loop's thread, since Python work on the writer holds the
+        # GIL against the 1 kHz loop
+        self._writer = _WriterThread(self._write_chunk, "SessionLog writer") if background \
+            else None
 
     def _encode_steps(self, seq: int, arrays: dict, events: list):
         """Generator: None per encoding step, then the item for :meth:`_write_chunk`."""
@@ -366,8 +400,8 @@ class SessionLog:
             self._hand_on(item)
 
     def _hand_on(self, item) -> None:
-        if self._queue is not None:
-            self._queue.put(item)
+        if self._writer is not None:
+            self._writer.put(item)
         else:
             self._write_chunk(*item)
 
@@ -375,22 +409,9 @@ class SessionLog:
         lio.atomic_write_buffers(path, buffers)
         self.rows_written += rows
 
-    def _writer(self) -> None:
-        # only system calls here (open, writev, fsync, rename), which release the GIL: the
-        # encoding is done by flush() in the loop's thread (~0.1 ms for a second of ticks),
-        # since Python work on this thread holds the GIL against the 1 kHz loop
-        while True:
-            item = self._queue.get()
-            if item is None:
-                return
-            try:
-                self._write_chunk(*item)
-            except BaseException as e:  # noqa: BLE001 - reported by the next flush/close
-                self._error = e
-
     def _raise_pending(self) -> None:
-        if self._error is not None:
-            e, self._error = self._error, None
+        e = self._writer.take_error() if self._writer is not None else None
+        if e is not None:
             raise OSError(f"{self.dir}: writing a log chunk failed ({e})") from e
 
     def append(self, *values) -> None:
@@ -471,11 +492,10 @@ class SessionLog:
     def close(self) -> None:
         """Flush what is left (and wait for the writer thread)."""
         self.flush()
-        if self._queue is not None:
-            self._queue.put(None)
-            self._thread.join()
-            self._queue = None
+        if self._writer is not None:
+            self._writer.close()
             self._raise_pending()
+            self._writer = None
 
     def __enter__(self):
         return self
@@ -613,23 +633,7 @@ class SessionRecorder:
         # (deque appends and pops are thread-safe)
         self._pending_events: deque = deque()
         self._versions_pending: deque = deque()  # background: waiting for idle()
-        self._queue = None
-        self._error: BaseException | None = None
-        if background:
-            self._queue = queue.Queue()
-            self._thread = threading.Thread(target=self._writer, name="ModelHistory writer",
-                                            daemon=True)
-            self._thread.start()
-
-    def _writer(self) -> None:
-        while True:
-            item = self._queue.get()
-            if item is None:
-                return
-            try:
-                self._add(*item)
-            except BaseException as e:  # noqa: BLE001 - reported by close()
-                self._error = e
+        self._writer = _WriterThread(self._add, "ModelHistory writer") if background else None
 
     def _add(self, model, axis, phase_range, n_points, alpha, t, note) -> None:
         rec = self.history.add(model, axis, phase_range=phase_range, n_points=n_points,
@@ -650,7 +654,7 @@ class SessionRecorder:
         """A model swapped in at loop time ``t``: a new version of ``axis``, child of its
         current one (queued with ``background``)."""
         item = (model, int(axis), phase_range, int(n_points), alpha, t, note)
-        if self._queue is not None:
+        if self._writer is not None:
             # handed to the writer by idle(): a writer woken inside the tick competes with
             # it for the GIL (measured: the swap tick took 0.56 ms instead of 0.2)
             self._versions_pending.append(item)
@@ -678,22 +682,22 @@ class SessionRecorder:
         version to the writer and advance the log's flush (without ``background`` both happen
         at once in :meth:`version` and the log flushes itself)."""
         if self._versions_pending:
-            self._queue.put(self._versions_pending.popleft())
+            self._writer.put(self._versions_pending.popleft())
         if not self.log.auto_flush:
             self.log.maybe_flush()
 
     def close(self) -> None:
         """Write everything queued, flush the log, stop the writer threads."""
-        if self._queue is not None:
+        e = None
+        if self._writer is not None:
             while self._versions_pending:
-                self._queue.put(self._versions_pending.popleft())
-            self._queue.put(None)
-            self._thread.join()
-            self._queue = None
+                self._writer.put(self._versions_pending.popleft())
+            self._writer.close()
+            e = self._writer.take_error()
+            self._writer = None
         self._drain_events()
         self.log.close()
-        if self._error is not None:
-            e, self._error = self._error, None
+        if e is not None:
             raise OSError(f"{self.history.folder}: writing a model version failed ({e})") from e
 
 

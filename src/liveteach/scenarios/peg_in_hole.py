@@ -383,18 +383,23 @@ def supervise(models, period: float, *, cycles: int, blocked=(), cap_time: float
                 for kind, a, b in episodes[seen[0]:]:
                     recorder.event("fault", t, fault=kind, t_start=a, t_end=b)
                 seen[0] = len(episodes)
-            if k % 100 == 0 and learner is not None:
-                refused = list(getattr(learner, "rejections", [])) + list(
-                    getattr(learner, "errors", []))
-                for r in refused[seen[1]:]:
-                    recorder.event("rejection", t, reason=getattr(r, "reason", None) or
-                                   getattr(r, "error", ""))
-                seen[1] = len(refused)
+            if k % 100 == 0:
+                report_refused(t)
         if safe.stopped:  # command at zero: let the slave settle, then end the run
             if halt_tick is None:
                 halt_tick = k
             if k - halt_tick >= SETTLE_TICKS:
                 return False
+
+    def report_refused(t):
+        """Refused batches (sync learner) and failed updates (threaded) not yet in the log."""
+        if learner is None:
+            return
+        refused = list(getattr(learner, "rejections", [])) + list(getattr(learner, "errors", []))
+        for r in refused[seen[1]:]:
+            recorder.event("rejection", t, reason=getattr(r, "reason", None) or
+                           getattr(r, "error", ""))
+        seen[1] = len(refused)
 
     def record(k, t, s, gamma, st, ref, f_h, f_m):
         """Log tick k (``st``: the devices' true state) and advance the progress bar."""
@@ -413,11 +418,8 @@ def supervise(models, period: float, *, cycles: int, blocked=(), cap_time: float
     if threaded and learner is not None:
         learner.drain()
         learner.close()
-    if recorder is not None and learner is not None:
-        refused = list(getattr(learner, "rejections", [])) + list(getattr(learner, "errors", []))
-        for r in refused[seen[1]:]:
-            recorder.event("rejection", None, reason=getattr(r, "reason", None) or
-                           getattr(r, "error", ""))
+    if recorder is not None:
+        report_refused(None)
     ran = len(stats.compute_s)
     if progress is not None:
         progress.advance(n - (ran // chunk) * chunk, label)
