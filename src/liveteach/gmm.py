@@ -204,6 +204,8 @@ class GMM:
             raise NotPositiveDefiniteError(f"covariance of component {k} is not symmetric")
         if not trusted:
             self.periodic = check_periodic(self.periodic, D)
+            # symmetric to 1e-8 (checked above): made exactly symmetric, as updates keep it
+            covariances = symmetrize(covariances)
         chol = cholesky_factors(covariances)
         if trusted:  # fresh arrays computed for this model: wrapped and frozen in place
             for dim, P in self.periodic.items():

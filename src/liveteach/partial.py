@@ -46,6 +46,7 @@ import numpy as np
 
 from .gaussian import check_finite_2d, symmetrize, wrap_values
 from .gmm import GMM
+from .partial_estep import _modified_e_moments, _modified_e_step, _pruned_e_moments
 from .quadratic import Design
 
 COVARIANCE_BLENDS = ("seed", "shifted")
@@ -83,149 +84,6 @@ def modified_responsibilities(model: GMM, X_batch, in_dims: Sequence[int] = (0,)
     X = _check_batch(model, X_batch)
     design = Design(X, model.periodic)
     return design.unsort(_modified_e_step(model, design, tuple(int(d) for d in in_dims))[0]).T
-
-
-def _modified_e_step(model: GMM, design: Design, in_dims: tuple[int, ...]):
-    """h (K, N), local means (K, D) and shift masks of the seed's eq. (3)."""
-    m = design.local_means(model.means)
-    masks = design.shift_masks(m)
-    t = model._gmr_terms(in_dims)
-    # t["log_norm"] holds log pi_k + log det(S_II)^(-1/2) - I/2 log(2 pi): log pi_k N(x^I; ...).
-    joint = (model._precisions, model._log_const, None)
-    marg = (t["prec_in"], t["log_norm"], in_dims)
-    K = model.n_components
-    if set(model.periodic) <= set(in_dims):
-        L = design.stacked_log_densities(m, [joint, marg], masks)
-    else:
-        L = np.vstack([design.log_densities(m, *joint, masks=masks),
-                       design.log_densities(m, *marg, masks=design.shift_masks(m, in_dims))])
-    # log pi_k + logaddexp(a, b) == logaddexp(log pi_k + a, log pi_k + b). Normalising by the
-    # per-sample max of the input terms b alone is safe: a - b = log N(x^O | x^I) is bounded
-    # above by the conditional density's peak, far below exp's overflow. Differences below
-    # -700 are clipped: exp stays out of the subnormal range (100x slower) and changes by
-    # less than 1e-304 relative to the largest term.
-    L -= L[K:].max(axis=0)
-    np.maximum(L, -700.0, out=L)
-    np.exp(L, out=L)
-    h = L[:K]
-    h += L[K:]
-    h /= h.sum(axis=0)
-    return h, m, masks
-
-
-def _stacked_terms(model: GMM, in_dims: tuple[int, ...]):
-    """Per-model constants of the stacked log-densities of eq. (3), cached on the model.
-
-    Rows k: the joint Gaussians; rows K + k: the input marginals with their precision embedded
-    in D x D (zeros outside the inputs). Returns precisions (2K, D, D), constants (2K,) and the
-    quadratic-feature columns of the coefficients (2K, F) (the rest is filled per batch).
-    """
-    key = ("modified_e_step", in_dims)
-    terms = model._gmr_cache.get(key)
-    if terms is None:
-        K, D = model.n_components, model.n_dims
-        t = model._gmr_terms(in_dims)
-        i = np.array(in_dims)
-        P2 = np.zeros((2 * K, D, D))
-        P2[:K] = model._precisions
-        P2[K:, i[:, None], i[None, :]] = t["prec_in"]
-        const = np.concatenate([model._log_const, t["log_norm"]])
-        pairs = [(a, b) for a in range(D) for b in range(a, D)]
-        iu = np.array(pairs).T
-        Wq = np.zeros((2 * K, 1 + D + len(pairs)))
-        Wq[:, 1 + D:] = P2[:, iu[0], iu[1]] * np.where(iu[0] == iu[1], -0.5, -1.0)
-        terms = (P2, const, Wq)
-        model._gmr_cache[key] = terms
-    return terms
-
-
-def _modified_e_moments(model: GMM, design: Design, in_dims: tuple[int, ...], alpha: float):
-    """Frame moments (see ``Design.frame_moments``) of the responsibilities of eq. (3).
-
-    The same numbers as from ``_modified_e_step`` (to rounding) in
-    fewer passes over (K, N) arrays, for models whose periodic dimensions (at most one) are all
-    inputs:
-
-    - the two sets of log-densities come from one product with coefficients whose quadratic part
-      is cached on the model; for the points a component sees shifted by +-P (a run of the
-      sorted batch) the shift changes only the constant and linear coefficients, so each run
-      gets one small correction product;
-    - the normalisation ``h = c / Z`` is applied to the F feature rows (``c @ (Phi / Z)^T``)
-      instead of the K rows of ``c``.
-
-    Returns
-    -------
-    S0 (K,), T1 (K, D), T2 (K, D, D), m (K, D) local means
-    """
-    K, N, D = model.n_components, design.n, design.d
-    P2, const, Wq = _stacked_terms(model, in_dims)
-    m = design.local_means(model.means)
-    m2 = np.concatenate([m, m])
-    Lm = np.matmul(P2, m2[:, :, None])[:, :, 0]
-    W = Wq.copy()
-    W[:, 0] = const - 0.5 * np.einsum("ki,ki->k", m2, Lm)
-    W[:, 1:1 + D] = Lm
-    Phi = design.Phi
-    masks, delta = [], None
-    if design.sorted_dim is not None:
-        p = design.sorted_dim
-        P = design.periodic[p]
-        mp = m[:, p]
-        # z - m < -P/2 (a prefix of the sorted column): shift +P; z - m >= P/2 (a suffix): -P
-        lohi = np.searchsorted(Phi[1 + p], np.concatenate([mp - 0.5 * P, mp + 0.5 * P]),
-                               side="left").tolist()
-        runs, sp = [], [0.0] * K
-        for k in range(K):
-            if lohi[k] > 0:
-                runs.append((k, slice(0, lohi[k])))
-                sp[k] = P
-            elif lohi[K + k] < N:
-                runs.append((k, slice(lohi[K + k], N)))
-                sp[k] = -P
-        if runs:
-            shifts = np.zeros((K, D))
-            shifts[:, p] = sp
-            masks = [(shifts, runs)]
-            # log-densities of the point shifted by s e_p minus the unshifted ones: linear in z,
-            # with coefficients -s P[:, p] (linear) and s (P m)_p - s^2 P_pp / 2 (constant)
-            s2 = np.concatenate([shifts[:, p], shifts[:, p]])
-            delta = np.empty((2 * K, 1 + D))
-            np.multiply(P2[:, :, p], -s2[:, None], out=delta[:, 1:])
-            delta[:, 0] = s2 * (Lm[:, p] - 0.5 * s2 * P2[:, p, p])
-
-    def log_terms():
-        E = W @ Phi  # rows k: log pi_k N(x; ...), rows K + k: log pi_k N(x^I; ...)
-        Phi1 = Phi[:1 + D]
-        for k, sel in runs if masks else ():
-            E[k::K, sel] += delta[k::K] @ Phi1[:, sel]
-        return E
-
-    # exp of the log-terms as they are, clipped at -700 so that exp stays out of the subnormal
-    # range (100x slower): the normalisation below removes any common factor of a column.
-    # That is safe when every column's sum is far from under- and overflow, the usual case
-    # (the input terms of the components nearest in phase are near their peaks), and the
-    # terms clipped are then below e^-650 relative to their column's sum. Otherwise (a batch
-    # far in phase from every component), and with alpha = 0, where a component with no
-    # responsibility moves to the mean of the batch weighted by its clipped terms, each
-    # column is first shifted by the max of its input terms, as in _modified_e_step.
-    E = log_terms() if alpha >= 1e-100 else None
-    if E is not None:
-        np.maximum(E, -700.0, out=E)
-        np.exp(E, out=E)
-        c = E[:K]
-        c += E[K:]
-        Z = c.sum(axis=0)
-    if E is None or not (Z.min() > 1e-20 and Z.max() < 1e200):
-        E = log_terms()
-        E -= E[K:].max(axis=0)
-        np.maximum(E, -700.0, out=E)
-        np.exp(E, out=E)
-        c = E[:K]
-        c += E[K:]
-        Z = c.sum(axis=0)
-    Phi_z = Phi / Z
-    G = c @ Phi_z.T
-    return (*design.frame_moments(G, design.run_sums(c, masks, phi=Phi_z)), m)
 
 
 def partial_update(model: GMM, X_batch, alpha: float = 10.0, in_dims: Sequence[int] = (0,),
@@ -278,31 +136,49 @@ def partial_update(model: GMM, X_batch, alpha: float = 10.0, in_dims: Sequence[i
                          f"{input_marginal!r}")
     X = _check_batch(model, X_batch)
     in_dims = tuple(int(d) for d in in_dims)
-    if len(model.periodic) <= 1 and set(model.periodic) <= set(in_dims):
+    keep = None
+    if len(in_dims) == 1 and set(model.periodic) <= set(in_dims):
         model._gmr_terms(in_dims)  # validates in_dims
+        design = Design(X, model.periodic, centre_arc=True)
+        keep, S0, T1, T2, m = _pruned_e_moments(model, design, in_dims[0], alpha)
+    elif len(model.periodic) <= 1 and set(model.periodic) <= set(in_dims):
+        model._gmr_terms(in_dims)
         design = Design(X, model.periodic, centre_arc=True)
         S0, T1, T2, m = _modified_e_moments(model, design, in_dims, alpha)
     else:
         design = Design(X, model.periodic)
         h, m, masks = _modified_e_step(model, design, in_dims)
         S0, T1, T2 = design.frame_moments(h @ design.Phi.T, design.run_sums(h, masks))
-    # T1, T2: sums of h_ik z~_ik and h_ik z~_ik z~_ik^T with z~_ik the centred point as component
-    # k sees it (periodic values within half a period of its local mean m_k).
-    D = design.d
+    means, cov = _blend(model, keep, S0, T1, T2, m, alpha, eps, covariance)
+    if input_marginal == "keep":
+        means, cov = _keep_input_marginal(model.means, model.covariances, means, cov, in_dims)
+    # trusted: cov is symmetric (see _blend) and the priors are the model's own (still factorised)
+    return model._new(model.priors, means, cov, trusted=True)
+
+
+def _blend(model: GMM, keep, S0, T1, T2, m, alpha: float, eps: float, covariance: str):
+    """The seed's M-step from the frame moments of the components ``keep`` (None: all).
+
+    S0 (K',), T1 (K', D), T2 (K', D, D): sums of h_ik, h_ik z~_ik and h_ik z~_ik z~_ik^T with
+    z~_ik the centred point as component k sees it (periodic values within half a period of its
+    local mean m_k, shape (K', D)). The components not in ``keep`` keep their means, and their
+    covariances get ``eps I``. Returns new means (K, D) and covariances (K, D, D), the latter
+    exactly symmetric: every term is (i, j)-symmetric elementwise.
+    """
+    D = m.shape[1]
     denom = S0 + alpha
-    keep = None
+    empty = None
     if alpha > 0 or S0.min() > 0:
         S0s = S0
     else:  # alpha = 0 and a component with no responsibility: keeps its parameters
-        keep = denom <= 0
-        denom = np.where(keep, 1.0, denom)
-        S0s = np.where(keep, 1.0, S0)
+        empty = denom <= 0
+        denom = np.where(empty, 1.0, denom)
+        S0s = np.where(empty, 1.0, S0)
     # The batch as component k weighs it: mean zbar_k and covariance C_k (about zbar_k, so
     # that no large terms cancel when the batch is far from the component). Then
     # mu_k' - mu_k = w_k (zbar_k - m_k) with w_k = N_k / (N_k + alpha), and
     # sum_i h_ik (x_i - mu_k')(x_i - mu_k')^T = N_k C_k + N_k (zbar_k - mu_k')(zbar_k - mu_k')^T
     # with zbar_k - mu_k' = (1 - w_k)(zbar_k - m_k): every term of the blend is a PSD sum.
-    # A component with N_k = 0 (underflow) gets T1 = T2 = 0, so d = -m, C = 0 and w = 0.
     zbar = T1 / S0s[:, None]
     C = T2 / S0s[:, None, None]
     C -= zbar[:, :, None] * zbar[:, None, :]
@@ -310,22 +186,39 @@ def partial_update(model: GMM, X_batch, alpha: float = 10.0, in_dims: Sequence[i
     w = S0 / denom
     r = alpha / denom  # 1 - w_k
     shift = w[:, None] * d
-    dd = d[:, :, None] * d[:, None, :]
     # "shifted" also adds alpha shift shift^T / (N_k + alpha) = r w^2 d d^T
     rr = w * r * (r + w) if covariance == "shifted" else w * r * r
     C *= w[:, None, None]
-    C += rr[:, None, None] * dd
-    C += r[:, None, None] * model.covariances
-    cov = symmetrize(C)
-    cov.reshape(len(cov), D * D)[:, ::D + 1] += eps  # the diagonals
-    if keep is not None and np.any(keep):
-        cov[keep] = model.covariances[keep]
-        shift[keep] = 0.0
-    means = model.means + shift
-    if input_marginal == "keep":
-        means, cov = _keep_input_marginal(model.means, model.covariances, means, cov, in_dims)
-    # trusted: cov is symmetrised above and the priors are the model's own (still factorised)
-    return model._new(model.priors, means, cov, trusted=True)
+    d *= np.sqrt(rr)[:, None]
+    C += d[:, :, None] * d[:, None, :]
+    eps_eye = eps * _eye(D)
+    old = model.covariances
+    if keep is None:
+        C += r[:, None, None] * old
+        C += eps_eye
+        means = model.means + shift
+        if empty is not None and np.any(empty):
+            C[empty] = old[empty]
+            means[empty] = model.means[empty]
+        return means, C
+    C += r[:, None, None] * old[keep]
+    C += eps_eye
+    cov = old + eps_eye
+    cov[keep] = C
+    means = model.means.copy()
+    means[keep] += shift
+    return means, cov
+
+
+def _eye(D: int) -> np.ndarray:
+    eye = _EYES.get(D)
+    if eye is None:
+        eye = _EYES[D] = np.eye(D)
+        eye.flags.writeable = False
+    return eye
+
+
+_EYES: dict[int, np.ndarray] = {}
 
 
 def _keep_input_marginal(mu_old, S_old, mu_new, S_new, in_dims):

@@ -45,19 +45,20 @@ def _arc_frame(v: np.ndarray, P: float):
     order : array of int, or None
     """
     N = len(v)
-    is_sorted = bool(np.all(v[1:] >= v[:-1]))
+    gaps = v[1:] - v[:-1]
+    is_sorted = N == 1 or bool(gaps.min() >= 0.0)
     if is_sorted and v[0] >= 0.0 and v[-1] < P:
         s = v
     else:
         s = np.sort(v - P * np.floor(v / P))
         s[s >= P] -= P
         is_sorted = False
+        gaps = s[1:] - s[:-1]
     if N == 1:
         c = float(s[0])
         g = -1
     else:
-        gaps = np.diff(s)
-        g = int(np.argmax(gaps))
+        g = int(gaps.argmax())
         if float(s[0]) + P - float(s[-1]) >= gaps[g]:
             c, g = 0.5 * (float(s[0]) + float(s[-1])), -1
         else:  # the arc runs from s[g + 1] over P to s[g]
@@ -85,9 +86,12 @@ def _pairs(D: int):
     iu = np.array(pairs).reshape(-1, 2).T
     iu0, iu1 = iu[0].copy(), iu[1].copy()
     factor = np.where(iu0 == iu1, -0.5, -1.0)
-    for a in (iu0, iu1, factor):
+    # feature row of entry (i, j) of the D x D matrix of products, row-major
+    square = np.array([1 + D + pairs.index((min(i, j), max(i, j)))
+                       for i in range(D) for j in range(D)])
+    for a in (iu0, iu1, factor, square):
         a.flags.writeable = False
-    return pairs, (iu0, iu1), factor
+    return pairs, (iu0, iu1), factor, square
 
 
 class Design:
@@ -109,6 +113,9 @@ class Design:
     Z : array, shape (N, D), ``X - centre`` (periodic columns wrapped), a view of ``Phi``
     Phi : array, shape (F, N), the quadratic features, ``F = 1 + D + D (D + 1) / 2``
     pairs : list of (i, j), i <= j, the order of the quadratic rows
+    square_index : array of int, shape (D * D,)
+        The feature row of each entry (i, j) of the D x D products, row-major: ``G[:, idx]``
+        reshaped to (K, D, D) turns feature sums into symmetric second moments.
     sorted_dim : int or None
         With one periodic dimension, that dimension: the columns of ``Phi`` are sorted along it.
     order : array of int or None
@@ -120,7 +127,7 @@ class Design:
         N, D = X.shape
         self.periodic = dict(periodic)
         self.n, self.d = N, D
-        pairs, self._iu, self._pair_factor = _pairs(D)
+        pairs, self._iu, self._pair_factor, self.square_index = _pairs(D)
         self.pairs = list(pairs)
         F = 1 + D + len(pairs)
         Phi = np.empty((F, N))
@@ -129,7 +136,8 @@ class Design:
         # the columns of X.
         ZT = Phi[1:1 + D]
         ZT[...] = X.T
-        centre = ZT.mean(axis=1) if N else np.zeros(D)
+        # the mean of the non-periodic rows (the periodic ones are set below)
+        centre = ZT.sum(axis=1) * (1.0 / N) if N else np.zeros(D)
         self.order = None
         self.sorted_dim = None
         wrapped = set()
@@ -143,9 +151,14 @@ class Design:
                     if len(order):
                         self.order = order
         self.centre = centre
-        for dim in range(D):
-            if dim not in wrapped:
-                ZT[dim] -= centre[dim]
+        if wrapped:
+            (w,) = wrapped
+            # the other rows in (at most) two contiguous blocks, one broadcast subtraction each
+            for lo, hi in ((0, w), (w + 1, D)):
+                if hi > lo:
+                    ZT[lo:hi] -= centre[lo:hi, None]
+        else:
+            ZT -= centre[:, None]
         for dim, P in self.periodic.items():
             if dim not in wrapped:
                 # into [-P/2, P/2): the wrapped data, relative to the centre of the period
@@ -163,11 +176,11 @@ class Design:
                 self.order = np.argsort(col, kind="stable")
                 ZT[...] = ZT[:, self.order]
         Phi[0] = 1.0
-        if D <= 2:
-            for r, (i, j) in enumerate(pairs):
-                np.multiply(Phi[1 + i], Phi[1 + j], out=Phi[1 + D + r])
-        else:
-            np.multiply(Phi[1 + self._iu[0]], Phi[1 + self._iu[1]], out=Phi[1 + D:])
+        # quadratic rows (i, j >= i) in the order of ``pairs``: one broadcast product per i
+        r = 1 + D
+        for i in range(D):
+            np.multiply(ZT[i:], ZT[i], out=Phi[r:r + D - i])
+            r += D - i
         self.Phi = Phi
         self.Z = Phi[1:1 + D].T  # (N, D) view
 

@@ -1,0 +1,369 @@
+"""The E-step of the seed's modified EM (eq. (3)) as the partial update computes it.
+
+``partial.py`` holds the update and its M-step; this module the responsibilities and their
+weighted moments, three ways:
+
+- ``_modified_e_step``: the responsibilities themselves, shape (K, N), for any model (the
+  general path, and ``modified_responsibilities``);
+- ``_modified_e_moments``: their moments over every component, without forming the
+  responsibilities (see its docstring);
+- ``_pruned_e_moments``: the same moments for the components the batch can reach, the default
+  for a model whose one input is its only periodic dimension (or with no periodic dimension).
+
+Pruning (``_pruned_e_moments``). A partial demonstration covers part of the phase, and a
+component far from it in phase has responsibilities there of e^-100 and less. With the batch's
+phase arc ``[z0, z1]`` and ``dist_k`` the distance from component k's input mean to it, every
+point of the batch has
+
+    log c_ik <= U_k = log pi_k N(dist_k; 0, S_k^II) + log(1 + e^cpk_k)
+
+(``c_ik`` the numerator of eq. (3); ``cpk_k`` the log peak of the component's conditional
+density, the most the joint term can add to the input term). Components with ``U_k`` below the
+smallest ``log Z_i`` of the batch by more than ``-log tau`` are left out of the E-step and keep
+their parameters (their covariance still gets ``eps I``, as the M-step writes it). The same
+bound lets a component skip the correction of the points it sees shifted by a period when they
+are that far from it. The bound is checked after the E-step against the exact smallest
+``log Z_i``; if it fails, the update takes the unpruned path. With
+
+    tau = PRUNE_EPS * alpha / (N (1 + R^2)),
+
+``R^2`` a bound on the squared Mahalanobis distance between any batch point and any component,
+a left-out component's exact weight ``w_k = N_k / (N_k + alpha)`` is below ``PRUNE_EPS / (1 +
+R^2)`` and its exact update moves its mean by less than ``PRUNE_EPS`` standard deviations and
+its covariance by less than about ``PRUNE_EPS`` in units of ``sd_i sd_j``: with ``PRUNE_EPS =
+1e-20``, four orders of magnitude below rounding. ``alpha = 0`` prunes nothing.
+"""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from .gmm import GMM
+from .quadratic import Design
+
+PRUNE_EPS = 1e-14
+# Margin (in log units) between the estimate of the smallest log Z_i used to choose the
+# components and the exact value used to check the choice.
+_PRUNE_MARGIN = 5.0
+
+
+def _modified_e_step(model: GMM, design: Design, in_dims: tuple[int, ...]):
+    """h (K, N), local means (K, D) and shift masks of the seed's eq. (3)."""
+    m = design.local_means(model.means)
+    masks = design.shift_masks(m)
+    t = model._gmr_terms(in_dims)
+    # t["log_norm"] holds log pi_k + log det(S_II)^(-1/2) - I/2 log(2 pi): log pi_k N(x^I; ...).
+    joint = (model._precisions, model._log_const, None)
+    marg = (t["prec_in"], t["log_norm"], in_dims)
+    K = model.n_components
+    if set(model.periodic) <= set(in_dims):
+        L = design.stacked_log_densities(m, [joint, marg], masks)
+    else:
+        L = np.vstack([design.log_densities(m, *joint, masks=masks),
+                       design.log_densities(m, *marg, masks=design.shift_masks(m, in_dims))])
+    # log pi_k + logaddexp(a, b) == logaddexp(log pi_k + a, log pi_k + b). Normalising by the
+    # per-sample max of the input terms b alone is safe: a - b = log N(x^O | x^I) is bounded
+    # above by the conditional density's peak, far below exp's overflow. Differences below
+    # -700 are clipped: exp stays out of the subnormal range (100x slower) and changes by
+    # less than 1e-304 relative to the largest term.
+    L -= L[K:].max(axis=0)
+    np.maximum(L, -700.0, out=L)
+    np.exp(L, out=L)
+    h = L[:K]
+    h += L[K:]
+    h /= h.sum(axis=0)
+    return h, m, masks
+
+
+def _stacked_terms(model: GMM, in_dims: tuple[int, ...]):
+    """Per-model constants of the stacked log-densities of eq. (3), cached on the model.
+
+    Rows k: the joint Gaussians; rows K + k: the input marginals with their precision embedded
+    in D x D (zeros outside the inputs). Returns precisions (2K, D, D), constants (2K,) and the
+    quadratic-feature columns of the coefficients (2K, F) (the rest is filled per batch).
+    """
+    key = ("modified_e_step", in_dims)
+    terms = model._gmr_cache.get(key)
+    if terms is None:
+        K, D = model.n_components, model.n_dims
+        t = model._gmr_terms(in_dims)
+        i = np.array(in_dims)
+        P2 = np.zeros((2 * K, D, D))
+        P2[:K] = model._precisions
+        P2[K:, i[:, None], i[None, :]] = t["prec_in"]
+        const = np.concatenate([model._log_const, t["log_norm"]])
+        pairs = [(a, b) for a in range(D) for b in range(a, D)]
+        iu = np.array(pairs).T
+        Wq = np.zeros((2 * K, 1 + D + len(pairs)))
+        Wq[:, 1 + D:] = P2[:, iu[0], iu[1]] * np.where(iu[0] == iu[1], -0.5, -1.0)
+        terms = (P2, const, Wq)
+        model._gmr_cache[key] = terms
+    return terms
+
+
+def _modified_e_moments(model: GMM, design: Design, in_dims: tuple[int, ...], alpha: float):
+    """Frame moments (see ``Design.frame_moments``) of the responsibilities of eq. (3).
+
+    The same numbers as from ``_modified_e_step`` (to rounding) in
+    fewer passes over (K, N) arrays, for models whose periodic dimensions (at most one) are all
+    inputs:
+
+    - the two sets of log-densities come from one product with coefficients whose quadratic part
+      is cached on the model; for the points a component sees shifted by +-P (a run of the
+      sorted batch) the shift changes only the constant and linear coefficients, so each run
+      gets one small correction product;
+    - the normalisation ``h = c / Z`` is applied to the F feature rows (``c @ (Phi / Z)^T``)
+      instead of the K rows of ``c``.
+
+    Returns
+    -------
+    S0 (K,), T1 (K, D), T2 (K, D, D), m (K, D) local means
+    """
+    K, N, D = model.n_components, design.n, design.d
+    P2, const, Wq = _stacked_terms(model, in_dims)
+    m = design.local_means(model.means)
+    m2 = np.concatenate([m, m])
+    Lm = np.matmul(P2, m2[:, :, None])[:, :, 0]
+    W = Wq.copy()
+    W[:, 0] = const - 0.5 * np.einsum("ki,ki->k", m2, Lm)
+    W[:, 1:1 + D] = Lm
+    Phi = design.Phi
+    masks, delta = [], None
+    if design.sorted_dim is not None:
+        p = design.sorted_dim
+        P = design.periodic[p]
+        mp = m[:, p]
+        # z - m < -P/2 (a prefix of the sorted column): shift +P; z - m >= P/2 (a suffix): -P
+        lohi = np.searchsorted(Phi[1 + p], np.concatenate([mp - 0.5 * P, mp + 0.5 * P]),
+                               side="left").tolist()
+        runs, sp = [], [0.0] * K
+        for k in range(K):
+            if lohi[k] > 0:
+                runs.append((k, slice(0, lohi[k])))
+                sp[k] = P
+            elif lohi[K + k] < N:
+                runs.append((k, slice(lohi[K + k], N)))
+                sp[k] = -P
+        if runs:
+            shifts = np.zeros((K, D))
+            shifts[:, p] = sp
+            masks = [(shifts, runs)]
+            # log-densities of the point shifted by s e_p minus the unshifted ones: linear in z,
+            # with coefficients -s P[:, p] (linear) and s (P m)_p - s^2 P_pp / 2 (constant)
+            s2 = np.concatenate([shifts[:, p], shifts[:, p]])
+            delta = np.empty((2 * K, 1 + D))
+            np.multiply(P2[:, :, p], -s2[:, None], out=delta[:, 1:])
+            delta[:, 0] = s2 * (Lm[:, p] - 0.5 * s2 * P2[:, p, p])
+
+    def log_terms():
+        E = W @ Phi  # rows k: log pi_k N(x; ...), rows K + k: log pi_k N(x^I; ...)
+        Phi1 = Phi[:1 + D]
+        for k, sel in runs if masks else ():
+            E[k::K, sel] += delta[k::K] @ Phi1[:, sel]
+        return E
+
+    # exp of the log-terms as they are, clipped at -700 so that exp stays out of the subnormal
+    # range (100x slower): the normalisation below removes any common factor of a column.
+    # That is safe when every column's sum is far from under- and overflow, the usual case
+    # (the input terms of the components nearest in phase are near their peaks), and the
+    # terms clipped are then below e^-650 relative to their column's sum. Otherwise (a batch
+    # far in phase from every component), and with alpha = 0, where a component with no
+    # responsibility moves to the mean of the batch weighted by its clipped terms, each
+    # column is first shifted by the max of its input terms, as in _modified_e_step.
+    E = log_terms() if alpha >= 1e-100 else None
+    if E is not None:
+        np.maximum(E, -700.0, out=E)
+        np.exp(E, out=E)
+        c = E[:K]
+        c += E[K:]
+        Z = c.sum(axis=0)
+    if E is None or not (Z.min() > 1e-20 and Z.max() < 1e200):
+        E = log_terms()
+        E -= E[K:].max(axis=0)
+        np.maximum(E, -700.0, out=E)
+        np.exp(E, out=E)
+        c = E[:K]
+        c += E[K:]
+        Z = c.sum(axis=0)
+    Phi_z = Phi / Z
+    G = c @ Phi_z.T
+    return (*design.frame_moments(G, design.run_sums(c, masks, phi=Phi_z)), m)
+
+
+def _prune_terms(model: GMM, q: int):
+    """Per-model constants of the pruning bound for input dimension q, cached on the model.
+
+    Returns log_norm (K,) ``log pi_k N(0; 0, S_k^qq)``, half_prec (K,) ``1 / (2 S_k^qq)``,
+    lift (K,) ``log(1 + e^cpk_k)`` and the largest trace of a precision matrix (1 / var bound).
+    """
+    key = ("pruned_e_step", q)
+    terms = model._gmr_cache.get(key)
+    if terms is None:
+        log_norm = model._gmr_terms((q,))["log_norm"]
+        # cpk_k = log N(x^O = mean | x^I) at its peak = log_const_k - log_norm_k
+        lift = np.logaddexp(0.0, model._log_const - log_norm)
+        trace_max = float(np.trace(model._precisions, axis1=1, axis2=2).max())
+        terms = (log_norm, 0.5 / model.covariances[:, q, q], lift, trace_max)
+        model._gmr_cache[key] = terms
+    return terms
+
+
+def _pruned_e_moments(model: GMM, design: Design, q: int, alpha: float):
+    """Frame moments of eq. (3)'s responsibilities for the components the batch reaches.
+
+    For a model whose periodic dimensions (at most one) are all the input ``q``, on a design
+    built with ``centre_arc=True``. Same numbers as ``_modified_e_moments`` for the components
+    kept (to rounding and to ``PRUNE_EPS``, see the module docstring), with the joint and input
+    terms normalised together: ``G = E @ (Phi / Z)^T`` over the 2K' rows of exps ``E``, the two
+    halves then added.
+
+    Returns
+    -------
+    keep : array of int (K',), the components kept, or None for all
+    S0 (K',), T1 (K', D), T2 (K', D, D), m (K', D) local means of the kept components
+    """
+    K, N, D = model.n_components, design.n, design.d
+    P2, const, Wq = _stacked_terms(model, (q,))
+    m = design.local_means(model.means)
+    Phi = design.Phi
+    z = Phi[1 + q]
+    P = design.periodic.get(q)
+    sorted_q = design.sorted_dim == q
+    z0, z1 = (float(z[0]), float(z[-1])) if sorted_q else (float(z.min()), float(z.max()))
+    keep, log_tau, log_tau_sel = None, 0.0, -np.inf
+    u_left = -np.inf  # the largest bound of a term left out or left unshifted
+    if alpha > 0:
+        log_norm, half_prec, lift, trace_max = _prune_terms(model, q)
+        # R^2 <= |z - m|^2 lambda_max(S^-1) <= ext^2 max_k trace(S_k^-1) (centred frame)
+        ext = np.abs(Phi[1:1 + D]).max(axis=1)
+        ext += np.abs(m).max(axis=0)
+        log_tau = (math.log(PRUNE_EPS * alpha) - math.log(N)
+                   - math.log1p(float(ext @ ext) * trace_max))
+        dist = m[:, q] - 0.5 * (z0 + z1)
+        if P is not None:
+            dist -= P * np.rint(dist * (1.0 / P))
+        np.abs(dist, out=dist)
+        dist -= 0.5 * (z1 - z0)
+        np.maximum(dist, 0.0, out=dist)
+        dist *= dist
+        dist *= half_prec
+        U = log_norm - dist  # the input term's largest value over the batch
+        # The smallest log Z_i is about the largest input term when the components tile the
+        # phase (a demonstration's phase is spread evenly): the estimate, checked below.
+        log_tau_sel = float(U.max()) - _PRUNE_MARGIN + log_tau
+        U += lift  # the bound of log c_ik
+        sel = U >= log_tau_sel
+        if not sel.all():
+            keep = np.flatnonzero(sel)
+            u_left = float(U[~sel].max())
+    if keep is None:
+        Kk, rows = K, slice(None)
+        mk2 = np.concatenate([m, m])
+        W = Wq.copy()
+    else:
+        Kk = len(keep)
+        rows = np.concatenate([keep, keep])
+        mk2 = m[rows]
+        rows[Kk:] += K
+        W = Wq[rows]
+    P2k = P2[rows]
+    Lm = np.matmul(P2k, mk2[:, :, None])[:, :, 0]
+    W[:, 0] = const[rows] - 0.5 * (mk2 * Lm).sum(axis=1)
+    W[:, 1:1 + D] = Lm
+    mk = mk2[:Kk]
+    E = W @ Phi  # rows k: log pi_k N(x; ...), rows Kk + k: log pi_k N(x^I; ...)
+    runs = []
+    if P is not None and sorted_q:
+        mq = mk[:, q]
+        # z - m < -P/2 (a prefix of the sorted row): shift +P; z - m >= P/2 (a suffix): -P
+        if float(mq.max()) > z0 + 0.5 * P or float(mq.min()) <= z1 - 0.5 * P:
+            runs, u_run = _shifted_runs(model, q, keep, mq, z, z0, z1, P, alpha, log_tau_sel)
+            u_left = max(u_left, u_run)
+    if runs:
+        # log-densities of the point shifted by s e_q minus the unshifted ones: linear in z,
+        # coefficients -s P[:, q] (linear) and s (P m)_q - s^2 P_qq / 2 (constant)
+        s2 = np.zeros(2 * Kk)
+        for k, sh, _ in runs:
+            s2[k] = s2[Kk + k] = sh
+        delta = np.empty((2 * Kk, 1 + D))
+        np.multiply(P2k[:, :, q], -s2[:, None], out=delta[:, 1:])
+        delta[:, 0] = s2 * (Lm[:, q] - 0.5 * s2 * P2k[:, q, q])
+        Phi1 = Phi[:1 + D]
+        for k, _, sl in runs:
+            E[k::Kk, sl] += delta[k::Kk] @ Phi1[:, sl]
+    # exp of the log-terms as they are, clipped at -700 (exp of a subnormal result is 100x
+    # slower); the normalisation removes any common factor of a column, which is safe while
+    # the column sums stay far from under- and overflow (checked; else the unpruned path,
+    # which shifts each column first).
+    np.maximum(E, -700.0, out=E)
+    np.exp(E, out=E)
+    c = E[:Kk]
+    c += E[Kk:]
+    Z = _ones(Kk) @ c
+    z_min, z_max = float(Z.min()), float(Z.max())
+    if not (z_min > 1e-20 and z_max < 1e200) or u_left >= math.log(z_min) + log_tau:
+        S0, T1, T2, m = _modified_e_moments(model, design, (q,), alpha)
+        return None, S0, T1, T2, m
+    Phi_z = Phi * (1.0 / Z)
+    G = c @ Phi_z.T
+    S0 = G[:, 0]
+    S1 = G[:, 1:1 + D]
+    S2 = G[:, design.square_index].reshape(Kk, D, D)
+    if runs:
+        # moments of z + s e_q instead of z over the shifted runs: add the difference
+        Phiz1 = Phi_z[:1 + D]
+        ks = [k for k, _, _ in runs]
+        g = np.empty((len(runs), 1 + D))
+        for r, (k, _, sl) in enumerate(runs):
+            np.dot(Phiz1[:, sl], c[k, sl], out=g[r])
+        sh = s2[ks]
+        g1s = g[:, 1:] * sh[:, None]
+        S1[ks, q] += g[:, 0] * sh
+        S2[ks, :, q] += g1s
+        S2[ks, q, :] += g1s
+        S2[ks, q, q] += g[:, 0] * sh * sh
+    return keep, S0, S1, S2, mk
+
+
+def _shifted_runs(model: GMM, q: int, keep, mq, z, z0, z1, P, alpha, log_tau_sel):
+    """The runs of sorted points the kept components see shifted by a period.
+
+    Returns the list of ``(k, shift, run)`` (k indexing the kept components, ``run`` a slice of
+    the sorted points) and the largest bound of a run left unshifted: a run whose points are
+    all so far from their component that their bound is below ``log_tau_sel`` (-inf if none).
+    """
+    Kk, N = len(mq), len(z)
+    lohi = np.searchsorted(z, np.concatenate([mq - 0.5 * P, mq + 0.5 * P])).tolist()
+    u_run = None
+    if alpha > 0:
+        # a run's points are at least dmin from the mean once shifted (farther unshifted)
+        log_norm, half_prec, lift, _ = _prune_terms(model, q)
+        sub = slice(None) if keep is None else keep
+        dmin = np.minimum(z0 + P - mq, P + mq - z1)
+        u_run = (log_norm[sub] + lift[sub] - half_prec[sub] * dmin * dmin).tolist()
+    runs, left = [], -np.inf
+    for k in range(Kk):
+        lo, hi = lohi[k], lohi[Kk + k]
+        if lo > 0:
+            run = (k, P, slice(0, lo))
+        elif hi < N:
+            run = (k, -P, slice(hi, N))
+        else:
+            continue
+        if u_run is not None and u_run[k] < log_tau_sel:
+            left = max(left, u_run[k])
+        else:
+            runs.append(run)
+    return runs, left
+
+
+def _ones(n: int) -> np.ndarray:
+    ones = _ONES.get(n)
+    if ones is None:
+        ones = _ONES[n] = np.ones(n)
+        ones.flags.writeable = False
+    return ones
+
+
+_ONES: dict[int, np.ndarray] = {}
