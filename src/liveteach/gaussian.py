@@ -14,6 +14,8 @@ Conventions
 """
 from __future__ import annotations
 
+import math
+
 from typing import Mapping
 
 import numpy as np
@@ -142,7 +144,20 @@ def precision_cholesky(chol: np.ndarray) -> np.ndarray:
     """
     inv = np.linalg.inv(chol)  # batched; the inverse of a lower-triangular matrix is lower
     # LU round-off can leave ~1e-17 above the diagonal: keep the factor exactly triangular.
-    return np.swapaxes(np.tril(inv), 1, 2)
+    inv *= _lower_mask(chol.shape[-1])
+    return np.swapaxes(inv, 1, 2)
+
+
+_LOWER_MASKS: dict[int, np.ndarray] = {}
+
+
+def _lower_mask(D: int) -> np.ndarray:
+    """1.0 on and below the diagonal of a D x D matrix, 0.0 above (cached, read-only)."""
+    mask = _LOWER_MASKS.get(D)
+    if mask is None:
+        mask = _LOWER_MASKS[D] = np.tril(np.ones((D, D)))
+        mask.flags.writeable = False
+    return mask
 
 
 def log_gaussian(diff: np.ndarray, prec_chol: np.ndarray) -> np.ndarray:
@@ -229,8 +244,10 @@ def check_finite_2d(X, name: str = "X", n_cols: int | None = None) -> np.ndarray
         raise ValueError(f"{name} must be 2-D (n_samples, n_dims), got shape {X.shape}")
     if n_cols is not None and X.shape[1] != n_cols:
         raise ValueError(f"{name} has {X.shape[1]} columns, expected {n_cols}")
-    bad = ~np.isfinite(X)
-    if bad.any():
-        r, c = np.argwhere(bad)[0]
-        raise ValueError(f"{name} has a non-finite value ({X[r, c]}) at row {r}, column {c}")
+    # one reduction: a NaN or an infinity makes the sum non-finite (so may an overflow)
+    if not math.isfinite(float(X.sum())):
+        bad = np.argwhere(~np.isfinite(X))
+        if len(bad):
+            r, c = bad[0]
+            raise ValueError(f"{name} has a non-finite value ({X[r, c]}) at row {r}, column {c}")
     return X

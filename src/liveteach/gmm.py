@@ -185,6 +185,8 @@ class GMM:
 
     def _set_params(self, priors, means, covariances, trusted: bool = False,
                     log_priors=None) -> None:
+        if trusted and log_priors is not None:
+            return self._set_trusted(priors, means, covariances, log_priors)
         means = np.asarray(means, dtype=float)
         covariances = np.asarray(covariances, dtype=float)
         K, D = means.shape
@@ -225,6 +227,39 @@ class GMM:
         log_det_half = np.log(np.diagonal(self._prec_chol, axis1=1, axis2=2)).sum(axis=1)
         self._log_const = self._log_priors + log_det_half - 0.5 * D * LOG_2PI
         self._gmr_cache: dict = {}
+
+    def _set_trusted(self, priors, means, covariances, log_priors) -> None:
+        """``_set_params`` for an update's fresh arrays and the old model's priors.
+
+        The same result as the general path, with fewer passes: the finiteness of the means is
+        checked through their sum, and a covariance that is not positive definite or finite is
+        found through its factor, then named by ``cholesky_factors``.
+        """
+        if not math.isfinite(float(means.sum())):
+            bad = np.argwhere(~np.isfinite(means))
+            if len(bad):  # (else a sum that overflowed)
+                raise ValueError(f"means of component {int(bad[0][0])} are not finite")
+        try:
+            chol = np.linalg.cholesky(covariances)
+        except np.linalg.LinAlgError:
+            chol = None
+        if chol is None or not math.isfinite(float(chol.sum())):
+            chol = cholesky_factors(covariances)  # raises, naming the component
+        for dim, P in self.periodic.items():
+            col = means[:, dim]
+            np.mod(col, P, out=col)
+            col[col >= P] -= P
+        means.flags.writeable = False
+        covariances.flags.writeable = False
+        self._params = (priors, means, covariances)
+        prec = precision_cholesky(chol)
+        prec.flags.writeable = False
+        self._prec_chol = prec
+        self._precisions = np.matmul(prec, np.swapaxes(prec, 1, 2))
+        self._log_priors = log_priors
+        self._log_const = log_priors + (np.log(np.diagonal(prec, axis1=1, axis2=2)).sum(axis=1)
+                                        - 0.5 * means.shape[1] * LOG_2PI)
+        self._gmr_cache = {}
 
     def _require_fitted(self):
         if self._params is None:

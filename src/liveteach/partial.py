@@ -40,6 +40,7 @@ Baselines: ``refit_update`` (a new fit to samples of the old model plus the new 
 """
 from __future__ import annotations
 
+import math
 from typing import Sequence
 
 import numpy as np
@@ -55,7 +56,7 @@ INPUT_MARGINALS = ("update", "keep")
 
 def _check_alpha(alpha) -> float:
     alpha = float(alpha)
-    if not np.isfinite(alpha) or alpha < 0:
+    if not math.isfinite(alpha) or alpha < 0:
         raise ValueError(f"alpha must be a finite number >= 0, got {alpha!r}")
     return alpha
 
@@ -129,7 +130,7 @@ def partial_update(model: GMM, X_batch, alpha: float = 10.0, in_dims: Sequence[i
     if covariance not in COVARIANCE_BLENDS:
         raise ValueError(f"covariance must be one of {COVARIANCE_BLENDS}, got {covariance!r}")
     eps = model.reg_covar if reg_covar is None else float(reg_covar)
-    if not np.isfinite(eps) or eps < 0:
+    if not math.isfinite(eps) or eps < 0:
         raise ValueError(f"reg_covar must be finite and >= 0, got {reg_covar!r}")
     if input_marginal not in INPUT_MARGINALS:
         raise ValueError(f"input_marginal must be one of {INPUT_MARGINALS}, got "
@@ -178,18 +179,23 @@ def _blend(model: GMM, keep, S0, T1, T2, m, alpha: float, eps: float, covariance
     # that no large terms cancel when the batch is far from the component). Then
     # mu_k' - mu_k = w_k (zbar_k - m_k) with w_k = N_k / (N_k + alpha), and
     # sum_i h_ik (x_i - mu_k')(x_i - mu_k')^T = N_k C_k + N_k (zbar_k - mu_k')(zbar_k - mu_k')^T
-    # with zbar_k - mu_k' = (1 - w_k)(zbar_k - m_k): every term of the blend is a PSD sum.
+    # with zbar_k - mu_k' = (1 - w_k)(zbar_k - m_k): every term of the blend is a PSD sum,
+    #   S_k' = (T2_k - N_k zbar_k zbar_k^T) / (N_k + alpha) + w_k r_k^2 d_k d_k^T + r_k S_k + eps I
+    # with d_k = zbar_k - m_k and r_k = 1 - w_k. Each product below is taken as v_i v_j or
+    # with a scalar, so the result is exactly symmetric.
+    # A component with N_k = 0 (underflow) gets T1 = T2 = 0, so d = -m, C = 0 and w = 0.
+    u = 1.0 / denom
     zbar = T1 / S0s[:, None]
-    C = T2 / S0s[:, None, None]
-    C -= zbar[:, :, None] * zbar[:, None, :]
+    C = zbar[:, :, None] * zbar[:, None, :]
+    C *= -S0[:, None, None]
+    C += T2
+    C *= u[:, None, None]
     d = zbar - m
-    w = S0 / denom
-    r = alpha / denom  # 1 - w_k
+    w = S0 * u
+    r = alpha * u  # 1 - w_k
     shift = w[:, None] * d
     # "shifted" also adds alpha shift shift^T / (N_k + alpha) = r w^2 d d^T
-    rr = w * r * (r + w) if covariance == "shifted" else w * r * r
-    C *= w[:, None, None]
-    d *= np.sqrt(rr)[:, None]
+    d *= np.sqrt(w * r * (r + w) if covariance == "shifted" else w * r * r)[:, None]
     C += d[:, :, None] * d[:, None, :]
     eps_eye = eps * _eye(D)
     old = model.covariances

@@ -35,6 +35,7 @@ its covariance by less than about ``PRUNE_EPS`` in units of ``sd_i sd_j``: with 
 """
 from __future__ import annotations
 
+import functools
 import math
 
 import numpy as np
@@ -233,6 +234,12 @@ def _pruned_e_moments(model: GMM, design: Design, q: int, alpha: float):
     z0, z1 = (float(z[0]), float(z[-1])) if sorted_q else (float(z.min()), float(z.max()))
     keep, log_tau, log_tau_sel = None, 0.0, -np.inf
     u_left = -np.inf  # the largest bound of a term left out or left unshifted
+    # (the frame is centred on the batch's arc, so the local means are within half a period
+    # of its centre cz: |m_q - cz| is the distance on the circle, no wrap needed)
+    cz, hw = 0.5 * (z0 + z1), 0.5 * (z1 - z0)
+    mq = m[:, q]
+    a_q = np.abs(mq - cz)
+    u_run = None
     if alpha > 0:
         log_norm, half_prec, lift, trace_max = _prune_terms(model, q)
         # R^2 <= |z - m|^2 lambda_max(S^-1) <= ext^2 max_k trace(S_k^-1) (centred frame)
@@ -240,11 +247,7 @@ def _pruned_e_moments(model: GMM, design: Design, q: int, alpha: float):
         ext += np.abs(m).max(axis=0)
         log_tau = (math.log(PRUNE_EPS * alpha) - math.log(N)
                    - math.log1p(float(ext @ ext) * trace_max))
-        dist = m[:, q] - 0.5 * (z0 + z1)
-        if P is not None:
-            dist -= P * np.rint(dist * (1.0 / P))
-        np.abs(dist, out=dist)
-        dist -= 0.5 * (z1 - z0)
+        dist = a_q - hw
         np.maximum(dist, 0.0, out=dist)
         dist *= dist
         dist *= half_prec
@@ -257,6 +260,20 @@ def _pruned_e_moments(model: GMM, design: Design, q: int, alpha: float):
         if not sel.all():
             keep = np.flatnonzero(sel)
             u_left = float(U[~sel].max())
+            mq = mq[keep]
+    runs = []
+    if P is not None and sorted_q:
+        # A run: the points z with z - m < -P/2 (a prefix of the sorted row, seen shifted by
+        # +P) or z - m >= P/2 (a suffix, -P); once shifted they are at least dmin from m.
+        dmin = np.minimum(z0 + P - mq, P + mq - z1)
+        if float(dmin.min()) <= 0.5 * P:
+            if alpha > 0:
+                sub = slice(None) if keep is None else keep
+                dmin *= dmin
+                dmin *= half_prec[sub]
+                u_run = (log_norm[sub] + lift[sub] - dmin).tolist()
+            runs, left = _shifted_runs(mq, z, P, u_run, log_tau_sel)
+            u_left = max(u_left, left)
     if keep is None:
         Kk, rows = K, slice(None)
         mk2 = np.concatenate([m, m])
@@ -273,25 +290,18 @@ def _pruned_e_moments(model: GMM, design: Design, q: int, alpha: float):
     W[:, 1:1 + D] = Lm
     mk = mk2[:Kk]
     E = W @ Phi  # rows k: log pi_k N(x; ...), rows Kk + k: log pi_k N(x^I; ...)
-    runs = []
-    if P is not None and sorted_q:
-        mq = mk[:, q]
-        # z - m < -P/2 (a prefix of the sorted row): shift +P; z - m >= P/2 (a suffix): -P
-        if float(mq.max()) > z0 + 0.5 * P or float(mq.min()) <= z1 - 0.5 * P:
-            runs, u_run = _shifted_runs(model, q, keep, mq, z, z0, z1, P, alpha, log_tau_sel)
-            u_left = max(u_left, u_run)
     if runs:
         # log-densities of the point shifted by s e_q minus the unshifted ones: linear in z,
         # coefficients -s P[:, q] (linear) and s (P m)_q - s^2 P_qq / 2 (constant)
-        s2 = np.zeros(2 * Kk)
-        for k, sh, _ in runs:
-            s2[k] = s2[Kk + k] = sh
-        delta = np.empty((2 * Kk, 1 + D))
-        np.multiply(P2k[:, :, q], -s2[:, None], out=delta[:, 1:])
-        delta[:, 0] = s2 * (Lm[:, q] - 0.5 * s2 * P2k[:, q, q])
         Phi1 = Phi[:1 + D]
-        for k, _, sl in runs:
-            E[k::Kk, sl] += delta[k::Kk] @ Phi1[:, sl]
+        for k, sh, sl in runs:
+            two = slice(k, 2 * Kk, Kk)  # the joint and the input row of component k
+            delta = np.empty((2, 1 + D))
+            np.multiply(P2k[two, :, q], -sh, out=delta[:, 1:])
+            delta[:, 0] = Lm[two, q]
+            delta[:, 0] -= 0.5 * sh * P2k[two, q, q]
+            delta[:, 0] *= sh
+            E[two, sl] += delta @ Phi1[:, sl]
     # exp of the log-terms as they are, clipped at -700 (exp of a subnormal result is 100x
     # slower); the normalisation removes any common factor of a column, which is safe while
     # the column sums stay far from under- and overflow (checked; else the unpruned path,
@@ -307,41 +317,27 @@ def _pruned_e_moments(model: GMM, design: Design, q: int, alpha: float):
         return None, S0, T1, T2, m
     Phi_z = Phi * (1.0 / Z)
     G = c @ Phi_z.T
+    if runs:
+        # feature sums of z + s e_q instead of z over the shifted runs: add the difference,
+        # linear in the sums of [1, z] over the run (see _shift_matrix)
+        Phiz1 = Phi_z[:1 + D]
+        for k, sh, sl in runs:
+            G[k] += _shift_matrix(D, q, sh) @ (Phiz1[:, sl] @ c[k, sl])
     S0 = G[:, 0]
     S1 = G[:, 1:1 + D]
     S2 = G[:, design.square_index].reshape(Kk, D, D)
-    if runs:
-        # moments of z + s e_q instead of z over the shifted runs: add the difference
-        Phiz1 = Phi_z[:1 + D]
-        ks = [k for k, _, _ in runs]
-        g = np.empty((len(runs), 1 + D))
-        for r, (k, _, sl) in enumerate(runs):
-            np.dot(Phiz1[:, sl], c[k, sl], out=g[r])
-        sh = s2[ks]
-        g1s = g[:, 1:] * sh[:, None]
-        S1[ks, q] += g[:, 0] * sh
-        S2[ks, :, q] += g1s
-        S2[ks, q, :] += g1s
-        S2[ks, q, q] += g[:, 0] * sh * sh
     return keep, S0, S1, S2, mk
 
 
-def _shifted_runs(model: GMM, q: int, keep, mq, z, z0, z1, P, alpha, log_tau_sel):
-    """The runs of sorted points the kept components see shifted by a period.
+def _shifted_runs(mq, z, P, u_run, log_tau_sel):
+    """The runs of sorted points ``z`` the components of phase means ``mq`` see shifted.
 
-    Returns the list of ``(k, shift, run)`` (k indexing the kept components, ``run`` a slice of
-    the sorted points) and the largest bound of a run left unshifted: a run whose points are
-    all so far from their component that their bound is below ``log_tau_sel`` (-inf if none).
+    Returns the list of ``(k, shift, run)`` (k indexing ``mq``, ``run`` a slice of the sorted
+    points) and the largest bound of a run left unshifted (-inf if none): a run whose bound
+    ``u_run[k]`` (None: no bounds) is below ``log_tau_sel``.
     """
     Kk, N = len(mq), len(z)
     lohi = np.searchsorted(z, np.concatenate([mq - 0.5 * P, mq + 0.5 * P])).tolist()
-    u_run = None
-    if alpha > 0:
-        # a run's points are at least dmin from the mean once shifted (farther unshifted)
-        log_norm, half_prec, lift, _ = _prune_terms(model, q)
-        sub = slice(None) if keep is None else keep
-        dmin = np.minimum(z0 + P - mq, P + mq - z1)
-        u_run = (log_norm[sub] + lift[sub] - half_prec[sub] * dmin * dmin).tolist()
     runs, left = [], -np.inf
     for k in range(Kk):
         lo, hi = lohi[k], lohi[Kk + k]
@@ -356,6 +352,26 @@ def _shifted_runs(model: GMM, q: int, keep, mq, z, z0, z1, P, alpha, log_tau_sel
         else:
             runs.append(run)
     return runs, left
+
+
+@functools.lru_cache(maxsize=None)
+def _shift_matrix(D: int, q: int, s: float) -> np.ndarray:
+    """M (F, 1 + D) with ``phi(z + s e_q) - phi(z) = M @ [1, z]`` for the quadratic features.
+
+    ``z_a`` gains ``s [a = q]``; ``z_a z_b`` gains ``s ([a = q] z_b + [b = q] z_a) + s^2 [a = b = q]``.
+    """
+    pairs = [(a, b) for a in range(D) for b in range(a, D)]
+    M = np.zeros((1 + D + len(pairs), 1 + D))
+    M[1 + q, 0] = s
+    for r, (a, b) in enumerate(pairs):
+        if a == q:
+            M[1 + D + r, 1 + b] += s
+        if b == q:
+            M[1 + D + r, 1 + a] += s
+        if a == b == q:
+            M[1 + D + r, 0] = s * s
+    M.flags.writeable = False
+    return M
 
 
 def _ones(n: int) -> np.ndarray:
