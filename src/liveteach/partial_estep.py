@@ -41,9 +41,11 @@ import math
 import numpy as np
 
 from .gmm import GMM
-from .quadratic import Design
+from .gaussian import LOG_2PI
+from .quadratic import Design, _pairs
 
 PRUNE_EPS = 1e-14
+_LOG2E = 1.0 / math.log(2.0)
 # Margin (in log units) between the estimate of the smallest log Z_i used to choose the
 # components and the exact value used to check the choice.
 _PRUNE_MARGIN = 5.0
@@ -192,20 +194,38 @@ def _modified_e_moments(model: GMM, design: Design, in_dims: tuple[int, ...], al
     return (*design.frame_moments(G, design.run_sums(c, masks, phi=Phi_z)), m)
 
 
-def _prune_terms(model: GMM, q: int):
-    """Per-model constants of the pruning bound for input dimension q, cached on the model.
+def _scalar_input_terms(model: GMM, q: int):
+    """Per-model constants of ``_pruned_e_moments`` for the one input q, cached on the model.
 
-    Returns log_norm (K,) ``log pi_k N(0; 0, S_k^qq)``, half_prec (K,) ``1 / (2 S_k^qq)``,
-    lift (K,) ``log(1 + e^cpk_k)`` and the largest trace of a precision matrix (1 / var bound).
+    The same stacked terms as ``_stacked_terms(model, (q,))``, computed directly from the
+    input variances, and the constants of the pruning bound. Returns a tuple
+
+    - P2 (2K, D, D): precisions of the joint Gaussians, then of the input marginals embedded in
+      D x D (only entry (q, q) non-zero);
+    - const (2K,): ``log pi_k + log det(2 pi S)^(-1/2)`` of each;
+    - Wq (2K, F): the quadratic-feature columns of the coefficients (the rest is per batch);
+    - log_norm (K,): ``log pi_k N(0; 0, S_k^qq)``; half_prec (K,): ``1 / (2 S_k^qq)``;
+    - lift (K,): ``log(1 + e^cpk_k)``, cpk_k the log peak of the conditional density;
+    - trace_sqrt (D,): ``sqrt(max_k (S_k^-1)_dd)``, for the Mahalanobis bound.
     """
     key = ("pruned_e_step", q)
     terms = model._gmr_cache.get(key)
     if terms is None:
-        log_norm = model._gmr_terms((q,))["log_norm"]
-        # cpk_k = log N(x^O = mean | x^I) at its peak = log_const_k - log_norm_k
+        K, D = model.n_components, model.n_dims
+        var = model.covariances[:, q, q]
+        prec_in = 1.0 / var
+        log_norm = model._log_priors - 0.5 * (np.log(var) + LOG_2PI)
+        P2 = np.zeros((2 * K, D, D))
+        P2[:K] = model._precisions
+        P2[K:, q, q] = prec_in
+        const = np.concatenate([model._log_const, log_norm])
+        _, (iu0, iu1), factor, _ = _pairs(D)
+        Wq = np.zeros((2 * K, 1 + D + len(iu0)))
+        Wq[:, 1 + D:] = P2[:, iu0, iu1] * factor
+        # cpk_k = log N(x^O = its mean | x^I) at its peak = log_const_k - log_norm_k
         lift = np.logaddexp(0.0, model._log_const - log_norm)
-        trace_max = float(np.trace(model._precisions, axis1=1, axis2=2).max())
-        terms = (log_norm, 0.5 / model.covariances[:, q, q], lift, trace_max)
+        diag = np.diagonal(model._precisions, axis1=1, axis2=2)
+        terms = (P2, const, Wq, log_norm, 0.5 * prec_in, lift, np.sqrt(diag.max(axis=0)))
         model._gmr_cache[key] = terms
     return terms
 
@@ -225,7 +245,7 @@ def _pruned_e_moments(model: GMM, design: Design, q: int, alpha: float):
     S0 (K',), T1 (K', D), T2 (K', D, D), m (K', D) local means of the kept components
     """
     K, N, D = model.n_components, design.n, design.d
-    P2, const, Wq = _stacked_terms(model, (q,))
+    P2, const, Wq, log_norm, half_prec, lift, prec_sqrt = _scalar_input_terms(model, q)
     m = design.local_means(model.means)
     Phi = design.Phi
     z = Phi[1 + q]
@@ -241,12 +261,12 @@ def _pruned_e_moments(model: GMM, design: Design, q: int, alpha: float):
     a_q = np.abs(mq - cz)
     u_run = None
     if alpha > 0:
-        log_norm, half_prec, lift, trace_max = _prune_terms(model, q)
-        # R^2 <= |z - m|^2 lambda_max(S^-1) <= ext^2 max_k trace(S_k^-1) (centred frame)
+        # R^2 = max (z - m)^T S^-1 (z - m) <= (sum_d |z_d - m_d| sqrt((S^-1)_dd))^2, as
+        # |(S^-1)_ab| <= sqrt((S^-1)_aa (S^-1)_bb); |z_d - m_d| <= max|z_d| + max|m_d|
         ext = np.abs(Phi[1:1 + D]).max(axis=1)
         ext += np.abs(m).max(axis=0)
         log_tau = (math.log(PRUNE_EPS * alpha) - math.log(N)
-                   - math.log1p(float(ext @ ext) * trace_max))
+                   - math.log1p(float(ext @ prec_sqrt) ** 2))
         dist = a_q - hw
         np.maximum(dist, 0.0, out=dist)
         dist *= dist
@@ -289,7 +309,9 @@ def _pruned_e_moments(model: GMM, design: Design, q: int, alpha: float):
     W[:, 0] = const[rows] - 0.5 * (mk2 * Lm).sum(axis=1)
     W[:, 1:1 + D] = Lm
     mk = mk2[:Kk]
-    E = W @ Phi  # rows k: log pi_k N(x; ...), rows Kk + k: log pi_k N(x^I; ...)
+    # in base 2: exp2 is 10 % faster than exp here, and scaling the coefficients is free
+    W *= _LOG2E
+    E = W @ Phi  # rows k: log2 pi_k N(x; ...), rows Kk + k: log2 pi_k N(x^I; ...)
     if runs:
         # log-densities of the point shifted by s e_q minus the unshifted ones: linear in z,
         # coefficients -s P[:, q] (linear) and s (P m)_q - s^2 P_qq / 2 (constant)
@@ -301,13 +323,14 @@ def _pruned_e_moments(model: GMM, design: Design, q: int, alpha: float):
             delta[:, 0] = Lm[two, q]
             delta[:, 0] -= 0.5 * sh * P2k[two, q, q]
             delta[:, 0] *= sh
+            delta *= _LOG2E
             E[two, sl] += delta @ Phi1[:, sl]
-    # exp of the log-terms as they are, clipped at -700 (exp of a subnormal result is 100x
+    # exp of the log-terms as they are, clipped at 2^-1000 (exp of a subnormal result is 100x
     # slower); the normalisation removes any common factor of a column, which is safe while
     # the column sums stay far from under- and overflow (checked; else the unpruned path,
     # which shifts each column first).
-    np.maximum(E, -700.0, out=E)
-    np.exp(E, out=E)
+    np.maximum(E, -1000.0, out=E)
+    np.exp2(E, out=E)
     c = E[:Kk]
     c += E[Kk:]
     Z = _ones(Kk) @ c
@@ -315,7 +338,12 @@ def _pruned_e_moments(model: GMM, design: Design, q: int, alpha: float):
     if not (z_min > 1e-20 and z_max < 1e200) or u_left >= math.log(z_min) + log_tau:
         S0, T1, T2, m = _modified_e_moments(model, design, (q,), alpha)
         return None, S0, T1, T2, m
-    Phi_z = Phi * (1.0 / Z)
+    # h = c / Z: the division goes to the smaller of c (K', N) and Phi (F, N)
+    if Kk < len(Phi):
+        c *= 1.0 / Z
+        Phi_z = Phi
+    else:
+        Phi_z = Phi * (1.0 / Z)
     G = c @ Phi_z.T
     if runs:
         # feature sums of z + s e_q instead of z over the shifted runs: add the difference,

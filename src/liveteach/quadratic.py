@@ -154,9 +154,12 @@ class Design:
         if wrapped:
             (w,) = wrapped
             # the other rows in (at most) two contiguous blocks, one broadcast subtraction each
-            for lo, hi in ((0, w), (w + 1, D)):
-                if hi > lo:
-                    ZT[lo:hi] -= centre[lo:hi, None]
+            if w == 0:
+                ZT[1:] -= centre[1:, None]
+            else:
+                for lo, hi in ((0, w), (w + 1, D)):
+                    if hi > lo:
+                        ZT[lo:hi] -= centre[lo:hi, None]
         else:
             ZT -= centre[:, None]
         for dim, P in self.periodic.items():
@@ -176,11 +179,10 @@ class Design:
                 self.order = np.argsort(col, kind="stable")
                 ZT[...] = ZT[:, self.order]
         Phi[0] = 1.0
-        # quadratic rows (i, j >= i) in the order of ``pairs``: one broadcast product per i
-        r = 1 + D
-        for i in range(D):
-            np.multiply(ZT[i:], ZT[i], out=Phi[r:r + D - i])
-            r += D - i
+        # quadratic rows (i, j >= i) in the order of ``pairs``, one product of two rows each
+        # (faster than broadcasting a block of rows, measured)
+        for r, (i, j) in enumerate(pairs):
+            np.multiply(Phi[1 + i], Phi[1 + j], out=Phi[1 + D + r])
         self.Phi = Phi
         self.Z = Phi[1:1 + D].T  # (N, D) view
 
