@@ -220,20 +220,21 @@ class GMM:
         else:
             self._params = (priors, _readonly(wrap_values(means, self.periodic)),
                             _readonly(covariances))
-        self._prec_chol = precision_cholesky(chol)
-        self._prec_chol.flags.writeable = False
-        self._precisions = np.matmul(self._prec_chol, np.swapaxes(self._prec_chol, 1, 2))
+        prec_chol = precision_cholesky(chol)
+        self._precisions = np.matmul(prec_chol, np.swapaxes(prec_chol, 1, 2))
         self._log_priors = np.log(priors) if log_priors is None else log_priors
-        log_det_half = np.log(np.diagonal(self._prec_chol, axis1=1, axis2=2)).sum(axis=1)
+        log_det_half = np.log(np.diagonal(prec_chol, axis1=1, axis2=2)).sum(axis=1)
         self._log_const = self._log_priors + log_det_half - 0.5 * D * LOG_2PI
         self._gmr_cache: dict = {}
 
     def _set_trusted(self, priors, means, covariances, log_priors) -> None:
         """``_set_params`` for an update's fresh arrays and the old model's priors.
 
-        The same result as the general path, with fewer passes: the finiteness of the means is
+        The same checks as the general path, with fewer passes: the finiteness of the means is
         checked through their sum, and a covariance that is not positive definite or finite is
-        found through its factor, then named by ``cholesky_factors``.
+        found through its Cholesky factor, then named by ``cholesky_factors``. The precisions
+        are ``inv(S)`` in one batched call (the general path forms them from the factor; the two
+        agree to rounding) and ``log det(S)^(-1/2)`` is ``-sum log diag(L)``.
         """
         if not math.isfinite(float(means.sum())):
             bad = np.argwhere(~np.isfinite(means))
@@ -252,13 +253,10 @@ class GMM:
         means.flags.writeable = False
         covariances.flags.writeable = False
         self._params = (priors, means, covariances)
-        prec = precision_cholesky(chol)
-        prec.flags.writeable = False
-        self._prec_chol = prec
-        self._precisions = np.matmul(prec, np.swapaxes(prec, 1, 2))
+        self._precisions = np.linalg.inv(covariances)
         self._log_priors = log_priors
-        self._log_const = log_priors + (np.log(np.diagonal(prec, axis1=1, axis2=2)).sum(axis=1)
-                                        - 0.5 * means.shape[1] * LOG_2PI)
+        self._log_const = log_priors - (np.log(np.diagonal(chol, axis1=1, axis2=2)).sum(axis=1)
+                                        + 0.5 * means.shape[1] * LOG_2PI)
         self._gmr_cache = {}
 
     def _require_fitted(self):

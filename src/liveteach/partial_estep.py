@@ -259,7 +259,13 @@ def _pruned_e_moments(model: GMM, design: Design, q: int, alpha: float):
     cz, hw = 0.5 * (z0 + z1), 0.5 * (z1 - z0)
     mq = m[:, q]
     a_q = np.abs(mq - cz)
-    u_run = None
+    # A run: the points z with z - m < -P/2 (a prefix of the sorted row, seen shifted by +P)
+    # or z - m >= P/2 (a suffix, -P). Once shifted they are at least dmin = P - hw - |m - cz|
+    # from m; a component has a run only if dmin <= P/2.
+    periodic_runs = P is not None and sorted_q
+    if periodic_runs:
+        dmin = (P - hw) - a_q
+        run_cand = dmin <= 0.5 * P
     if alpha > 0:
         # R^2 = max (z - m)^T S^-1 (z - m) <= (sum_d |z_d - m_d| sqrt((S^-1)_dd))^2, as
         # |(S^-1)_ab| <= sqrt((S^-1)_aa (S^-1)_bb); |z_d - m_d| <= max|z_d| + max|m_d|
@@ -277,23 +283,25 @@ def _pruned_e_moments(model: GMM, design: Design, q: int, alpha: float):
         log_tau_sel = float(U.max()) - _PRUNE_MARGIN + log_tau
         U += lift  # the bound of log c_ik
         sel = U >= log_tau_sel
+        if periodic_runs and run_cand.any():
+            # the bound of a run's terms; a run below the threshold is left unshifted
+            dmin *= dmin
+            dmin *= half_prec
+            u_run = (log_norm + lift) - dmin
+            run_cand &= sel
+            skip = run_cand & (u_run < log_tau_sel)
+            if skip.any():
+                u_left = float(u_run[skip].max())
+                run_cand &= ~skip
         if not sel.all():
             keep = np.flatnonzero(sel)
-            u_left = float(U[~sel].max())
+            u_left = max(u_left, float(U[~sel].max()))
             mq = mq[keep]
+            if periodic_runs:
+                run_cand = run_cand[keep]
     runs = []
-    if P is not None and sorted_q:
-        # A run: the points z with z - m < -P/2 (a prefix of the sorted row, seen shifted by
-        # +P) or z - m >= P/2 (a suffix, -P); once shifted they are at least dmin from m.
-        dmin = np.minimum(z0 + P - mq, P + mq - z1)
-        if float(dmin.min()) <= 0.5 * P:
-            if alpha > 0:
-                sub = slice(None) if keep is None else keep
-                dmin *= dmin
-                dmin *= half_prec[sub]
-                u_run = (log_norm[sub] + lift[sub] - dmin).tolist()
-            runs, left = _shifted_runs(mq, z, P, u_run, log_tau_sel)
-            u_left = max(u_left, left)
+    if periodic_runs and run_cand.any():
+        runs = _shifted_runs(mq, z, P, np.flatnonzero(run_cand).tolist())
     if keep is None:
         Kk, rows = K, slice(None)
         mk2 = np.concatenate([m, m])
@@ -329,7 +337,7 @@ def _pruned_e_moments(model: GMM, design: Design, q: int, alpha: float):
     # slower); the normalisation removes any common factor of a column, which is safe while
     # the column sums stay far from under- and overflow (checked; else the unpruned path,
     # which shifts each column first).
-    np.maximum(E, -1000.0, out=E)
+    np.fmax(E, -1000.0, out=E)  # (fmax: E has no NaN; 10 % faster than maximum)
     np.exp2(E, out=E)
     c = E[:Kk]
     c += E[Kk:]
@@ -357,29 +365,19 @@ def _pruned_e_moments(model: GMM, design: Design, q: int, alpha: float):
     return keep, S0, S1, S2, mk
 
 
-def _shifted_runs(mq, z, P, u_run, log_tau_sel):
-    """The runs of sorted points ``z`` the components of phase means ``mq`` see shifted.
-
-    Returns the list of ``(k, shift, run)`` (k indexing ``mq``, ``run`` a slice of the sorted
-    points) and the largest bound of a run left unshifted (-inf if none): a run whose bound
-    ``u_run[k]`` (None: no bounds) is below ``log_tau_sel``.
-    """
-    Kk, N = len(mq), len(z)
-    lohi = np.searchsorted(z, np.concatenate([mq - 0.5 * P, mq + 0.5 * P])).tolist()
-    runs, left = [], -np.inf
-    for k in range(Kk):
-        lo, hi = lohi[k], lohi[Kk + k]
-        if lo > 0:
-            run = (k, P, slice(0, lo))
-        elif hi < N:
-            run = (k, -P, slice(hi, N))
-        else:
-            continue
-        if u_run is not None and u_run[k] < log_tau_sel:
-            left = max(left, u_run[k])
-        else:
-            runs.append(run)
-    return runs, left
+def _shifted_runs(mq, z, P, cand):
+    """The runs of sorted points ``z`` that components ``cand`` (phase means ``mq[k]``) see
+    shifted by a period: a list of ``(k, shift, run)`` with ``run`` a slice of the points."""
+    N, n = len(z), len(cand)
+    mc = mq[cand]
+    lohi = np.searchsorted(z, np.concatenate([mc - 0.5 * P, mc + 0.5 * P])).tolist()
+    runs = []
+    for r, k in enumerate(cand):
+        if lohi[r] > 0:
+            runs.append((k, P, slice(0, lohi[r])))
+        elif lohi[n + r] < N:
+            runs.append((k, -P, slice(lohi[n + r], N)))
+    return runs
 
 
 @functools.lru_cache(maxsize=None)
