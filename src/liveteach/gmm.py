@@ -64,6 +64,16 @@ def m_step(design: Design, resp_kn: np.ndarray, m_old: np.ndarray, masks,
     return nk / nk.sum(), means, cov
 
 
+def _check_in_dims(in_dims: tuple[int, ...], D: int) -> None:
+    """Raise ``ValueError`` unless ``in_dims`` are distinct dimensions of D leaving an output."""
+    for d in in_dims:
+        if not 0 <= d < D:
+            raise ValueError(f"input dimension {d} does not exist in a model with {D} dims")
+    if len(set(in_dims)) != len(in_dims) or len(in_dims) >= D:
+        raise ValueError(f"in_dims must be distinct and leave at least one output, "
+                         f"got {in_dims} for D={D}")
+
+
 class GMM:
     """Gaussian mixture model with full covariances and optional periodic dimensions.
 
@@ -430,12 +440,7 @@ class GMM:
         if terms is not None:
             return terms
         D = self.n_dims
-        for d in in_dims:
-            if not 0 <= d < D:
-                raise ValueError(f"input dimension {d} does not exist in a model with {D} dims")
-        if len(set(in_dims)) != len(in_dims) or len(in_dims) >= D:
-            raise ValueError(f"in_dims must be distinct and leave at least one output, "
-                             f"got {in_dims} for D={D}")
+        _check_in_dims(in_dims, D)
         out_dims = tuple(d for d in range(D) if d not in in_dims)
         i, o = np.array(in_dims), np.array(out_dims)
         S = self.covariances

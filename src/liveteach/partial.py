@@ -46,7 +46,7 @@ from typing import Sequence
 import numpy as np
 
 from .gaussian import check_finite_2d, symmetrize, wrap_values
-from .gmm import GMM
+from .gmm import GMM, _check_in_dims
 from .partial_estep import _modified_e_moments, _modified_e_step, _pruned_e_moments
 from .quadratic import Design
 
@@ -137,13 +137,12 @@ def partial_update(model: GMM, X_batch, alpha: float = 10.0, in_dims: Sequence[i
                          f"{input_marginal!r}")
     X = _check_batch(model, X_batch)
     in_dims = tuple(int(d) for d in in_dims)
+    _check_in_dims(in_dims, model.n_dims)
     keep = None
     if len(in_dims) == 1 and set(model.periodic) <= set(in_dims):
-        model._gmr_terms(in_dims)  # validates in_dims
         design = Design(X, model.periodic, centre_arc=True)
         keep, S0, T1, T2, m = _pruned_e_moments(model, design, in_dims[0], alpha)
     elif len(model.periodic) <= 1 and set(model.periodic) <= set(in_dims):
-        model._gmr_terms(in_dims)
         design = Design(X, model.periodic, centre_arc=True)
         S0, T1, T2, m = _modified_e_moments(model, design, in_dims, alpha)
     else:
