@@ -244,18 +244,41 @@ class GMM:
         checked through their sum, and a covariance that is not positive definite or finite is
         found through its Cholesky factor, then named by ``cholesky_factors``. The precisions
         are ``inv(S)`` in one batched call (the general path forms them from the factor; the two
-        agree to rounding) and ``log det(S)^(-1/2)`` is ``-sum log diag(L)``.
+        agree to rounding) and ``log det(S)^(-1/2)`` is ``-sum log diag(L)``; for D = 2 both
+        come in closed form from the determinant, and a matrix is positive definite iff its
+        first entry and its determinant are positive.
         """
         if not math.isfinite(float(means.sum())):
             bad = np.argwhere(~np.isfinite(means))
             if len(bad):  # (else a sum that overflowed)
                 raise ValueError(f"means of component {int(bad[0][0])} are not finite")
-        try:
-            chol = np.linalg.cholesky(covariances)
-        except np.linalg.LinAlgError:
-            chol = None
-        if chol is None or not math.isfinite(float(chol.sum())):
-            chol = cholesky_factors(covariances)  # raises, naming the component
+        D = means.shape[1]
+        prec = None
+        if D == 2:
+            # closed form: S = [[a, b], [b, c]] is positive definite iff a > 0 and det > 0;
+            # inv(S) = [[c, -b], [-b, a]] / det (fewer calls than the LAPACK factorisation)
+            a, b, c = covariances[:, 0, 0], covariances[:, 0, 1], covariances[:, 1, 1]
+            det = a * c
+            det -= b * b
+            if (float(a.min()) > 0.0 and float(det.min()) > 0.0
+                    and math.isfinite(float(det.sum()))):
+                log_det_half = np.log(det)
+                log_det_half *= -0.5
+                prec = np.empty_like(covariances)
+                inv_det = 1.0 / det
+                np.multiply(c, inv_det, out=prec[:, 0, 0])
+                np.multiply(a, inv_det, out=prec[:, 1, 1])
+                np.multiply(b, -inv_det, out=prec[:, 0, 1])
+                prec[:, 1, 0] = prec[:, 0, 1]
+        if prec is None:
+            try:
+                chol = np.linalg.cholesky(covariances)
+            except np.linalg.LinAlgError:
+                chol = None
+            if chol is None or not math.isfinite(float(chol.sum())):
+                chol = cholesky_factors(covariances)  # raises, naming the component
+            log_det_half = -np.log(np.diagonal(chol, axis1=1, axis2=2)).sum(axis=1)
+            prec = np.linalg.inv(covariances)
         for dim, P in self.periodic.items():
             col = means[:, dim]
             np.mod(col, P, out=col)
@@ -263,10 +286,11 @@ class GMM:
         means.flags.writeable = False
         covariances.flags.writeable = False
         self._params = (priors, means, covariances)
-        self._precisions = np.linalg.inv(covariances)
+        self._precisions = prec
         self._log_priors = log_priors
-        self._log_const = log_priors - (np.log(np.diagonal(chol, axis1=1, axis2=2)).sum(axis=1)
-                                        + 0.5 * means.shape[1] * LOG_2PI)
+        log_det_half += log_priors
+        log_det_half -= 0.5 * D * LOG_2PI
+        self._log_const = log_det_half
         self._gmr_cache = {}
 
     def _require_fitted(self):
