@@ -57,6 +57,8 @@ def _arc_frame(v: np.ndarray, P: float):
     if N == 1:
         c = float(s[0])
         g = -1
+    elif float(s[-1]) - float(s[0]) <= 0.5 * P:  # no inner gap can beat the wrap-around one
+        c, g = 0.5 * (float(s[0]) + float(s[-1])), -1
     else:
         g = int(gaps.argmax())
         if float(s[0]) + P - float(s[-1]) >= gaps[g]:
