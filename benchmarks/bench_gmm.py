@@ -1,8 +1,9 @@
 """Benchmarks of the GMM side against scikit-learn and gmr, on identical data in one run.
 
 Rows: the mini-batch partial update (N=3000, K=15, D=2 and D=4; a batch over a fifth of the cycle,
-as an operator's correction is, and a batch over the whole cycle) against scikit-learn's single
-warm-start EM step from the same parameters; the full fit of a 30 s demonstration at 1 kHz (K=15)
+as an operator's correction is, and a batch over the whole cycle; each call on a model with nothing
+cached, as the learner's are) against scikit-learn's single warm-start EM step from the same
+parameters; the full fit of a 30 s demonstration at 1 kHz (K=15)
 against scikit-learn ``GaussianMixture`` and gmr ``from_samples``, with iterations and scores; one
 scalar GMR query against gmr's ``predict``.
 """
@@ -72,20 +73,30 @@ def partial_update_work(N: int, K: int, D: int) -> tuple[float, float]:
 
 def partial_rows(repeats: int) -> list[dict]:
     import liveteach as lt
+    from liveteach.partial_estep import _pruned_e_moments
+    from liveteach.quadratic import Design
     from sklearn.mixture import GaussianMixture
     rows = []
     gemm_rate, exp_rate = machine_rates()
     for D in (2, 4):
         X = demonstration(10.0, D=D)
         model = lt.GMM(15, periodic={0: TWO_PI}).fit(X)
-        model.predict(1.0)  # the control loop has the GMR terms cached already
         rng = np.random.default_rng(1)
         for label, lo, hi in (("fifth of the cycle", 0.5, 0.5 + TWO_PI / 5),
                               ("whole cycle", 0.0, TWO_PI),
                               ("fifth of the cycle across phase 0", -TWO_PI / 10, TWO_PI / 10)):
             s = np.sort(rng.uniform(lo, hi, 3000)) % TWO_PI
             batch = np.c_[s, model.predict(s) + 0.01]
-            ours = median_spread(lambda: lt.partial_update(model, batch, alpha=10.0), repeats, 5)
+
+            def ours():
+                # as in the learner: every update starts from the model the last one made, with
+                # nothing cached on it (its per-model E-step terms are part of the update)
+                model._gmr_cache.clear()
+                lt.partial_update(model, batch, alpha=10.0)
+            t_ours = median_spread(ours, repeats, 5)
+            keep = _pruned_e_moments(model, Design(batch, model.periodic, centre_arc=True), 0,
+                                     10.0)[0]
+            kept = 15 if keep is None else len(keep)
             sk = GaussianMixture(15, covariance_type="full", reg_covar=model.reg_covar,
                                  max_iter=1, tol=0, weights_init=model.priors,
                                  means_init=model.means,
@@ -95,14 +106,19 @@ def partial_rows(repeats: int) -> list[dict]:
                 with warnings.catch_warnings():
                     warnings.simplefilter("ignore")
                     sk.fit(batch)
-            flops, exps = partial_update_work(3000, 15, D)
-            floor_ms = (flops / gemm_rate + exps / exp_rate) * 1e3
-            rows.append(_row(f"partial_update N=3000 K=15 D={D}, batch over {label}", ours,
+            floors = []
+            for K in (15, kept):
+                flops, exps = partial_update_work(3000, K, D)
+                floors.append((flops, exps, (flops / gemm_rate + exps / exp_rate) * 1e3))
+            (flops, exps, floor_ms), (_, _, floor_kept) = floors
+            rows.append(_row(f"partial_update N=3000 K=15 D={D}, batch over {label}", t_ours,
                              "sklearn GaussianMixture one warm EM step", median_spread(peer, repeats),
-                             note=f"floor {floor_ms:.3f} ms ({flops / 1e6:.2f} MFLOP at "
+                             note=f"{kept} of 15 components reach the batch; floor {floor_ms:.3f} ms "
+                                  f"for all 15 ({flops / 1e6:.2f} MFLOP at "
                                   f"{gemm_rate / 1e9:.0f} GFLOP/s + {exps / 1e3:.0f}k exp at "
-                                  f"{exp_rate / 1e9:.2f} G/s): {100 * floor_ms / ours[0]:.0f}% "
-                                  f"of this machine's rate"))
+                                  f"{exp_rate / 1e9:.2f} G/s), {floor_kept:.3f} ms for the "
+                                  f"{kept}: {100 * floor_kept / t_ours[0]:.0f}% of this "
+                                  f"machine's rate"))
     return rows
 
 

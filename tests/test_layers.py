@@ -9,8 +9,8 @@ import pytest
 
 SRC = Path(__file__).resolve().parents[1] / "src" / "liveteach"
 
-NUMERICS_AND_MODELS = ["phase", "gaussian", "quadratic", "gmm", "partial", "hmm", "hmm_numerics",
-                       "datasets", "guard"]
+NUMERICS_AND_MODELS = ["phase", "gaussian", "quadratic", "gmm", "partial", "partial_estep", "hmm",
+                       "hmm_numerics", "datasets", "guard"]
 CONTROL_LAWS = ["authority", "coupling", "observer", "transition", "safety"]
 FORBIDDEN_FOR_MODELS = ("mujoco", "liveteach.sim", "liveteach.scenarios", "liveteach.cli",
                         "liveteach.commands", "liveteach.learner", "liveteach.runtime")

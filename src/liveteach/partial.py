@@ -25,15 +25,16 @@ changes by centimetres elsewhere in the cycle. The option ``input_marginal="keep
 keeps each component's phase marginal and updates only its regression; it keeps the rest of the
 cycle within a fraction of a millimetre.
 
-Computation (``_modified_e_moments``, for models whose periodic dimension is the input): the
-batch is framed on the middle of the phase arc it covers, both sets of log-densities come from one
-product of cached coefficients with the quadratic features, the points a component sees shifted by
-a period are corrected run by run, the exponentials are taken without a per-sample max when the
-column sums allow it, and the blend is computed from each component's weighted batch mean and
-covariance, a sum of positive semi-definite terms (no cancellation for batches far from the
-model). Measured against an exact log-domain computation with explicit wrapped differences
-(``tests/test_partial_fast.py``): 1e-11 or better in each component's own units, far batches
-included.
+Computation (``partial_estep.py``, for models whose periodic dimension is the input): the batch is
+framed on the middle of the phase arc it covers, both sets of log-densities come from one product
+of cached coefficients with the quadratic features, components the batch cannot reach are left out
+under a bound checked after the E-step, the points a component sees shifted by a period are
+corrected run by run, the exponentials are taken without a per-sample max when the column sums
+allow it, and the blend is computed from each component's weighted batch mean and covariance, a
+sum of positive semi-definite terms (no cancellation for batches far from the model) that is
+exactly symmetric. Measured against an exact log-domain computation with explicit wrapped
+differences (``tests/test_partial_fast.py``, ``tests/test_partial_pruned.py``): 1e-11 or better in
+each component's own units, far batches included.
 
 Baselines: ``refit_update`` (a new fit to samples of the old model plus the new data) and
 ``direct_update`` (Calinon & Billard 2007, the "direct update" with accumulated responsibilities).

@@ -22,16 +22,26 @@ density, the most the joint term can add to the input term). Components with ``U
 smallest ``log Z_i`` of the batch by more than ``-log tau`` are left out of the E-step and keep
 their parameters (their covariance still gets ``eps I``, as the M-step writes it). The same
 bound lets a component skip the correction of the points it sees shifted by a period when they
-are that far from it. The bound is checked after the E-step against the exact smallest
-``log Z_i``; if it fails, the update takes the unpruned path. With
+are that far from it. The components are chosen against an estimate of the smallest ``log Z_i``
+(the largest input term less ``_PRUNE_MARGIN``); the choice is checked after the E-step against
+the exact value, and if the check fails the update takes the unpruned path. With
 
     tau = PRUNE_EPS * alpha / (N (1 + R^2)),
 
-``R^2`` a bound on the squared Mahalanobis distance between any batch point and any component,
-a left-out component's exact weight ``w_k = N_k / (N_k + alpha)`` is below ``PRUNE_EPS / (1 +
-R^2)`` and its exact update moves its mean by less than ``PRUNE_EPS`` standard deviations and
-its covariance by less than about ``PRUNE_EPS`` in units of ``sd_i sd_j``: with ``PRUNE_EPS =
-1e-20``, four orders of magnitude below rounding. ``alpha = 0`` prunes nothing.
+``R^2 = (sum_d (max|z_d| + max|m_d|) sqrt(max_k (S_k^-1)_dd))^2`` a bound on the squared
+Mahalanobis distance between any batch point and any component (``|(S^-1)_ab| <=
+sqrt((S^-1)_aa (S^-1)_bb)``), a left-out component's exact weight ``w_k = N_k / (N_k + alpha)``
+is below ``PRUNE_EPS / (1 + R^2)``: its exact update would move its mean by less than
+``PRUNE_EPS`` standard deviations and its covariance by less than ``5 PRUNE_EPS`` in units of
+``sd_i sd_j``. ``PRUNE_EPS = 1e-14`` is three orders of magnitude below the 1e-11 to which the
+E-step itself agrees with an exact log-domain computation (``tests/test_partial_fast.py``), and
+the pruned update agrees with the unpruned one to 1e-12 (``tests/test_partial_pruned.py``).
+``alpha = 0`` prunes nothing.
+
+Speed (``make bench``, ``benchmarks/results.md``): the exps are taken in base 2 (``exp2`` is
+faster than ``exp`` here; the coefficients are scaled instead), the joint and input exps are
+added before normalising, and the division by ``Z`` goes to the smaller of the responsibilities
+and the features.
 """
 from __future__ import annotations
 
