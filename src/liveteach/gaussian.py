@@ -245,7 +245,7 @@ def check_finite_2d(X, name: str = "X", n_cols: int | None = None) -> np.ndarray
     if n_cols is not None and X.shape[1] != n_cols:
         raise ValueError(f"{name} has {X.shape[1]} columns, expected {n_cols}")
     # one reduction: a NaN or an infinity makes the sum non-finite (so may an overflow)
-    if not math.isfinite(float(X.sum())):
+    if not math.isfinite(float(np.add.reduce(X, axis=None))):
         bad = np.argwhere(~np.isfinite(X))
         if len(bad):
             r, c = bad[0]

@@ -248,7 +248,7 @@ class GMM:
         come in closed form from the determinant, and a matrix is positive definite iff its
         first entry and its determinant are positive.
         """
-        if not math.isfinite(float(means.sum())):
+        if not math.isfinite(float(np.add.reduce(means, axis=None))):
             bad = np.argwhere(~np.isfinite(means))
             if len(bad):  # (else a sum that overflowed)
                 raise ValueError(f"means of component {int(bad[0][0])} are not finite")
@@ -260,8 +260,8 @@ class GMM:
             a, b, c = covariances[:, 0, 0], covariances[:, 0, 1], covariances[:, 1, 1]
             det = a * c
             det -= b * b
-            if (float(a.min()) > 0.0 and float(det.min()) > 0.0
-                    and math.isfinite(float(det.sum()))):
+            if (float(np.minimum.reduce(a)) > 0.0 and float(np.minimum.reduce(det)) > 0.0
+                    and math.isfinite(float(np.add.reduce(det)))):
                 log_det_half = np.log(det)
                 log_det_half *= -0.5
                 prec = np.empty_like(covariances)

@@ -154,7 +154,7 @@ def partial_update(model: GMM, X_batch, alpha: float = 10.0, in_dims: Sequence[i
     if input_marginal == "keep":
         means, cov = _keep_input_marginal(model.means, model.covariances, means, cov, in_dims)
     # trusted: cov is symmetric (see _blend) and the priors are the model's own (still factorised)
-    return model._new(model.priors, means, cov, trusted=True)
+    return model._new(model._params[0], means, cov, trusted=True)
 
 
 def _blend(model: GMM, keep, S0, T1, T2, m, alpha: float, eps: float, covariance: str):
@@ -198,20 +198,20 @@ def _blend(model: GMM, keep, S0, T1, T2, m, alpha: float, eps: float, covariance
     d *= np.sqrt(w * r * (r + w) if covariance == "shifted" else w * r * r)[:, None]
     C += d[:, :, None] * d[:, None, :]
     eps_eye = eps * _eye(D)
-    old = model.covariances
+    _, mu, old = model._params
     if keep is None:
         C += r[:, None, None] * old
         C += eps_eye
-        means = model.means + shift
+        means = mu + shift
         if empty is not None and np.any(empty):
             C[empty] = old[empty]
-            means[empty] = model.means[empty]
+            means[empty] = mu[empty]
         return means, C
     C += r[:, None, None] * old[keep]
     C += eps_eye
     cov = old + eps_eye
     cov[keep] = C
-    means = model.means.copy()
+    means = mu.copy()
     means[keep] += shift
     return means, cov
 

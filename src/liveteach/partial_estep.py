@@ -55,6 +55,10 @@ from .gaussian import LOG_2PI
 from .quadratic import Design, _pairs
 
 PRUNE_EPS = 1e-14
+# the ufuncs' reductions, without the ndarray-method wrappers (a microsecond each on a path of
+# a few hundred microseconds)
+_max, _min, _sum = np.maximum.reduce, np.minimum.reduce, np.add.reduce
+_any, _all = np.logical_or.reduce, np.logical_and.reduce
 _LOG2E = 1.0 / math.log(2.0)
 # Margin (in log units) between the estimate of the smallest log Z_i used to choose the
 # components and the exact value used to check the choice.
@@ -222,7 +226,7 @@ def _scalar_input_terms(model: GMM, q: int):
     terms = model._gmr_cache.get(key)
     if terms is None:
         K, D = model.n_components, model.n_dims
-        var = model.covariances[:, q, q]
+        var = model._params[2][:, q, q]
         prec_in = 1.0 / var
         log_norm = model._log_priors - 0.5 * (np.log(var) + LOG_2PI)
         P2 = np.zeros((2 * K, D, D))
@@ -256,12 +260,12 @@ def _pruned_e_moments(model: GMM, design: Design, q: int, alpha: float):
     """
     K, N, D = model.n_components, design.n, design.d
     P2, const, Wq, log_norm, half_prec, lift, prec_sqrt = _scalar_input_terms(model, q)
-    m = design.local_means(model.means)
+    m = design.local_means(model._params[1])
     Phi = design.Phi
     z = Phi[1 + q]
     P = design.periodic.get(q)
     sorted_q = design.sorted_dim == q
-    z0, z1 = (float(z[0]), float(z[-1])) if sorted_q else (float(z.min()), float(z.max()))
+    z0, z1 = (float(z[0]), float(z[-1])) if sorted_q else (float(_min(z)), float(_max(z)))
     keep, log_tau, log_tau_sel = None, 0.0, -np.inf
     u_left = -np.inf  # the largest bound of a term left out or left unshifted
     # (the frame is centred on the batch's arc, so the local means are within half a period
@@ -279,8 +283,8 @@ def _pruned_e_moments(model: GMM, design: Design, q: int, alpha: float):
     if alpha > 0:
         # R^2 = max (z - m)^T S^-1 (z - m) <= (sum_d |z_d - m_d| sqrt((S^-1)_dd))^2, as
         # |(S^-1)_ab| <= sqrt((S^-1)_aa (S^-1)_bb); |z_d - m_d| <= max|z_d| + max|m_d|
-        ext = np.abs(Phi[1:1 + D]).max(axis=1)
-        ext += np.abs(m).max(axis=0)
+        ext = _max(np.abs(Phi[1:1 + D]), axis=1)
+        ext += _max(np.abs(m), axis=0)
         log_tau = (math.log(PRUNE_EPS * alpha) - math.log(N)
                    - math.log1p(float(ext @ prec_sqrt) ** 2))
         dist = a_q - hw
@@ -290,27 +294,27 @@ def _pruned_e_moments(model: GMM, design: Design, q: int, alpha: float):
         U = log_norm - dist  # the input term's largest value over the batch
         # The smallest log Z_i is about the largest input term when the components tile the
         # phase (a demonstration's phase is spread evenly): the estimate, checked below.
-        log_tau_sel = float(U.max()) - _PRUNE_MARGIN + log_tau
+        log_tau_sel = float(_max(U)) - _PRUNE_MARGIN + log_tau
         U += lift  # the bound of log c_ik
         sel = U >= log_tau_sel
-        if periodic_runs and run_cand.any():
+        if periodic_runs and _any(run_cand):
             # the bound of a run's terms; a run below the threshold is left unshifted
             dmin *= dmin
             dmin *= half_prec
             u_run = (log_norm + lift) - dmin
             run_cand &= sel
             skip = run_cand & (u_run < log_tau_sel)
-            if skip.any():
-                u_left = float(u_run[skip].max())
+            if _any(skip):
+                u_left = float(_max(u_run[skip]))
                 run_cand &= ~skip
-        if not sel.all():
+        if not _all(sel):
             keep = np.flatnonzero(sel)
-            u_left = max(u_left, float(U[~sel].max()))
+            u_left = max(u_left, float(_max(U[~sel])))
             mq = mq[keep]
             if periodic_runs:
                 run_cand = run_cand[keep]
     runs = []
-    if periodic_runs and run_cand.any():
+    if periodic_runs and _any(run_cand):
         runs = _shifted_runs(mq, z, P, np.flatnonzero(run_cand).tolist())
     if keep is None:
         Kk, rows = K, slice(None)
@@ -324,7 +328,7 @@ def _pruned_e_moments(model: GMM, design: Design, q: int, alpha: float):
         W = Wq[rows]
     P2k = P2[rows]
     Lm = np.matmul(P2k, mk2[:, :, None])[:, :, 0]
-    W[:, 0] = const[rows] - 0.5 * (mk2 * Lm).sum(axis=1)
+    W[:, 0] = const[rows] - 0.5 * _sum(mk2 * Lm, axis=1)
     W[:, 1:1 + D] = Lm
     mk = mk2[:Kk]
     # in base 2: exp2 is 10 % faster than exp here, and scaling the coefficients is free
@@ -352,7 +356,7 @@ def _pruned_e_moments(model: GMM, design: Design, q: int, alpha: float):
     c = E[:Kk]
     c += E[Kk:]
     Z = _ones(Kk) @ c
-    z_min, z_max = float(Z.min()), float(Z.max())
+    z_min, z_max = float(_min(Z)), float(_max(Z))
     if not (z_min > 1e-20 and z_max < 1e200) or u_left >= math.log(z_min) + log_tau:
         S0, T1, T2, m = _modified_e_moments(model, design, (q,), alpha)
         return None, S0, T1, T2, m

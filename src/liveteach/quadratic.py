@@ -46,7 +46,7 @@ def _arc_frame(v: np.ndarray, P: float):
     """
     N = len(v)
     gaps = v[1:] - v[:-1]
-    is_sorted = N == 1 or bool(gaps.min() >= 0.0)
+    is_sorted = N == 1 or bool(np.minimum.reduce(gaps) >= 0.0)
     if is_sorted and v[0] >= 0.0 and v[-1] < P:
         s = v
     else:
@@ -139,7 +139,7 @@ class Design:
         ZT = Phi[1:1 + D]
         ZT[...] = X.T
         # the mean of the non-periodic rows (the periodic ones are set below)
-        centre = ZT.sum(axis=1) * (1.0 / N) if N else np.zeros(D)
+        centre = np.add.reduce(ZT, axis=1) * (1.0 / N) if N else np.zeros(D)
         self.order = None
         self.sorted_dim = None
         wrapped = set()
