@@ -195,7 +195,7 @@ def _blend(model: GMM, keep, S0, T1, T2, m, alpha: float, eps: float, covariance
     r = alpha * u  # 1 - w_k
     shift = w[:, None] * d
     # "shifted" also adds alpha shift shift^T / (N_k + alpha) = r w^2 d d^T
-    d *= np.sqrt(w * r * (r + w) if covariance == "shifted" else w * r * r)[:, None]
+    d *= (np.sqrt(w * r * (r + w)) if covariance == "shifted" else r * np.sqrt(w))[:, None]
     C += d[:, :, None] * d[:, None, :]
     eps_eye = eps * _eye(D)
     _, mu, old = model._params
