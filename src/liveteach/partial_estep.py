@@ -283,8 +283,8 @@ def _pruned_e_moments(model: GMM, design: Design, q: int, alpha: float):
     if alpha > 0:
         # R^2 = max (z - m)^T S^-1 (z - m) <= (sum_d |z_d - m_d| sqrt((S^-1)_dd))^2, as
         # |(S^-1)_ab| <= sqrt((S^-1)_aa (S^-1)_bb); |z_d - m_d| <= max|z_d| + max|m_d|
-        ext = _max(np.abs(Phi[1:1 + D]), axis=1) if D > 2 or q != 0 else np.array(
-            [max(-z0, z1), float(_max(np.abs(Phi[2])))])
+        ZT = Phi[1:1 + D]
+        ext = np.maximum(_max(ZT, axis=1), -_min(ZT, axis=1))  # reductions only, no |Z| pass
         ext += _max(np.abs(m), axis=0)
         log_tau = (math.log(PRUNE_EPS * alpha) - math.log(N)
                    - math.log1p(float(ext @ prec_sqrt) ** 2))
