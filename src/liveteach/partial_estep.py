@@ -220,7 +220,7 @@ def _scalar_input_terms(model: GMM, q: int):
     - Wq (2K, F): the quadratic-feature columns of the coefficients (the rest is per batch);
     - log_norm (K,): ``log pi_k N(0; 0, S_k^qq)``; half_prec (K,): ``1 / (2 S_k^qq)``;
     - lift (K,): ``log(1 + e^cpk_k)``, cpk_k the log peak of the conditional density;
-    - trace_sqrt (D,): ``sqrt(max_k (S_k^-1)_dd)``, for the Mahalanobis bound.
+    - prec_sqrt (D,): ``sqrt(max_k (S_k^-1)_dd)``, for the Mahalanobis bound.
     """
     key = ("pruned_e_step", q)
     terms = model._gmr_cache.get(key)
@@ -249,9 +249,8 @@ def _pruned_e_moments(model: GMM, design: Design, q: int, alpha: float):
 
     For a model whose periodic dimensions (at most one) are all the input ``q``, on a design
     built with ``centre_arc=True``. Same numbers as ``_modified_e_moments`` for the components
-    kept (to rounding and to ``PRUNE_EPS``, see the module docstring), with the joint and input
-    terms normalised together: ``G = E @ (Phi / Z)^T`` over the 2K' rows of exps ``E``, the two
-    halves then added.
+    kept (to rounding and to ``PRUNE_EPS``, see the module docstring): the exps ``E`` (2K', N)
+    of the joint and the input terms, added into ``c`` (K', N), then ``G = (c / Z) @ Phi^T``.
 
     Returns
     -------
