@@ -148,16 +148,22 @@ def precision_cholesky(chol: np.ndarray) -> np.ndarray:
     return np.swapaxes(inv, 1, 2)
 
 
-_LOWER_MASKS: dict[int, np.ndarray] = {}
+_CONSTANTS: dict = {}
+
+
+def cached_constant(key, make) -> np.ndarray:
+    """A read-only array made once by ``make()`` and kept under ``key`` (small constants of the
+    numerics: masks, identities, vectors of ones)."""
+    arr = _CONSTANTS.get(key)
+    if arr is None:
+        arr = _CONSTANTS[key] = make()
+        arr.flags.writeable = False
+    return arr
 
 
 def _lower_mask(D: int) -> np.ndarray:
     """1.0 on and below the diagonal of a D x D matrix, 0.0 above (cached, read-only)."""
-    mask = _LOWER_MASKS.get(D)
-    if mask is None:
-        mask = _LOWER_MASKS[D] = np.tril(np.ones((D, D)))
-        mask.flags.writeable = False
-    return mask
+    return cached_constant(("lower", D), lambda: np.tril(np.ones((D, D))))
 
 
 def log_gaussian(diff: np.ndarray, prec_chol: np.ndarray) -> np.ndarray:

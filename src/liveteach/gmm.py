@@ -220,13 +220,7 @@ class GMM:
             covariances = symmetrize(covariances)
         chol = cholesky_factors(covariances)
         if trusted:  # fresh arrays computed for this model: wrapped and frozen in place
-            for dim, P in self.periodic.items():
-                col = means[:, dim]
-                np.mod(col, P, out=col)
-                col[col >= P] -= P
-            means.flags.writeable = False
-            covariances.flags.writeable = False
-            self._params = (priors, means, covariances)
+            self._take_over(priors, means, covariances)
         else:
             self._params = (priors, _readonly(wrap_values(means, self.periodic)),
                             _readonly(covariances))
@@ -279,6 +273,17 @@ class GMM:
                 chol = cholesky_factors(covariances)  # raises, naming the component
             log_det_half = -np.log(np.diagonal(chol, axis1=1, axis2=2)).sum(axis=1)
             prec = np.linalg.inv(covariances)
+        self._take_over(priors, means, covariances)
+        self._precisions = prec
+        self._log_priors = log_priors
+        log_det_half += log_priors
+        log_det_half -= 0.5 * D * LOG_2PI
+        self._log_const = log_det_half
+        self._gmr_cache = {}
+
+    def _take_over(self, priors, means, covariances) -> None:
+        """Keep fresh parameter arrays computed for this model: periodic means wrapped into
+        ``[0, P)`` in place, every array frozen."""
         for dim, P in self.periodic.items():
             col = means[:, dim]
             np.mod(col, P, out=col)
@@ -286,12 +291,6 @@ class GMM:
         means.flags.writeable = False
         covariances.flags.writeable = False
         self._params = (priors, means, covariances)
-        self._precisions = prec
-        self._log_priors = log_priors
-        log_det_half += log_priors
-        log_det_half -= 0.5 * D * LOG_2PI
-        self._log_const = log_det_half
-        self._gmr_cache = {}
 
     def _require_fitted(self):
         if self._params is None:

@@ -46,7 +46,7 @@ from typing import Sequence
 
 import numpy as np
 
-from .gaussian import check_finite_2d, symmetrize, wrap_values
+from .gaussian import cached_constant, check_finite_2d, symmetrize, wrap_values
 from .gmm import GMM, _check_in_dims
 from .partial_estep import _modified_e_moments, _modified_e_step, _pruned_e_moments
 from .quadratic import Design
@@ -217,14 +217,7 @@ def _blend(model: GMM, keep, S0, T1, T2, m, alpha: float, eps: float, covariance
 
 
 def _eye(D: int) -> np.ndarray:
-    eye = _EYES.get(D)
-    if eye is None:
-        eye = _EYES[D] = np.eye(D)
-        eye.flags.writeable = False
-    return eye
-
-
-_EYES: dict[int, np.ndarray] = {}
+    return cached_constant(("eye", D), lambda: np.eye(D))
 
 
 def _keep_input_marginal(mu_old, S_old, mu_new, S_new, in_dims):

@@ -51,7 +51,7 @@ import math
 import numpy as np
 
 from .gmm import GMM
-from .gaussian import LOG_2PI
+from .gaussian import LOG_2PI, cached_constant
 from .quadratic import Design, _pairs
 
 PRUNE_EPS = 1e-14
@@ -415,11 +415,4 @@ def _shift_matrix(D: int, q: int, s: float) -> np.ndarray:
 
 
 def _ones(n: int) -> np.ndarray:
-    ones = _ONES.get(n)
-    if ones is None:
-        ones = _ONES[n] = np.ones(n)
-        ones.flags.writeable = False
-    return ones
-
-
-_ONES: dict[int, np.ndarray] = {}
+    return cached_constant(("ones", n), lambda: np.ones(n))
