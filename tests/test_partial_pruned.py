@@ -162,3 +162,14 @@ def test_pruned_update_equals_exact_on_random_batches(model, start, width, offse
     means_ref, cov_ref = exact_update(model, X, alpha)
     assert_close_in_own_units(new, means_ref, cov_ref, 1e-10)
     assert np.all(np.linalg.eigvalsh(new.covariances) > 0)
+
+
+@pytest.mark.parametrize("alpha", [5e-324, 1e-310, 1e-150, 1e-99, 1e-50])
+def test_tiny_alpha_takes_the_unpruned_path_or_prunes_safely(model, alpha):
+    """alpha down to the smallest float: no log of zero, a finite positive-definite model; below
+    1e-100 the update is the unpruned one (which shifts each column of exps)."""
+    X = _batch(model, 0.5, 0.5 + TWO_PI / 5)
+    new = lt.partial_update(model, X, alpha=alpha)
+    assert np.all(np.isfinite(new.means)) and np.all(np.linalg.eigvalsh(new.covariances) > 0)
+    if alpha < 1e-100:
+        assert _kept(model, X, alpha) is None

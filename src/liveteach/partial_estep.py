@@ -36,7 +36,7 @@ is below ``PRUNE_EPS / (1 + R^2)``: its exact update would move its mean by less
 ``sd_i sd_j``. ``PRUNE_EPS = 1e-14`` is three orders of magnitude below the 1e-11 to which the
 E-step itself agrees with an exact log-domain computation (``tests/test_partial_fast.py``), and
 the pruned update agrees with the unpruned one to 1e-12 (``tests/test_partial_pruned.py``).
-``alpha = 0`` prunes nothing.
+``alpha < 1e-100`` (0 included) takes the unpruned path.
 
 Speed (``make bench``, ``benchmarks/results.md``): the exps are taken in base 2 (``exp2`` is
 faster than ``exp`` here; the coefficients are scaled instead), the joint and input exps are
@@ -257,6 +257,11 @@ def _pruned_e_moments(model: GMM, design: Design, q: int, alpha: float):
     keep : array of int (K',), the components kept, or None for all
     S0 (K',), T1 (K', D), T2 (K', D, D), m (K', D) local means of the kept components
     """
+    if alpha < 1e-100:
+        # alpha = 0 (or as good as): a component with no responsibility would move to the mean
+        # of the batch weighted by its clipped terms; the unpruned path shifts each column
+        S0, T1, T2, m = _modified_e_moments(model, design, (q,), alpha)
+        return None, S0, T1, T2, m
     K, N, D = model.n_components, design.n, design.d
     P2, const, Wq, log_norm, half_prec, lift, prec_sqrt = _scalar_input_terms(model, q)
     m = design.local_means(model._params[1])
@@ -265,7 +270,7 @@ def _pruned_e_moments(model: GMM, design: Design, q: int, alpha: float):
     P = design.periodic.get(q)
     sorted_q = design.sorted_dim == q
     z0, z1 = (float(z[0]), float(z[-1])) if sorted_q else (float(_min(z)), float(_max(z)))
-    keep, log_tau, log_tau_sel = None, 0.0, -np.inf
+    keep = None
     u_left = -np.inf  # the largest bound of a term left out or left unshifted
     # (the frame is centred on the batch's arc, so the local means are within half a period
     # of its centre cz: |m_q - cz| is the distance on the circle, no wrap needed)
@@ -279,40 +284,39 @@ def _pruned_e_moments(model: GMM, design: Design, q: int, alpha: float):
     if periodic_runs:
         dmin = (P - hw) - a_q
         run_cand = dmin <= 0.5 * P
-    if alpha > 0:
-        # R^2 = max (z - m)^T S^-1 (z - m) <= (sum_d |z_d - m_d| sqrt((S^-1)_dd))^2, as
-        # |(S^-1)_ab| <= sqrt((S^-1)_aa (S^-1)_bb); |z_d - m_d| <= max|z_d| + max|m_d|
-        ZT = Phi[1:1 + D]
-        ext = np.maximum(_max(ZT, axis=1), -_min(ZT, axis=1))  # reductions only, no |Z| pass
-        ext += _max(np.abs(m), axis=0)
-        log_tau = (math.log(PRUNE_EPS * alpha) - math.log(N)
-                   - math.log1p(float(ext @ prec_sqrt) ** 2))
-        dist = a_q - hw
-        np.maximum(dist, 0.0, out=dist)
-        dist *= dist
-        dist *= half_prec
-        U = log_norm - dist  # the input term's largest value over the batch
-        # The smallest log Z_i is about the largest input term when the components tile the
-        # phase (a demonstration's phase is spread evenly): the estimate, checked below.
-        log_tau_sel = float(_max(U)) - _PRUNE_MARGIN + log_tau
-        U += lift  # the bound of log c_ik
-        sel = U >= log_tau_sel
-        if periodic_runs and _any(run_cand):
-            # the bound of a run's terms; a run below the threshold is left unshifted
-            dmin *= dmin
-            dmin *= half_prec
-            u_run = (log_norm + lift) - dmin
-            run_cand &= sel
-            skip = run_cand & (u_run < log_tau_sel)
-            if _any(skip):
-                u_left = float(_max(u_run[skip]))
-                run_cand &= ~skip
-        if not _all(sel):
-            keep = np.flatnonzero(sel)
-            u_left = max(u_left, float(_max(U[~sel])))
-            mq = mq[keep]
-            if periodic_runs:
-                run_cand = run_cand[keep]
+    # R^2 = max (z - m)^T S^-1 (z - m) <= (sum_d |z_d - m_d| sqrt((S^-1)_dd))^2, as
+    # |(S^-1)_ab| <= sqrt((S^-1)_aa (S^-1)_bb); |z_d - m_d| <= max|z_d| + max|m_d|
+    ZT = Phi[1:1 + D]
+    ext = np.maximum(_max(ZT, axis=1), -_min(ZT, axis=1))  # reductions only, no |Z| pass
+    ext += _max(np.abs(m), axis=0)
+    log_tau = (math.log(PRUNE_EPS) + math.log(alpha) - math.log(N)
+               - math.log1p(float(ext @ prec_sqrt) ** 2))
+    dist = a_q - hw
+    np.maximum(dist, 0.0, out=dist)
+    dist *= dist
+    dist *= half_prec
+    U = log_norm - dist  # the input term's largest value over the batch
+    # The smallest log Z_i is about the largest input term when the components tile the
+    # phase (a demonstration's phase is spread evenly): the estimate, checked below.
+    log_tau_sel = float(_max(U)) - _PRUNE_MARGIN + log_tau
+    U += lift  # the bound of log c_ik
+    sel = U >= log_tau_sel
+    if periodic_runs and _any(run_cand):
+        # the bound of a run's terms; a run below the threshold is left unshifted
+        dmin *= dmin
+        dmin *= half_prec
+        u_run = (log_norm + lift) - dmin
+        run_cand &= sel
+        skip = run_cand & (u_run < log_tau_sel)
+        if _any(skip):
+            u_left = float(_max(u_run[skip]))
+            run_cand &= ~skip
+    if not _all(sel):
+        keep = np.flatnonzero(sel)
+        u_left = max(u_left, float(_max(U[~sel])))
+        mq = mq[keep]
+        if periodic_runs:
+            run_cand = run_cand[keep]
     runs = []
     if periodic_runs and _any(run_cand):
         runs = _shifted_runs(mq, z, P, np.flatnonzero(run_cand).tolist())
