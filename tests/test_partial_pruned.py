@@ -173,3 +173,27 @@ def test_tiny_alpha_takes_the_unpruned_path_or_prunes_safely(model, alpha):
     assert np.all(np.isfinite(new.means)) and np.all(np.linalg.eigvalsh(new.covariances) > 0)
     if alpha < 1e-100:
         assert _kept(model, X, alpha) is None
+
+
+def test_alpha_zero_with_a_subnormal_weight_stays_finite():
+    """(Found in review.) alpha = 0, one sample, a component so far that its weight is
+    subnormal: the blend divides by its own weight, never into infinity; the component moves
+    to the batch, as a plain M-step does."""
+    model = lt.GMM.from_params([0.5, 0.5], [[1.0, 0.0], [4.0, 0.0]],
+                               [np.diag([1e-12, 1e-12]), np.diag([0.03 ** 2, 0.01 ** 2])],
+                               periodic={0: TWO_PI})
+    new = lt.partial_update(model, np.array([[1.0, 0.0]]), alpha=0.0)
+    np.testing.assert_allclose(new.means, [[1.0, 0.0], [1.0, 0.0]], atol=1e-12)
+
+
+def test_covariance_singular_to_lu_but_not_to_cholesky_is_accepted():
+    """(Found in review.) With reg_covar = 0 a three-point batch can give a covariance whose
+    closed-form determinant rounds to <= 0 while its Cholesky factor exists: the update takes
+    the precision from the factor instead of failing in the LU inverse."""
+    model = lt.GMM.from_params([0.5, 0.5], [[1.0, 0.0], [2.0, 0.01]],
+                               [np.diag([0.3 ** 2, 0.01 ** 2])] * 2, periodic={0: TWO_PI})
+    X = np.array([[1.6038696577407527, 0.01727629575330638],
+                  [1.515160366902642, 0.016873847192047733],
+                  [1.8327178493802307, 0.01831451423754641]])
+    new = lt.partial_update(model, X, alpha=0.0, reg_covar=0.0)
+    assert np.all(np.isfinite(new._precisions)) and np.all(np.isfinite(new._log_const))

@@ -272,7 +272,11 @@ class GMM:
             if chol is None or not math.isfinite(float(chol.sum())):
                 chol = cholesky_factors(covariances)  # raises, naming the component
             log_det_half = -np.log(np.diagonal(chol, axis1=1, axis2=2)).sum(axis=1)
-            prec = np.linalg.inv(covariances)
+            try:
+                prec = np.linalg.inv(covariances)
+            except np.linalg.LinAlgError:  # singular to LU, not to Cholesky: from the factor
+                prec_chol = precision_cholesky(chol)
+                prec = np.matmul(prec_chol, np.swapaxes(prec_chol, 1, 2))
         self._take_over(priors, means, covariances)
         self._precisions = prec
         self._log_priors = log_priors

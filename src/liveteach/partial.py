@@ -33,8 +33,12 @@ corrected run by run, the exponentials are taken without a per-sample max when t
 allow it, and the blend is computed from each component's weighted batch mean and covariance, a
 sum of positive semi-definite terms (no cancellation for batches far from the model) that is
 exactly symmetric. Measured against an exact log-domain computation with explicit wrapped
-differences (``tests/test_partial_fast.py``, ``tests/test_partial_pruned.py``): 1e-11 or better in
-each component's own units, far batches included.
+differences (``tests/test_partial_fast.py``, ``tests/test_partial_pruned.py``, and a review's fuzz
+of 12,000 random models and batches against a long-double brute force): 4e-11 or better in each
+component's own units at the seed's alpha = 10, far batches included. The scatter is formed about
+the batch frame's centre and loses about eps (|zbar - centre| / sd')^2, so at small alpha, where
+the update follows the batch alone, the covariance error grows: 4e-10 at alpha = 0.5, 3e-9 at
+alpha = 1e-6.
 
 Baselines: ``refit_update`` (a new fit to samples of the old model plus the new data) and
 ``direct_update`` (Calinon & Billard 2007, the "direct update" with accumulated responsibilities).
@@ -180,19 +184,18 @@ def _blend(model: GMM, keep, S0, T1, T2, m, alpha: float, eps: float, covariance
     # mu_k' - mu_k = w_k (zbar_k - m_k) with w_k = N_k / (N_k + alpha), and
     # sum_i h_ik (x_i - mu_k')(x_i - mu_k')^T = N_k C_k + N_k (zbar_k - mu_k')(zbar_k - mu_k')^T
     # with zbar_k - mu_k' = (1 - w_k)(zbar_k - m_k): every term of the blend is a PSD sum,
-    #   S_k' = (T2_k - N_k zbar_k zbar_k^T) / (N_k + alpha) + w_k r_k^2 d_k d_k^T + r_k S_k + eps I
+    #   S_k' = w_k C_k + w_k r_k^2 d_k d_k^T + r_k S_k + eps I,  C_k = T2_k / N_k - zbar zbar^T
     # with d_k = zbar_k - m_k and r_k = 1 - w_k. Each product below is taken as v_i v_j or
-    # with a scalar, so the result is exactly symmetric.
+    # with a scalar, so the result is exactly symmetric. (Per unit weight, then times w_k: a
+    # subnormal N_k with alpha = 0 divides by itself, never by 0 or into infinity.)
     # A component with N_k = 0 (underflow) gets T1 = T2 = 0, so d = -m, C = 0 and w = 0.
-    u = 1.0 / denom
     zbar = T1 / S0s[:, None]
-    C = zbar[:, :, None] * zbar[:, None, :]
-    C *= -S0[:, None, None]
-    C += T2
-    C *= u[:, None, None]
+    C = T2 / S0s[:, None, None]
+    C -= zbar[:, :, None] * zbar[:, None, :]
+    w = S0 / denom
+    r = alpha / denom  # 1 - w_k
+    C *= w[:, None, None]
     d = zbar - m
-    w = S0 * u
-    r = alpha * u  # 1 - w_k
     shift = w[:, None] * d
     # "shifted" also adds alpha shift shift^T / (N_k + alpha) = r w^2 d d^T
     d *= (np.sqrt(w * r * (r + w)) if covariance == "shifted" else r * np.sqrt(w))[:, None]

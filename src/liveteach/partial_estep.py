@@ -33,9 +33,9 @@ Mahalanobis distance between any batch point and any component (``|(S^-1)_ab| <=
 sqrt((S^-1)_aa (S^-1)_bb)``), a left-out component's exact weight ``w_k = N_k / (N_k + alpha)``
 is below ``PRUNE_EPS / (1 + R^2)``: its exact update would move its mean by less than
 ``PRUNE_EPS`` standard deviations and its covariance by less than ``5 PRUNE_EPS`` in units of
-``sd_i sd_j``. ``PRUNE_EPS = 1e-14`` is three orders of magnitude below the 1e-11 to which the
-E-step itself agrees with an exact log-domain computation (``tests/test_partial_fast.py``), and
-the pruned update agrees with the unpruned one to 1e-12 (``tests/test_partial_pruned.py``).
+``sd_i sd_j``. ``PRUNE_EPS = 1e-14`` is below the 4e-11 (alpha = 10) to which the update agrees
+with an exact computation (see ``partial.py``); the pruned update agrees with the unpruned one to
+1e-12 in ``tests/test_partial_pruned.py`` (at small alpha the M-step's own rounding dominates).
 ``alpha < 1e-100`` (0 included) takes the unpruned path.
 
 Speed (``make bench``, ``benchmarks/results.md``): the exps are taken in base 2 (``exp2`` is
