@@ -1,0 +1,87 @@
+"""Where the real-time run's missed deadlines come from: one or more supervised cycles of the
+peg-in-hole scenario on the wall clock, with the session recorder, per tick against the
+recorder's log-chunk encodes and writes.
+
+Usage: ``.venv/bin/python benchmarks/realtime_misses.py [CYCLES] [rec|norec]`` (default 1, rec).
+Prints the misses, the ticks slower than 0.25 ms by their distance after the last chunk write,
+and each miss with the recorder event before it. Measured 2026-12-13 (see the closing note of
+that session): slow ticks 10-20x more frequent 10-80 ms after a write than elsewhere, on tmpfs and
+without fsync too; about half the misses far from any write. A diagnostic, not part of
+``make bench``: it wraps two private methods of ``liveteach.session.SessionLog``.
+"""
+from __future__ import annotations
+
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "src"))
+
+from liveteach import session as S  # noqa: E402
+from liveteach.learner import GMRAgent  # noqa: E402
+from liveteach.runtime import RealClock  # noqa: E402
+from liveteach.scenarios import peg_in_hole as pih  # noqa: E402
+
+
+def main(cycles: int = 1, record: bool = True) -> int:
+    plan = pih.TaskPlan()
+    t, X, period = pih.record_demonstration(0, plan)
+    models, _ = pih.fit_models(t, X, period)
+    cap_t = pih.cap_time_after_last_insertion(GMRAgent(models), period, plan)
+    events = []  # (perf_counter start, end, kind)
+    rec = None
+    if record:
+        write, flush = S.SessionLog._write_chunk, S.SessionLog.maybe_flush
+
+        def timed_write(self, path, buffers, rows):
+            t0 = time.perf_counter()
+            write(self, path, buffers, rows)
+            events.append((t0, time.perf_counter(), "write"))
+
+        def timed_flush(self):
+            t0 = time.perf_counter()
+            busy = self._encoding is not None or self._clock() - self._last_flush >= self.flush_every
+            flush(self)
+            if busy:
+                events.append((t0, time.perf_counter(), "encode"))
+        S.SessionLog._write_chunk, S.SessionLog.maybe_flush = timed_write, timed_flush
+        rec = S.SessionRecorder(tempfile.mkdtemp(prefix="rt_misses_"), background=True)
+        for i, m in enumerate(models):
+            rec.original(m, i)
+    clock = RealClock(1e-3)
+    log = pih.supervise(models, period, cycles=cycles, cap_time=cap_t, learning=True, seed=0,
+                        plan=plan, clock=clock, threaded=True, recorder=rec)
+    if rec is not None:
+        rec.close()
+    st = log.extra["ticks"]
+    late, comp, missed = st.lateness_s * 1e3, st.compute_s * 1e3, st.missed
+    idx = np.flatnonzero(missed)
+    print(f"{len(comp)} ticks, {len(idx)} missed ({100 * missed.mean():.3f} %), compute p99 "
+          f"{np.percentile(comp, 99):.3f} ms, max {comp.max():.3f} ms")
+    ev = sorted(((a - clock.t0) * 1e3, (b - clock.t0) * 1e3, k) for a, b, k in events)
+    writes = np.array([s for s, _, k in ev if k == "write"])
+    if not len(writes):
+        return 0
+
+    def since_write(k):
+        prev = writes[writes <= k]
+        return k - prev[-1] if len(prev) else np.inf
+    slow = np.flatnonzero((comp > 0.25) | (late > 0.2))
+    for a, b in ((0, 10), (10, 30), (30, 80), (80, 1000)):
+        n = sum(1 for k in slow if a <= since_write(k) < b)
+        print(f"slow ticks {a}-{b} ms after a write: {n} ({n / (len(writes) * (b - a)) * 1e3:.1f} "
+              f"per 1000 ticks)")
+    starts = np.array([s for s, _, _ in ev])
+    for k in idx:
+        j = int(np.searchsorted(starts, k + 1)) - 1
+        last = f"{ev[j][2]} {ev[j][0] - k:+.1f} ticks ({ev[j][1] - ev[j][0]:.2f} ms)" if j >= 0 else "-"
+        print(f"  tick {k}: compute {comp[k]:.3f} late {late[k]:.3f} ms; last event: {last}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main(int(sys.argv[1]) if len(sys.argv) > 1 else 1,
+                  (sys.argv[2] if len(sys.argv) > 2 else "rec") == "rec"))
