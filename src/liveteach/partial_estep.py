@@ -100,6 +100,8 @@ def _stacked_terms(model: GMM, in_dims: tuple[int, ...]):
     in D x D (zeros outside the inputs). Returns precisions (2K, D, D), constants (2K,) and the
     quadratic-feature columns of the coefficients (2K, F) (the rest is filled per batch).
     """
+    if len(in_dims) == 1:  # the same terms, made directly (and shared with the pruned path)
+        return _scalar_input_terms(model, in_dims[0])[:3]
     key = ("modified_e_step", in_dims)
     terms = model._gmr_cache.get(key)
     if terms is None:
@@ -168,10 +170,7 @@ def _modified_e_moments(model: GMM, design: Design, in_dims: tuple[int, ...], al
             masks = [(shifts, runs)]
             # log-densities of the point shifted by s e_p minus the unshifted ones: linear in z,
             # with coefficients -s P[:, p] (linear) and s (P m)_p - s^2 P_pp / 2 (constant)
-            s2 = np.concatenate([shifts[:, p], shifts[:, p]])
-            delta = np.empty((2 * K, 1 + D))
-            np.multiply(P2[:, :, p], -s2[:, None], out=delta[:, 1:])
-            delta[:, 0] = s2 * (Lm[:, p] - 0.5 * s2 * P2[:, p, p])
+            delta = _shift_delta(P2, Lm, np.concatenate([shifts[:, p], shifts[:, p]]), p)
 
     def log_terms():
         E = W @ Phi  # rows k: log pi_k N(x; ...), rows K + k: log pi_k N(x^I; ...)
@@ -339,18 +338,14 @@ def _pruned_e_moments(model: GMM, design: Design, q: int, alpha: float):
     W *= _LOG2E
     E = W @ Phi  # rows k: log2 pi_k N(x; ...), rows Kk + k: log2 pi_k N(x^I; ...)
     if runs:
-        # log-densities of the point shifted by s e_q minus the unshifted ones: linear in z,
-        # coefficients -s P[:, q] (linear) and s (P m)_q - s^2 P_qq / 2 (constant)
+        s2 = np.zeros(2 * Kk)
+        for k, sh, _ in runs:
+            s2[k] = s2[Kk + k] = sh
+        delta = _shift_delta(P2k, Lm, s2, q)
+        delta *= _LOG2E
         Phi1 = Phi[:1 + D]
-        for k, sh, sl in runs:
-            two = slice(k, 2 * Kk, Kk)  # the joint and the input row of component k
-            delta = np.empty((2, 1 + D))
-            np.multiply(P2k[two, :, q], -sh, out=delta[:, 1:])
-            delta[:, 0] = Lm[two, q]
-            delta[:, 0] -= 0.5 * sh * P2k[two, q, q]
-            delta[:, 0] *= sh
-            delta *= _LOG2E
-            E[two, sl] += delta @ Phi1[:, sl]
+        for k, _, sl in runs:
+            E[k::Kk, sl] += delta[k::Kk] @ Phi1[:, sl]
     # exp of the log-terms as they are, clipped at 2^-1000 (exp of a subnormal result is 100x
     # slower); the normalisation removes any common factor of a column, which is safe while
     # the column sums stay far from under- and overflow (checked; else the unpruned path,
@@ -373,13 +368,13 @@ def _pruned_e_moments(model: GMM, design: Design, q: int, alpha: float):
     G = c @ Phi_z.T
     if runs:
         # feature sums of z + s e_q instead of z over the shifted runs: add the difference,
-        # linear in the sums of [1, z] over the run (see _shift_matrix)
+        # linear in the sums of [1, z] over the run (one cached matrix per shift; cheaper here
+        # than Design.frame_moments' correction of the moments, for the one or two runs of a
+        # partial batch)
         Phiz1 = Phi_z[:1 + D]
         for k, sh, sl in runs:
             G[k] += _shift_matrix(D, q, sh) @ (Phiz1[:, sl] @ c[k, sl])
-    S0 = G[:, 0]
-    S1 = G[:, 1:1 + D]
-    S2 = G[:, design.square_index].reshape(Kk, D, D)
+    S0, S1, S2 = design.frame_moments(G, ())
     return keep, S0, S1, S2, mk
 
 
@@ -416,6 +411,17 @@ def _shift_matrix(D: int, q: int, s: float) -> np.ndarray:
             M[1 + D + r, 0] = s * s
     M.flags.writeable = False
     return M
+
+
+def _shift_delta(P2, Lm, s2, p: int) -> np.ndarray:
+    """Coefficients (R, 1 + D) of ``log N(z + s e_p) - log N(z)``, linear in ``[1, z]``: the
+    point shifted by ``s2[r]`` along the periodic dimension p, for Gaussians of precisions
+    ``P2`` (R, D, D) and ``Lm = P m`` (R, D): ``-s P[:, p]`` (linear) and
+    ``s (P m)_p - s^2 P_pp / 2`` (constant)."""
+    delta = np.empty((len(s2), 1 + P2.shape[1]))
+    np.multiply(P2[:, :, p], -s2[:, None], out=delta[:, 1:])
+    delta[:, 0] = s2 * (Lm[:, p] - 0.5 * s2 * P2[:, p, p])
+    return delta
 
 
 def _ones(n: int) -> np.ndarray:

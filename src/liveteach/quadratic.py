@@ -156,12 +156,9 @@ class Design:
         if wrapped:
             (w,) = wrapped
             # the other rows in (at most) two contiguous blocks, one broadcast subtraction each
-            if w == 0:
-                ZT[1:] -= centre[1:, None]
-            else:
-                for lo, hi in ((0, w), (w + 1, D)):
-                    if hi > lo:
-                        ZT[lo:hi] -= centre[lo:hi, None]
+            for lo, hi in ((0, w), (w + 1, D)):
+                if hi > lo:
+                    ZT[lo:hi] -= centre[lo:hi, None]
         else:
             ZT -= centre[:, None]
         for dim, P in self.periodic.items():
@@ -411,10 +408,7 @@ class Design:
         K = G.shape[0]
         S0 = G[:, 0].copy()
         S1 = G[:, 1:1 + D].copy()
-        iu = self._iu
-        S2 = np.empty((K, D, D))
-        S2[:, iu[0], iu[1]] = G[:, 1 + D:]
-        S2[:, iu[1], iu[0]] = G[:, 1 + D:]
+        S2 = G[:, self.square_index].reshape(K, D, D)
         for shifts, ks, g in run_sums:
             # moments of z + s instead of z over the shifted runs: add the difference
             g0, g1 = g[:, 0], g[:, 1:]
