@@ -1,13 +1,17 @@
 """Where the real-time run's missed deadlines come from: one or more supervised cycles of the
 peg-in-hole scenario on the wall clock, with the session recorder, per tick against the
-recorder's log-chunk encodes and writes.
+recorder's log-chunk encodes and the hand-offs of chunks to the writer.
 
 Usage: ``.venv/bin/python benchmarks/realtime_misses.py [CYCLES] [rec|norec]`` (default 1, rec).
-Prints the misses, the ticks slower than 0.25 ms by their distance after the last chunk write,
-and each miss with the recorder event before it. Measured 2026-12-13 (see the closing note of
-that session): slow ticks 10-20x more frequent 10-80 ms after a write than elsewhere, on tmpfs and
-without fsync too; about half the misses far from any write. A diagnostic, not part of
-``make bench``: it wraps two private methods of ``liveteach.session.SessionLog``.
+Prints the misses, the ticks slower than 0.25 ms by their distance after the last chunk hand-off,
+and each miss with the recorder event before it. A diagnostic, not part of ``make bench``: it
+wraps two private methods of ``liveteach.session.SessionLog``.
+
+Measured 2026-12-13 with it: when the chunks were written by a writer thread, slow ticks were
+10-20x more frequent 10-80 ms after a write, on tmpfs and without fsync too, and one cycle missed
+35-80 deadlines with the recorder against 0-8 without. The cause was the thread itself (a thread
+waking once a second beside an empty loop: 14-22 misses per 20,000 ticks; in a child process:
+0-2), so the writes moved to ``liveteach.file_writer.WriterProcess``: 1-19 misses per cycle.
 """
 from __future__ import annotations
 
@@ -34,11 +38,11 @@ def main(cycles: int = 1, record: bool = True) -> int:
     events = []  # (perf_counter start, end, kind)
     rec = None
     if record:
-        write, flush = S.SessionLog._write_chunk, S.SessionLog.maybe_flush
+        write, flush = S.SessionLog._hand_on, S.SessionLog.maybe_flush
 
-        def timed_write(self, path, buffers, rows):
+        def timed_write(self, item):
             t0 = time.perf_counter()
-            write(self, path, buffers, rows)
+            write(self, item)
             events.append((t0, time.perf_counter(), "write"))
 
         def timed_flush(self):
@@ -47,7 +51,7 @@ def main(cycles: int = 1, record: bool = True) -> int:
             flush(self)
             if busy:
                 events.append((t0, time.perf_counter(), "encode"))
-        S.SessionLog._write_chunk, S.SessionLog.maybe_flush = timed_write, timed_flush
+        S.SessionLog._hand_on, S.SessionLog.maybe_flush = timed_write, timed_flush
         rec = S.SessionRecorder(tempfile.mkdtemp(prefix="rt_misses_"), background=True)
         for i, m in enumerate(models):
             rec.original(m, i)

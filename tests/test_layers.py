@@ -49,7 +49,11 @@ def test_control_laws_take_arrays(module):
 
 #: modules held to a closer list than their layer's (names and what they import under them)
 EXACT_IMPORTS = {"guard": ("__future__", "typing", "numpy", "liveteach.partial"),
-                 "safety": ("__future__", "math", "numpy")}
+                 "safety": ("__future__", "math", "numpy"),
+                 # run as a script by its own child process: the standard library only
+                 "file_writer": ("__future__", "os", "struct", "subprocess", "sys", "threading",
+                                 "collections", "pathlib", "typing", "fcntl", "ctypes",
+                                 "signal")}
 
 
 @pytest.mark.parametrize("module", sorted(EXACT_IMPORTS))

@@ -14,8 +14,8 @@ import liveteach as lt
 from liveteach.cli import main
 from liveteach.io import ModelFileError
 from liveteach.partial import partial_update
-from liveteach.session import (FIG4_SIGNALS, ModelHistory, SessionError, SessionLog, read_config,
-                               read_log, write_config)
+from liveteach.session import (FIG4_SIGNALS, ModelHistory, SessionError, SessionLog,
+                               SessionRecorder, read_config, read_log, write_config)
 
 TWO_PI = 2 * np.pi
 
@@ -181,6 +181,46 @@ def test_flush_between_ticks_in_steps_keeps_every_row_in_order(tmp_path):
         log.append(float(k))
     log.close()
     np.testing.assert_array_equal(read_log(tmp_path / "b")["t"], np.arange(15.0))
+
+
+def test_background_recorder_writes_versions_and_log_from_idle(tmp_path, model):
+    """background=True: a version is only queued by version(); idle() adds it (its files go to
+    the writer process) and logs its update event; everything is on disk after close()."""
+    rec = SessionRecorder(tmp_path, background=True, flush_every=1e-9)
+    rec.original(model, 1)
+    v1 = partial_update(model, _batch(0.5, 1.5, 0.01), alpha=10.0)
+    v2 = partial_update(v1, _batch(2.0, 3.0, 0.02), alpha=10.0)
+    zeros = [np.zeros(w) for w in FIG4_SIGNALS.values()]
+    for k in range(300):
+        rec.tick(k * 1e-3, *zeros[1:])
+        if k in (100, 200):
+            rec.version(v1 if k == 100 else v2, 1, phase_range=(0.5, 1.5), n_points=200,
+                        alpha=10.0, t=k * 1e-3)
+            assert len(rec.history.versions()) == (1 if k == 100 else 2)  # queued only
+        rec.idle(k)
+    rec.close()
+    h = ModelHistory(tmp_path, create=False)
+    assert [(r.id, r.parent) for r in h.versions()] == [(0, None), (1, 0), (2, 1)]
+    np.testing.assert_array_equal(h.current_model(1).means, v2.means)
+    np.testing.assert_array_equal(h.model(1).covariances, v1.covariances)
+    log = read_log(tmp_path)
+    np.testing.assert_allclose(log["t"], np.arange(300) * 1e-3)
+    ups = [e for e in log.events if e["kind"] == "update"]
+    assert [(e["version"], e["parent"], e["t"]) for e in ups] == [(1, 0, 0.1), (2, 1, 0.2)]
+    h2 = rec.history  # after close, a revert on the recorder's history is written directly
+    h2.revert(1)
+    assert ModelHistory(tmp_path, create=False).current(1).id == 1
+
+
+def test_background_write_errors_are_raised(tmp_path, model):
+    rec = SessionRecorder(tmp_path / "s", background=True)
+    rec.original(model, 1)
+    (tmp_path / "s" / "models").rename(tmp_path / "s" / "old_models")
+    (tmp_path / "s" / "models").write_text("no longer a folder")
+    rec.version(model, 1, t=0.0)
+    rec.idle()
+    with pytest.raises(OSError, match="writing the history failed.*v0001_axis1"):
+        rec.close()
 
 
 def test_config_roundtrip(tmp_path):

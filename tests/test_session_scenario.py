@@ -78,16 +78,18 @@ def test_revert_then_resume_learns_from_the_reverted_version(session, tmp_path):
         resume_session(folder, cycles=0)
 
 
-def _kill_scenario(folder, delay):
+def _kill_scenario(folder, delay, realtime=False, started=None):
     env = dict(os.environ, PYTHONUNBUFFERED="1", MPLBACKEND="Agg")
     p = subprocess.Popen([sys.executable, "-m", "liveteach.cli", "peg-in-hole", "--no-workload",
-                          "--no-progress", "--out", str(folder)], stdout=subprocess.DEVNULL,
-                         stderr=subprocess.PIPE, text=True, env=env)
+                          "--no-progress", "--out", str(folder)] + ["--realtime"] * realtime,
+                         stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True, env=env)
     t0 = time.monotonic()  # the kill comes `delay` after the session began recording
     while not (folder / "history.json").exists() and p.poll() is None \
             and time.monotonic() - t0 < 120:
         time.sleep(0.01)
     time.sleep(delay)
+    if started is not None:  # the run's pid and its writer processes just before the kill
+        started += [p.pid, _writer_children(p.pid)]
     p.send_signal(signal.SIGKILL)
     _, err = p.communicate()
     return p.returncode, err
@@ -127,3 +129,43 @@ def test_sigkill_of_a_real_session_at_random_moments(tmp_path):
     last = ModelHistory(folder, create=False).current(1).id
     s = resume_session(folder, cycles=1, progress=False)
     assert s["started_from"]["y"] == last
+
+
+def _writer_children(parent: int) -> list[int]:
+    """Live liveteach writer processes started by ``parent`` (their command line names it)."""
+    out = []
+    for d in os.listdir("/proc"):
+        if not d.isdigit():
+            continue
+        try:
+            cmd = open(f"/proc/{d}/cmdline", "rb").read().split(b"\0")
+            state = open(f"/proc/{d}/stat").read().split(")")[-1].split()[0]
+        except OSError:
+            continue
+        if state != "Z" and any(a.endswith(b"file_writer.py") for a in cmd) \
+                and str(parent).encode() in cmd:
+            out.append(int(d))
+    return out
+
+
+@pytest.mark.skipif(not sys.platform.startswith("linux"), reason="reads /proc")
+def test_sigkill_of_a_real_time_session(tmp_path):
+    """--realtime writes through a writer process: after a SIGKILL the session reads back like
+    one written by the loop itself, and the writer has died with the run."""
+    folder = tmp_path / "rt"
+    seen = []
+    code, err = _kill_scenario(folder, 2.5, realtime=True, started=seen)
+    assert code == -signal.SIGKILL, err
+    pid, writers = seen
+    assert len(writers) == 1  # one writer process for the history and the log
+    deadline = time.monotonic() + 5.0
+    while _writer_children(pid) and time.monotonic() < deadline:
+        time.sleep(0.01)
+    assert not _writer_children(pid)
+    h = ModelHistory(folder, create=False)
+    assert [r.id for r in h.versions()][:3] == [0, 1, 2]
+    for r in h.versions():
+        np.linalg.cholesky(h.model(r.id).covariances)
+    log = read_log(folder)
+    assert log.rows >= 1000  # 2.5 s of ticks, flushed every second
+    np.testing.assert_allclose(log["t"], np.arange(log.rows) * 1e-3, atol=1e-9)

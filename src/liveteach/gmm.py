@@ -570,11 +570,19 @@ class GMM:
         path : path; ``.npz`` appended if it has no suffix.
         """
         self._require_fitted()
-        _io.save_arrays(path, "GMM", {"priors": self.priors, "means": self.means,
-                                      "covariances": self.covariances},
-                        meta={"periodic": {str(k): v for k, v in self.periodic.items()},
-                              "reg_covar": self.reg_covar, "tol": self.tol,
-                              "max_iter": self.max_iter, "n_samples": self.n_samples_})
+        _io.save_arrays(path, "GMM", *self._file_contents())
+
+    def file_buffers(self) -> list:
+        """The bytes :meth:`save` writes, as a list of buffers (for a writer elsewhere:
+        ``liveteach.file_writer``); the model's arrays are referenced, not copied."""
+        self._require_fitted()
+        return _io.encode_arrays("GMM", *self._file_contents())
+
+    def _file_contents(self):
+        return ({"priors": self.priors, "means": self.means, "covariances": self.covariances},
+                {"periodic": {str(k): v for k, v in self.periodic.items()},
+                 "reg_covar": self.reg_covar, "tol": self.tol, "max_iter": self.max_iter,
+                 "n_samples": self.n_samples_})
 
     @classmethod
     def load(cls, path) -> "GMM":

@@ -19,13 +19,14 @@ import io as _stdio
 import json
 import os
 import struct
-import threading
 import zipfile
 import zlib
 from pathlib import Path
 from typing import Any, Mapping
 
 import numpy as np
+
+from .file_writer import atomic_write_buffers  # noqa: F401 - part of this module's API
 
 FORMAT = "liveteach-model"
 FORMAT_VERSION = 1
@@ -41,37 +42,6 @@ def atomic_write_bytes(path: str | os.PathLike, data: bytes) -> None:
     atomic_write_buffers(path, [data])
 
 
-def atomic_write_buffers(path: str | os.PathLike, buffers: list) -> None:
-    """Write the concatenation of ``buffers`` (bytes-like) to ``path`` atomically, in one
-    ``os.writev`` where possible: a temporary name in the same folder, fsync, rename."""
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.parent / f".{path.name}.{os.getpid()}.{threading.get_ident()}.tmp"
-    fd = os.open(tmp, os.O_WRONLY | os.O_CREAT | os.O_TRUNC, 0o666)
-    try:
-        try:
-            views = [memoryview(b) for b in buffers if len(b)]
-            total = sum(v.nbytes for v in views)
-            done = os.writev(fd, views) if views else 0
-            if done < total:  # a short write (or too many buffers): the rest piece by piece
-                for v in views:
-                    if done >= v.nbytes:
-                        done -= v.nbytes
-                        continue
-                    v = v[done:]
-                    done = 0
-                    while v.nbytes:
-                        v = v[os.write(fd, v):]
-            os.fsync(fd)
-        finally:
-            os.close(fd)
-        os.replace(tmp, path)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise
-
-
 def atomic_write_text(path: str | os.PathLike, text: str) -> None:
     """Write text (UTF-8) to ``path`` atomically."""
     atomic_write_bytes(path, text.encode("utf-8"))
@@ -79,7 +49,12 @@ def atomic_write_text(path: str | os.PathLike, text: str) -> None:
 
 def write_json(path: str | os.PathLike, obj: Any) -> None:
     """Write ``obj`` as indented JSON, atomically; numpy scalars and arrays are converted."""
-    atomic_write_text(path, json.dumps(obj, indent=2, default=_json_default) + "\n")
+    atomic_write_bytes(path, json_bytes(obj))
+
+
+def json_bytes(obj: Any) -> bytes:
+    """The UTF-8 bytes :func:`write_json` writes."""
+    return (json.dumps(obj, indent=2, default=_json_default) + "\n").encode("utf-8")
 
 
 def _json_default(o):
@@ -160,11 +135,11 @@ def _npz_steps(arrays: Mapping[str, np.ndarray]):
     list of byte buffers, the arrays' memory used in place; a generator that yields None after
     each member, then the list.
 
-    Written by hand rather than with ``np.savez``: ``zipfile`` runs a lot of Python per member,
-    which, on a writer thread beside a 1 kHz control loop, holds the GIL long enough to make ticks
-    miss their deadline (measured: a session log chunk every second cost ~1 missed tick in
-    1000). Here the per-member work is two small headers and ``zlib.crc32`` (which releases the
-    GIL on large buffers); the buffers then go to the file in one ``os.writev``.
+    Written by hand rather than with ``np.savez``: ``zipfile`` runs a lot of Python per member
+    (measured on a writer thread beside a 1 kHz control loop: a session log chunk every second
+    cost ~1 missed tick in 1000). Here the per-member work is two small headers and
+    ``zlib.crc32``, little enough for the loop's thread between ticks; the buffers then go to
+    the file in one ``os.writev`` (``liveteach.file_writer``).
     """
     bufs, central, offset = [], [], 0
     for name, arr in arrays.items():

@@ -24,7 +24,10 @@ Learning off the control thread
 -------------------------------
 :class:`UpdateWorker` takes full batches from the loop and learns them on a worker thread. A
 thread is enough: the update is numpy work (matrix products, exp) that releases the GIL, and a
-thread shares the model without copying or pickling it, which a process would need. Each result
+thread shares the model without copying or pickling it, which a process would need. (The
+session's file writes, by contrast, go to a child process, ``liveteach.file_writer``: a thread
+woken every second for them cost the loop 50-60 missed ticks per 18,600 on this project's VM,
+through GIL hand-offs; the learner's two or three updates per run cost 0-8.) Each result
 comes back through a single-slot handoff and is swapped in at the start of a tick by
 :meth:`UpdateWorker.poll`. Batches are chained: each is learned on top of the previous result, so
 none is lost or learned twice, and a failing update is reported and skipped, leaving the last good

@@ -38,19 +38,20 @@ The history and the log together, as a control loop uses them: :meth:`SessionRec
 appends the tick's signals, :meth:`SessionRecorder.version` adds a swapped-in model to the history
 and logs an ``"update"`` event naming its version id, :meth:`SessionRecorder.event` logs faults,
 rejections, stops. With ``background=True`` (a real-time loop) the history's writes (a model file
-and ``history.json``, each fsynced: a few ms) and the log's chunk writes run on writer threads, so
-a tick only queues them. ``liveteach peg-in-hole`` records its supervised execution into its
+and ``history.json``, each fsynced: a few ms) and the log's chunk writes are made by a writer
+process (:class:`liveteach.file_writer.WriterProcess`; a writer thread cost the loop its GIL
+hand-offs, see that module), so a tick only queues them, and the encoding happens between ticks
+(:meth:`SessionRecorder.idle`). ``liveteach peg-in-hole`` records its supervised execution into its
 output folder this way, and ``liveteach resume DIR`` continues from the current versions, with
 the same history and log (it logs a ``"resume"`` event first, since simulated time restarts at 0).
 """
 from __future__ import annotations
 
+import functools
 import json
 import math
 import os
-import queue
 import re
-import threading
 import time
 from collections import deque
 from dataclasses import asdict, dataclass
@@ -60,6 +61,7 @@ from typing import Any, Callable, Mapping
 import numpy as np
 
 from . import io as lio
+from .file_writer import WriterProcess
 from .gmm import GMM
 
 HISTORY_FORMAT = "liveteach-session-history"
@@ -124,11 +126,17 @@ class ModelHistory:
         Create the folder if it does not exist; otherwise raise :class:`SessionError`.
     clock : callable
         Wall clock for the records (``time.time``).
+    writer : liveteach.file_writer.WriterProcess, optional
+        Hand the file writes to it (a real-time loop) instead of writing them here; a failed
+        write is then raised by :meth:`raise_write_error`. The records change at once either way.
     """
 
-    def __init__(self, folder, create: bool = True, clock: Callable[[], float] = time.time):
+    def __init__(self, folder, create: bool = True, clock: Callable[[], float] = time.time,
+                 writer: WriterProcess | None = None):
         self.folder = Path(folder)
         self._clock = clock
+        self._writer = writer
+        self._write_error: str | None = None
         self.records: dict[int, VersionRecord] = {}
         self.current_ids: dict[int, int] = {}
         self.events: list[dict] = []
@@ -166,7 +174,25 @@ class ModelHistory:
                "current": {str(a): v for a, v in sorted(self.current_ids.items())},
                "versions": [asdict(self.records[i]) for i in sorted(self.records)],
                "events": self.events}
-        lio.write_json(self.folder / "history.json", doc)
+        self._put(self.folder / "history.json", [lio.json_bytes(doc)])
+
+    def _put(self, path: Path, buffers: list) -> None:
+        if self._writer is None:
+            lio.atomic_write_buffers(path, buffers)
+        else:
+            self._writer.put(path, buffers, self._written)
+
+    def _written(self, error: str | None) -> None:
+        if error is not None and self._write_error is None:
+            self._write_error = error
+
+    def raise_write_error(self) -> None:
+        """With a ``writer``: raise ``OSError`` for the first write that failed so far."""
+        if self._writer is not None:
+            self._writer.poll()
+        if self._write_error is not None:
+            e, self._write_error = self._write_error, None
+            raise OSError(f"{self.folder}: writing the history failed ({e})")
 
     # ------------------------------------------------------------------ queries
     @property
@@ -245,7 +271,7 @@ class ModelHistory:
             parent = self.get(parent).id
         vid = max(self.records, default=-1) + 1
         rel = f"models/v{vid:04d}_axis{axis}.npz"
-        model.save(self.folder / rel)  # atomic: temporary name, fsync, rename
+        self._put(self.folder / rel, model.file_buffers())  # atomic: temporary name, fsync, rename
         pr = None if phase_range is None else [float(phase_range[0]), float(phase_range[1])]
         rec = VersionRecord(vid, axis, parent, float(self._clock()), rel, pr, int(n_points),
                             None if alpha is None else float(alpha),
@@ -271,42 +297,6 @@ class ModelHistory:
         return rec
 
 
-class _WriterThread:
-    """A daemon thread that runs ``work(*item)`` for every item put on its queue, in order; the
-    first error is kept for the owner to raise (:meth:`take_error`)."""
-
-    def __init__(self, work: Callable, name: str):
-        self._work = work
-        self._queue: queue.Queue = queue.Queue()
-        self._error: BaseException | None = None
-        self._thread = threading.Thread(target=self._run, name=name, daemon=True)
-        self._thread.start()
-
-    def _run(self) -> None:
-        while True:
-            item = self._queue.get()
-            if item is None:
-                return
-            try:
-                self._work(*item)
-            except BaseException as e:  # noqa: BLE001 - raised by the owner's next call
-                self._error = e
-
-    def put(self, item) -> None:
-        """Queue one item (a tuple of ``work``'s arguments)."""
-        self._queue.put(item)
-
-    def take_error(self) -> BaseException | None:
-        """The error of a failed item since the last call, if any."""
-        e, self._error = self._error, None
-        return e
-
-    def close(self) -> None:
-        """Finish every queued item, then stop."""
-        self._queue.put(None)
-        self._thread.join()
-
-
 class SessionLog:
     """Per-tick signals and events of a session, flushed to numbered chunk files (module
     docstring).
@@ -324,9 +314,13 @@ class SessionLog:
     clock : callable
         Wall clock for the flush schedule (``time.monotonic``).
     background : bool
-        Write the chunks on a writer thread (for a real-time loop: a flush then only encodes
-        the buffer, ~0.1 ms for a second of ticks, instead of also writing and fsyncing the
-        file, a few ms). A write error is raised by the next :meth:`flush` or :meth:`close`.
+        Write the chunks in a writer process (``liveteach.file_writer``; for a real-time loop: a
+        flush then only encodes the buffer, ~0.1 ms for a second of ticks, instead of also
+        writing and fsyncing the file, a few ms). A write error is raised by the next
+        :meth:`flush` or :meth:`close`.
+    writer : liveteach.file_writer.WriterProcess, optional
+        With ``background``: the writer process to use (shared with a :class:`ModelHistory`;
+        the caller closes it after this log). By default the log starts and closes its own.
     auto_flush : bool
         :meth:`append` and :meth:`event` flush when ``flush_every`` has passed (default). False:
         the caller calls :meth:`maybe_flush` (a real-time loop between ticks, so that no tick
@@ -343,7 +337,7 @@ class SessionLog:
     def __init__(self, folder, signals: Mapping[str, int] | None = None,
                  flush_every: float = 1.0, capacity: int = 4096,
                  clock: Callable[[], float] = time.monotonic, background: bool = False,
-                 auto_flush: bool = True):
+                 auto_flush: bool = True, writer: WriterProcess | None = None):
         self.folder = Path(folder)
         self.auto_flush = bool(auto_flush)
         self.dir = self.folder / "log"
@@ -374,11 +368,12 @@ class SessionLog:
         self.rows_written = 0
         self._last_flush = clock()
         self._encoding = None  # a chunk being encoded in steps by maybe_flush
-        # only system calls on the writer (open, writev, fsync, rename), which release the GIL:
-        # the encoding is done in the loop's thread, since Python work on the writer holds the
-        # GIL against the 1 kHz loop
-        self._writer = _WriterThread(self._write_chunk, "SessionLog writer") if background \
-            else None
+        # The writes go to a child process (file_writer's docstring: a second Python thread
+        # costs the 1 kHz loop its GIL hand-offs); the encoding stays in the loop's thread,
+        # between ticks, and the chunk goes down a pipe without blocking.
+        self._owns_writer = background and writer is None
+        self._writer = (WriterProcess() if writer is None else writer) if background else None
+        self._write_error: str | None = None
 
     def _encode_steps(self, seq: int, arrays: dict, events: list):
         """Generator: None per encoding step, then the item for :meth:`_write_chunk`."""
@@ -401,7 +396,8 @@ class SessionLog:
 
     def _hand_on(self, item) -> None:
         if self._writer is not None:
-            self._writer.put(item)
+            path, buffers, rows = item
+            self._writer.put(path, buffers, functools.partial(self._written, rows))
         else:
             self._write_chunk(*item)
 
@@ -409,10 +405,18 @@ class SessionLog:
         lio.atomic_write_buffers(path, buffers)
         self.rows_written += rows
 
+    def _written(self, rows: int, error: str | None) -> None:
+        if error is None:
+            self.rows_written += rows
+        elif self._write_error is None:
+            self._write_error = error
+
     def _raise_pending(self) -> None:
-        e = self._writer.take_error() if self._writer is not None else None
-        if e is not None:
-            raise OSError(f"{self.dir}: writing a log chunk failed ({e})") from e
+        if self._writer is not None:
+            self._writer.poll()
+        if self._write_error is not None:
+            e, self._write_error = self._write_error, None
+            raise OSError(f"{self.dir}: writing a log chunk failed ({e})")
 
     def append(self, *values) -> None:
         """Add one tick, the values in the order of :attr:`signals` (scalars or arrays)."""
@@ -423,6 +427,8 @@ class SessionLog:
         if self._n == self.capacity or (self.auto_flush and self._clock() - self._last_flush
                                         >= self.flush_every):
             self.flush()
+        elif self.auto_flush and self._writer is not None and self._writer.pending:
+            self._writer.pump()
 
     def maybe_flush(self) -> None:
         """One step of a flush, for a loop that flushes between ticks (``auto_flush=False``).
@@ -430,6 +436,12 @@ class SessionLog:
         When ``flush_every`` has passed, the rows and events are taken (a copy) and their chunk
         is encoded over the following calls, one array per call (~40 us each), then handed to
         the writer: no call does more than a small part of a flush."""
+        w = self._writer
+        if w is not None:  # the rest of a chunk into the pipe, and the writer's answers
+            if w.pending:
+                w.pump()
+            if w.outstanding:
+                w.poll()
         if self._encoding is not None:
             item = next(self._encoding)
             if item is not None:
@@ -490,10 +502,13 @@ class SessionLog:
         return item[0]
 
     def close(self) -> None:
-        """Flush what is left (and wait for the writer thread)."""
+        """Flush what is left (and wait for the writer process)."""
         self.flush()
         if self._writer is not None:
-            self._writer.close()
+            if self._owns_writer:
+                self._writer.close()
+            else:
+                self._writer.wait()
             self._raise_pending()
             self._writer = None
 
@@ -611,8 +626,9 @@ class SessionRecorder:
     folder : path
         The session folder (created).
     background : bool
-        Write model versions and log chunks on writer threads, and flush the log only from
-        :meth:`idle` (for the wall clock: call it between ticks).
+        Write model versions and log chunks in a writer process (``liveteach.file_writer``),
+        add versions and flush the log only from :meth:`idle` (for the wall clock: call it
+        between ticks).
     flush_every : float
         Wall-clock seconds between log flushes (<= 1 s).
     signals : mapping name -> width, optional
@@ -626,26 +642,26 @@ class SessionRecorder:
 
     def __init__(self, folder, background: bool = False, flush_every: float = 1.0,
                  signals: Mapping[str, int] | None = None):
-        self.history = ModelHistory(folder)
+        self._writer = WriterProcess() if background else None
+        self.history = ModelHistory(folder, writer=self._writer)
         self.log = SessionLog(folder, signals=signals, flush_every=flush_every,
-                              background=background, auto_flush=not background)
-        # update events made on the history's writer thread, logged by the loop's thread
-        # (deque appends and pops are thread-safe)
-        self._pending_events: deque = deque()
+                              background=background, auto_flush=not background,
+                              writer=self._writer)
         self._versions_pending: deque = deque()  # background: waiting for idle()
-        self._writer = _WriterThread(self._add, "ModelHistory writer") if background else None
 
     def _add(self, model, axis, phase_range, n_points, alpha, t, note) -> None:
         rec = self.history.add(model, axis, phase_range=phase_range, n_points=n_points,
                                alpha=alpha, t=t, note=note)
-        # the event goes through the log's own buffer: the writer threads never share a file
-        self._pending_events.append(("update", t, {"version": rec.id, "axis": rec.axis,
-                                                   "parent": rec.parent, "n_points": n_points,
-                                                   "phase_range": rec.phase_range}))
+        self.log.event("update", t, version=rec.id, axis=rec.axis, parent=rec.parent,
+                       n_points=n_points, phase_range=rec.phase_range)
 
     def original(self, model, axis: int, note: str = "original") -> VersionRecord:
-        """Add an original (unlearned) model; always synchronous (before the loop starts)."""
+        """Add an original (unlearned) model; always synchronous (before the loop starts): its
+        files are on disk when this returns."""
         rec = self.history.add(model, axis, parent=None, note=note)
+        if self._writer is not None:
+            self._writer.wait()
+            self.history.raise_write_error()
         self.log.event("original", None, version=rec.id, axis=int(axis))
         return rec
 
@@ -655,22 +671,14 @@ class SessionRecorder:
         current one (queued with ``background``)."""
         item = (model, int(axis), phase_range, int(n_points), alpha, t, note)
         if self._writer is not None:
-            # handed to the writer by idle(): a writer woken inside the tick competes with
-            # it for the GIL (measured: the swap tick took 0.56 ms instead of 0.2)
+            # encoded and handed to the writer by idle(), between ticks (measured: a swap
+            # tick that also woke a writer took 0.56 ms instead of 0.2)
             self._versions_pending.append(item)
         else:
             self._add(*item)
-            self._drain_events()
-
-    def _drain_events(self) -> None:
-        while self._pending_events:
-            kind, t, info = self._pending_events.popleft()
-            self.log.event(kind, t, **info)
 
     def tick(self, *values) -> None:
         """One tick's signals, in the order of the log's signals."""
-        if self._pending_events:
-            self._drain_events()
         self.log.append(*values)
 
     def event(self, kind: str, t: float | None = None, **info: Any) -> None:
@@ -678,27 +686,26 @@ class SessionRecorder:
         self.log.event(kind, t, **info)
 
     def idle(self, k: int | None = None) -> None:
-        """Between ticks (``ControlLoop.run(idle=...)``): with ``background``, hand one new
-        version to the writer and advance the log's flush (without ``background`` both happen
-        at once in :meth:`version` and the log flushes itself)."""
+        """Between ticks (``ControlLoop.run(idle=...)``): with ``background``, add one new
+        version (its files go to the writer) or else advance the log's flush (without
+        ``background`` both happen at once in :meth:`version` and the log flushes itself)."""
         if self._versions_pending:
-            self._writer.put(self._versions_pending.popleft())
-        if not self.log.auto_flush:
+            self._add(*self._versions_pending.popleft())
+        elif not self.log.auto_flush:
             self.log.maybe_flush()
 
     def close(self) -> None:
-        """Write everything queued, flush the log, stop the writer threads."""
-        e = None
-        if self._writer is not None:
-            while self._versions_pending:
-                self._writer.put(self._versions_pending.popleft())
-            self._writer.close()
-            e = self._writer.take_error()
-            self._writer = None
-        self._drain_events()
-        self.log.close()
-        if e is not None:
-            raise OSError(f"{self.history.folder}: writing a model version failed ({e})") from e
+        """Write everything queued, flush the log, stop the writer process."""
+        while self._versions_pending:
+            self._add(*self._versions_pending.popleft())
+        try:
+            self.log.close()
+        finally:
+            if self._writer is not None:
+                self._writer.close()
+                self._writer = None
+                self.history._writer = None  # later changes (a revert) are written directly
+        self.history.raise_write_error()
 
 
 def clear_session(folder) -> None:
