@@ -6,7 +6,9 @@ GMR queries), DAD, the velocity blend, the coupling force, and the learner's off
 a third row adds the safety layer that every scenario run has (:mod:`liveteach.safety`).
 The peer is the same tick written as users glue it today, with gmr's ``GMM.predict`` for the
 three axes. The scenario row runs ``run_peg_in_hole`` with its defaults (workload included) and
-reports simulated seconds per wall second.
+reports simulated seconds per wall second. The real-time row runs it on the wall clock
+(``liveteach peg-in-hole --realtime --no-workload``: 3 cycles at 1 kHz, learning on a worker
+thread, the session recorded) and reports its tick timing against the 1 ms deadline.
 """
 from __future__ import annotations
 
@@ -118,6 +120,25 @@ def scenario_rows() -> list[dict]:
                      f"real time"}]
 
 
+def realtime_rows() -> list[dict]:
+    from liveteach.scenarios.peg_in_hole import run_peg_in_hole
+    with tempfile.TemporaryDirectory() as d:
+        s = run_peg_in_hole(d, progress=False, realtime=True, workload=False, figures=False)
+    rt = s["realtime"]
+    c, late = rt["compute_ms"], rt["lateness_ms"]
+    at_h, at_s = rt["compute_ms_at_handoff"], rt["compute_ms_at_swap"]
+    return [{"name": "peg-in-hole on the wall clock at 1 kHz (--realtime --no-workload: 3 cycles, "
+                     "learning on, session recorded), p99 tick compute time",
+             "ours_ms_median": c["p99"], "ours_ms_spread": 0.0, "peer": "tick deadline",
+             "peer_ms_median": rt["dt_ms"], "ratio": c["p99"] / rt["dt_ms"],
+             "note": f"{rt['ticks']} ticks: {rt['missed_deadlines']} missed "
+                     f"({100 * rt['missed_fraction']:.3f} %); compute p50 {c['p50']:.3f} ms, max "
+                     f"{c['max']:.2f} ms; lateness p99 {late['p99']:.3f} ms, max "
+                     f"{late['max']:.2f} ms; {rt['handoff_count']} handoff ticks <= "
+                     f"{at_h['max']:.3f} ms, {rt['swap_count']} swap ticks <= {at_s['max']:.3f} ms; "
+                     f"{s['updates']} updates"}]
+
+
 def run(repeats: int = 15) -> list[dict]:
-    """Tick rows and the scenario row (see the module docstring)."""
-    return tick_rows(repeats) + scenario_rows()
+    """Tick rows, the scenario row and the real-time row (see the module docstring)."""
+    return tick_rows(repeats) + scenario_rows() + realtime_rows()

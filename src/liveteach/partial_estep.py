@@ -360,7 +360,7 @@ def _pruned_e_moments(model: GMM, design: Design, q: int, alpha: float):
         S0, T1, T2, m = _modified_e_moments(model, design, (q,), alpha)
         return None, S0, T1, T2, m
     # h = c / Z: the division goes to the smaller of c (K', N) and Phi (F, N)
-    if Kk < len(Phi):
+    if Kk <= len(Phi):  # (in place: no new array when they are the same size)
         c *= 1.0 / Z
         Phi_z = Phi
     else:
