@@ -86,24 +86,76 @@ def test_a_dead_child_fails_the_frames_instead_of_hanging(tmp_path):
     assert all(e is not None and "writer process" in e for _, e in answers)
 
 
+def test_a_child_that_dies_with_frames_in_flight_fails_each_once(tmp_path):
+    answers, done = _collect()
+    w = WriterProcess()
+    w.put(tmp_path / "first.bin", [b"1"], done(0))
+    w.wait()
+    os.kill(w._proc.pid, signal.SIGSTOP)  # frames stay in the pipe, unanswered
+    for i in range(1, 6):
+        w.put(tmp_path / f"f{i}.bin", [bytes(300_000)], done(i))
+    os.kill(w._proc.pid, signal.SIGKILL)
+    w.wait()
+    assert [t for t, _ in answers] == list(range(6)) and w.outstanding == 0
+    assert answers[0] == (0, None)
+    assert all(e is not None and "the writer process" in e for _, e in answers[1:])
+    w.close()
+
+
+@pytest.mark.skipif(not LINUX, reason="signals")
+def test_the_child_ignores_ctrl_c(tmp_path):
+    """A terminal's Ctrl-C reaches the whole process group; the parent's close() still has its
+    writer for the last files."""
+    answers, done = _collect()
+    w = WriterProcess()
+    w.put(tmp_path / "a.bin", [b"a"], done("a"))
+    w.wait()
+    os.kill(w._proc.pid, signal.SIGINT)
+    time.sleep(0.2)
+    w.put(tmp_path / "b.bin", [b"b"], done("b"))
+    w.close()
+    assert answers == [("a", None), ("b", None)] and (tmp_path / "b.bin").read_bytes() == b"b"
+
+
+def test_after_previous_skips_a_file_whose_predecessor_failed(tmp_path):
+    answers, done = _collect()
+    (tmp_path / "file").write_text("not a folder")
+    w = WriterProcess()
+    w.put(tmp_path / "file" / "model.npz", [b"m"], done("model"))
+    w.put(tmp_path / "index.json", [b"lists model"], done("index"), after_previous=True)
+    w.put(tmp_path / "ok.npz", [b"m"], done("model2"))
+    w.put(tmp_path / "index.json", [b"lists model2"], done("index2"), after_previous=True)
+    w.close()
+    assert [t for t, e in answers if e is not None] == ["model", "index"]
+    assert "not written" in answers[1][1]
+    assert (tmp_path / "index.json").read_bytes() == b"lists model2"
+
+
 @pytest.mark.skipif(not LINUX, reason="prctl(PR_SET_PDEATHSIG) is Linux's")
 def test_the_child_dies_with_its_parent(tmp_path):
+    """Killed with its parent even while another process keeps the pipe to it open (so it is
+    the death signal, not the pipe's end of file, that stops it)."""
     code = textwrap.dedent(f"""
-        import os, signal, sys
+        import os, signal, subprocess, sys
         from liveteach.file_writer import WriterProcess
         w = WriterProcess()
         w.put({str(tmp_path / 'f.bin')!r}, [b"written"])
         w.wait()
-        print(w._proc.pid, flush=True)
+        holder = subprocess.Popen(["sleep", "30"], pass_fds=(w._w,), stdout=subprocess.DEVNULL,
+                                  stderr=subprocess.DEVNULL)
+        print(w._proc.pid, holder.pid, flush=True)
         os.kill(os.getpid(), signal.SIGKILL)
     """)
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
     assert out.returncode == -signal.SIGKILL, out.stderr
-    child = int(out.stdout.split()[0])
-    deadline = time.monotonic() + 5.0
-    while time.monotonic() < deadline and _alive(child):
-        time.sleep(0.01)
-    assert not _alive(child)
+    child, holder = map(int, out.stdout.split())
+    try:
+        deadline = time.monotonic() + 5.0
+        while time.monotonic() < deadline and _alive(child):
+            time.sleep(0.01)
+        assert not _alive(child) and _alive(holder)
+    finally:
+        os.kill(holder, signal.SIGKILL)
     assert (tmp_path / "f.bin").read_bytes() == b"written"
 
 

@@ -51,9 +51,9 @@ def test_control_laws_take_arrays(module):
 EXACT_IMPORTS = {"guard": ("__future__", "typing", "numpy", "liveteach.partial"),
                  "safety": ("__future__", "math", "numpy"),
                  # run as a script by its own child process: the standard library only
-                 "file_writer": ("__future__", "os", "struct", "subprocess", "sys", "threading",
-                                 "collections", "pathlib", "typing", "fcntl", "ctypes",
-                                 "signal")}
+                 "file_writer": ("__future__", "itertools", "os", "select", "signal", "struct",
+                                 "subprocess", "sys", "threading", "collections", "pathlib",
+                                 "typing", "fcntl", "ctypes")}
 
 
 @pytest.mark.parametrize("module", sorted(EXACT_IMPORTS))

@@ -219,8 +219,25 @@ def test_background_write_errors_are_raised(tmp_path, model):
     (tmp_path / "s" / "models").write_text("no longer a folder")
     rec.version(model, 1, t=0.0)
     rec.idle()
+    rec.version(model, 1, t=0.1)  # after a failure nothing more is written
+    rec.idle()
     with pytest.raises(OSError, match="writing the history failed.*v0001_axis1"):
         rec.close()
+    h = ModelHistory(tmp_path / "s", create=False)  # the last history on disk: files it lists
+    assert [r.id for r in h.versions()] == [0] and h.current(1).id == 0
+    assert not (tmp_path / "s" / "old_models" / "v0002_axis1.npz").exists()
+
+
+def test_background_log_write_errors_are_raised(tmp_path):
+    log = SessionLog(tmp_path, signals={"t": 1}, flush_every=1e9, background=True)
+    log.append(0.0)
+    (tmp_path / "log").rename(tmp_path / "old_log")
+    (tmp_path / "log").write_text("no longer a folder")
+    log.flush()
+    log.append(1.0)
+    with pytest.raises(OSError, match="writing a log chunk failed.*chunk_000000"):
+        log.close()
+    assert log._writer is None  # its own writer process is closed all the same
 
 
 def test_config_roundtrip(tmp_path):

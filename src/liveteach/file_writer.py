@@ -22,13 +22,19 @@ liveteach). It reads frames from its stdin, writes each one with :func:`atomic_w
 in order, and answers each with a line on its stdout. The parent never blocks while the loop
 runs: frames go into the pipe without blocking, and whatever does not fit yet is written by
 :meth:`WriterProcess.pump`. On Linux the child is killed with the thread that created it, so a
-killed run leaves what a killed thread would have left (complete files only).
+killed run leaves what a killed thread would have left (complete files only); it ignores Ctrl-C
+(which reaches the whole process group), so that the parent's :meth:`WriterProcess.close` still
+has it for the last files. A file can be made to depend on the one before it
+(``after_previous``: an index written only if the file it lists was).
 
 This module imports only the standard library (``tests/test_layers.py`` checks it).
 """
 from __future__ import annotations
 
+import itertools
 import os
+import select
+import signal
 import struct
 import subprocess
 import sys
@@ -38,7 +44,8 @@ from pathlib import Path
 from typing import Callable
 
 _MAGIC = b"LTWF"
-_HEAD = struct.Struct("<4sII")  # magic, path length in bytes, number of buffers
+_HEAD = struct.Struct("<4sIII")  # magic, path length in bytes, number of buffers, flags
+_AFTER_PREVIOUS = 1  # flag: write only if the frame before it was written
 _PIPE_BYTES = 1 << 20  # asked of the kernel for the pipe to the child (Linux, F_SETPIPE_SZ)
 _F_SETPIPE_SZ = 1031
 
@@ -89,8 +96,9 @@ class WriterProcess:
     """
 
     def __init__(self):
+        # -I -S: no environment, no site-packages, not even this file's folder on the path
         self._proc = subprocess.Popen(
-            [sys.executable, "-E", "-s", "-S", str(Path(__file__).resolve()), str(os.getpid())],
+            [sys.executable, "-I", "-S", str(Path(__file__).resolve()), str(os.getpid())],
             stdin=subprocess.PIPE, stdout=subprocess.PIPE, close_fds=True)
         self._w = self._proc.stdin.fileno()
         self._r = self._proc.stdout.fileno()
@@ -108,18 +116,21 @@ class WriterProcess:
         self.pending = False
         self.outstanding = 0
 
-    def put(self, path, buffers, done: Callable[[str | None], None] | None = None) -> None:
-        """Queue ``buffers`` (bytes-like) to be written to ``path`` atomically.
+    def put(self, path, buffers, done: Callable[[str | None], None] | None = None,
+            after_previous: bool = False) -> None:
+        """Queue ``buffers`` (C-contiguous bytes-like) to be written to ``path`` atomically.
 
-        ``done(error)`` is called from :meth:`poll` or :meth:`close` once the child has
-        answered: ``error`` None when the file is written, else a message.
+        ``done(error)`` is called once the child has answered (from :meth:`poll`,
+        :meth:`wait` or :meth:`close`; at once if the child is already gone): ``error`` None
+        when the file is written, else a message. With ``after_previous`` the file is written
+        only if the frame put before it was (an index after the file it lists).
         """
         if self._proc is None:
             raise ValueError("this WriterProcess is closed")
         p = os.fsencode(os.fspath(path))
         views = [memoryview(b).cast("B") for b in buffers]
-        head = _HEAD.pack(_MAGIC, len(p), len(views)) + p + struct.pack(
-            f"<{len(views)}Q", *(v.nbytes for v in views))
+        head = _HEAD.pack(_MAGIC, len(p), len(views), _AFTER_PREVIOUS * bool(after_previous)) \
+            + p + struct.pack(f"<{len(views)}Q", *(v.nbytes for v in views))
         self._done.append(done)
         self.outstanding += 1
         if self._broken is not None:
@@ -135,7 +146,7 @@ class WriterProcess:
         out = self._out
         while out:
             try:
-                n = os.writev(self._w, list(out)[:64])
+                n = os.writev(self._w, list(itertools.islice(out, 64)))
             except BlockingIOError:
                 break
             except OSError as e:  # the child is gone
@@ -163,32 +174,37 @@ class WriterProcess:
             self._fail(f"the writer process is gone ({e})")
             return
         if not data:
-            self._fail(f"the writer process exited (code {self._proc.poll()})")
+            self._fail(self._exited())
             return
         self._take_answers(data)
 
     def wait(self) -> None:
-        """Block until every frame handed over is written and answered (the child stays)."""
+        """Block until every frame handed over is written and answered (the child stays).
+
+        Writes the rest of the frames and reads the answers in one loop, so that neither side
+        can block the other with a full pipe."""
         if self._proc is None:
             return
-        os.set_blocking(self._w, True)
-        try:
-            self.pump()
-        finally:
-            os.set_blocking(self._w, False)
-        os.set_blocking(self._r, True)
-        try:
-            while self.outstanding:
+        while self.outstanding:
+            want_write = [self._w] if self._out else []
+            try:
+                readable, writable, _ = select.select([self._r], want_write, [])
+            except (OSError, ValueError) as e:
+                self._fail(f"the writer process is gone ({e})")
+                break
+            if writable:
+                self.pump()
+            if readable:
                 try:
                     data = os.read(self._r, 65536)
+                except BlockingIOError:
+                    continue
                 except OSError:
                     data = b""
                 if not data:
-                    self._fail(f"the writer process exited (code {self._proc.poll()})")
+                    self._fail(self._exited())
                     break
                 self._take_answers(data)
-        finally:
-            os.set_blocking(self._r, False)
 
     def close(self) -> None:
         """Write everything queued, wait for the child's answers and for the child to exit."""
@@ -215,8 +231,22 @@ class WriterProcess:
         if done is not None:
             done(error)
 
+    def _exited(self) -> str:
+        code = self._proc.poll() if self._proc is not None else None
+        return "the writer process exited" + ("" if code is None else f" (code {code})")
+
     def _fail(self, why: str) -> None:
-        """The child cannot be reached: every frame not answered fails with ``why``."""
+        """The child cannot be reached: every frame not answered fails with ``why`` (answers
+        it wrote before it went are taken first)."""
+        if self._broken is None and self.outstanding:
+            while True:
+                try:
+                    data = os.read(self._r, 65536)
+                except OSError:
+                    break
+                if not data:
+                    break
+                self._take_answers(data)
         self._broken = why
         self._out.clear()
         self.pending = False
@@ -228,7 +258,6 @@ def _die_with_parent(parent: int) -> None:
     """Linux: be killed with the thread that started this process (prctl PR_SET_PDEATHSIG)."""
     try:
         import ctypes
-        import signal
         ctypes.CDLL(None, use_errno=True).prctl(1, int(signal.SIGKILL), 0, 0, 0)
     except (OSError, AttributeError, ImportError):  # elsewhere: stdin's end of file is the signal
         return
@@ -244,12 +273,16 @@ def _read_exactly(f, n: int) -> bytes | None:
 def _child(parent: int) -> int:
     """The child's loop: one frame, one atomic write, one answer, until stdin ends."""
     _die_with_parent(parent)
+    # a Ctrl-C in the terminal reaches the whole process group: the parent decides when to
+    # stop (its close() hands over the last files), not the child
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
     inp, out = sys.stdin.buffer, sys.stdout.buffer
+    previous_ok = True
     while True:
         head = _read_exactly(inp, _HEAD.size)
         if head is None:
             return 0
-        magic, n_path, n_buf = _HEAD.unpack(head)
+        magic, n_path, n_buf, flags = _HEAD.unpack(head)
         if magic != _MAGIC:
             out.write(b"bad frame from the parent process\n")
             out.flush()
@@ -264,12 +297,17 @@ def _child(parent: int) -> int:
             if b is None:  # the parent died in the middle of a frame: nothing half-written
                 return 0
             buffers.append(b)
-        try:
-            atomic_write_buffers(os.fsdecode(path), buffers)
-            answer = b"ok"
-        except Exception as e:  # noqa: BLE001 - reported to the parent, which raises it
-            answer = f"{os.fsdecode(path)}: {type(e).__name__}: {e}".replace("\n", " ").encode()
-        out.write(answer + b"\n")
+        name = os.fsdecode(path)
+        if flags & _AFTER_PREVIOUS and not previous_ok:
+            answer = f"{name}: not written, as the write before it failed"
+        else:
+            try:
+                atomic_write_buffers(name, buffers)
+                answer = "ok"
+            except Exception as e:  # noqa: BLE001 - reported to the parent, which raises it
+                answer = f"{name}: {type(e).__name__}: {e}"
+        previous_ok = answer == "ok"
+        out.write(answer.replace("\n", " ").encode("utf-8", "backslashreplace") + b"\n")
         out.flush()
 
 

@@ -137,6 +137,7 @@ class ModelHistory:
         self._clock = clock
         self._writer = writer
         self._write_error: str | None = None
+        self._write_failed = False  # with a writer: the files on disk stop at the failure
         self.records: dict[int, VersionRecord] = {}
         self.current_ids: dict[int, int] = {}
         self.events: list[dict] = []
@@ -169,22 +170,30 @@ class ModelHistory:
             if v not in self.records or self.records[v].axis != a:
                 raise SessionError(f"{path}: current version {v} of axis {a} is not in the history")
 
-    def _write(self) -> None:
+    def _write(self, after_previous: bool = False) -> None:
         doc = {"format": HISTORY_FORMAT, "format_version": FORMAT_VERSION,
                "current": {str(a): v for a, v in sorted(self.current_ids.items())},
                "versions": [asdict(self.records[i]) for i in sorted(self.records)],
                "events": self.events}
-        self._put(self.folder / "history.json", [lio.json_bytes(doc)])
+        self._put(self.folder / "history.json", [lio.json_bytes(doc)], after_previous)
 
-    def _put(self, path: Path, buffers: list) -> None:
+    def _put(self, path: Path, buffers: list, after_previous: bool = False) -> None:
         if self._writer is None:
             lio.atomic_write_buffers(path, buffers)
+        elif self._write_failed:
+            # after a failed write nothing more is written: the folder keeps the last history
+            # that lists only files on disk
+            if self._write_error is None:
+                self._write_error = f"{path}: not written, as an earlier write failed"
         else:
-            self._writer.put(path, buffers, self._written)
+            # after_previous: history.json only if the model file it lists was written
+            self._writer.put(path, buffers, self._written, after_previous=after_previous)
 
     def _written(self, error: str | None) -> None:
-        if error is not None and self._write_error is None:
-            self._write_error = error
+        if error is not None:
+            self._write_failed = True
+            if self._write_error is None:
+                self._write_error = error
 
     def raise_write_error(self) -> None:
         """With a ``writer``: raise ``OSError`` for the first write that failed so far."""
@@ -278,7 +287,7 @@ class ModelHistory:
                             None if t is None else float(t), str(note))
         self.records[vid] = rec
         self.current_ids[axis] = vid
-        self._write()
+        self._write(after_previous=True)  # the history lists the file once it is written
         return rec
 
     def revert(self, version_id) -> VersionRecord:
@@ -490,27 +499,31 @@ class SessionLog:
             self.flush()
 
     def flush(self) -> Path | None:
-        """Write the rows and events since the last flush as one chunk; returns its path."""
+        """Write the rows and events since the last flush as one chunk; returns its path. (An
+        earlier chunk's failed write is raised after this chunk is handed over.)"""
         self._last_flush = self._clock()
-        self._raise_pending()
         self._finish_encoding()
-        if self._n == 0 and not self._events:
-            return None
-        seq = self.seq
-        *_, item = self._encode_steps(seq, *self._take())
-        self._hand_on(item)
-        return item[0]
+        path = None
+        if self._n or self._events:
+            *_, item = self._encode_steps(self.seq, *self._take())
+            self._hand_on(item)
+            path = item[0]
+        self._raise_pending()
+        return path
 
     def close(self) -> None:
-        """Flush what is left (and wait for the writer process)."""
-        self.flush()
-        if self._writer is not None:
-            if self._owns_writer:
-                self._writer.close()
-            else:
-                self._writer.wait()
-            self._raise_pending()
-            self._writer = None
+        """Flush what is left (and wait for the writer process, closing it if it is the log's
+        own), then raise a failed write."""
+        try:
+            self.flush()
+        finally:
+            if self._writer is not None:
+                w, self._writer = self._writer, None
+                if self._owns_writer:
+                    w.close()
+                else:
+                    w.wait()
+        self._raise_pending()
 
     def __enter__(self):
         return self
@@ -643,10 +656,15 @@ class SessionRecorder:
     def __init__(self, folder, background: bool = False, flush_every: float = 1.0,
                  signals: Mapping[str, int] | None = None):
         self._writer = WriterProcess() if background else None
-        self.history = ModelHistory(folder, writer=self._writer)
-        self.log = SessionLog(folder, signals=signals, flush_every=flush_every,
-                              background=background, auto_flush=not background,
-                              writer=self._writer)
+        try:
+            self.history = ModelHistory(folder, writer=self._writer)
+            self.log = SessionLog(folder, signals=signals, flush_every=flush_every,
+                                  background=background, auto_flush=not background,
+                                  writer=self._writer)
+        except BaseException:
+            if self._writer is not None:
+                self._writer.close()
+            raise
         self._versions_pending: deque = deque()  # background: waiting for idle()
 
     def _add(self, model, axis, phase_range, n_points, alpha, t, note) -> None:

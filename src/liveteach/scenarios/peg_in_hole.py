@@ -663,9 +663,9 @@ def run_peg_in_hole(out_dir, *, blocked=(1,), cycles: int = 3, batch_size: int =
                        "faults": fault_cfg.describe() if fault_cfg.active else None,
                        "resumes": 0})
     recorder = SessionRecorder(out, background=realtime)
-    for i, mod in enumerate(models):
-        recorder.original(mod, i, note=f"original {AXES[i]}")
     try:
+        for i, mod in enumerate(models):
+            recorder.original(mod, i, note=f"original {AXES[i]}")
         log = supervise(models, period, cycles=cycles, blocked=blocked, cap_time=cap_t,
                         coupling=coupling, learning=True, batch_size=batch_size, alpha=alpha,
                         threshold=threshold, seed=seed, plan=plan, progress=bar,

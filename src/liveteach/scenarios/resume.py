@@ -90,8 +90,8 @@ def resume_session(session_dir, cycles: int = 2, progress: bool = True,
     n_before = len(history.versions())
     del history  # the recorder reopens it: one writer
     recorder = SessionRecorder(folder, background=realtime)
-    recorder.event("resume", 0.0, resume=n_resume, from_versions=start_ids, cycles=cycles)
     try:
+        recorder.event("resume", 0.0, resume=n_resume, from_versions=start_ids, cycles=cycles)
         log = supervise(models, period, cycles=cycles, blocked=blocked, cap_time=0.0,
                         coupling=bool(cfg["coupling"]), learning=True,
                         batch_size=int(cfg["batch_size"]), alpha=float(cfg["alpha"]),
