@@ -89,6 +89,34 @@ def asdict_(r):
     return asdict(r)
 
 
+def test_history_file_is_the_json_of_the_whole_history(tmp_path, model):
+    """history.json, rewritten at every change from each version's text encoded once, is byte
+    for byte what io.write_json makes of the whole history (any version, note, revert)."""
+    from dataclasses import asdict
+
+    from liveteach.io import json_bytes
+    from liveteach.session import FORMAT_VERSION, HISTORY_FORMAT
+
+    def expected(h):
+        return json_bytes({"format": HISTORY_FORMAT, "format_version": FORMAT_VERSION,
+                           "current": {str(a): v for a, v in sorted(h.current_ids.items())},
+                           "versions": [asdict(h.records[i]) for i in sorted(h.records)],
+                           "events": h.events})
+
+    h = ModelHistory(tmp_path, clock=Clock())
+    assert h._history_bytes() == expected(h)  # no version yet
+    h.add(model, 0, note="original x")
+    h.add(model, 1, note='a "quoted" note,\nover two lines, \u00e9')
+    h.add(model, 1, phase_range=(0.5, 1.5), n_points=200, alpha=10.0, t=2.5)
+    h.revert(1)
+    h.add(model, 1, phase_range=(-0.1, 0.2), n_points=7, alpha=None, t=None, note="@@")
+    assert (tmp_path / "history.json").read_bytes() == expected(h)
+    h2 = ModelHistory(tmp_path)  # read back; its first write encodes every record again
+    h2.revert(2)
+    assert (tmp_path / "history.json").read_bytes() == expected(h2)
+    assert [r.note for r in h2.versions()][1] == 'a "quoted" note,\nover two lines, \u00e9'
+
+
 def test_history_errors(tmp_path, model):
     with pytest.raises(SessionError, match="no history.json"):
         ModelHistory(tmp_path / "nothing", create=False)

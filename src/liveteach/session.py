@@ -71,6 +71,7 @@ FORMAT_VERSION = 1
 #: (handle mapped to slave coordinates), slave and agent reference positions (m), hand force (N)
 FIG4_SIGNALS = {"t": 1, "phase": 1, "gamma": 3, "master": 3, "slave": 3, "ref": 3, "hand": 3}
 _CHUNK = re.compile(r"^chunk_(\d{6,})\.npz$")
+_VERSIONS_SLOT = "@@liveteach: the versions go here@@"
 
 
 class SessionError(ValueError):
@@ -136,6 +137,7 @@ class ModelHistory:
         self.folder = Path(folder)
         self._clock = clock
         self._writer = writer
+        self._record_text: dict[int, str] = {}  # version id -> its JSON text in history.json
         self._write_error: str | None = None
         self._write_failed = False  # with a writer: the files on disk stop at the failure
         self.records: dict[int, VersionRecord] = {}
@@ -171,11 +173,28 @@ class ModelHistory:
                 raise SessionError(f"{path}: current version {v} of axis {a} is not in the history")
 
     def _write(self, after_previous: bool = False) -> None:
+        self._put(self.folder / "history.json", [self._history_bytes()], after_previous)
+
+    def _history_bytes(self) -> bytes:
+        """``history.json``, as ``io.write_json`` lays it out, with each version's text encoded
+        once: a real-time loop rewrites the file at every version, between two ticks, and
+        encoding every record again cost 3.5 ms at 100 versions and 33 ms at 1,000 (measured);
+        this way the encoding grows only by a copy of the text."""
+        parts = []
+        for i in sorted(self.records):
+            text = self._record_text.get(i)
+            if text is None:
+                text = "    " + json.dumps(asdict(self.records[i]), indent=2).replace(
+                    "\n", "\n    ")
+                self._record_text[i] = text
+            parts.append(text)
         doc = {"format": HISTORY_FORMAT, "format_version": FORMAT_VERSION,
                "current": {str(a): v for a, v in sorted(self.current_ids.items())},
-               "versions": [asdict(self.records[i]) for i in sorted(self.records)],
-               "events": self.events}
-        self._put(self.folder / "history.json", [lio.json_bytes(doc)], after_previous)
+               "versions": _VERSIONS_SLOT, "events": self.events}
+        versions = "[\n" + ",\n".join(parts) + "\n  ]" if parts else "[]"
+        # nothing before the slot can hold its text (keys come in this order, current is ints)
+        text = lio.json_bytes(doc).decode("utf-8").replace(json.dumps(_VERSIONS_SLOT), versions, 1)
+        return text.encode("utf-8")
 
     def _put(self, path: Path, buffers: list, after_previous: bool = False) -> None:
         if self._writer is None:
