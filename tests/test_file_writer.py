@@ -44,6 +44,18 @@ def test_frames_are_written_in_order_and_answered(tmp_path):
     w.close()  # twice is harmless
 
 
+def test_a_relative_path_is_the_callers(tmp_path, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    w = WriterProcess()
+    (tmp_path / "elsewhere").mkdir()
+    w.put("rel.bin", [b"here"])
+    monkeypatch.chdir(tmp_path / "elsewhere")
+    w.put("rel.bin", [b"there"])
+    w.close()
+    assert (tmp_path / "rel.bin").read_bytes() == b"here"
+    assert (tmp_path / "elsewhere" / "rel.bin").read_bytes() == b"there"
+
+
 @pytest.mark.skipif(not LINUX, reason="SIGSTOP of the child")
 def test_put_does_not_block_when_the_child_is_stalled(tmp_path):
     answers, done = _collect()

@@ -127,7 +127,7 @@ class WriterProcess:
         """
         if self._proc is None:
             raise ValueError("this WriterProcess is closed")
-        p = os.fsencode(os.fspath(path))
+        p = os.fsencode(os.path.abspath(path))  # the child's folder is the one at its start
         views = [memoryview(b).cast("B") for b in buffers]
         head = _HEAD.pack(_MAGIC, len(p), len(views), _AFTER_PREVIOUS * bool(after_previous)) \
             + p + struct.pack(f"<{len(views)}Q", *(v.nbytes for v in views))
