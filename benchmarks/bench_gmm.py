@@ -73,11 +73,15 @@ def partial_update_work(N: int, K: int, D: int) -> tuple[float, float]:
 
 def partial_rows(repeats: int) -> list[dict]:
     import liveteach as lt
+    from liveteach import partial_estep
     from liveteach.partial_estep import _pruned_e_moments
     from liveteach.quadratic import Design
     from sklearn.mixture import GaussianMixture
     rows = []
     gemm_rate, exp_rate = machine_rates()
+    kernels = partial_estep._kernels
+    path = (f"compiled kernels, {kernels.info()[1]}" if kernels is not None
+            else "numpy path (liveteach._kernels not built)")
     for D in (2, 4):
         X = demonstration(10.0, D=D)
         model = lt.GMM(15, periodic={0: TWO_PI}).fit(X)
@@ -94,6 +98,13 @@ def partial_rows(repeats: int) -> list[dict]:
                 model._gmr_cache.clear()
                 lt.partial_update(model, batch, alpha=10.0)
             t_ours = median_spread(ours, repeats, 5)
+            t_numpy = None
+            if kernels is not None:  # the same update without them, for who has no compiler
+                partial_estep._kernels = None
+                try:
+                    t_numpy = median_spread(ours, repeats, 5)
+                finally:
+                    partial_estep._kernels = kernels
             keep = _pruned_e_moments(model, Design(batch, model.periodic, centre_arc=True), 0,
                                      10.0)[0]
             kept = 15 if keep is None else len(keep)
@@ -111,9 +122,12 @@ def partial_rows(repeats: int) -> list[dict]:
                 flops, exps = partial_update_work(3000, K, D)
                 floors.append((flops, exps, (flops / gemm_rate + exps / exp_rate) * 1e3))
             (flops, exps, floor_ms), (_, _, floor_kept) = floors
+            numpy_note = f" (numpy path {t_numpy[0]:.3f} ms)" if t_numpy else ""
+            t_peer = median_spread(peer, repeats)
             rows.append(_row(f"partial_update N=3000 K=15 D={D}, batch over {label}", t_ours,
-                             "sklearn GaussianMixture one warm EM step", median_spread(peer, repeats),
-                             note=f"{kept} of 15 components reach the batch; floor {floor_ms:.3f} ms "
+                             "sklearn GaussianMixture one warm EM step", t_peer,
+                             note=f"{path}{numpy_note}; {kept} of 15 components reach the "
+                                  f"batch; floor {floor_ms:.3f} ms "
                                   f"for all 15 ({flops / 1e6:.2f} MFLOP at "
                                   f"{gemm_rate / 1e9:.0f} GFLOP/s + {exps / 1e3:.0f}k exp at "
                                   f"{exp_rate / 1e9:.2f} G/s), {floor_kept:.3f} ms for the "

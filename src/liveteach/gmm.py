@@ -183,14 +183,34 @@ class GMM:
         means are finite and factorises every covariance, so a matrix that is not positive
         definite still raises.
         """
+        m = self._empty_like()
+        same_priors = trusted and self._params is not None and priors is self._params[0]
+        m._set_params(priors, means, covariances, trusted=trusted,
+                      log_priors=self._log_priors if same_priors else None)
+        return m
+
+    def _new_factored(self, means, covariances, precisions, log_const) -> "GMM":
+        """A model with this model's settings and priors and new, already factorised, parameters.
+
+        For the compiled update (``partial._compiled_blend``), which has checked the means are
+        finite and factorised every covariance: fresh arrays, taken over as ``_new`` does
+        (periodic means wrapped, frozen), with ``precisions = inv(covariances)`` (K, D, D) and
+        ``log_const = log pi_k + log det(2 pi S_k)^(-1/2)`` (K,).
+        """
+        m = self._empty_like()
+        m._take_over(self._params[0], means, covariances)
+        m._precisions = precisions
+        m._log_priors = self._log_priors
+        m._log_const = log_const
+        m._gmr_cache = {}
+        return m
+
+    def _empty_like(self) -> "GMM":
         m = GMM.__new__(GMM)
         m.__dict__.update(n_components=self.n_components, periodic=dict(self.periodic),
                           reg_covar=self.reg_covar, tol=self.tol, max_iter=self.max_iter,
                           init=self.init, init_dim=self.init_dim, random_state=self.random_state,
                           n_iter_=0, converged_=False, n_samples_=self.n_samples_, _params=None)
-        same_priors = trusted and self._params is not None and priors is self._params[0]
-        m._set_params(priors, means, covariances, trusted=trusted,
-                      log_priors=self._log_priors if same_priors else None)
         return m
 
     def _set_params(self, priors, means, covariances, trusted: bool = False,

@@ -32,9 +32,13 @@ under a bound checked after the E-step, the points a component sees shifted by a
 corrected run by run, the exponentials are taken without a per-sample max when the column sums
 allow it, and the blend is computed from each component's weighted batch mean and covariance, a
 sum of positive semi-definite terms (no cancellation for batches far from the model) that is
-exactly symmetric. Measured against an exact log-domain computation with explicit wrapped
-differences (``tests/test_partial_fast.py``, ``tests/test_partial_pruned.py``, and a review's fuzz
-of 12,000 random models and batches against a long-double brute force): 4e-11 or better in each
+exactly symmetric. Where the compiled kernels are built (``_kernels.c``, optional), the E-step
+after the choice of components and the blend with the new model's factorisation run there, in
+two calls, to rounding the same numbers as the numpy path (``tests/test_kernels.py``) in about
+two thirds of the time (``benchmarks/results.md``). Measured against an exact log-domain
+computation with explicit wrapped differences (``tests/test_partial_fast.py``,
+``tests/test_partial_pruned.py``, and a review's fuzz of 12,000 random models and batches
+against a long-double brute force): 4e-11 or better in each
 component's own units at the seed's alpha = 10, far batches included. The scatter is formed about
 the batch frame's centre and loses about eps (|zbar - centre| / sd')^2, so at small alpha, where
 the update follows the batch alone, the covariance error grows: 4e-10 at alpha = 0.5, 3e-9 at
@@ -50,9 +54,10 @@ from typing import Sequence
 
 import numpy as np
 
-from .gaussian import cached_constant, check_finite_2d, symmetrize, wrap_values
+from . import partial_estep
+from .gaussian import LOG_2PI, cached_constant, check_finite_2d, symmetrize, wrap_values
 from .gmm import GMM, _check_in_dims
-from .partial_estep import _modified_e_moments, _modified_e_step, _pruned_e_moments
+from .partial_estep import _modified_e_moments, _modified_e_step
 from .quadratic import Design
 
 COVARIANCE_BLENDS = ("seed", "shifted")
@@ -145,8 +150,16 @@ def partial_update(model: GMM, X_batch, alpha: float = 10.0, in_dims: Sequence[i
     _check_in_dims(in_dims, model.n_dims)
     keep = None
     if len(in_dims) == 1 and set(model.periodic) <= set(in_dims):
-        design = Design(X, model.periodic, centre_arc=True)
-        keep, S0, T1, T2, m = _pruned_e_moments(model, design, in_dims[0], alpha)
+        kernels = partial_estep._kernels
+        design = Design(X, model.periodic, centre_arc=True, quadratic=kernels is None)
+        res = partial_estep._pruned_e_features(model, design, in_dims[0], alpha, kernels)
+        if res is None:  # the unpruned path (see partial_estep)
+            S0, T1, T2, m = partial_estep._modified_e_moments(model, design, in_dims, alpha)
+        elif kernels is not None and input_marginal == "update":
+            return _compiled_blend(model, *res, alpha, eps, covariance == "shifted", kernels)
+        else:
+            keep, G, m = res
+            S0, T1, T2 = design.frame_moments(G, ())
     elif len(model.periodic) <= 1 and set(model.periodic) <= set(in_dims):
         design = Design(X, model.periodic, centre_arc=True)
         S0, T1, T2, m = _modified_e_moments(model, design, in_dims, alpha)
@@ -217,6 +230,32 @@ def _blend(model: GMM, keep, S0, T1, T2, m, alpha: float, eps: float, covariance
     means = mu.copy()
     means[keep] += shift
     return means, cov
+
+
+def _compiled_blend(model: GMM, keep, G, m, alpha: float, eps: float, shifted: bool,
+                    kernels) -> GMM:
+    """``_blend`` and the new model's factorisation in one call of ``kernels.blend``.
+
+    Parameters as ``_blend``, with the feature sums G (K', F) of ``_pruned_e_features`` in place
+    of the frame moments. A mean that is not finite or a covariance that is not positive
+    definite goes through ``GMM._new``, which names it in its error.
+    """
+    K, D = model.n_components, model.n_dims
+    _, mu, old = model._params
+    mu, old = np.ascontiguousarray(mu), np.ascontiguousarray(old)  # (a model's own: views too)
+    if keep is None:
+        keep = cached_constant(("arange", K), lambda: np.arange(K, dtype=np.int64))
+    elif keep.dtype != np.int64:
+        keep = keep.astype(np.int64)
+    means, cov, prec = np.empty((K, D)), np.empty((K, D, D)), np.empty((K, D, D))
+    log_const = np.empty(K)
+    bad = kernels.blend(G, m, keep, len(keep), mu, old, K, D, alpha, eps, shifted, means, cov,
+                        prec, log_const)
+    if bad >= 0:
+        return model._new(model._params[0], means, cov, trusted=True)
+    log_const += model._log_priors
+    log_const -= 0.5 * D * LOG_2PI
+    return model._new_factored(means, cov, prec, log_const)
 
 
 def _eye(D: int) -> np.ndarray:

@@ -8,7 +8,9 @@ weighted moments, three ways:
 - ``_modified_e_moments``: their moments over every component, without forming the
   responsibilities (see its docstring);
 - ``_pruned_e_moments``: the same moments for the components the batch can reach, the default
-  for a model whose one input is its only periodic dimension (or with no periodic dimension).
+  for a model whose one input is its only periodic dimension (or with no periodic dimension);
+  ``_pruned_e_features`` its feature sums, which ``partial_update`` blends, with the E-step's
+  tail in ``_kernels.moments`` (``_kernel_moments``) where the compiled kernels are built.
 
 Pruning (``_pruned_e_moments``). A partial demonstration covers part of the phase, and a
 component far from it in phase has responsibilities there of e^-100 and less. With the batch's
@@ -53,6 +55,11 @@ import numpy as np
 from .gmm import GMM
 from .gaussian import LOG_2PI, cached_constant
 from .quadratic import Design, _pairs
+
+try:  # the compiled kernels (setup.py); without them, numpy does the same work
+    from . import _kernels
+except ImportError:
+    _kernels = None
 
 PRUNE_EPS = 1e-14
 # the ufuncs' reductions, without the ndarray-method wrappers (a microsecond each on a path of
@@ -207,27 +214,47 @@ def _modified_e_moments(model: GMM, design: Design, in_dims: tuple[int, ...], al
     return (*design.frame_moments(G, design.run_sums(c, masks, phi=Phi_z)), m)
 
 
+def _input_bounds(model: GMM, q: int):
+    """Per-model constants of the pruning bound for the one input q, cached on the model.
+
+    Returns a tuple
+
+    - log_norm (K,): ``log pi_k N(0; 0, S_k^qq)``; prec_in (K,): ``1 / S_k^qq``;
+      half_prec (K,): ``1 / (2 S_k^qq)``;
+    - lift (K,): ``log(1 + e^cpk_k)``, cpk_k the log peak of the conditional density;
+    - prec_sqrt (D,): ``sqrt(max_k (S_k^-1)_dd)``, for the Mahalanobis bound.
+    """
+    key = ("input bounds", q)
+    terms = model._gmr_cache.get(key)
+    if terms is None:
+        var = model._params[2][:, q, q]
+        prec_in = 1.0 / var
+        log_norm = model._log_priors - 0.5 * (np.log(var) + LOG_2PI)
+        # cpk_k = log N(x^O = its mean | x^I) at its peak = log_const_k - log_norm_k
+        lift = np.logaddexp(0.0, model._log_const - log_norm)
+        diag = np.diagonal(model._precisions, axis1=1, axis2=2)
+        terms = (log_norm, prec_in, 0.5 * prec_in, lift, np.sqrt(diag.max(axis=0)))
+        model._gmr_cache[key] = terms
+    return terms
+
+
 def _scalar_input_terms(model: GMM, q: int):
-    """Per-model constants of ``_pruned_e_moments`` for the one input q, cached on the model.
+    """Per-model constants of the numpy E-step for the one input q, cached on the model.
 
     The same stacked terms as ``_stacked_terms(model, (q,))``, computed directly from the
-    input variances, and the constants of the pruning bound. Returns a tuple
+    input variances, and those of ``_input_bounds``. Returns a tuple
 
     - P2 (2K, D, D): precisions of the joint Gaussians, then of the input marginals embedded in
       D x D (only entry (q, q) non-zero);
     - const (2K,): ``log pi_k + log det(2 pi S)^(-1/2)`` of each;
     - Wq (2K, F): the quadratic-feature columns of the coefficients (the rest is per batch);
-    - log_norm (K,): ``log pi_k N(0; 0, S_k^qq)``; half_prec (K,): ``1 / (2 S_k^qq)``;
-    - lift (K,): ``log(1 + e^cpk_k)``, cpk_k the log peak of the conditional density;
-    - prec_sqrt (D,): ``sqrt(max_k (S_k^-1)_dd)``, for the Mahalanobis bound.
+    - log_norm, half_prec, lift, prec_sqrt: as ``_input_bounds``.
     """
     key = ("pruned_e_step", q)
     terms = model._gmr_cache.get(key)
     if terms is None:
         K, D = model.n_components, model.n_dims
-        var = model._params[2][:, q, q]
-        prec_in = 1.0 / var
-        log_norm = model._log_priors - 0.5 * (np.log(var) + LOG_2PI)
+        log_norm, prec_in, half_prec, lift, prec_sqrt = _input_bounds(model, q)
         P2 = np.zeros((2 * K, D, D))
         P2[:K] = model._precisions
         P2[K:, q, q] = prec_in
@@ -235,10 +262,7 @@ def _scalar_input_terms(model: GMM, q: int):
         _, (iu0, iu1), factor, _ = _pairs(D)
         Wq = np.zeros((2 * K, 1 + D + len(iu0)))
         Wq[:, 1 + D:] = P2[:, iu0, iu1] * factor
-        # cpk_k = log N(x^O = its mean | x^I) at its peak = log_const_k - log_norm_k
-        lift = np.logaddexp(0.0, model._log_const - log_norm)
-        diag = np.diagonal(model._precisions, axis1=1, axis2=2)
-        terms = (P2, const, Wq, log_norm, 0.5 * prec_in, lift, np.sqrt(diag.max(axis=0)))
+        terms = (P2, const, Wq, log_norm, half_prec, lift, prec_sqrt)
         model._gmr_cache[key] = terms
     return terms
 
@@ -248,23 +272,48 @@ def _pruned_e_moments(model: GMM, design: Design, q: int, alpha: float):
 
     For a model whose periodic dimensions (at most one) are all the input ``q``, on a design
     built with ``centre_arc=True``. Same numbers as ``_modified_e_moments`` for the components
-    kept (to rounding and to ``PRUNE_EPS``, see the module docstring): the exps ``E`` (2K', N)
-    of the joint and the input terms, added into ``c`` (K', N), then ``G = (c / Z) @ Phi^T``.
+    kept (to rounding and to ``PRUNE_EPS``, see the module docstring); ``_modified_e_moments``
+    itself when the pruning's check fails.
 
     Returns
     -------
     keep : array of int (K',), the components kept, or None for all
     S0 (K',), T1 (K', D), T2 (K', D, D), m (K', D) local means of the kept components
     """
+    res = _pruned_e_features(model, design, q, alpha)
+    if res is None:
+        S0, T1, T2, m = _modified_e_moments(model, design, (q,), alpha)
+        return None, S0, T1, T2, m
+    keep, G, mk = res
+    S0, S1, S2 = design.frame_moments(G, ())
+    return keep, S0, S1, S2, mk
+
+
+def _pruned_e_features(model: GMM, design: Design, q: int, alpha: float, kernels=None):
+    """The pruned E-step's feature sums: ``G = (c / Z) @ Phi^T`` over the kept components.
+
+    ``c`` (K', N) is the sum of the exps of the joint and the input terms, each component seeing
+    the points shifted into its period. Done by ``_kernels.moments`` in one pass when given
+    ``kernels``, else as numpy products and ufuncs on (2K', N) arrays.
+
+    Returns
+    -------
+    (keep, G, m), or None when the batch needs the unpruned path (alpha below 1e-100, or the
+    check of the choice of components failed):
+
+    keep : array of int (K',), the components kept, or None for all
+    G : array (K', F), feature sums of the points as each component sees them
+    m : array (K', D), local means of the kept components
+    """
     if alpha < 1e-100:
         # alpha = 0 (or as good as): a component with no responsibility would move to the mean
         # of the batch weighted by its clipped terms; the unpruned path shifts each column
-        S0, T1, T2, m = _modified_e_moments(model, design, (q,), alpha)
-        return None, S0, T1, T2, m
+        return None
     K, N, D = model.n_components, design.n, design.d
-    P2, const, Wq, log_norm, half_prec, lift, prec_sqrt = _scalar_input_terms(model, q)
+    log_norm, prec_in, half_prec, lift, prec_sqrt = _input_bounds(model, q)
     m = design.local_means(model._params[1])
-    Phi = design.Phi
+    # the kernel forms the quadratic features itself
+    Phi = design.Phi if kernels is None else design.linear_features
     z = Phi[1 + q]
     P = design.periodic.get(q)
     sorted_q = design.sorted_dim == q
@@ -319,6 +368,10 @@ def _pruned_e_moments(model: GMM, design: Design, q: int, alpha: float):
     runs = []
     if periodic_runs and _any(run_cand):
         runs = _shifted_runs(mq, z, P, np.flatnonzero(run_cand).tolist())
+    if kernels is not None:
+        return _kernel_moments(kernels, model, design, q, m, keep, runs, prec_in, log_norm,
+                               u_left, log_tau)
+    P2, const, Wq = _scalar_input_terms(model, q)[:3]
     if keep is None:
         Kk, rows = K, slice(None)
         mk2 = np.concatenate([m, m])
@@ -357,8 +410,7 @@ def _pruned_e_moments(model: GMM, design: Design, q: int, alpha: float):
     Z = _ones(Kk) @ c
     z_min, z_max = float(_min(Z)), float(_max(Z))
     if not (z_min > 1e-20 and z_max < 1e200) or u_left >= math.log(z_min) + log_tau:
-        S0, T1, T2, m = _modified_e_moments(model, design, (q,), alpha)
-        return None, S0, T1, T2, m
+        return None
     # h = c / Z: the division goes to the smaller of c (K', N) and Phi (F, N)
     if Kk <= len(Phi):  # (in place: no new array when they are the same size)
         c *= 1.0 / Z
@@ -374,8 +426,41 @@ def _pruned_e_moments(model: GMM, design: Design, q: int, alpha: float):
         Phiz1 = Phi_z[:1 + D]
         for k, sh, sl in runs:
             G[k] += _shift_matrix(D, q, sh) @ (Phiz1[:, sl] @ c[k, sl])
-    S0, S1, S2 = design.frame_moments(G, ())
-    return keep, S0, S1, S2, mk
+    return keep, G, mk
+
+
+def _kernel_moments(kernels, model: GMM, design: Design, q: int, m, keep, runs, prec_in,
+                    log_norm, u_left: float, log_tau: float):
+    """The tail of ``_pruned_e_features`` in one call of ``kernels.moments``, which forms the
+    coefficients of the kept components' log-terms, the quadratic features and the runs'
+    corrections itself (see ``_kernels.c``); the same returns."""
+    K = model.n_components
+    if keep is None:
+        keep = _arange(K)
+        mk = m
+    else:
+        if len(keep) == 0:  # (Z = 0: the check fails)
+            return None
+        mk = m[keep]
+        if keep.dtype != np.int64:
+            keep = keep.astype(np.int64)
+    Kk = len(keep)
+    if runs:
+        lohi = np.zeros((Kk, 2), dtype=np.int64)
+        shift = np.zeros(Kk)
+        for k, sh, sl in runs:
+            lohi[k] = sl.start, sl.stop
+            shift[k] = sh
+    else:
+        lohi, shift = _no_runs(Kk)
+    G = np.empty((Kk, design.n_features))
+    c = np.ascontiguousarray  # (a model's own arrays can be views)
+    z_min, z_max = kernels.moments(c(model._precisions), c(model._log_const), c(log_norm),
+                                   c(prec_in), m, keep, design.linear_features, K, design.d, q,
+                                   design.n, lohi, shift, G)
+    if not (z_min > 1e-20 and z_max < 1e200) or u_left >= math.log(z_min) + log_tau:
+        return None
+    return (None if Kk == K else keep), G, mk
 
 
 def _shifted_runs(mq, z, P, cand):
@@ -422,6 +507,22 @@ def _shift_delta(P2, Lm, s2, p: int) -> np.ndarray:
     np.multiply(P2[:, :, p], -s2[:, None], out=delta[:, 1:])
     delta[:, 0] = s2 * (Lm[:, p] - 0.5 * s2 * P2[:, p, p])
     return delta
+
+
+@functools.lru_cache(maxsize=None)
+def _square_row(D: int, q: int) -> int:
+    """The feature row of z_q^2 (see ``quadratic._pairs``)."""
+    return int(_pairs(D)[3][q * D + q])
+
+
+def _no_runs(K: int):
+    """The kernel's run arguments for no runs: bounds (K, 2) and shifts (K,)."""
+    return (cached_constant(("no run bounds", K), lambda: np.zeros((K, 2), dtype=np.int64)),
+            cached_constant(("no run shifts", K), lambda: np.zeros(K)))
+
+
+def _arange(K: int) -> np.ndarray:
+    return cached_constant(("arange", K), lambda: np.arange(K, dtype=np.int64))
 
 
 def _ones(n: int) -> np.ndarray:

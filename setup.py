@@ -1,0 +1,10 @@
+"""Build of the optional compiled kernels (``liveteach._kernels``); everything else is in
+pyproject.toml. Without a C compiler the build goes on and the numpy path is used."""
+import sys
+
+from setuptools import Extension, setup
+
+args = [] if sys.platform == "win32" else ["-O3", "-Wno-psabi"]
+setup(ext_modules=[Extension("liveteach._kernels", ["src/liveteach/_kernels.c"],
+                             extra_compile_args=args, depends=["src/liveteach/_kernels_impl.h"],
+                             optional=True)])
