@@ -154,12 +154,12 @@ def test_runs_shifted_by_a_period_go_through_the_kernel(models, monkeypatch):
 @needs_kernels
 @settings(max_examples=40, deadline=None,
           suppress_health_check=[HealthCheck.function_scoped_fixture])
-@given(lo=st.floats(0.0, TWO_PI), width=st.floats(0.01, TWO_PI), offset=st.floats(-0.05, 0.05),
-       alpha=st.sampled_from([1e-3, 0.5, 10.0, 1e4]), n=st.integers(1, 400),
-       seed=st.integers(0, 3))
-def test_compiled_update_matches_numpy_on_any_arc(models, monkeypatch, lo, width, offset, alpha,
-                                                  n, seed):
-    model = models[2]
+@given(D=st.sampled_from([2, 4]), lo=st.floats(0.0, TWO_PI), width=st.floats(0.01, TWO_PI),
+       offset=st.floats(-0.05, 0.05), alpha=st.sampled_from([1e-3, 0.5, 10.0, 1e4]),
+       n=st.integers(1, 400), seed=st.integers(0, 3))
+def test_compiled_update_matches_numpy_on_any_arc(models, monkeypatch, D, lo, width, offset,
+                                                  alpha, n, seed):
+    model = models[D]
     X = _batch(model, lo, lo + width, n=n, offset=offset, seed=seed)
     fast = lt.partial_update(model, X, alpha=alpha)
     ref = _numpy_update(model, X, monkeypatch, alpha=alpha)

@@ -316,7 +316,8 @@ static PyObject *py_moments(PyObject *self, PyObject *args)
     nq += 1;
     /* the vectors (64-byte aligned, for up to 8 doubles), then W and delta */
     Py_ssize_t nvec = 8 * (2 * F + 2 * Kk + Kk * F + Kk * (1 + D));
-    work = aligned_alloc(64, sizeof(double) * (nvec + 2 * Kk * F + 2 * Kk * (1 + D) + 8));
+    Py_ssize_t ndouble = nvec + 2 * Kk * F + 2 * Kk * (1 + D);
+    work = aligned_alloc(64, sizeof(double) * 8 * ((ndouble + 7) / 8)); /* (a multiple of 64) */
     if (work == NULL) {
         PyErr_NoMemory();
         goto done;
