@@ -34,26 +34,33 @@ def _arc_frame(v: np.ndarray, P: float):
     """Centre ``v`` (one periodic row, modified in place) on the shortest arc holding its values.
 
     The arc is the complement of the largest gap between circularly consecutive values; its
-    centre c is returned. When the values come sorted within ``[0, P)`` (a recorded batch), ``v``
-    is also replaced by the wrapped differences ``v - c`` in ``[-P/2, P/2)`` and the permutation
-    that sorts them is returned (empty when they are sorted already). Otherwise ``v`` is left
+    centre c is returned. When the values come sorted within ``[0, P)``, or sorted but for one
+    wrap from the end of the period to its start (a recorded batch, across phase 0 or not),
+    ``v`` is also replaced by the wrapped differences ``v - c`` in ``[-P/2, P/2)`` and the
+    permutation that sorts them is returned (empty when they are sorted already), with its start
+    when it is a rotation, ``r_[arange(start, N), arange(start)]``. Otherwise ``v`` is left
     alone and the order is None.
 
     Returns
     -------
     c : float, in [0, P)
     order : array of int, or None
+    start : int, or None when the order is not a rotation
     """
     N = len(v)
     gaps = v[1:] - v[:-1]
-    is_sorted = N == 1 or bool(np.minimum.reduce(gaps) >= 0.0)
-    if is_sorted and v[0] >= 0.0 and v[-1] < P:
-        s = v
-    else:
+    rot = _rotation_start(v, gaps)  # v[rot:], v[:rot] is sorted, or None
+    if rot is not None and not (v[rot] >= 0.0 and v[rot - 1] < P):
+        rot = None  # (v[rot] the smallest value, v[rot - 1] the largest)
+    if rot is None:
         s = np.sort(v - P * np.floor(v / P))
         s[s >= P] -= P
-        is_sorted = False
         gaps = s[1:] - s[:-1]
+    elif rot:
+        s = np.concatenate((v[rot:], v[:rot]))
+        gaps = s[1:] - s[:-1]
+    else:
+        s = v
     if N == 1:
         c = float(s[0])
         g = -1
@@ -66,19 +73,34 @@ def _arc_frame(v: np.ndarray, P: float):
         else:  # the arc runs from s[g + 1] over P to s[g]
             c = 0.5 * (float(s[g + 1]) + float(s[g]) + P)
             c = c - P if c >= P else c
-    if not is_sorted:
-        return c, None
+    if rot is None:
+        return c, None, None
     v -= c
-    if g < 0:  # the arc lies within [0, P): v - c is within half a period, sorted
-        return c, np.empty(0, dtype=int)
-    v -= P * np.floor(v / P + 0.5)
-    # v[:g + 1] and v[g + 1:] are each sorted; one of them moved by a period
-    if bool(np.all(v[1:] >= v[:-1])):
-        return c, np.empty(0, dtype=int)
-    order = np.r_[np.arange(g + 1, N), np.arange(g + 1)]
-    if not bool(np.all(v[order[1:]] >= v[order[:-1]])):
-        order = np.argsort(v, kind="stable")
-    return c, order
+    if g < 0:  # the arc lies within [0, P): v - c is within half a period, sorted as v is
+        start = rot
+    else:
+        v -= P * np.floor(v / P + 0.5)
+        # the sorted values v - c, once wrapped, are sorted but for a rotation (the values
+        # moved by a period): the order sorting them, found on slices, without a sort
+        start = _rotation_start(v, v[1:] - v[:-1])
+    if start is None:
+        return c, np.argsort(v, kind="stable"), None
+    if start == 0:
+        return c, np.empty(0, dtype=int), None
+    return c, np.concatenate((np.arange(start, N), np.arange(start))), start
+
+
+def _rotation_start(v: np.ndarray, gaps: np.ndarray):
+    """The start r such that ``v[r:], v[:r]`` is sorted (0: v is), or None; ``gaps`` the
+    differences of consecutive values."""
+    if len(v) < 2 or float(np.minimum.reduce(gaps)) >= 0.0:
+        return 0
+    desc = np.flatnonzero(gaps < 0.0)
+    if len(desc) == 0:
+        return 0
+    if len(desc) == 1 and v[-1] <= v[0]:
+        return int(desc[0]) + 1
+    return None
 
 
 @functools.lru_cache(maxsize=None)
@@ -148,10 +170,11 @@ class Design:
         self.order = None
         self.sorted_dim = None
         wrapped = set()
+        rotation = None
         for dim, P in self.periodic.items():
             centre[dim] = 0.5 * P
             if centre_arc and len(self.periodic) == 1 and N:
-                centre[dim], order = _arc_frame(ZT[dim], P)
+                centre[dim], order, rotation = _arc_frame(ZT[dim], P)
                 if order is not None:  # data sorted along the period: centred and sorted here
                     wrapped.add(dim)
                     self.sorted_dim = dim
@@ -170,7 +193,11 @@ class Design:
             if dim not in wrapped:
                 # into [-P/2, P/2): the wrapped data, relative to the centre of the period
                 ZT[dim] -= P * np.floor(ZT[dim] / P + 0.5)
-        if self.order is not None:
+        if rotation is not None:  # two slice copies (a gather is ten times slower)
+            head = ZT[:, :rotation].copy()
+            ZT[:, :N - rotation] = ZT[:, rotation:]  # (numpy copies overlapping slices right)
+            ZT[:, N - rotation:] = head
+        elif self.order is not None:
             ZT[...] = ZT[:, self.order]
         # With one periodic dimension the rows are sorted along it, so that the points a
         # component sees shifted by +-P form one contiguous run (see shift_masks). ``order`` is

@@ -1,0 +1,49 @@
+"""The centred design of a partial update's batch (``quadratic.Design(centre_arc=True)``): framed
+on the shortest arc holding the phases and sorted along it, by slices for a recorded batch
+(sorted, or sorted but for wraps at 2 pi), against a plain wrap and stable sort."""
+import numpy as np
+from hypothesis import given, settings, strategies as st
+
+from liveteach.quadratic import Design
+
+TWO_PI = 2 * np.pi
+
+
+def _reference(X, c):
+    """The phases wrapped about c into [-pi, pi), and the stable order that sorts them."""
+    z = X[:, 0] - c
+    z -= TWO_PI * np.floor(z / TWO_PI + 0.5)
+    return z, np.argsort(z, kind="stable")
+
+
+@settings(max_examples=150, deadline=None)
+@given(start=st.floats(0.0, TWO_PI), width=st.floats(0.0, TWO_PI * 0.999),
+       n=st.integers(1, 300), roll=st.integers(0, 299), seed=st.integers(0, 5),
+       quadratic=st.booleans())
+def test_recorded_batch_is_framed_and_sorted(start, width, n, roll, seed, quadratic):
+    rng = np.random.default_rng(seed)
+    s = np.sort(rng.uniform(start, start + width, n)) % TWO_PI  # a recording, across 0 or not
+    s = np.roll(s, roll % n)  # one that starts anywhere in the arc
+    X = np.c_[s, rng.standard_normal(n)]
+    d = Design(X, {0: TWO_PI}, centre_arc=True, quadratic=quadratic)
+    c = d.centre[0]
+    z, order = _reference(X, c)
+    assert d.sorted_dim == 0
+    np.testing.assert_array_equal(d.Z[:, 0], z[order])  # (equal phases in any order)
+    # the frame's order maps back to the rows of X, each row whole
+    np.testing.assert_array_equal(d.unsort(d.Z.T), np.c_[z, X[:, 1] - d.centre[1]].T)
+    # centred on the shortest arc: no wider than the arc the phases came from
+    assert float(z.max() - z.min()) <= width + 1e-9
+    # the quadratic rows, formed now or when first read, are the products of the linear ones
+    np.testing.assert_array_equal(d.Phi[1 + 2], d.Z[:, 0] * d.Z[:, 0])
+    np.testing.assert_array_equal(d.linear_features, d.Phi[:3])
+
+
+def test_unsorted_batch_falls_back_to_a_sort():
+    rng = np.random.default_rng(0)
+    s = rng.uniform(1.0, 2.0, 200)  # not a recording: shuffled phases
+    X = np.c_[s, s ** 2]
+    d = Design(X, {0: TWO_PI}, centre_arc=True)
+    z, order = _reference(X, d.centre[0])
+    np.testing.assert_array_equal(d.Z[:, 0], z[order])
+    assert abs(d.centre[0] - 0.5 * (s.min() + s.max())) < 1e-12
