@@ -4,7 +4,8 @@ import sys
 
 from setuptools import Extension, setup
 
-args = [] if sys.platform == "win32" else ["-O3", "-Wno-psabi"]
+# (-fno-fast-math last: the kernels need IEEE arithmetic whatever CFLAGS say)
+args = [] if sys.platform == "win32" else ["-O3", "-Wno-psabi", "-fno-fast-math"]
 setup(ext_modules=[Extension("liveteach._kernels", ["src/liveteach/_kernels.c"],
                              extra_compile_args=args, depends=["src/liveteach/_kernels_impl.h"],
                              optional=True)])

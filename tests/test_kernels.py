@@ -253,3 +253,17 @@ def test_moments_rejects_buffers_of_the_wrong_size():
     bad[6] = np.zeros((N, 1 + D)).T  # not C-contiguous
     with pytest.raises((ValueError, BufferError)):
         kernels.moments(*bad)
+
+
+def test_a_model_of_sixteen_dimensions_takes_the_numpy_path(monkeypatch):
+    """The kernels hold up to 15 dimensions; past that partial_update uses numpy, and says so by
+    working (a review found it raising)."""
+    rng = np.random.default_rng(0)
+    s = np.sort(rng.uniform(0, TWO_PI, 2000))
+    X = np.column_stack([s] + [np.sin(s + j) + 0.01 * rng.standard_normal(2000)
+                               for j in range(15)])
+    model = lt.GMM(6, periodic={0: TWO_PI}).fit(X)
+    batch = X[(s > 1.0) & (s < 2.0)]
+    new = lt.partial_update(model, batch, alpha=10.0)
+    ref = _numpy_update(model, batch, monkeypatch, alpha=10.0)
+    np.testing.assert_array_equal(new.means, ref.means)

@@ -20,6 +20,12 @@
  * to rounding (tests/test_kernels.py). The kernels take plain buffers (no numpy headers) and
  * release the GIL while they compute, so the control loop's thread runs meanwhile.
  */
+#ifdef __FAST_MATH__
+/* exp2's rounding by (x + 1.5 2^52) - 1.5 2^52 and the isfinite checks need IEEE arithmetic:
+ * -ffast-math folds the one and drops the others (then setup.py's optional build fails, and the
+ * numpy path is used) */
+#error "liveteach._kernels must be built without -ffast-math"
+#endif
 #define PY_SSIZE_T_CLEAN
 #include <Python.h>
 #include <math.h>

@@ -185,7 +185,7 @@ TARGET static void SFX(moments)(const double *restrict W, const double *restrict
     for (Py_ssize_t k = 0; k < K; k++) {
         if (lohi[2 * k] >= lohi[2 * k + 1])
             continue;
-        double g[64], s = shift[k];
+        double g[64] = {0}, s = shift[k];
         for (Py_ssize_t f = 0; f < D1; f++) {
             double t = 0.0;
             for (int b = 0; b < BLOCK; b++)

@@ -35,7 +35,7 @@ sum of positive semi-definite terms (no cancellation for batches far from the mo
 exactly symmetric. Where the compiled kernels are built (``_kernels.c``, optional), the E-step
 after the choice of components and the blend with the new model's factorisation run there, in
 two calls, to rounding the same numbers as the numpy path (``tests/test_kernels.py``) in about
-two thirds of the time (``benchmarks/results.md``). Measured against an exact log-domain
+half the time (``benchmarks/results.md``). Measured against an exact log-domain
 computation with explicit wrapped differences (``tests/test_partial_fast.py``,
 ``tests/test_partial_pruned.py``, and a review's fuzz of 12,000 random models and batches
 against a long-double brute force): 4e-11 or better in each
@@ -61,6 +61,7 @@ from .partial_estep import _modified_e_moments, _modified_e_step
 from .quadratic import Design
 
 COVARIANCE_BLENDS = ("seed", "shifted")
+_KERNEL_MAX_DIMS = 15  # as _kernels.c checks
 INPUT_MARGINALS = ("update", "keep")
 
 
@@ -150,7 +151,8 @@ def partial_update(model: GMM, X_batch, alpha: float = 10.0, in_dims: Sequence[i
     _check_in_dims(in_dims, model.n_dims)
     keep = None
     if len(in_dims) == 1 and set(model.periodic) <= set(in_dims):
-        kernels = partial_estep._kernels
+        # (the kernels' small arrays are on the stack: up to 15 dimensions)
+        kernels = partial_estep._kernels if model.n_dims <= _KERNEL_MAX_DIMS else None
         design = Design(X, model.periodic, centre_arc=True, quadratic=kernels is None)
         res = partial_estep._pruned_e_features(model, design, in_dims[0], alpha, kernels)
         if res is None:  # the unpruned path (see partial_estep)

@@ -98,7 +98,7 @@ def _rotation_start(v: np.ndarray, gaps: np.ndarray):
     desc = np.flatnonzero(gaps < 0.0)
     if len(desc) == 0:
         return 0
-    if len(desc) == 1 and v[-1] <= v[0]:
+    if len(desc) == 1 and v[-1] < v[0]:  # (equal ends: argsort, stable for the ties)
         return int(desc[0]) + 1
     return None
 
