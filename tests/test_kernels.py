@@ -238,9 +238,13 @@ def test_moments_rejects_buffers_of_the_wrong_size():
     zeros = np.zeros(K)
     args = [prec, zeros, zeros, np.ones(K), np.zeros((K, D)), np.arange(K, dtype=np.int64),
             np.zeros((1 + D, N)), K, D, q, N, np.zeros((K, 2), dtype=np.int64), np.zeros(K),
-            np.empty((K, F))]
+            np.zeros(K), 1e-20, np.empty((K, F))]
     # z = 0 and the means at 0: every log-term is its constant, 0, so Z = K (2^0 + 2^0)
     assert kernels.moments(*args) == (4.0, 4.0)
+    bad = list(args)
+    bad[13] = np.zeros(K - 1)
+    with pytest.raises(ValueError, match=r"moments lift \(K,\)"):
+        kernels.moments(*bad)
     bad = list(args)
     bad[6] = np.zeros((F, N))
     with pytest.raises(ValueError, match=r"moments Phi \(1 \+ D, N\)"):

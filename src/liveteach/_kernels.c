@@ -12,7 +12,9 @@
  *              e_r(n)  = sum_f W[r, f] Phi[f, n] (+ a run's shift correction, see below)
  *              c_k(n)  = 2^max(e_k(n), -1000) + 2^max(e_{K+k}(n), -1000)
  *              G[k, f] = sum_n c_k(n) / Z(n) Phi[f, n],   Z(n) = sum_k c_k(n)
- *          returning the smallest and largest Z(n) for the caller's checks;
+ *          returning the smallest and largest Z(n) for the caller's checks; a component
+ *          whose bound on c_k is below tau Z on a whole vector of points is left out there
+ *          (the pruning of partial_estep, point by point);
  * blend    the seed's M-step from those feature sums (partial._blend), then the new model's
  *          Cholesky factors, precisions and log-determinants.
  *
@@ -32,6 +34,9 @@
 #include <stdint.h>
 #include <stdlib.h>
 #include <string.h>
+#if defined(__GNUC__) && !defined(__clang__) && defined(__x86_64__)
+#include <immintrin.h>
+#endif
 
 /* The vector kernels, once per instruction set (see _kernels_impl.h), and the set this CPU
  * runs, chosen when the module is imported. */
@@ -63,7 +68,8 @@
 
 typedef void (*moments_fn)(const double *, const double *, Py_ssize_t, Py_ssize_t, Py_ssize_t,
                            Py_ssize_t, Py_ssize_t, const int64_t *, const double *,
-                           const double *, double *, double *, double *);
+                           const double *, const double *, double, double *, double *,
+                           double *);
 typedef void (*exp2_fn)(const double *, double *, Py_ssize_t);
 static moments_fn moments = moments_base;
 static exp2_fn exp2_array = exp2_array_base;
@@ -160,6 +166,8 @@ static Py_ssize_t blend(const double *G, const double *m, const int64_t *keep, P
         Py_ssize_t k = keep[i];
         const double *g = G + i * F, *Sk = S + k * DD;
         double S0 = g[0], denom = S0 + alpha, w = S0 / denom, rr = alpha / denom;
+        if (!(S0 > 0.0))
+            continue; /* left out of every block of the E-step (w = 0): as the unkept */
         double *C = cov + k * DD;
         for (Py_ssize_t a = 0; a < D; a++) {
             zbar[a] = g[1 + a] / S0;
@@ -241,7 +249,7 @@ static int check_len(Py_buffer *b, Py_ssize_t n, Py_ssize_t item, const char *wh
 static void coefficients(const double *prec, const double *log_const, const double *log_norm,
                          const double *prec_in, const double *m, const int64_t *keep,
                          Py_ssize_t Kk, Py_ssize_t D, Py_ssize_t q, const double *shift,
-                         double *W, double *delta)
+                         const double *lift_log, double *W, double *delta, double *lift)
 {
     const Py_ssize_t F = 1 + D + D * (D + 1) / 2, D1 = 1 + D;
     double Lm[16];
@@ -279,16 +287,18 @@ static void coefficients(const double *prec, const double *log_const, const doub
         }
         dm[0] = s * (pq * mq - 0.5 * s * pq) * LOG2E;
         dm[1 + q] = pq * -s * LOG2E;
+        lift[i] = exp(lift_log[k]); /* c_k <= (its input term) lift_k (inf: never left out) */
     }
 }
 
 static PyObject *py_moments(PyObject *self, PyObject *args)
 {
     (void)self;
-    Py_buffer prec, lc, ln, pin, m, keep, Phi, lohi, shift, G;
+    Py_buffer prec, lc, ln, pin, m, keep, Phi, lohi, shift, lift, G;
     Py_ssize_t K, D, q, N;
-    if (!PyArg_ParseTuple(args, "y*y*y*y*y*y*y*nnnny*y*w*", &prec, &lc, &ln, &pin, &m, &keep,
-                          &Phi, &K, &D, &q, &N, &lohi, &shift, &G))
+    double tau;
+    if (!PyArg_ParseTuple(args, "y*y*y*y*y*y*y*nnnny*y*y*dw*", &prec, &lc, &ln, &pin, &m, &keep,
+                          &Phi, &K, &D, &q, &N, &lohi, &shift, &lift, &tau, &G))
         return NULL;
     PyObject *out = NULL;
     double *work = NULL;
@@ -307,6 +317,7 @@ static PyObject *py_moments(PyObject *self, PyObject *args)
             || !check_len(&Phi, (1 + D) * N, 8, "moments Phi (1 + D, N)")
             || !check_len(&lohi, 2 * Kk, 8, "moments runs (K', 2)")
             || !check_len(&shift, Kk, 8, "moments shift (K',)")
+            || !check_len(&lift, K, 8, "moments lift (K,)")
             || !check_len(&G, Kk * F, 8, "moments G (K', F)"))
         goto done;
     const int64_t *kp = keep.buf;
@@ -321,17 +332,20 @@ static PyObject *py_moments(PyObject *self, PyObject *args)
         nq += D - a;
     nq += 1;
     /* the vectors (64-byte aligned, for up to 8 doubles), then W and delta */
-    Py_ssize_t nvec = 8 * (2 * F + 2 * Kk + Kk * F + Kk * (1 + D));
-    Py_ssize_t ndouble = nvec + 2 * Kk * F + 2 * Kk * (1 + D);
+    Py_ssize_t nvec = 8 * (2 * F + 2 * Kk + Kk * F + Kk * (1 + D) + (2 * Kk + 15) / 16);
+    Py_ssize_t ndouble = nvec + 2 * Kk * F + 2 * Kk * (1 + D) + Kk;
     work = aligned_alloc(64, sizeof(double) * 8 * ((ndouble + 7) / 8)); /* (a multiple of 64) */
     if (work == NULL) {
         PyErr_NoMemory();
         goto done;
     }
     double zrange[2], *W = work + nvec, *delta = W + 2 * Kk * F;
+    double *lift_k = delta + 2 * Kk * (1 + D);
     Py_BEGIN_ALLOW_THREADS
-    coefficients(prec.buf, lc.buf, ln.buf, pin.buf, m.buf, kp, Kk, D, q, shift.buf, W, delta);
-    moments(W, Phi.buf, Kk, D, q, nq, N, lohi.buf, shift.buf, delta, G.buf, zrange, work);
+    coefficients(prec.buf, lc.buf, ln.buf, pin.buf, m.buf, kp, Kk, D, q, shift.buf, lift.buf, W,
+                 delta, lift_k);
+    moments(W, Phi.buf, Kk, D, q, nq, N, lohi.buf, shift.buf, delta, lift_k, tau, G.buf, zrange,
+            work);
     Py_END_ALLOW_THREADS
     out = Py_BuildValue("(dd)", zrange[0], zrange[1]);
 done:
@@ -345,6 +359,7 @@ done:
     PyBuffer_Release(&Phi);
     PyBuffer_Release(&lohi);
     PyBuffer_Release(&shift);
+    PyBuffer_Release(&lift);
     PyBuffer_Release(&G);
     return out;
 }
@@ -444,13 +459,14 @@ static PyMethodDef methods[] = {
      "and on x86-64 4 with AVX2, 8 with AVX-512) instead of the widest this CPU has (tests)."},
     {"info", py_info, METH_NOARGS, "info() -> (lanes, instruction set) of the kernels in use."},
     {"moments", py_moments, METH_VARARGS,
-     "moments(prec, log_const, log_norm, prec_in, m, keep, Phi, K, D, q, N, runs, shift, G)\n"
-     "-> (Z min, Z max)\n\n"
+     "moments(prec, log_const, log_norm, prec_in, m, keep, Phi, K, D, q, N, runs, shift, lift,\n"
+     "tau, G) -> (Z min, Z max)\n\n"
      "The pruned E-step's feature sums G (K', F) of the components keep (K',) int64, from the\n"
      "model's precisions (K, D, D), log_const (K,), the input marginals' log_norm and prec_in\n"
      "(K,), the local means m (K, D) and the linear features Phi (1 + D, N), rows [1, z];\n"
      "runs (K', 2) int64 [lo, hi) of the points kept component i sees shifted by shift[i]\n"
-     "along q. C-contiguous float64."},
+     "along q; a component is left out of a vector of points where its c_k <= (input term)\n"
+     "e^lift[k] is below tau times the sum of the input terms. C-contiguous float64."},
     {"blend", py_blend, METH_VARARGS,
      "blend(G, m, keep, K', means, covariances, K, D, alpha, eps, shifted, out_means, out_cov,\n"
      "out_prec, out_log_det_half) -> -1, or the first bad component (k: covariance not\n"

@@ -14,6 +14,21 @@ INLINE TARGET vec SFX(vselect)(ivec m, vec a, vec b)
     return (vec)((m & (ivec)a) | (~m & (ivec)b));
 }
 
+/* whether every lane of a comparison's result is true */
+INLINE TARGET int SFX(all_lanes)(ivec m)
+{
+#if BLOCK == 8 && defined(__x86_64__)
+    return _mm512_movepi64_mask((__m512i)m) == 0xFF;
+#elif BLOCK == 4 && defined(__x86_64__)
+    return _mm256_movemask_pd((__m256d)m) == 0xF;
+#else
+    int64_t all = -1;
+    for (int b = 0; b < BLOCK; b++)
+        all &= m[b];
+    return all != 0;
+#endif
+}
+
 /* 2^x of x clipped to [-1000, 1000] (the clip keeps the result out of the subnormal range, as
  * the numpy path's fmax): x = k + f with k an integer and |f| <= 1/2, 2^f from its Taylor series
  * in f ln 2 to degree 13 (truncation below 1e-17 relative), 2^k from the exponent bits. */
@@ -61,8 +76,10 @@ INLINE TARGET void SFX(block_terms)(const double *restrict W, const double *rest
                                     Py_ssize_t K, Py_ssize_t D, Py_ssize_t q, Py_ssize_t nq,
                                     Py_ssize_t N, Py_ssize_t n0, Py_ssize_t nb,
                                     const int64_t *restrict lohi, const double *restrict delta,
-                                    vec *restrict ph, vec *restrict c, vec *restrict iz,
-                                    double *restrict zmin, double *restrict zmax, ivec idx)
+                                    const double *restrict lift, double tau,
+                                    vec *restrict ph, vec *restrict c, int *restrict live,
+                                    vec *restrict iz, double *restrict zmin,
+                                    double *restrict zmax, ivec idx)
 {
     const Py_ssize_t F = 1 + D + D * (D + 1) / 2, D1 = 1 + D;
     if (nb == BLOCK) {
@@ -79,29 +96,48 @@ INLINE TARGET void SFX(block_terms)(const double *restrict W, const double *rest
     for (Py_ssize_t a = 0, r = D1; a < D; a++)
         for (Py_ssize_t b = a; b < D; b++, r++)
             ph[r] = ph[1 + a] * ph[1 + b];
-    vec z = (vec){0};
+    /* The input terms first (a quadratic in z_q: their other coefficients are 0), and their
+     * sum zlo <= Z. A component whose bound c_k <= 2^(input term) lift_k is below tau zlo on
+     * every lane is left out of this block, as the pruning leaves out whole components
+     * (partial_estep: tau = PRUNE_EPS alpha / (N (1 + R^2)) relative to Z): its joint term is
+     * not formed and c_k is 0. */
+    vec zlo = (vec){0};
     for (Py_ssize_t k = 0; k < K; k++) {
-        const double *wj = W + k * F, *wm = W + (K + k) * F;
-        vec sj = wj[0] * ph[0];
-        for (Py_ssize_t f = 1; f < F; f++)
-            sj += wj[f] * ph[f];
-        /* the input terms: a quadratic in z_q (their other coefficients are 0) */
+        const double *wm = W + (K + k) * F;
         vec sm = wm[0] * ph[0] + wm[1 + q] * ph[1 + q] + wm[nq - 1] * ph[nq - 1];
         int64_t lo = lohi[2 * k], hi = lohi[2 * k + 1];
         if (lo < hi && lo < n0 + BLOCK && hi > n0) {
-            ivec in = (idx >= lo) & (idx < hi);
-            const double *dj = delta + k * D1, *dm = delta + (K + k) * D1;
-            vec aj = dj[0] * ph[0], am = dm[0] * ph[0];
-            for (Py_ssize_t f = 1; f < D1; f++) {
-                aj += dj[f] * ph[f];
+            const double *dm = delta + (K + k) * D1;
+            vec am = dm[0] * ph[0];
+            for (Py_ssize_t f = 1; f < D1; f++)
                 am += dm[f] * ph[f];
-            }
-            sj += (vec)((ivec)aj & in);
-            sm += (vec)((ivec)am & in);
+            sm += (vec)((ivec)am & ((idx >= lo) & (idx < hi)));
         }
-        vec ck = SFX(exp2_vec)(sj) + SFX(exp2_vec)(sm);
-        c[k] = ck;
-        z += ck;
+        c[k] = SFX(exp2_vec)(sm);
+        zlo += c[k];
+    }
+    vec thr = zlo * tau, z = (vec){0};
+    for (Py_ssize_t k = 0; k < K; k++) {
+        if (SFX(all_lanes)(c[k] * lift[k] < thr)) {
+            live[k] = 0;
+            c[k] = (vec){0};
+            continue;
+        }
+        live[k] = 1;
+        const double *wj = W + k * F;
+        vec sj = wj[0] * ph[0];
+        for (Py_ssize_t f = 1; f < F; f++)
+            sj += wj[f] * ph[f];
+        int64_t lo = lohi[2 * k], hi = lohi[2 * k + 1];
+        if (lo < hi && lo < n0 + BLOCK && hi > n0) {
+            const double *dj = delta + k * D1;
+            vec aj = dj[0] * ph[0];
+            for (Py_ssize_t f = 1; f < D1; f++)
+                aj += dj[f] * ph[f];
+            sj += (vec)((ivec)aj & ((idx >= lo) & (idx < hi)));
+        }
+        c[k] += SFX(exp2_vec)(sj);
+        z += c[k];
     }
     for (Py_ssize_t b = 0; b < nb; b++) {
         *zmin = z[b] < *zmin ? z[b] : *zmin;
@@ -131,8 +167,9 @@ INLINE TARGET void SFX(run_sums)(Py_ssize_t K, Py_ssize_t D1, Py_ssize_t n0,
 TARGET static void SFX(moments)(const double *restrict W, const double *restrict Phi, Py_ssize_t K,
                            Py_ssize_t D, Py_ssize_t q, Py_ssize_t nq, Py_ssize_t N,
                            const int64_t *restrict lohi, const double *restrict shift,
-                           const double *restrict delta, double *restrict G,
-                           double *restrict zrange, double *restrict work_d)
+                           const double *restrict delta, const double *restrict lift,
+                           double tau, double *restrict G, double *restrict zrange,
+                           double *restrict work_d)
 {
     vec *restrict work = (vec *)work_d; /* 64-byte aligned */
     const Py_ssize_t F = 1 + D + D * (D + 1) / 2, D1 = 1 + D;
@@ -142,6 +179,7 @@ TARGET static void SFX(moments)(const double *restrict W, const double *restrict
     vec *cA = phB + F, *cB = cA + K; /* K each: joint plus input exps */
     vec *acc = cB + K;               /* K x F: per-lane sums of G */
     vec *racc = acc + K * F;         /* K x (1 + D): per-lane sums of h [1, z] over each run */
+    int *liveA = (int *)(racc + K * D1), *liveB = liveA + K; /* K each: c_k formed or 0 */
     double zmin = INFINITY, zmax = -INFINITY;
     int any_run = 0;
     ivec lane;
@@ -159,11 +197,13 @@ TARGET static void SFX(moments)(const double *restrict W, const double *restrict
         nB = nB < 0 ? 0 : nB > BLOCK ? BLOCK : nB;
         ivec idxA = lane + (int64_t)n0, idxB = idxA + (int64_t)BLOCK;
         vec izA, izB;
-        SFX(block_terms)(W, Phi, K, D, q, nq, N, n0, nA, lohi, delta, phA, cA, &izA, &zmin,
-                         &zmax, idxA);
-        SFX(block_terms)(W, Phi, K, D, q, nq, N, n0 + BLOCK, nB, lohi, delta, phB, cB, &izB,
-                         &zmin, &zmax, idxB);
+        SFX(block_terms)(W, Phi, K, D, q, nq, N, n0, nA, lohi, delta, lift, tau, phA, cA,
+                         liveA, &izA, &zmin, &zmax, idxA);
+        SFX(block_terms)(W, Phi, K, D, q, nq, N, n0 + BLOCK, nB, lohi, delta, lift, tau, phB,
+                         cB, liveB, &izB, &zmin, &zmax, idxB);
         for (Py_ssize_t k = 0; k < K; k++) {
+            if (!(liveA[k] | liveB[k]))
+                continue;
             vec hA = cA[k] * izA, hB = cB[k] * izB;
             vec *a = acc + k * F;
             for (Py_ssize_t f = 0; f < F; f++)

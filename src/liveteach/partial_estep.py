@@ -38,7 +38,11 @@ is below ``PRUNE_EPS / (1 + R^2)``: its exact update would move its mean by less
 ``sd_i sd_j``. ``PRUNE_EPS = 1e-14`` is below the 4e-11 (alpha = 10) to which the update agrees
 with an exact computation (see ``partial.py``); the pruned update agrees with the unpruned one to
 1e-12 in ``tests/test_partial_pruned.py`` (at small alpha the M-step's own rounding dominates).
-``alpha < 1e-100`` (0 included) takes the unpruned path.
+``alpha < 1e-100`` (0 included) takes the unpruned path. The compiled kernel (``_kernels.c``)
+applies the same bound point by point as well: in a vector of points where a kept component's
+``c_ik <= (its input term) e^lift_k`` is below ``tau`` times the sum of the input terms (a lower
+bound of ``Z_i``) on every point, its joint term is not formed and ``c_ik`` is 0 there; a kept
+component left out of every point keeps its parameters, as a pruned one does.
 
 Speed (``make bench``, ``benchmarks/results.md``): the exps are taken in base 2 (``exp2`` is
 faster than ``exp`` here; the coefficients are scaled instead), the joint and input exps are
@@ -370,7 +374,7 @@ def _pruned_e_features(model: GMM, design: Design, q: int, alpha: float, kernels
         runs = _shifted_runs(mq, z, P, np.flatnonzero(run_cand).tolist())
     if kernels is not None:
         return _kernel_moments(kernels, model, design, q, m, keep, runs, prec_in, log_norm,
-                               u_left, log_tau)
+                               lift, u_left, log_tau)
     P2, const, Wq = _scalar_input_terms(model, q)[:3]
     if keep is None:
         Kk, rows = K, slice(None)
@@ -430,7 +434,7 @@ def _pruned_e_features(model: GMM, design: Design, q: int, alpha: float, kernels
 
 
 def _kernel_moments(kernels, model: GMM, design: Design, q: int, m, keep, runs, prec_in,
-                    log_norm, u_left: float, log_tau: float):
+                    log_norm, lift, u_left: float, log_tau: float):
     """The tail of ``_pruned_e_features`` in one call of ``kernels.moments``, which forms the
     coefficients of the kept components' log-terms, the quadratic features and the runs'
     corrections itself (see ``_kernels.c``); the same returns."""
@@ -457,7 +461,7 @@ def _kernel_moments(kernels, model: GMM, design: Design, q: int, m, keep, runs, 
     c = np.ascontiguousarray  # (a model's own arrays can be views)
     z_min, z_max = kernels.moments(c(model._precisions), c(model._log_const), c(log_norm),
                                    c(prec_in), m, keep, design.linear_features, K, design.d, q,
-                                   design.n, lohi, shift, G)
+                                   design.n, lohi, shift, c(lift), math.exp(log_tau), G)
     if not (z_min > 1e-20 and z_max < 1e200) or u_left >= math.log(z_min) + log_tau:
         return None
     return (None if Kk == K else keep), G, mk
