@@ -3,9 +3,9 @@
 Usage: ``.venv/bin/python benchmarks/ab_partial.py [REV] [2,4]`` (default ``HEAD``, D = 2 and 4).
 The revision's ``src/liveteach`` is unpacked under a temporary folder and imported as
 ``liveteach_old``, without compiled kernels (its numpy path) unless ``AB_KERNELS=build`` builds
-the revision's own or ``AB_KERNELS=copy`` copies the working tree's into it; both versions fit the same demonstrations (``bench_gmm.demonstration``) and
-update the same batches (the rows of ``make bench``), every call on a model with nothing cached,
-in alternating order for ``ROUNDS`` rounds (environment, default 40). This VM's speed drifts by
+the revision's own or ``AB_KERNELS=copy`` copies the working tree's into it; both versions fit
+the same demonstrations (``bench_gmm.demonstration``) and update the same batches (the rows of
+``make bench``), every call on a model with nothing cached, in alternating order for ``ROUNDS`` rounds (environment, default 40). This VM's speed drifts by
 10-20 % within minutes, so compare the ratio printed, not the times across runs.
 """
 from __future__ import annotations
