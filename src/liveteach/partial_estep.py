@@ -462,6 +462,8 @@ def _kernel_moments(kernels, model: GMM, design: Design, q: int, m, keep, runs, 
     z_min, z_max = kernels.moments(c(model._precisions), c(model._log_const), c(log_norm),
                                    c(prec_in), m, keep, design.linear_features, K, design.d, q,
                                    design.n, lohi, shift, c(lift), math.exp(log_tau), G)
+    # (a point with every kept component left out by the kernel, possible only for a huge
+    # alpha, has Z = 0: this check sends it down the unpruned path too)
     if not (z_min > 1e-20 and z_max < 1e200) or u_left >= math.log(z_min) + log_tau:
         return None
     return (None if Kk == K else keep), G, mk
