@@ -246,7 +246,7 @@ def _compiled_blend(model: GMM, keep, G, m, alpha: float, eps: float, shifted: b
     _, mu, old = model._params
     mu, old = np.ascontiguousarray(mu), np.ascontiguousarray(old)  # (a model's own: views too)
     if keep is None:
-        keep = cached_constant(("arange", K), lambda: np.arange(K, dtype=np.int64))
+        keep = partial_estep._arange(K)
     elif keep.dtype != np.int64:
         keep = keep.astype(np.int64)
     means, cov, prec = np.empty((K, D)), np.empty((K, D, D)), np.empty((K, D, D))

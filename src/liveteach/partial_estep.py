@@ -515,12 +515,6 @@ def _shift_delta(P2, Lm, s2, p: int) -> np.ndarray:
     return delta
 
 
-@functools.lru_cache(maxsize=None)
-def _square_row(D: int, q: int) -> int:
-    """The feature row of z_q^2 (see ``quadratic._pairs``)."""
-    return int(_pairs(D)[3][q * D + q])
-
-
 def _no_runs(K: int):
     """The kernel's run arguments for no runs: bounds (K, 2) and shifts (K,)."""
     return (cached_constant(("no run bounds", K), lambda: np.zeros((K, 2), dtype=np.int64)),

@@ -116,7 +116,23 @@ class VersionRecord:
     note: str = ""
 
 
-class ModelHistory:
+class _FirstWriteError:
+    """The first write a ``WriterProcess`` reported failed, kept until raised (``_writer`` and
+    ``_write_error`` are the owner's)."""
+
+    def _keep_write_error(self, error: str) -> None:
+        if self._write_error is None:
+            self._write_error = error
+
+    def _raise_write_error(self, where, what: str) -> None:
+        if self._writer is not None:
+            self._writer.poll()
+        if self._write_error is not None:
+            e, self._write_error = self._write_error, None
+            raise OSError(f"{where}: {what} ({e})")
+
+
+class ModelHistory(_FirstWriteError):
     """Every model version of a session, with a current version per axis (module docstring).
 
     Parameters
@@ -202,8 +218,7 @@ class ModelHistory:
         elif self._write_failed:
             # after a failed write nothing more is written: the folder keeps the last history
             # that lists only files on disk
-            if self._write_error is None:
-                self._write_error = f"{path}: not written, as an earlier write failed"
+            self._keep_write_error(f"{path}: not written, as an earlier write failed")
         else:
             # after_previous: history.json only if the model file it lists was written
             self._writer.put(path, buffers, self._written, after_previous=after_previous)
@@ -211,16 +226,11 @@ class ModelHistory:
     def _written(self, error: str | None) -> None:
         if error is not None:
             self._write_failed = True
-            if self._write_error is None:
-                self._write_error = error
+            self._keep_write_error(error)
 
     def raise_write_error(self) -> None:
         """With a ``writer``: raise ``OSError`` for the first write that failed so far."""
-        if self._writer is not None:
-            self._writer.poll()
-        if self._write_error is not None:
-            e, self._write_error = self._write_error, None
-            raise OSError(f"{self.folder}: writing the history failed ({e})")
+        self._raise_write_error(self.folder, "writing the history failed")
 
     # ------------------------------------------------------------------ queries
     @property
@@ -325,7 +335,7 @@ class ModelHistory:
         return rec
 
 
-class SessionLog:
+class SessionLog(_FirstWriteError):
     """Per-tick signals and events of a session, flushed to numbered chunk files (module
     docstring).
 
@@ -436,15 +446,11 @@ class SessionLog:
     def _written(self, rows: int, error: str | None) -> None:
         if error is None:
             self.rows_written += rows
-        elif self._write_error is None:
-            self._write_error = error
+        else:
+            self._keep_write_error(error)
 
     def _raise_pending(self) -> None:
-        if self._writer is not None:
-            self._writer.poll()
-        if self._write_error is not None:
-            e, self._write_error = self._write_error, None
-            raise OSError(f"{self.dir}: writing a log chunk failed ({e})")
+        self._raise_write_error(self.dir, "writing a log chunk failed")
 
     def append(self, *values) -> None:
         """Add one tick, the values in the order of :attr:`signals` (scalars or arrays)."""
