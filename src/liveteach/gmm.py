@@ -12,7 +12,8 @@ models, and the per-component terms that GMR needs are computed once and cached.
 from __future__ import annotations
 
 import math
-from typing import Mapping, Sequence
+from dataclasses import dataclass
+from typing import Any, Mapping, Sequence
 
 import numpy as np
 
@@ -20,6 +21,7 @@ from . import io as _io
 from .gaussian import (LOG_2PI, NotPositiveDefiniteError, check_finite_2d, check_periodic,
                        cholesky_factors, differences, normalize_log_weights, precision_cholesky,
                        symmetrize, wrap_values)
+from .phase import RhythmicPhase
 from .quadratic import Design
 
 _FLOOR = 10 * np.finfo(float).eps  # added to responsibility sums, as scikit-learn does
@@ -64,6 +66,87 @@ def m_step(design: Design, resp_kn: np.ndarray, m_old: np.ndarray, masks,
     return nk / nk.sum(), means, cov
 
 
+@dataclass(frozen=True)
+class DataInfo:
+    """What the columns of a model's data are: plain data that the model carries and its file
+    stores, so that later files (an update's batch, a plot's data) are read the same way.
+
+    Set by whoever fits a model from a file (``liveteach fit``); the numerics never read it. Every
+    model derived from one that has it carries it (``em_step``, ``partial_update``, ``fit`` on the
+    same object, ``save``/``load``); a model file written before it existed loads with
+    ``data_info = None`` (no names, no period).
+
+    Attributes
+    ----------
+    columns : tuple of str
+        Names of the fitted file's columns, in order (e.g. ``("t", "x")``); column 0 is the
+        model's input (the phase of a rhythmic skill, or time for a point-to-point one).
+    period : float or None
+        Seconds per cycle when column 0 of the file was time in seconds, turned into the phase
+        by :meth:`phase_of`; None when column 0 was the input itself (a phase in rad, or the
+        time of a model that is not rhythmic).
+    t0 : float
+        Time (s) at which the phase is 0 (0 for :class:`~liveteach.phase.RhythmicPhase`).
+    """
+
+    columns: tuple[str, ...] = ()
+    period: float | None = None
+    t0: float = 0.0
+
+    def __post_init__(self):
+        object.__setattr__(self, "columns", tuple(str(c) for c in self.columns))
+        if self.period is not None:
+            period = float(self.period)
+            if not (math.isfinite(period) and period > 0):
+                raise ValueError(f"period must be a finite number > 0 (seconds), got "
+                                 f"{self.period!r}")
+            object.__setattr__(self, "period", period)
+        t0 = float(self.t0)
+        if not math.isfinite(t0):
+            raise ValueError(f"t0 must be finite (seconds), got {self.t0!r}")
+        object.__setattr__(self, "t0", t0)
+
+    @property
+    def time_column(self) -> str | None:
+        """Name of the time column the phase is computed from; None without a period."""
+        if self.period is None:
+            return None
+        return self.columns[0] if self.columns else "t"
+
+    def phase_of(self, t) -> np.ndarray:
+        """Phase (rad, in ``[0, 2 pi)``) at times ``t`` (s, any shape):
+        ``RhythmicPhase(period)(t - t0)``."""
+        if self.period is None:
+            raise ValueError("no period: this model's input was not converted from time")
+        return RhythmicPhase(self.period)(np.asarray(t, dtype=float) - self.t0)
+
+    def to_header(self) -> dict[str, Any]:
+        """The model file header's fields: ``columns`` (list of str) and ``time_base``
+        (``{"column", "unit": "s", "period", "t0"}``, or None without a period)."""
+        tb = None
+        if self.period is not None:
+            tb = {"column": self.time_column, "unit": "s", "period": self.period, "t0": self.t0}
+        return {"columns": list(self.columns), "time_base": tb}
+
+    @classmethod
+    def from_header(cls, header: Mapping[str, Any]) -> "DataInfo | None":
+        """Read :meth:`to_header`'s fields back; None when the header has neither (an older
+        file). Raises ``ValueError``/``TypeError`` on malformed fields."""
+        if "columns" not in header and "time_base" not in header:
+            return None
+        cols = header.get("columns") or []
+        if not isinstance(cols, list) or not all(isinstance(c, str) for c in cols):
+            raise ValueError(f"'columns' must be a list of names, got {cols!r}")
+        tb = header.get("time_base")
+        if tb is None:
+            return cls(tuple(cols))
+        if not isinstance(tb, dict) or "period" not in tb:
+            raise ValueError(f"'time_base' must hold a period, got {tb!r}")
+        if not cols:
+            cols = [str(tb.get("column", "t"))]
+        return cls(tuple(cols), float(tb["period"]), float(tb.get("t0", 0.0)))
+
+
 def _check_in_dims(in_dims: tuple[int, ...], D: int) -> None:
     """Raise ``ValueError`` unless ``in_dims`` are distinct dimensions of D leaving an output."""
     for d in in_dims:
@@ -98,6 +181,10 @@ class GMM:
         Column used by the phase initialisation (default 0).
     random_state : int or numpy Generator, optional
         Seed for ``init="kmeans++"`` and for ``sample``.
+    data_info : DataInfo, optional
+        What the data's columns are (names, the period a time column was converted with);
+        carried by every model derived from this one and stored in its file, never used by the
+        numerics.
 
     Attributes
     ----------
@@ -113,7 +200,8 @@ class GMM:
 
     def __init__(self, n_components: int, periodic: Mapping[int, float] | None = None,
                  reg_covar: float = 1e-6, tol: float = 1e-5, max_iter: int = 500,
-                 init: str = "phase", init_dim: int = 0, random_state=None):
+                 init: str = "phase", init_dim: int = 0, random_state=None,
+                 data_info: "DataInfo | None" = None):
         if isinstance(n_components, bool) or not isinstance(n_components, (int, np.integer)) \
                 or n_components < 1:
             raise ValueError(f"n_components must be an integer >= 1, got {n_components!r}")
@@ -126,6 +214,9 @@ class GMM:
             raise ValueError(f"max_iter must be >= 1, got {max_iter!r}")
         if init not in ("phase", "kmeans++"):
             raise ValueError(f"init must be 'phase' or 'kmeans++', got {init!r}")
+        if data_info is not None and not isinstance(data_info, DataInfo):
+            raise TypeError(f"data_info must be a DataInfo or None, got "
+                            f"{type(data_info).__name__}")
         self.n_components = int(n_components)
         self.periodic = dict(periodic or {})
         self.reg_covar = reg_covar
@@ -134,6 +225,7 @@ class GMM:
         self.init = init
         self.init_dim = int(init_dim)
         self.random_state = random_state
+        self.data_info = data_info
         self.n_iter_ = 0
         self.converged_ = False
         self.n_samples_ = 0
@@ -210,7 +302,8 @@ class GMM:
         m.__dict__.update(n_components=self.n_components, periodic=dict(self.periodic),
                           reg_covar=self.reg_covar, tol=self.tol, max_iter=self.max_iter,
                           init=self.init, init_dim=self.init_dim, random_state=self.random_state,
-                          n_iter_=0, converged_=False, n_samples_=self.n_samples_, _params=None)
+                          data_info=self.data_info, n_iter_=0, converged_=False,
+                          n_samples_=self.n_samples_, _params=None)
         return m
 
     def _set_params(self, priors, means, covariances, trusted: bool = False,
@@ -582,15 +675,20 @@ class GMM:
         return out
 
     # ------------------------------------------------------------------ files
-    def save(self, path) -> None:
-        """Save as ``.npz`` with a JSON header (format version, class, periodic dims, reg_covar).
+    def save(self, path):
+        """Save as ``.npz`` with a JSON header (format version, class, periodic dims, reg_covar,
+        and :class:`DataInfo`'s ``columns`` and ``time_base`` when the model has one).
 
         Parameters
         ----------
         path : path; ``.npz`` appended if it has no suffix.
+
+        Returns
+        -------
+        pathlib.Path written (with the suffix).
         """
         self._require_fitted()
-        _io.save_arrays(path, "GMM", *self._file_contents())
+        return _io.save_arrays(path, "GMM", *self._file_contents())
 
     def file_buffers(self) -> list:
         """The bytes :meth:`save` writes, as a list of buffers (for a writer elsewhere:
@@ -599,10 +697,13 @@ class GMM:
         return _io.encode_arrays("GMM", *self._file_contents())
 
     def _file_contents(self):
+        meta = {"periodic": {str(k): v for k, v in self.periodic.items()},
+                "reg_covar": self.reg_covar, "tol": self.tol, "max_iter": self.max_iter,
+                "n_samples": self.n_samples_}
+        if self.data_info is not None:  # added fields: readers before them ignore them
+            meta.update(self.data_info.to_header())
         return ({"priors": self.priors, "means": self.means, "covariances": self.covariances},
-                {"periodic": {str(k): v for k, v in self.periodic.items()},
-                 "reg_covar": self.reg_covar, "tol": self.tol, "max_iter": self.max_iter,
-                 "n_samples": self.n_samples_})
+                meta)
 
     @classmethod
     def load(cls, path) -> "GMM":
@@ -618,7 +719,8 @@ class GMM:
             model = cls.from_params(arrays["priors"], arrays["means"], arrays["covariances"],
                                     periodic=periodic, reg_covar=float(header["reg_covar"]),
                                     tol=float(header.get("tol", 1e-5)),
-                                    max_iter=int(header.get("max_iter", 500)))
+                                    max_iter=int(header.get("max_iter", 500)),
+                                    data_info=DataInfo.from_header(header))
         except (KeyError, TypeError, ValueError) as e:
             raise _io.ModelFileError(f"{path}: invalid GMM parameters ({e})") from e
         model.n_samples_ = int(header.get("n_samples", 0))

@@ -36,6 +36,31 @@ class ModelFileError(ValueError):
     """A model file is corrupt, truncated, of another class or format version, or holds pickles."""
 
 
+_ZIP_MAGIC = (b"PK\x03\x04", b"PK\x05\x06")  # a zip's first member, or an empty zip
+
+
+def _what_it_looks_like(raw: bytes) -> str:
+    """A few words on what a file that is not a zip archive holds, for an error message."""
+    if not raw:
+        return "it is empty"
+    if raw[:6] == b"\x93NUMPY":
+        return "it is a single .npy array"
+    head = raw[:512]
+    try:
+        text = head.decode("utf-8")
+    except UnicodeDecodeError:
+        text = None
+    if text is not None and all(c.isprintable() or c in "\r\n\t" for c in text):
+        return "it holds text, perhaps a CSV demonstration"
+    return "it is not a zip archive"
+
+
+def model_path(path: str | os.PathLike) -> Path:
+    """The path :func:`save_arrays` writes for ``path``: ``.npz`` appended if it has no suffix."""
+    path = Path(path)
+    return path.with_suffix(".npz") if path.suffix == "" else path
+
+
 def atomic_write_bytes(path: str | os.PathLike, data: bytes) -> None:
     """Write ``data`` to ``path`` through a temporary file and a rename (atomic on POSIX); see
     :func:`atomic_write_buffers`."""
@@ -84,9 +109,7 @@ def save_arrays(path: str | os.PathLike, cls: str, arrays: Mapping[str, np.ndarr
     -------
     The path written.
     """
-    path = Path(path)
-    if path.suffix == "":
-        path = path.with_suffix(".npz")
+    path = model_path(path)
     atomic_write_buffers(path, encode_arrays(cls, arrays, meta))
     return path
 
@@ -191,11 +214,16 @@ def load_arrays(path: str | os.PathLike, cls: str | None = None,
         The file cannot be read at all (missing, a directory, no permission).
     ModelFileError
         Not a zip/npz, truncated, holding object (pickled) arrays, a missing or malformed header,
-        another format, a newer format version, another class, or a missing array.
+        another format, a newer format version, another class, or a missing array. The message
+        never suggests unpickling: a file that is not a zip archive is refused before numpy
+        reads it (``np.load`` would take it for a pickle and advise ``allow_pickle``).
     """
     path = Path(path)
     with open(path, "rb") as f:  # OSError for missing/unreadable files, as documented
         raw = f.read()
+    if raw[:4] not in _ZIP_MAGIC:
+        raise ModelFileError(f"{path}: not a liveteach model file ({_what_it_looks_like(raw)}; "
+                             "a model file is the .npz that liveteach fit or save writes)")
     try:
         with np.load(_stdio.BytesIO(raw), allow_pickle=False) as z:
             names = list(z.files)
@@ -209,7 +237,8 @@ def load_arrays(path: str | os.PathLike, cls: str | None = None,
     except ModelFileError:
         raise
     except (zipfile.BadZipFile, EOFError, ValueError, OSError, KeyError) as e:
-        raise ModelFileError(f"{path}: not a readable liveteach model file ({e})") from e
+        why = "truncated or corrupt archive" if "pickle" in str(e) else str(e)
+        raise ModelFileError(f"{path}: not a readable liveteach model file ({why})") from e
     if "header" not in arrays:
         raise ModelFileError(f"{path}: no 'header' entry; not a liveteach model file")
     try:
@@ -253,14 +282,26 @@ def load_demo(path: str | os.PathLike) -> tuple[np.ndarray, list[str]]:
     """
     path = Path(path)
     if path.suffix.lower() == ".npz":
-        with np.load(path, allow_pickle=False) as z:
+        with open(path, "rb") as f:
+            raw = f.read()
+        if raw[:4] not in _ZIP_MAGIC:
+            raise ValueError(f"{path}: not an .npz archive ({_what_it_looks_like(raw)}); a CSV "
+                             "demonstration needs the .csv suffix")
+        try:
+            z = np.load(_stdio.BytesIO(raw), allow_pickle=False)
+        except (zipfile.BadZipFile, EOFError, ValueError, OSError) as e:
+            raise ValueError(f"{path}: not a readable .npz archive (truncated or corrupt)") from e
+        with z:
             names = list(z.files)
             key = "X" if "X" in names else (names[0] if len([n for n in names if n != "columns"]) == 1
                                             else None)
             if key is None:
                 raise ValueError(f"{path}: expected an array named 'X', found {names}")
-            X = np.asarray(z[key], dtype=float)
-            cols = [str(c) for c in z["columns"]] if "columns" in names else None
+            try:
+                X = np.asarray(z[key], dtype=float)
+                cols = [str(c) for c in z["columns"]] if "columns" in names else None
+            except (ValueError, TypeError) as e:  # object arrays (pickle), non-numbers
+                raise ValueError(f"{path}: array {key!r} is not a plain numeric array") from e
         if X.ndim == 1:
             X = X[:, None]
         if X.ndim != 2:

@@ -1,12 +1,15 @@
 """Figures of GMM motion models: data, component ellipses, GMR mean and its 2-sigma band."""
 from __future__ import annotations
 
+import re
 from pathlib import Path
 from typing import Sequence
 
 import numpy as np
 
 from .style import new_figure, save_figure
+
+TWO_PI = 2 * np.pi
 
 
 def ellipse_points(mean2, cov2, n_sigma=2.0, n=64):
@@ -17,27 +20,91 @@ def ellipse_points(mean2, cov2, n_sigma=2.0, n=64):
     return mean2 + circle @ vecs.T
 
 
+def axis_label(name: str) -> str:
+    """A column name with its unit, for an axis label.
+
+    A name that already ends in a unit (``"y [m]"``, ``"phase (rad)"``) is kept; ``t`` and
+    ``time`` are seconds, ``phase`` radians; ``x``, ``y``, ``z`` and names ending in ``_m`` are
+    metres (as ``hmm-plot`` labels them); any other name stays unit-less, since nothing says
+    what it measures.
+    """
+    n = str(name).strip()
+    if re.search(r"[\[(][^\[\]()]*[\])]$", n):
+        return n
+    low = n.lower()
+    if low in ("t", "time"):
+        return f"{n} [s]"
+    if low == "phase":
+        return f"{n} [rad]"
+    if low in ("x", "y", "z") or low.endswith("_m"):
+        return f"{n} [m]"
+    return n
+
+
+def model_labels(model) -> list[str]:
+    """Names of a model's D dimensions: its ``data_info`` columns, else ``x0 .. x{D-1}``; a
+    periodic dimension 0 is called ``phase`` (in rad, whatever the fitted file called it)."""
+    D = model.n_dims
+    info = getattr(model, "data_info", None)
+    cols = (list(info.columns) if info is not None and len(info.columns) == D
+            else [f"x{d}" for d in range(D)])
+    if 0 in model.periodic:
+        cols[0] = "phase"
+    return cols
+
+
 def plot_gmm(model, path, data=None, in_dim: int = 0, labels: Sequence[str] | None = None,
-             updated: Sequence | None = None, title: str | None = None) -> Path:
+             updated: Sequence | None = None, title: str | None = None,
+             period: float | None = None, t0: float | None = None) -> Path:
     """Plot a model over its input dimension: one panel per output dimension.
+
+    The data and the model share one x axis, the model's input: for a periodic input the phase
+    in rad over ``[0, period)`` of that dimension, with a second axis on top in seconds when a
+    time base is known (``period``/``t0``, default the model's ``data_info``), so a reader can
+    find a moment of the demonstration.
 
     Parameters
     ----------
     model : GMM
     path : output PNG path
-    data : array, shape (N, D), optional, plotted as points
+    data : array, shape (N, D), optional, in the model's columns (phase in rad, not time),
+        plotted as points
     in_dim : int, the input (phase) dimension
-    labels : names of the D dimensions, optional
+    labels : names of the D dimensions, optional (default :func:`model_labels`); units are
+        added by :func:`axis_label`
     updated : list of (label, GMM), optional, whose GMR means are overlaid
     title : str, optional
+    period, t0 : float, optional
+        Seconds per cycle and the time (s) of phase 0, for the time axis; default the model's
+        ``data_info``.
 
     Returns
     -------
     Path of the written figure.
+
+    Raises
+    ------
+    ValueError
+        The model has a single dimension (nothing to plot over its input), or ``data`` or
+        ``labels`` do not have the model's D columns.
     """
     D = model.n_dims
-    labels = list(labels) if labels else [f"x{d}" for d in range(D)]
     out_dims = [d for d in range(D) if d != in_dim]
+    if not out_dims:
+        raise ValueError(f"the model has a single dimension ({D} column): nothing to plot over "
+                         "its input")
+    labels = list(labels) if labels else model_labels(model)
+    if len(labels) != D:
+        raise ValueError(f"labels has {len(labels)} names for {D} dimensions")
+    if data is not None:
+        data = np.asarray(data, dtype=float)
+        if data.ndim != 2 or data.shape[1] != D:
+            raise ValueError(f"data has shape {data.shape}, expected (N, {D})")
+    info = getattr(model, "data_info", None)
+    if period is None and info is not None:
+        period = info.period
+        t0 = info.t0 if t0 is None else t0
+    t0 = 0.0 if t0 is None else float(t0)
     fig, axes = new_figure(len(out_dims), 1, height=3.0 * len(out_dims))
     axes = np.atleast_1d(axes)
     if in_dim in model.periodic:
@@ -64,9 +131,17 @@ def plot_gmm(model, path, data=None, in_dim: int = 0, labels: Sequence[str] | No
         for j, (name, m) in enumerate(updated or []):
             ax.plot(grid, m.predict(grid, in_dims=(in_dim,))[:, a], lw=1.2,
                     label=name, color=("tab:green", "tab:purple", "tab:orange", "tab:brown")[j % 4])
-        ax.set_xlabel(labels[in_dim])
-        ax.set_ylabel(labels[d])
+        if in_dim in model.periodic:
+            ax.set_xlim(0, model.periodic[in_dim])
+        ax.set_xlabel(axis_label(labels[in_dim]))
+        ax.set_ylabel(axis_label(labels[d]))
         ax.legend(loc="best", fontsize=7)
+    if period is not None and in_dim in model.periodic:
+        P = model.periodic[in_dim]
+        top = axes[0].secondary_xaxis(
+            "top", functions=(lambda s: t0 + s / P * period, lambda t: (t - t0) / period * P))
+        top.set_xlabel(f"t [s] within a cycle (period {period:g} s"
+                       + (f", phase 0 at t = {t0:g} s)" if t0 else ")"))
     if title:
-        axes[0].set_title(title)
+        fig.suptitle(title)
     return save_figure(fig, path)
