@@ -75,3 +75,33 @@ def test_hand_written_npz_reads_back_as_numpy_writes_it(tmp_path):
             # (a Fortran-ordered array is written in C order: same values, other bytes)
             np.lib.format.write_array(ref, a.copy(order="C"), allow_pickle=False)
             assert z.read(k + ".npy") == ref.getvalue(), k
+
+
+def test_text_file_named_npz_is_refused_without_pickle_advice(tmp_path):
+    """Issue 14, item 8: numpy takes a file that is not a zip for a pickle and advises
+    ``allow_pickle``; a model or demonstration file that is not an archive is refused first."""
+    from liveteach.io import model_path
+    fake = tmp_path / "demo.npz"
+    fake.write_text("t,x\n0,1\n1,2\n")
+    with pytest.raises(ModelFileError) as e:
+        load_arrays(fake)
+    assert "not a liveteach model file" in str(e.value) and "CSV" in str(e.value)
+    assert "pickle" not in str(e.value).lower()
+    with pytest.raises(ValueError) as e:
+        load_demo(fake)
+    assert "not an .npz archive" in str(e.value) and "pickle" not in str(e.value).lower()
+    fake.write_bytes(bytes(range(256)))
+    with pytest.raises(ModelFileError, match="not a zip archive"):
+        load_arrays(fake)
+    assert model_path(tmp_path / "m") == tmp_path / "m.npz"
+    assert model_path(tmp_path / "m.bin") == tmp_path / "m.bin"
+
+
+def test_malformed_time_base_is_a_model_file_error(tmp_path):
+    import liveteach as lt
+    m = lt.GMM.from_params([1.0], [[1.0, 0.0]], [np.eye(2)], periodic={0: 2 * np.pi})
+    arrays, meta = m._file_contents()
+    save_arrays(tmp_path / "m.npz", "GMM", arrays,
+                {**meta, "columns": ["t", "x"], "time_base": {"column": "t", "period": -1}})
+    with pytest.raises(ModelFileError, match="period"):
+        lt.GMM.load(tmp_path / "m.npz")
