@@ -245,6 +245,9 @@ def test_plot_column_mismatch_and_single_column_model(tour, tmp_path, capsys):
     one.save(tmp_path / "one.npz")
     assert main(["plot", str(tmp_path / "one.npz"), "-o", str(tmp_path / "q.png")]) == 2
     _one_line_error(capsys.readouterr().err, "one.npz", "single column", "position column")
+    assert main(["update", str(tmp_path / "one.npz"), str(tmp_path / "xyz.csv"),
+                 "-o", str(tmp_path / "u.npz")]) == 2
+    _one_line_error(capsys.readouterr().err, "one.npz", "single column", "position column")
     assert not (tmp_path / "p.png").exists() and not (tmp_path / "q.png").exists()
     save_demo_csv(tmp_path / "t.csv", t[:, None], ["t"])
     assert main(["fit", str(tmp_path / "t.csv"), "-k", "2", "--period", "10",

@@ -198,6 +198,14 @@ def _as_model_input(command: str, model, model_path, X: np.ndarray, cols: list[s
     return X
 
 
+def _require_outputs(model, model_path) -> None:
+    """Refuse a model with a single column: there is nothing to update or plot over it."""
+    if model.n_dims < 2:
+        raise ValueError(f"{model_path} has a single column ({_model_columns(model)[0]}): "
+                         "nothing to plot or update over it; fit the model to a file with a "
+                         "position column too")
+
+
 def _warn_names(command, path, cols, mcols, skip_first: bool, known: bool) -> None:
     """A warning when the file's column names are not the model's (matched by position)."""
     if not known:
@@ -263,6 +271,7 @@ def _update(args) -> int:
     from ..io import load_demo
     from ..partial import partial_update
     m = GMM.load(args.model)
+    _require_outputs(m, args.model)
     X, cols = load_demo(args.batch)
     X = _as_model_input("update", m, args.model, X, cols, args.batch, args.period)
     try:
@@ -286,10 +295,7 @@ def _plot(args) -> int:
         from ..gmm import GMM
         from ..plots.gmm import model_labels, plot_gmm
         m = GMM.load(args.model)
-        if m.n_dims < 2:
-            raise ValueError(f"{args.model} has a single column ({_model_columns(m)[0]}): "
-                             "nothing to plot over it; fit the model to a file with a "
-                             "position column too")
+        _require_outputs(m, args.model)
         X = (np.vstack([_as_model_input("plot", m, args.model, x, c, p, args.period)
                         for p, x, c in data]) if data else None)
         labels = model_labels(m)
