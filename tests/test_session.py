@@ -420,3 +420,81 @@ def test_cli_history_and_revert(tmp_path, model, capsys):
     assert main(["revert", str(tmp_path), "9"]) == 2
     assert "version 9 is not in the history" in capsys.readouterr().err
     assert main(["history", str(tmp_path / "none")]) == 2
+
+
+# ---------------------------------------------------------------- output folders (issue 14, item 4)
+def test_a_folder_holding_a_session_is_refused_or_moved_aside(tmp_path):
+    from liveteach.session import (SessionExistsError, move_aside, prepare_output_folder,
+                                   session_markers)
+    assert prepare_output_folder(tmp_path / "new") is None and (tmp_path / "new").is_dir()
+    other = tmp_path / "other"  # a folder with files that are not a session is used as it is
+    other.mkdir()
+    (other / "notes.txt").write_text("mine")
+    assert prepare_output_folder(other) is None and (other / "notes.txt").read_text() == "mine"
+    old = tmp_path / "run"
+    write_config(old, {"scenario": "peg-in-hole"})
+    (old / "fig5.png").write_bytes(b"png")
+    assert session_markers(old) == ["session.json"]
+    with pytest.raises(SessionExistsError) as e:
+        prepare_output_folder(old)
+    msg = str(e.value)
+    assert str(old) in msg and "--force" in msg and "aside" in msg and "\n" not in msg
+    assert (old / "fig5.png").exists()  # refused: untouched
+    moved = prepare_output_folder(old, force=True)
+    assert moved.name.startswith("run.old-") and (moved / "fig5.png").read_bytes() == b"png"
+    assert read_config(moved) == {"scenario": "peg-in-hole"}
+    assert old.is_dir() and not list(old.iterdir())  # a new, empty folder
+    # a free name: a second move in the same second gets a suffix, nothing is overwritten
+    (old / "history.json").write_text("{}")
+    a = move_aside(old, now=lambda: 0.0)
+    old.mkdir()
+    b = move_aside(old, now=lambda: 0.0)
+    assert b == a.with_name(a.name + "-2") and (a / "history.json").exists() and b.is_dir()
+
+
+def test_cli_faults_refuses_earlier_runs_and_moves_them_aside(tmp_path, capsys, monkeypatch):
+    import liveteach.scenarios.faults as F
+    out = tmp_path / "table"
+    write_config(out / "runs" / "dropout_0.01", {"scenario": "peg-in-hole"})
+    assert main(["faults", "--out", str(out)]) == 2
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and str(out / "runs") in err and "--force" in err
+    assert (out / "runs" / "dropout_0.01" / "session.json").exists()
+
+    def fake_run(folder, **kw):  # the folder handling only, not the experiment
+        assert not Path(folder).exists()
+        write_config(folder, {"scenario": "peg-in-hole"})
+        return {"stopped": {"t_s": 1.0, "reason": "test"}, "holes": [], "updates": 0,
+                "locality_outside_interventions_mm": None, "dominance_max": {"last_cycle": 0},
+                "rejected_batches": [], "fault_episodes": []}
+    monkeypatch.setattr(F, "run_peg_in_hole", fake_run)
+    rows = F.run_fault_table(out, grid=(("dropout", ("dropout:0.01",)),), progress=False,
+                             force=True)
+    assert len(rows) == 1
+    aside = [d for d in out.iterdir() if d.name.startswith("runs.old-")]
+    assert len(aside) == 1 and (aside[0] / "dropout_0.01" / "session.json").exists()
+    assert "moved the earlier runs" in capsys.readouterr().err
+
+
+def test_cli_revert_to_the_current_version_says_so_and_changes_nothing(tmp_path, model, capsys):
+    h = ModelHistory(tmp_path)
+    h.add(model, 1)
+    h.add(partial_update(model, _batch(1, 2, 0.01), alpha=10), 1)
+    before = (tmp_path / "history.json").read_bytes()
+    assert main(["revert", str(tmp_path), "1"]) == 0
+    out = capsys.readouterr().out.strip()
+    assert out == "axis y: version 1 is already current; nothing changed"
+    assert (tmp_path / "history.json").read_bytes() == before  # no revert event
+    assert ModelHistory(tmp_path).events == []
+
+
+def test_demo_log_is_its_own_folder(tmp_path):
+    from liveteach.session import DEMO_SIGNALS
+    with SessionLog(tmp_path, signals=DEMO_SIGNALS, name="demo") as log:
+        for k in range(5):
+            log.append(k * 1e-3, [k, 2 * k, 3 * k])
+    assert not (tmp_path / "log").exists()
+    d = read_log(tmp_path, "demo")
+    np.testing.assert_array_equal(d["slave"][:, 2], 3 * np.arange(5.0))
+    with pytest.raises(SessionError, match="no log folder"):
+        read_log(tmp_path)

@@ -7,6 +7,11 @@ Layout of ``SESSION_DIR``::
     history.json                 versions, current version per axis, revert events (atomic)
     models/v0003_axis1.npz       one file per version (GMM.save: .npz + JSON header, atomic)
     log/chunk_000012.npz         the per-tick signals and events of one flush (atomic)
+    demo/chunk_000003.npz        the original demonstration as it is taken (same chunks)
+
+A new run never writes into a folder that holds a session (:func:`prepare_output_folder`):
+without ``force`` it refuses, with ``force`` it moves the old folder aside (renames it to
+``DIR.old-YYYYmmdd-HHMMSS``; nothing is deleted), so a run's folder holds only its own files.
 
 Model history (:class:`ModelHistory`)
 -------------------------------------
@@ -70,12 +75,20 @@ FORMAT_VERSION = 1
 #: per-tick signals of Fig. 4 and their widths: time (s), phase (rad), dominance per axis, master
 #: (handle mapped to slave coordinates), slave and agent reference positions (m), hand force (N)
 FIG4_SIGNALS = {"t": 1, "phase": 1, "gamma": 3, "master": 3, "slave": 3, "ref": 3, "hand": 3}
+#: per-tick signals of the original demonstration (``demo/``): time (s), slave peg tip (m)
+DEMO_SIGNALS = {"t": 1, "slave": 3}
+#: what marks a folder as holding a session (of a peg-in-hole run or a resume)
+SESSION_MARKERS = ("session.json", "history.json", "summary.json", "log", "demo")
 _CHUNK = re.compile(r"^chunk_(\d{6,})\.npz$")
 _VERSIONS_SLOT = "@@liveteach: the versions go here@@"
 
 
 class SessionError(ValueError):
     """A session folder or its history is missing, malformed, or asked for a version it lacks."""
+
+
+class SessionExistsError(SessionError):
+    """A new run was pointed at a folder that already holds a session (and ``force`` is off)."""
 
 
 @dataclass(frozen=True)
@@ -342,7 +355,7 @@ class SessionLog(_FirstWriteError):
     Parameters
     ----------
     folder : path
-        The session folder; chunks go to ``folder/log``.
+        The session folder; chunks go to ``folder/name``.
     signals : mapping name -> width
         Per-tick signals and their widths (default :data:`FIG4_SIGNALS`).
     flush_every : float
@@ -363,6 +376,9 @@ class SessionLog(_FirstWriteError):
         :meth:`append` and :meth:`event` flush when ``flush_every`` has passed (default). False:
         the caller calls :meth:`maybe_flush` (a real-time loop between ticks, so that no tick
         pays for a flush); a full buffer still flushes at once.
+    name : str
+        Subfolder of the chunks: ``"log"`` (the supervised execution) or ``"demo"`` (the
+        original demonstration).
 
     Attributes
     ----------
@@ -375,10 +391,11 @@ class SessionLog(_FirstWriteError):
     def __init__(self, folder, signals: Mapping[str, int] | None = None,
                  flush_every: float = 1.0, capacity: int = 4096,
                  clock: Callable[[], float] = time.monotonic, background: bool = False,
-                 auto_flush: bool = True, writer: WriterProcess | None = None):
+                 auto_flush: bool = True, writer: WriterProcess | None = None,
+                 name: str = "log"):
         self.folder = Path(folder)
         self.auto_flush = bool(auto_flush)
-        self.dir = self.folder / "log"
+        self.dir = self.folder / name
         self.signals = dict(FIG4_SIGNALS if signals is None else signals)
         for name, w in self.signals.items():
             if not isinstance(w, (int, np.integer)) or isinstance(w, bool) or w < 1:
@@ -581,13 +598,15 @@ class LogData:
         return len(next(iter(self.signals.values()))) if self.signals else 0
 
 
-def read_log(folder) -> LogData:
+def read_log(folder, name: str = "log") -> LogData:
     """Read a session log (every chunk, in order); see :class:`SessionLog`.
 
     Parameters
     ----------
     folder : path
-        The session folder (or its ``log`` subfolder).
+        The session folder (or its ``name`` subfolder).
+    name : str
+        ``"log"`` (the supervised execution) or ``"demo"`` (the demonstration).
 
     Returns
     -------
@@ -599,9 +618,9 @@ def read_log(folder) -> LogData:
         No log folder; a chunk of another class or with other signals than the first.
     """
     folder = Path(folder)
-    d = folder if folder.name == "log" and not (folder / "log").is_dir() else folder / "log"
+    d = folder if folder.name == name and not (folder / name).is_dir() else folder / name
     if not d.is_dir():
-        raise SessionError(f"{folder}: no log folder")
+        raise SessionError(f"{folder}: no {name} folder")
     names = sorted((int(m.group(1)), m.group(0)) for m in map(_CHUNK.match, os.listdir(d)) if m)
     parts: dict[str, list] = {}
     events: list = []
@@ -751,23 +770,51 @@ class SessionRecorder:
         self.history.raise_write_error()
 
 
-def clear_session(folder) -> None:
-    """Remove a session's files from ``folder`` (``session.json``, ``history.json``, the
-    version files ``models/v*_axis*.npz`` and ``log/``), leaving everything else; for a new run
-    that replaces an earlier one in the same output folder."""
+def session_markers(folder) -> list[str]:
+    """The :data:`SESSION_MARKERS` present in ``folder`` (empty: no session there)."""
     folder = Path(folder)
-    for name in ("session.json", "history.json"):
-        (folder / name).unlink(missing_ok=True)
-    models = folder / "models"
-    if models.is_dir():
-        for f in models.glob("v[0-9][0-9][0-9][0-9]*_axis*.npz"):
-            f.unlink()
-    log = folder / "log"
-    if log.is_dir():
-        for f in log.iterdir():
-            if _CHUNK.match(f.name) or f.name.startswith("."):
-                f.unlink()
-        try:
-            log.rmdir()
-        except OSError:
-            pass  # something else lives there: leave it
+    return [n for n in SESSION_MARKERS if (folder / n).exists()]
+
+
+def move_aside(folder, now: Callable[[], float] = time.time) -> Path:
+    """Rename ``folder`` to a free ``NAME.old-YYYYmmdd-HHMMSS`` (``-2``, ``-3``, ... appended if
+    taken) next to it; returns the new path. Nothing is deleted or copied."""
+    folder = Path(folder).absolute()
+    stamp = time.strftime("%Y%m%d-%H%M%S", time.localtime(now()))
+    base = folder.with_name(f"{folder.name}.old-{stamp}")
+    dest, k = base, 1
+    while dest.exists():
+        k += 1
+        dest = base.with_name(f"{base.name}-{k}")
+    os.rename(folder, dest)
+    return dest
+
+
+def prepare_output_folder(folder, force: bool = False) -> Path | None:
+    """Make ``folder`` ready for a new run that records a session there.
+
+    A folder without a session (missing, empty, or holding other files) is created if needed
+    and used as it is. A folder holding a session (any of :data:`SESSION_MARKERS`) is refused
+    with :class:`SessionExistsError` unless ``force``; with ``force`` it is moved aside
+    (:func:`move_aside`) and a new empty folder takes its place, so the new run's folder holds
+    only its own files and the old session stays intact under its new name.
+
+    Returns
+    -------
+    Path where the old session went, or None if nothing was moved.
+    """
+    folder = Path(folder)
+    found = session_markers(folder)
+    moved = None
+    if found:
+        if not force:
+            raise SessionExistsError(
+                f"{folder} already holds a session ({', '.join(found)}); pass --force to move it "
+                f"aside to {folder.name}.old-<date-time> (nothing is deleted), or choose another "
+                f"folder")
+        if Path.cwd().resolve().is_relative_to(folder.resolve()):
+            raise SessionExistsError(f"{folder} holds a session and contains the current "
+                                     f"directory: cannot move it aside; run from elsewhere")
+        moved = move_aside(folder)
+    folder.mkdir(parents=True, exist_ok=True)
+    return moved

@@ -27,9 +27,13 @@ def register(subparsers) -> None:
         description="Run more supervised cycles of the session in SESSION_DIR (written by "
                     "'liveteach peg-in-hole --out SESSION_DIR') from the current model of each "
                     "axis, with the session's settings and faults; new versions go into the same "
-                    "history, the log continues, the measures go to resume_NN.json.")
+                    "history, the log continues, the measures go to resume_NN.json and its figures to "
+                    "resume_NN_fig3.png and resume_NN_fig4.png. A session stopped during its "
+                    "demonstration's fit is fitted from the recorded demonstration and continues.")
     p.add_argument("session", metavar="SESSION_DIR", help="session folder")
-    p.add_argument("--cycles", type=int, default=2, help="supervised cycles to run (2)")
+    p.add_argument("--cycles", type=int, default=None,
+                   help="supervised cycles to run (default 2; a session stopped before its "
+                        "supervised execution runs the cycles it planned)")
     p.add_argument("--realtime", action="store_true", help="pace the cycles on the wall clock")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     p.set_defaults(func=resume)
@@ -59,13 +63,18 @@ def history(args: argparse.Namespace) -> int:
 
 
 def revert(args: argparse.Namespace) -> int:
-    """Make a version current; returns 0."""
+    """Make a version current (a version that is already current: says so, changes nothing);
+    returns 0."""
     from ..session import ModelHistory
     h = ModelHistory(args.session, create=False)
-    before = h.current_ids.get(h.get(args.version).axis)
+    rec = h.get(args.version)
+    axis = "xyz"[rec.axis] if 0 <= rec.axis < 3 else rec.axis
+    before = h.current_ids.get(rec.axis)
+    if before == rec.id:  # nothing to do: no revert event, history.json untouched
+        print(f"axis {axis}: version {rec.id} is already current; nothing changed")
+        return 0
     r = h.revert(args.version)
-    print(f"axis {'xyz'[r.axis] if 0 <= r.axis < 3 else r.axis}: current version {before} -> "
-          f"{r.id}")
+    print(f"axis {axis}: current version {before} -> {r.id}")
     return 0
 
 

@@ -41,6 +41,9 @@ def register(subparsers) -> None:
                         "worker thread) and print its tick timing")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     p.add_argument("--out", required=True, help="output folder")
+    p.add_argument("--force", action="store_true",
+                   help="if --out holds a session, move it aside to OUT.old-YYYYmmdd-HHMMSS "
+                        "(nothing is deleted) instead of refusing")
     p.set_defaults(func=run)
 
     p = subparsers.add_parser(
@@ -49,6 +52,9 @@ def register(subparsers) -> None:
                     "kind and intensity and writes faults.md and faults.json to --out.")
     p.add_argument("--seed", type=int, default=0, help="random seed (0)")
     p.add_argument("--out", required=True, help="output folder")
+    p.add_argument("--force", action="store_true",
+                   help="if --out holds runs of an earlier table, move its runs/ folder aside to "
+                        "runs.old-YYYYmmdd-HHMMSS (nothing is deleted) instead of refusing")
     p.set_defaults(func=run_faults)
 
 
@@ -63,7 +69,7 @@ def run(args: argparse.Namespace) -> int:
                         workload=not args.no_workload, progress=not args.no_progress,
                         workload_operators=args.workload_operators,
                         workload_cycles=args.workload_cycles, realtime=args.realtime,
-                        faults=args.fault)
+                        faults=args.fault, force=args.force)
     brief = {k: s[k] for k in ("holes", "locality_rms_mm", "updates", "update_ms",
                                "dominance_max", "timing", "stopped")}
     print(json.dumps(brief, indent=1))
@@ -88,7 +94,7 @@ def format_realtime(r: dict) -> str:
 def run_faults(args: argparse.Namespace) -> int:
     """Run the fault table; prints where it is; returns 0."""
     from ..scenarios.faults import run_fault_table
-    rows = run_fault_table(args.out, seed=args.seed)
+    rows = run_fault_table(args.out, seed=args.seed, force=args.force)
     ok = sum(r["outcome"] == "ok" for r in rows)
     stops = sum(r["outcome"].startswith("stopped safely") for r in rows)
     print(f"{len(rows)} fault cells: {ok} meet every criterion, {stops} stopped safely, "

@@ -2,10 +2,12 @@
 intensities, with the outcome of every cell measured (``liveteach faults --out DIR``)."""
 from __future__ import annotations
 
+import sys
 import time
 from pathlib import Path
 
 from .. import io as lio
+from ..session import SessionExistsError, move_aside, session_markers
 from .peg_in_hole import run_peg_in_hole
 
 #: (fault kind, intensities as fault specs); see liveteach.sim.faults for the spec syntax
@@ -62,7 +64,8 @@ def _yes_no(v) -> str:
     return "-" if v is None else ("yes" if v else "no")
 
 
-def run_fault_table(out_dir, grid=DEFAULT_GRID, seed: int = 0, progress: bool = True) -> list[dict]:
+def run_fault_table(out_dir, grid=DEFAULT_GRID, seed: int = 0, progress: bool = True,
+                    force: bool = False) -> list[dict]:
     """Run every cell of ``grid`` and write ``faults.md`` and ``faults.json`` to ``out_dir``.
 
     Parameters
@@ -72,14 +75,28 @@ def run_fault_table(out_dir, grid=DEFAULT_GRID, seed: int = 0, progress: bool = 
     seed : int
     progress : bool
         One line per cell on stderr.
+    force : bool
+        ``out_dir/runs`` holding sessions of an earlier table is refused
+        (:class:`liveteach.session.SessionExistsError`) unless ``force``, which moves it aside
+        to ``runs.old-YYYYmmdd-HHMMSS`` first (nothing is deleted), as ``liveteach peg-in-hole``
+        does with its folder.
 
     Returns
     -------
     list of dict, one per cell: kind, spec, outcome ("ok" or the failed criteria), the hole
     depths, locality, last-cycle dominance, updates, refused batches, fault episodes, wall time.
     """
-    import sys
     out = Path(out_dir)
+    runs = out / "runs"
+    earlier = sorted(d.name for d in runs.iterdir() if session_markers(d)) if runs.is_dir() else []
+    if earlier and not force:
+        raise SessionExistsError(f"{runs} holds {len(earlier)} sessions of an earlier fault table "
+                                 f"({earlier[0]}, ...); pass --force to move it aside to "
+                                 f"runs.old-<date-time> (nothing is deleted), or choose another "
+                                 f"--out")
+    if earlier:
+        moved = move_aside(runs)
+        print(f"liveteach: moved the earlier runs in {runs} to {moved}", file=sys.stderr)
     out.mkdir(parents=True, exist_ok=True)
     rows = []
     for kind, specs in grid:
