@@ -53,7 +53,8 @@ from ..coupling import KinestheticCoupling
 from ..gmm import GMM
 from ..learner_thread import ThreadedLearner
 from ..runtime import ControlLoop, RealClock, SimClock
-from ..session import SessionRecorder, clear_session, write_config
+from ..session import (DEMO_SIGNALS, SessionLog, SessionRecorder, prepare_output_folder,
+                       write_config)
 from ..safety import (DEFAULT_TIMEOUT, HoldLast, LinkMonitor, MasterWatchdog, SafeCommand,
                       limit_force)
 from ..sim.faults import FaultyDevices, parse_faults
@@ -182,11 +183,12 @@ class RunLog:
         return (self.t >= c * self.period - 1e-9) & (self.t < (c + 1) * self.period - 1e-9)
 
 
-def record_demonstration(seed: int, plan: TaskPlan):
-    """The operator's single teleoperated demonstration; see :func:`demonstrate`."""
+def record_demonstration(seed: int, plan: TaskPlan, log=None):
+    """The operator's single teleoperated demonstration; see :func:`demonstrate` (``log``: a
+    :class:`liveteach.session.SessionLog` that records it as it is taken)."""
     rng = np.random.default_rng([seed, 1])
     rig = SimulatedRig()
-    return demonstrate(rig, plan, OperatorParams(), rng)
+    return demonstrate(rig, plan, OperatorParams(), rng, log=log)
 
 
 def fit_models(t, X, period, n_components=N_COMPONENTS, tol: float = FIT_TOL):
@@ -226,7 +228,7 @@ def supervise(models, period: float, *, cycles: int, blocked=(), cap_time: float
               alpha: float = 10.0, threshold: float = 0.7, op_params: OperatorParams | None = None,
               seed: int = 0, plan: TaskPlan | None = None, progress: Progress | None = None,
               label: str = "", flush_on_release: bool | None = None, clock=None,
-              threaded: bool = False, faults=None, recorder=None) -> RunLog:
+              threaded: bool = False, faults=None, recorder=None, person=None) -> RunLog:
     """Supervised execution on the rig: agent, DAD, coupling, simulated operator, learner.
 
     Parameters
@@ -260,8 +262,13 @@ def supervise(models, period: float, *, cycles: int, blocked=(), cap_time: float
 
     recorder : liveteach.session.SessionRecorder, optional
         Records the run while it goes: every tick's Fig. 4 signals, every swapped-in model as a
-        version of the history, fault episodes, refused batches and a safe stop as events. The
-        caller closes it.
+        version of the history, fault episodes, refused batches and a safe stop as events, and
+        what the simulated person knows (``"person"`` events with
+        :meth:`SimulatedOperator.knowledge`, checked every 100 ticks and at the end). The caller
+        closes it.
+    person : dict, optional
+        What the person knew at the end of an earlier run of the session
+        (:meth:`SimulatedOperator.restore`; a resume).
 
     The safety laws (:mod:`liveteach.safety`) act on every run, faults or not: the slave is
     commanded through :class:`~liveteach.safety.SafeCommand` (stale or missing master data hands
@@ -301,6 +308,8 @@ def supervise(models, period: float, *, cycles: int, blocked=(), cap_time: float
                             outflow_deadband=OUTFLOW_DEADBAND)
     coup = KinestheticCoupling(enabled=coupling)
     op = SimulatedOperator(op_params, coupling, rng, plan, learning_expected=learning)
+    if person is not None:
+        op.restore(person)
     if flush_on_release is None:
         flush_on_release = FLUSH_ON_RELEASE
     learner = None
@@ -327,7 +336,7 @@ def supervise(models, period: float, *, cycles: int, blocked=(), cap_time: float
     chunk = max(n // 50, 1)
     stop_tick = halt_tick = None
     episodes = getattr(dev, "episodes", [])
-    seen = [0, 0]  # fault episodes and refused batches already sent to the recorder
+    seen = [0, 0, None]  # fault episodes, refused batches, person's knowledge sent to the recorder
     wall0 = time.perf_counter()
 
     def tick(k):
@@ -385,6 +394,7 @@ def supervise(models, period: float, *, cycles: int, blocked=(), cap_time: float
                 seen[0] = len(episodes)
             if k % 100 == 0:
                 report_refused(t)
+                report_person(t)
         if safe.stopped:  # command at zero: let the slave settle, then end the run
             if halt_tick is None:
                 halt_tick = k
@@ -400,6 +410,13 @@ def supervise(models, period: float, *, cycles: int, blocked=(), cap_time: float
             recorder.event("rejection", t, reason=getattr(r, "reason", None) or
                            getattr(r, "error", ""))
         seen[1] = len(refused)
+
+    def report_person(t):
+        """What the person knows, logged when it changed (a resume restores the last one)."""
+        known = op.knowledge()
+        if known != seen[2]:
+            recorder.event("person", t, **known)
+            seen[2] = known
 
     def record(k, t, s, gamma, st, ref, f_h, f_m):
         """Log tick k (``st``: the devices' true state) and advance the progress bar."""
@@ -420,6 +437,7 @@ def supervise(models, period: float, *, cycles: int, blocked=(), cap_time: float
         learner.close()
     if recorder is not None:
         report_refused(None)
+        report_person(float(ts[len(stats.compute_s) - 1]) if len(stats.compute_s) else 0.0)
     ran = len(stats.compute_s)
     if progress is not None:
         progress.advance(n - (ran // chunk) * chunk, label)
@@ -579,14 +597,18 @@ def run_peg_in_hole(out_dir, *, blocked=(1,), cycles: int = 3, batch_size: int =
                     workload_operators: int = 3, workload_cycles: int = 3,
                     time_scale: float = 1.0, figures: bool = True,
                     n_components: int = N_COMPONENTS, realtime: bool = False,
-                    faults=None) -> dict:
+                    faults=None, force: bool = False) -> dict:
     """Run the experiment and write its outputs; returns the summary (also ``summary.json``).
 
     Parameters
     ----------
     out_dir : path
         Output folder (created): fig3.png, fig4.png, fig5.png, table1.md, models/*.npz,
-        summary.json.
+        summary.json, and the session (:mod:`liveteach.session`): ``session.json`` (written
+        before the demonstration, completed after the fit), ``demo/`` (the demonstration,
+        recorded as it is taken, flushed every second), ``history.json``, ``models/v*.npz``,
+        ``log/``. A folder that already holds a session is refused (:class:`SessionExistsError`)
+        unless ``force``.
     blocked : int, str or sequence of int
         Holes blocked near the end of cycle 1 (1-4, visiting order).
     cycles : int
@@ -615,6 +637,9 @@ def run_peg_in_hole(out_dir, *, blocked=(1,), cycles: int = 3, batch_size: int =
         Pace the supervised execution on the wall clock at 1 kHz (the world stepping inside each
         tick, learning on a worker thread) and add its tick timing to the summary under
         ``realtime``. The demonstration and the workload runs stay in simulated time.
+    force : bool
+        If ``out_dir`` holds a session, move it aside to ``OUT.old-YYYYmmdd-HHMMSS`` (printed on
+        stderr; nothing is deleted) and start in a new empty folder.
 
     Returns
     -------
@@ -637,9 +662,19 @@ def run_peg_in_hole(out_dir, *, blocked=(1,), cycles: int = 3, batch_size: int =
     fault_cfg = parse_faults(faults)  # a bad spec fails before anything is written
     plan = TaskPlan().scaled(time_scale)
     out = Path(out_dir)
-    out.mkdir(parents=True, exist_ok=True)
-    clear_session(out)  # a new run replaces the session of an earlier one in this folder
+    moved = prepare_output_folder(out, force)  # refuses a session unless force: moved aside
+    if moved is not None:
+        print(f"liveteach: moved the earlier session in {out} to {moved}", file=sys.stderr)
     wall0 = time.perf_counter()
+    # the settings go first, so that a run killed during the demonstration or the fit leaves a
+    # session (its demonstration so far); period and cap time follow once they are known
+    config = {"scenario": "peg-in-hole", "blocked": list(blocked), "cycles": cycles,
+              "batch_size": batch_size, "alpha": alpha, "threshold": threshold,
+              "coupling": coupling, "seed": seed, "n_components": n_components,
+              "time_scale": time_scale, "period_s": None, "cap_time_s": None,
+              "faults": fault_cfg.describe() if fault_cfg.active else None, "resumes": 0,
+              "stage": "demonstration"}
+    write_config(out, config)
 
     demo_ticks = int(round(plan.period * 1.1 / TIMESTEP))
     main_ticks = int(round(cycles * plan.period / TIMESTEP))
@@ -648,7 +683,10 @@ def run_peg_in_hole(out_dir, *, blocked=(1,), cycles: int = 3, batch_size: int =
     bar = Progress(demo_ticks + main_ticks + wl_ticks, enabled=progress)
 
     bar.advance(0, "demonstration")
-    t_demo, X_demo, period = record_demonstration(seed, plan)
+    with SessionLog(out, signals=DEMO_SIGNALS, name="demo") as demo_log:
+        t_demo, X_demo, period = record_demonstration(seed, plan, log=demo_log)
+    config["period_s"], config["stage"] = period, "fit"
+    write_config(out, config)
     bar.advance(demo_ticks, "fitting the original models")
     models, fit_info = fit_models(t_demo, X_demo, period, n_components)
     agent0 = GMRAgent(models)
@@ -656,12 +694,8 @@ def run_peg_in_hole(out_dir, *, blocked=(1,), cycles: int = 3, batch_size: int =
     if cap_t >= period:
         raise ValueError("internal: the last insertion ends too late in the cycle to cap in cycle 1")
 
-    write_config(out, {"scenario": "peg-in-hole", "blocked": list(blocked), "cycles": cycles,
-                       "batch_size": batch_size, "alpha": alpha, "threshold": threshold,
-                       "coupling": coupling, "seed": seed, "n_components": n_components,
-                       "time_scale": time_scale, "period_s": period, "cap_time_s": cap_t,
-                       "faults": fault_cfg.describe() if fault_cfg.active else None,
-                       "resumes": 0})
+    config["cap_time_s"], config["stage"] = cap_t, "supervised execution"
+    write_config(out, config)
     recorder = SessionRecorder(out, background=realtime)
     try:
         for i, mod in enumerate(models):

@@ -356,6 +356,21 @@ class SimulatedOperator:
                     self._cap_events.remove((tk, hole))
         return seen[:3], seen[3:], felt[:3], felt[3:]
 
+    def knowledge(self) -> dict:
+        """What the person knows, for a session to record (and :meth:`restore` after a resume):
+        ``known_blocked``, the holes it knows are blocked, and ``expects_learned``, the blocked
+        holes it corrected and now expects the agent to avoid (it only watches there)."""
+        return {"known_blocked": sorted(self.known_blocked),
+                "expects_learned": sorted(h for h, e in self._expect_insert.items() if not e)}
+
+    def restore(self, knowledge) -> None:
+        """Take back what the person knew at the end of an earlier run (:meth:`knowledge`); the
+        expectation that the agent learned only if this person knows the agent learns."""
+        self.known_blocked |= {check_hole(h) for h in knowledge.get("known_blocked", ())}
+        if self.learning_expected:
+            for h in knowledge.get("expects_learned", ()):
+                self._expect_insert[check_hole(h)] = False
+
     def _near_blocked(self, pos, radius=0.006):
         for h in self.known_blocked:
             if _lateral2(pos, h) < radius * radius:
@@ -503,7 +518,7 @@ class SimulatedOperator:
 
 
 def demonstrate(rig, plan: TaskPlan, params: OperatorParams, rng: np.random.Generator,
-                timing_jitter: float = 0.06, height_jitter: float = 0.0007):
+                timing_jitter: float = 0.06, height_jitter: float = 0.0007, log=None):
     """The single original teleoperated demonstration: pure teleoperation, one cycle.
 
     The slave follows the master's velocity (``V_sd = V_op``), the master displays the slave's
@@ -520,6 +535,12 @@ def demonstrate(rig, plan: TaskPlan, params: OperatorParams, rng: np.random.Gene
     rng : Generator
     timing_jitter, height_jitter : float
         See :meth:`TaskPlan.waypoints`.
+    log : liveteach.session.SessionLog, optional
+        Records the demonstration as it is taken (signals ``t``, ``slave``: each tick's rig time
+        and peg tip, the values returned below before ``t`` is shifted to start at 0), between
+        a ``"demonstration_start"`` event (``period_s``, ``samples`` planned) and a
+        ``"demonstration_end"`` event, flushed at the end; the caller closes it. Recording
+        draws nothing from ``rng``: the demonstration is the same with or without it.
 
     Returns
     -------
@@ -545,9 +566,13 @@ def demonstrate(rig, plan: TaskPlan, params: OperatorParams, rng: np.random.Gene
     a = np.exp(-2 * np.pi * 10.0 * TIMESTEP)
     ts = np.empty(n)
     xs = np.empty((n, 3))
+    if log is not None:
+        log.event("demonstration_start", None, period_s=float(period), samples=n)
     for k in range(n):
         st = rig.read()
         ts[k], xs[k] = st.t, st.slave_pos
+        if log is not None:
+            log.append(st.t, st.slave_pos)
         want, vwant = traj(st.t)
         want_seen, _ = traj(max(st.t - params.vision_delay, 0.0))
         i = k % nv
@@ -560,4 +585,7 @@ def demonstrate(rig, plan: TaskPlan, params: OperatorParams, rng: np.random.Gene
         rig.apply_hand_force(np.clip(f, -params.force_limit, params.force_limit))
         rig.command(st.master_vel, st.contact_force)
         rig.step()
+    if log is not None:
+        log.event("demonstration_end", None, period_s=float(period), samples=n)
+        log.flush()
     return ts - ts[0], xs, period
