@@ -169,3 +169,148 @@ def test_sigkill_of_a_real_time_session(tmp_path):
     log = read_log(folder)
     assert log.rows >= 1000  # 2.5 s of ticks, flushed every second
     np.testing.assert_allclose(log["t"], np.arange(log.rows) * 1e-3, atol=1e-9)
+
+
+# ------------------------------------------------------------------ issue 14, items 4-6
+def test_a_session_folder_is_refused_then_moved_aside_with_force(tmp_path, capsys):
+    """Item 4: a run into a folder holding a session refuses (one line, exit 2); with --force
+    the old session is moved aside intact and the new folder holds only the new run's files."""
+    from liveteach.session import write_config
+    folder = tmp_path / "out"
+    stale = {"fig5.png": b"old fig5", "resume_01.json": b"{}", "summary.json": b"{}",
+             "models/y_update_03.npz": b"old model"}
+    write_config(folder, {"scenario": "peg-in-hole", "seed": 5})
+    for name, data in stale.items():
+        (folder / name).parent.mkdir(parents=True, exist_ok=True)
+        (folder / name).write_bytes(data)
+    assert cli.main(["peg-in-hole", "--no-workload", "--no-progress", "--out", str(folder)]) == 2
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and str(folder) in err and "--force" in err
+    assert all((folder / n).read_bytes() == d for n, d in stale.items())  # untouched
+    assert cli.build_parser().parse_args(["peg-in-hole", "--out", "x", "--force"]).force
+    run_peg_in_hole(folder, force=True, time_scale=0.3, workload=False, figures=False,
+                    progress=False)
+    aside = [d for d in tmp_path.iterdir() if d.name.startswith("out.old-")]
+    assert len(aside) == 1 and str(aside[0]) in capsys.readouterr().err
+    assert all((aside[0] / n).read_bytes() == d for n, d in stale.items())
+    assert read_config(aside[0])["seed"] == 5
+    for name in ("fig5.png", "resume_01.json", "models/y_update_03.npz"):
+        assert not (folder / name).exists()
+    assert read_config(folder)["seed"] == 0 and (folder / "summary.json").stat().st_size > 100
+
+
+def test_the_demonstration_is_recorded_bit_for_bit(session):
+    """Item 5: the recorded demonstration is the demonstration a run without recording takes."""
+    from liveteach.scenarios.peg_in_hole import record_demonstration
+    from liveteach.sim.operator import TaskPlan
+    folder, s = session
+    d = read_log(folder, "demo")
+    t, X, period = record_demonstration(0, TaskPlan())  # no recording
+    np.testing.assert_array_equal(d["t"] - d["t"][0], t)
+    np.testing.assert_array_equal(d["slave"], X)
+    assert [e["kind"] for e in d.events] == ["demonstration_start", "demonstration_end"]
+    assert d.events[-1]["period_s"] == period == s["config"]["period_s"]
+    assert d.rows == s["demonstration"]["samples"] and d.chunks >= 2
+    assert read_config(folder)["stage"] == "supervised execution"
+
+
+def _start_run(folder):
+    env = dict(os.environ, PYTHONUNBUFFERED="1", MPLBACKEND="Agg")
+    return subprocess.Popen([sys.executable, "-m", "liveteach.cli", "peg-in-hole",
+                             "--no-workload", "--no-progress", "--out", str(folder)],
+                            stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True, env=env)
+
+
+def _stage(folder):
+    try:
+        return json.loads((folder / "session.json").read_text())["config"]["stage"]
+    except (OSError, ValueError, KeyError):
+        return None
+
+
+def _kill_when(folder, ready):
+    """Start the default run, SIGKILL it as soon as ``ready(folder)`` holds (files watched)."""
+    p = _start_run(folder)
+    t0 = time.monotonic()
+    while not ready(folder) and p.poll() is None and time.monotonic() - t0 < 300:
+        time.sleep(0.005)
+    p.send_signal(signal.SIGKILL)
+    _, err = p.communicate()
+    return p.returncode, err
+
+
+def _in_demonstration(folder):  # two chunks of the demonstration on disk, still taking it
+    return (folder / "demo" / "chunk_000001.npz").exists() and _stage(folder) == "demonstration"
+
+
+def _in_fit(folder):
+    return _stage(folder) == "fit"
+
+
+def test_sigkill_during_the_demonstration_and_the_fit(session, tmp_path, capsys):
+    """Item 5: a run killed while the demonstration is taken leaves it so far on disk (and
+    resume says it cannot continue); killed during the fit it leaves the whole demonstration,
+    and resume fits the same models from it and ends where the uninterrupted run ended."""
+    from concurrent.futures import ThreadPoolExecutor
+
+    from liveteach.gmm import GMM
+    ref_folder, ref = session
+    full = read_log(ref_folder, "demo")
+    demo_f, fit_f = tmp_path / "killed_in_demo", tmp_path / "killed_in_fit"
+    with ThreadPoolExecutor(max_workers=2) as pool:
+        runs = list(pool.map(_kill_when, [demo_f, fit_f], [_in_demonstration, _in_fit]))
+    for code, err in runs:
+        assert code == -signal.SIGKILL, err
+    # killed during the demonstration: the settings and the demonstration so far, exact
+    d = read_log(demo_f, "demo")
+    assert d.chunks >= 2 and 0 < d.rows < full.rows and not (demo_f / "history.json").exists()
+    np.testing.assert_array_equal(d["slave"], full["slave"][:d.rows])
+    np.testing.assert_array_equal(d["t"], full["t"][:d.rows])
+    assert read_config(demo_f)["stage"] == "demonstration"
+    assert cli.main(["resume", str(demo_f), "--no-progress"]) == 2
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and str(demo_f) in err
+    assert "incomplete" in err and f"{d.rows} samples" in err and "cannot be resumed" in err
+    # killed during the fit: the whole demonstration, no models yet
+    d = read_log(fit_f, "demo")
+    np.testing.assert_array_equal(d["slave"], full["slave"])
+    assert not (fit_f / "history.json").exists() and read_config(fit_f)["stage"] == "fit"
+    s = resume_session(fit_f, progress=False, figures=False)
+    assert s["fitted_from_demonstration"] and s["cycles"] == 3
+    h, h_ref = ModelHistory(fit_f, create=False), ModelHistory(ref_folder, create=False)
+    for a in range(3):  # the originals fitted from the recording are the run's, bit for bit
+        m, m_ref = h.model(a), h_ref.model(a)
+        np.testing.assert_array_equal(m.means, m_ref.means)
+        np.testing.assert_array_equal(m.covariances, m_ref.covariances)
+    # ... and the session continues as the uninterrupted run: same updates, holes, locality
+    assert s["updates"] == ref["updates"] == 2
+    assert s["holes"] == ref["holes"] and s["locality_rms_mm"] == ref["locality_rms_mm"]
+    np.testing.assert_array_equal(h.current_model(1).means, h_ref.current_model(1).means)
+    assert read_config(fit_f)["cap_time_s"] == ref["config"]["cap_time_s"]
+
+
+def test_resume_restores_what_the_person_knows_and_draws_its_figures(session, tmp_path):
+    """Item 6: the person remembers that it corrected hole 1 and does not push there again, so
+    the first resumed cycle learns nothing (before the fix: two updates over hole 1, from an
+    anticipated push, although the agent already avoided it at -15.6 mm)."""
+    import shutil
+    folder = tmp_path / "copy"
+    shutil.copytree(session[0], folder)
+    s = resume_session(folder, cycles=1, progress=False)
+    assert s["person"] == {"known_blocked": [1], "expects_learned": [1]}
+    assert s["updates_per_cycle"] == [0] and s["interventions"] == [] and not s["new_versions"]
+    assert s["holes"][0]["depth_first_cycle_mm"] < -15 and s["locality_rms_mm"] == 0.0
+    assert s["dominance_max_per_cycle"][0] < 0.7
+    for name in ("resume_01_fig3.png", "resume_01_fig4.png"):
+        assert (folder / name).read_bytes()[:4] == b"\x89PNG"
+    log = read_log(folder)
+    assert [e for e in log.events if e["kind"] == "person"][-1]["expects_learned"] == [1]
+    # the old behaviour, for contrast: a person who forgot (a revert resets what it expects)
+    h = ModelHistory(folder, create=False)
+    cur = h.current(1).id
+    h.revert(h.current(1).parent)
+    h.revert(cur)  # back to the same model, but the person knows a revert happened
+    s2 = resume_session(folder, cycles=1, progress=False, figures=False)
+    assert s2["person"]["expects_learned"] == []
+    assert s2["updates_per_cycle"][0] >= 1
+    assert [iv[2:] for iv in s2["interventions"]][0] == [1, "anticipated"]

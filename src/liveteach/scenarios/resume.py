@@ -22,8 +22,8 @@ session, as a person at the master would remember it. The supervised execution l
 knows are blocked, and those it corrected and expects the agent to avoid), and a resume restores
 the last one. Without this the resumed person expected the agent to insert into the blocked hole
 it had already corrected, pushed there as soon as the slave arrived (an "anticipated"
-intervention) and the agent relearned the range it already avoided (2 updates in the first
-resumed cycle of the default session; docs/decisions.md). A ``liveteach revert`` after the
+intervention) and the agent relearned the range it already avoided (docs/decisions.md has the
+numbers). A ``liveteach revert`` after the
 person's last recorded knowledge undoes what it corrected, and the person knows it (it reverted):
 it expects the agent to insert again (the blocked holes stay known). Sessions recorded before
 the person was logged resume with a person who expects nothing learned.
@@ -34,7 +34,7 @@ session's seed and the resume count, so a resumed session is reproducible and di
 first run; the resume's measures go to ``resume_NN.json`` (NN = 1, 2, ...), its locality measured
 against the models it started from (what this resume changed outside the ranges the person
 modified in it; against the originals, a resume that learns nothing new would count the earlier
-runs' corrections as non-local: 8.3 mm on the default session), and its figures to ``resume_NN_fig3.png`` (the model it
+runs' corrections as non-local), and its figures to ``resume_NN_fig3.png`` (the model it
 started from and its updates) and ``resume_NN_fig4.png`` (its cycles).
 """
 from __future__ import annotations
