@@ -607,8 +607,8 @@ def run_peg_in_hole(out_dir, *, blocked=(1,), cycles: int = 3, batch_size: int =
         summary.json, and the session (:mod:`liveteach.session`): ``session.json`` (written
         before the demonstration, completed after the fit), ``demo/`` (the demonstration,
         recorded as it is taken, flushed every second), ``history.json``, ``models/v*.npz``,
-        ``log/``. A folder that already holds a session is refused (:class:`SessionExistsError`)
-        unless ``force``.
+        ``log/``. A folder that already holds a session is refused
+        (:class:`liveteach.session.SessionExistsError`) unless ``force``.
     blocked : int, str or sequence of int
         Holes blocked near the end of cycle 1 (1-4, visiting order).
     cycles : int
