@@ -27,9 +27,9 @@ def register(subparsers) -> None:
         description="Run more supervised cycles of the session in SESSION_DIR (written by "
                     "'liveteach peg-in-hole --out SESSION_DIR') from the current model of each "
                     "axis, with the session's settings and faults; new versions go into the same "
-                    "history, the log continues, the measures go to resume_NN.json and its figures to "
-                    "resume_NN_fig3.png and resume_NN_fig4.png. A session stopped during its "
-                    "demonstration's fit is fitted from the recorded demonstration and continues.")
+                    "history, the log continues, the measures go to resume_NN.json and its "
+                    "figures to resume_NN_fig3.png and resume_NN_fig4.png. A session stopped "
+                    "during the fit is fitted from its recorded demonstration and continues.")
     p.add_argument("session", metavar="SESSION_DIR", help="session folder")
     p.add_argument("--cycles", type=int, default=None,
                    help="supervised cycles to run (default 2; a session stopped before its "
