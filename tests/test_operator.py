@@ -66,7 +66,8 @@ def runs(fitted):
                           learning=True, plan=plan, seed=5)
         return log
 
-    return {"open": run((), True), "blocked": run((1,), True), "blocked_nc": run((1,), False)}
+    return {"open": run((), True), "blocked": run((1,), True), "blocked_nc": run((1,), False),
+            "blocked13_nc": run((1, 3), False)}
 
 
 def test_yields_when_the_agent_does_what_it_intends(runs):
@@ -97,6 +98,25 @@ def test_without_coupling_it_relies_on_vision(runs):
     assert len(b.operator.log.interventions) >= 1
     # the same person reacts later without the haptic channel
     assert b.operator.log.interventions[0][0] > a.operator.log.interventions[0][0]
+
+
+def test_without_coupling_hands_back_only_when_the_slave_moves_on_its_own(runs):
+    # Holes 1 and 3 blocked, no coupling: after the first correction the master sits ~35 mm above
+    # the slave (the velocity coupling's offset), so the second push runs the handle into the top
+    # of the master's workspace (60 mm) and holds the slave near the transit height. A person who
+    # took "the slave is near the transit height" as the sign that the agent has it stopped
+    # handing back at once and kept the authority (0.78) for the rest of the run; it must go on
+    # until the slave no longer follows its jerks.
+    log = runs["blocked13_nc"]
+    iv = log.operator.log.interventions
+    assert [i[2] for i in iv] == [1, 3] and all(i[1] is not None for i in iv)
+    at_stop = log.master[:, 1] > 0.060
+    assert at_stop.any()  # the handle reached the end stop in the second push
+    big = np.abs(log.hand[:, 1]) > 3.0
+    assert big.any() and not (big & ~at_stop).any()  # forces over 3 N only at the end stop
+    after = log.t > iv[-1][1] + 3.5
+    assert log.gamma[after, 1].max() < 0.3
+    assert len(log.learner.updates()) <= 4
 
 
 def test_cap_becomes_known_after_reaction_time():

@@ -34,8 +34,11 @@ The operator is a human model, not a replay of the answer:
   position feedback pulls the slave back) and the person feels it take the handle over.
   Without coupling there is no pull to feel: it tries to give the handle back by the only means
   the energy monitor understands, brief pushes braked slowly (negative power while braking),
-  alternating in direction, until it sees the slave back near the transit height: the "abrupt
-  jerks and oscillations" the seed's subjects report.
+  alternating in direction, until it sees the slave back near the transit height on its own:
+  a jerk has moved the handle and the slave did not follow it (a slave merely held near the
+  transit height by the person's own hand says nothing about who has it; a jerk against the end
+  of the master's workspace moves nothing, and the person then jerks from where the handle is).
+  These are the "abrupt jerks and oscillations" the seed's subjects report.
 - **Demonstration.** :func:`demonstrate` is the single original teleoperated demonstration: pure
   teleoperation (slave velocity = master velocity, the slave's contact force displayed), one
   cycle, the hand tracking the person's own plan of the task with human timing (each segment's
@@ -436,13 +439,28 @@ class SimulatedOperator:
                 # no coupling to yield to: brief pushes braked slowly, alternating in direction
                 # (negative power while braking), until the slave is seen back near the transit
                 # height on its own
+                period, vj = 0.25, 0.08  # s per jerk; peak handle speed, m/s
+                stroke = vj * (0.02 + 0.12) / 2  # handle travel of one jerk (5.6 mm)
                 if self._hb_pos is None:
                     self._hb_pos = float(xm[y])
-                period = 0.25
+                    # the last jerk's start: its index, the seen slave y and the felt handle y
+                    self._jerk = [0, float(seen_pos[y]), float(felt_pos[y])]
+                j = int((t - self._t_mode) / period)
+                on_its_own = False
+                if j > self._jerk[0]:  # a jerk (push, brake, pause) has ended: judge it
+                    d = 1.0 if self._jerk[0] % 2 == 0 else -1.0
+                    dh = d * (felt_pos[y] - self._jerk[2])  # how far the handle went
+                    ds = d * (seen_pos[y] - self._jerk[1])  # how far the slave followed it
+                    # "on its own": the handle moved (not against an end stop) and the slave did
+                    # not follow it; a slave that is merely where the person holds it says
+                    # nothing about who has it
+                    on_its_own = dh > 0.5 * stroke and ds < 0.5 * dh
+                    if dh <= 0.5 * stroke:  # felt the end stop: stop pressing, jerk from here
+                        self._hb_pos = float(xm[y])
+                    self._jerk = [j, float(seen_pos[y]), float(felt_pos[y])]
                 ph = (t - self._t_mode) % (2 * period)
                 sign = 1.0 if ph < period else -1.0
                 ph = ph % period
-                vj = 0.08
                 if ph < 0.02:
                     v = vj * ph / 0.02
                 elif ph < 0.14:
@@ -453,8 +471,8 @@ class SimulatedOperator:
                 target[y], tvel[y] = self._hb_pos, sign * v
                 K[y], B[y] = p.push_stiffness, p.push_damping
                 self._xh[y] = xm[y]
-                if (abs(seen_pos[y] - self.plan.transit_height) < p.raise_height / 3
-                        or t - self._t_mode > 3.0):
+                back = abs(seen_pos[y] - self.plan.transit_height) < p.raise_height / 3
+                if (on_its_own and back) or t - self._t_mode > 3.0:
                     self.mode = self.SUPERVISE
                     self._xh = xm.copy()
         a = self._tremor_a
