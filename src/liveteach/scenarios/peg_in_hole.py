@@ -20,9 +20,10 @@
    learning), ``incremental_no_coupling`` and ``incremental_coupling``, each run by several seeded
    simulated operators (each a person drawn by :meth:`OperatorParams.sample`) on the modified
    task (caps on from the start) for ``workload_cycles`` cycles from the original model; measured:
-   the operator's positive mechanical work on the handle, the time its dominance exceeds 0.5, the
-   peak hand force and the number of its interventions (pushes it decided on). These physical
-   measures replace the seed's NASA-TLX questionnaire.
+   the operator's positive mechanical work on the handle, the time its dominance exceeds the
+   learning threshold (0.7 in the seed, the line Fig. 4 draws), the peak hand force and the
+   number of its interventions (pushes it decided on). These physical measures replace the
+   seed's NASA-TLX questionnaire.
 
 5. **Session and safety.** The supervised execution is recorded into the output folder while it
    runs (:class:`liveteach.session.SessionRecorder`: every model version with its parent, the
@@ -522,15 +523,25 @@ def hole_depths_mm(ref: np.ndarray) -> list[float | None]:
     return out
 
 
-def workload_measures(log: RunLog, blocked=()) -> dict:
+def workload_measures(log: RunLog, blocked=(), threshold: float = 0.7) -> dict:
     """The operator's effort in one run, and how often the peg hit a cap.
+
+    Parameters
+    ----------
+    log : RunLog
+    blocked : tuple of int
+        The capped holes.
+    threshold : float
+        Dominance above which the operator counts as in control: the run's learning threshold
+        (the one Fig. 4 draws and above which its samples are learned), 0.7 in the seed.
 
     Returns
     -------
     dict with ``operator_work_J`` (sum over ticks of the positive part of the hand's power on the
-    handle, ``F . v``, times dT), ``time_in_control_s`` (time with y dominance > 0.5),
-    ``peak_force_N`` (largest hand-force norm), ``interventions`` (pushes the person decided on)
-    and ``cap_contact_s`` (time the peg pressed on a cap with more than 0.5 N: task errors).
+    handle, ``F . v``, times dT), ``time_in_control_s`` (time with y dominance > ``threshold``),
+    ``time_in_control_threshold`` (that threshold), ``peak_force_N`` (largest hand-force norm),
+    ``interventions`` (pushes the person decided on) and ``cap_contact_s`` (time the peg pressed
+    on a cap with more than 0.5 N: task errors).
     """
     power = np.sum(log.hand * log.master_vel, axis=1)
     on_cap = np.zeros(len(log.t), dtype=bool)
@@ -539,7 +550,8 @@ def workload_measures(log: RunLog, blocked=()) -> dict:
         near = (log.slave[:, 0] - cx) ** 2 + (log.slave[:, 2] - cz) ** 2 < 0.009 ** 2
         on_cap |= near & (np.linalg.norm(log.contact, axis=1) > 0.5)
     return {"operator_work_J": float(np.sum(np.maximum(power, 0.0)) * TIMESTEP),
-            "time_in_control_s": float(np.sum(log.gamma[:, DAD_AXIS] > 0.5) * TIMESTEP),
+            "time_in_control_s": float(np.sum(log.gamma[:, DAD_AXIS] > threshold) * TIMESTEP),
+            "time_in_control_threshold": float(threshold),
             "peak_force_N": float(np.max(np.linalg.norm(log.hand, axis=1))),
             "interventions": int(len(log.operator.log.interventions)),
             "cap_contact_s": float(np.sum(on_cap) * TIMESTEP)}
@@ -565,7 +577,7 @@ def run_workload(models, period, blocked, *, operators: int, cycles: int, batch_
                             alpha=alpha, threshold=threshold, op_params=params,
                             seed=seed * 1000 + 100 + j, plan=plan, progress=progress,
                             label=f"workload {cond} #{j + 1}")
-            m = workload_measures(log, blocked)
+            m = workload_measures(log, blocked, threshold)
             m["updates"] = len(log.learner.updates()) if log.learner else 0
             per.append(m)
         out[cond] = {key: _stats([p[key] for p in per]) for key in per[0]}
