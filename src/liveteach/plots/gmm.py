@@ -1,6 +1,7 @@
 """Figures of GMM motion models: data, component ellipses, GMR mean and its 2-sigma band."""
 from __future__ import annotations
 
+import textwrap
 from pathlib import Path
 from typing import Sequence
 
@@ -18,8 +19,11 @@ def ellipse_points(mean2, cov2, n_sigma=2.0, n=64):
 
 
 def plot_gmm(model, path, data=None, in_dim: int = 0, labels: Sequence[str] | None = None,
-             updated: Sequence | None = None, title: str | None = None) -> Path:
+             updated: Sequence | None = None, title: str | None = None,
+             highlight: tuple | None = None) -> Path:
     """Plot a model over its input dimension: one panel per output dimension.
+
+    The legend sits outside the axes (right), so that it covers no data.
 
     Parameters
     ----------
@@ -27,9 +31,11 @@ def plot_gmm(model, path, data=None, in_dim: int = 0, labels: Sequence[str] | No
     path : output PNG path
     data : array, shape (N, D), optional, plotted as points
     in_dim : int, the input (phase) dimension
-    labels : names of the D dimensions, optional
+    labels : names of the D dimensions (with their units), optional
     updated : list of (label, GMM), optional, whose GMR means are overlaid
-    title : str, optional
+    title : str, optional (wrapped to the figure's width)
+    highlight : (start, end, label), optional
+        A range of the input dimension to shade, e.g. the corrected phase range.
 
     Returns
     -------
@@ -38,7 +44,7 @@ def plot_gmm(model, path, data=None, in_dim: int = 0, labels: Sequence[str] | No
     D = model.n_dims
     labels = list(labels) if labels else [f"x{d}" for d in range(D)]
     out_dims = [d for d in range(D) if d != in_dim]
-    fig, axes = new_figure(len(out_dims), 1, height=3.0 * len(out_dims))
+    fig, axes = new_figure(len(out_dims), 1, width=10.0, height=3.0 * len(out_dims) + 0.4)
     axes = np.atleast_1d(axes)
     if in_dim in model.periodic:
         grid = np.linspace(0, model.periodic[in_dim], 600)
@@ -64,9 +70,12 @@ def plot_gmm(model, path, data=None, in_dim: int = 0, labels: Sequence[str] | No
         for j, (name, m) in enumerate(updated or []):
             ax.plot(grid, m.predict(grid, in_dims=(in_dim,))[:, a], lw=1.2,
                     label=name, color=("tab:green", "tab:purple", "tab:orange", "tab:brown")[j % 4])
+        if highlight is not None:
+            ax.axvspan(highlight[0], highlight[1], color="gold", alpha=0.25, lw=0, zorder=0,
+                       label=highlight[2])
         ax.set_xlabel(labels[in_dim])
         ax.set_ylabel(labels[d])
-        ax.legend(loc="best", fontsize=7)
+        ax.legend(loc="upper left", bbox_to_anchor=(1.01, 1.0), fontsize=7, borderaxespad=0.0)
     if title:
-        axes[0].set_title(title)
+        axes[0].set_title(textwrap.fill(title, 90), fontsize=10)
     return save_figure(fig, path)

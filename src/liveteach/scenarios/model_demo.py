@@ -73,7 +73,9 @@ def run_model_demo(out_dir, n_components: int = 15, alpha: float = 10.0, batch_s
     model.save(out / "model_original.npz")
     variants["update"]["models"][-1].save(out / "model_updated_seed.npz")
     variants["keep"]["models"][-1].save(out / "model_updated_keep_phase.npz")
-    plot_gmm(model, out / "model_demo.png", data=data, labels=["phase (rad)", cols[1]],
+    plot_gmm(model, out / "model_demo.png", data=data,
+             labels=["phase s (rad)", f"{cols[1]} (m)"],
+             highlight=(lo, hi, f"corrected phase range ({lo}-{hi} rad)"),
              updated=[("3 updates, seed M-step", variants["update"]["models"][-1]),
                       ("3 updates, input_marginal='keep'", variants["keep"]["models"][-1])],
              title=f"Fit ({n_components} components) and three mini-batch updates keeping the "

@@ -784,12 +784,14 @@ def run_peg_in_hole(out_dir, *, blocked=(1,), cycles: int = 3, batch_size: int =
     if figures:
         from ..plots import teleop as tplots
         tplots.fig3(out / "fig3.png", t_demo, X_demo[:, DAD_AXIS], period, models[DAD_AXIS],
-                    agent0.phases, y0, [GMRAgent([v.model]).table(0) for v in ups])
+                    agent0.phases, y0, [GMRAgent([v.model]).table(0) for v in ups],
+                    blocked=blocked)
         tplots.fig4(out / "fig4.png", log.t, log.gamma[:, DAD_AXIS], log.master[:, DAD_AXIS],
                     log.ref[:, DAD_AXIS], log.slave[:, DAD_AXIS], period, cycles, threshold,
                     arcs, cap_t if blocked else None)
         if wl is not None:
-            tplots.fig5(out / "fig5.png", wl, workload_operators, workload_cycles)
+            tplots.fig5(out / "fig5.png", wl, workload_operators, workload_cycles,
+                        blocked=blocked)
     wall = time.perf_counter() - wall0
     summary["timing"] = {"wall_s": wall, "simulated_s": sim_s,
                          "faster_than_real_time": sim_s / wall}
