@@ -72,6 +72,7 @@ def test_outputs_are_written_from_measurements(default_run):
     for cond, m in wl.items():
         for key in ("operator_work_J", "time_in_control_s", "peak_force_N", "interventions"):
             assert m[key]["min"] <= m[key]["mean"] <= m[key]["max"]
+        assert m["time_in_control_threshold"]["mean"] == s["config"]["threshold"] == 0.7
     assert wl["shared_teleoperation"]["updates"]["max"] == 0
     # the final model is the last update, saved and reloadable
     from liveteach.gmm import GMM
@@ -130,7 +131,14 @@ def test_workload_measures_brute_force(fitted):
     m = P.workload_measures(log)
     work = sum(max(float(f @ v), 0.0) * 1e-3 for f, v in zip(log.hand, log.master_vel))
     assert m["operator_work_J"] == pytest.approx(work, rel=1e-9)
-    assert m["time_in_control_s"] == pytest.approx(np.count_nonzero(log.gamma[:, 1] > 0.5) * 1e-3)
+    # time in control counts above the learning threshold (0.7 by default), the one Fig. 4 draws
+    for thr in (0.5, 0.7):
+        mt = P.workload_measures(log, (), thr)
+        assert mt["time_in_control_s"] == pytest.approx(
+            sum(1e-3 for g in log.gamma[:, 1] if g > thr))
+        assert mt["time_in_control_threshold"] == thr
+    assert m["time_in_control_s"] == P.workload_measures(log, (), 0.7)["time_in_control_s"]
+    assert m["time_in_control_s"] < P.workload_measures(log, (), 0.5)["time_in_control_s"]
     assert m["peak_force_N"] == pytest.approx(max(np.linalg.norm(f) for f in log.hand))
     assert m["interventions"] == len(log.operator.log.interventions) == 1
 
