@@ -286,8 +286,9 @@ def fig5(path, workload: dict, n_operators: int, n_cycles: int, blocked=()) -> N
                  fontsize=11)
     thr_text = f"{thr:g}, the learning threshold of Fig. 4" if thr is not None else \
         "the learning threshold"
-    caption = (f"Fig. 5. Mean and min/max over {n_operators} simulated operators, {n_cycles} "
-               "cycles each, caps on from the start. These physical measures of the operator's "
+    who = (f"Mean and min/max over {n_operators} simulated operators" if n_operators != 1
+           else "One simulated operator")
+    caption = (f"Fig. 5. {who}, {n_cycles} cycles each, caps on from the start. These physical measures of the operator's "
                "effort replace the paper's NASA-TLX questionnaire: the positive mechanical work "
                f"of the hand on the handle, the time with the operator's dominance above "
                f"{thr_text}, the peak hand force and the number of interventions (pushes the "
