@@ -2,6 +2,7 @@
 from __future__ import annotations
 
 import re
+import textwrap
 from pathlib import Path
 from typing import Sequence
 
@@ -55,8 +56,11 @@ def model_labels(model) -> list[str]:
 
 def plot_gmm(model, path, data=None, in_dim: int = 0, labels: Sequence[str] | None = None,
              updated: Sequence | None = None, title: str | None = None,
-             period: float | None = None, t0: float | None = None) -> Path:
+             period: float | None = None, t0: float | None = None,
+             highlight: tuple | None = None) -> Path:
     """Plot a model over its input dimension: one panel per output dimension.
+
+    The legend sits outside the axes (right), so that it covers no data.
 
     The data and the model share one x axis, the model's input: for a periodic input the phase
     in rad over ``[0, period)`` of that dimension, with a second axis on top in seconds when a
@@ -73,10 +77,12 @@ def plot_gmm(model, path, data=None, in_dim: int = 0, labels: Sequence[str] | No
     labels : names of the D dimensions, optional (default :func:`model_labels`); units are
         added by :func:`axis_label`
     updated : list of (label, GMM), optional, whose GMR means are overlaid
-    title : str, optional
+    title : str, optional (wrapped to the figure's width)
     period, t0 : float, optional
         Seconds per cycle and the time (s) of phase 0, for the time axis; default the model's
         ``data_info``.
+    highlight : (start, end, label), optional
+        A range of the input dimension to shade, e.g. the corrected phase range.
 
     Returns
     -------
@@ -105,7 +111,7 @@ def plot_gmm(model, path, data=None, in_dim: int = 0, labels: Sequence[str] | No
         period = info.period
         t0 = info.t0 if t0 is None else t0
     t0 = 0.0 if t0 is None else float(t0)
-    fig, axes = new_figure(len(out_dims), 1, height=3.0 * len(out_dims))
+    fig, axes = new_figure(len(out_dims), 1, width=10.0, height=3.0 * len(out_dims) + 0.4)
     axes = np.atleast_1d(axes)
     if in_dim in model.periodic:
         grid = np.linspace(0, model.periodic[in_dim], 600)
@@ -131,11 +137,14 @@ def plot_gmm(model, path, data=None, in_dim: int = 0, labels: Sequence[str] | No
         for j, (name, m) in enumerate(updated or []):
             ax.plot(grid, m.predict(grid, in_dims=(in_dim,))[:, a], lw=1.2,
                     label=name, color=("tab:green", "tab:purple", "tab:orange", "tab:brown")[j % 4])
+        if highlight is not None:
+            ax.axvspan(highlight[0], highlight[1], color="gold", alpha=0.25, lw=0, zorder=0,
+                       label=highlight[2])
         if in_dim in model.periodic:
             ax.set_xlim(0, model.periodic[in_dim])
         ax.set_xlabel(axis_label(labels[in_dim]))
         ax.set_ylabel(axis_label(labels[d]))
-        ax.legend(loc="best", fontsize=7)
+        ax.legend(loc="upper left", bbox_to_anchor=(1.01, 1.0), fontsize=7, borderaxespad=0.0)
     if period is not None and in_dim in model.periodic:
         P = model.periodic[in_dim]
         top = axes[0].secondary_xaxis(
@@ -143,5 +152,5 @@ def plot_gmm(model, path, data=None, in_dim: int = 0, labels: Sequence[str] | No
         top.set_xlabel(f"t [s] within a cycle (period {period:g} s"
                        + (f", phase 0 at t = {t0:g} s)" if t0 else ")"))
     if title:
-        fig.suptitle(title)
+        fig.suptitle(textwrap.fill(title, 90), fontsize=10)
     return save_figure(fig, path)
