@@ -89,7 +89,7 @@ def _batch(model, lo, hi, n=1500, offset=0.01, seed=0):
 def _numpy_update(model, X, monkeypatch, **kw):
     with monkeypatch.context() as mp:
         mp.setattr(partial_estep, "_kernels", None)
-        return lt.partial_update(model, X, **kw)
+        return lt.partial_update(model, X, **kw, input_marginal="seed")
 
 
 def assert_same_model(a, b, tol):
@@ -119,7 +119,7 @@ BATCHES = {"a fifth": (0.5, 0.5 + TWO_PI / 5), "across phase 0": (-0.6, 0.6),
 def test_compiled_update_is_the_numpy_update(models, D, name, covariance, lanes, monkeypatch):
     model = models[D]
     X = _batch(model, *BATCHES[name])
-    fast = lt.partial_update(model, X, alpha=10.0, covariance=covariance)
+    fast = lt.partial_update(model, X, alpha=10.0, covariance=covariance, input_marginal="seed")
     ref = _numpy_update(model, X, monkeypatch, alpha=10.0, covariance=covariance)
     assert_same_model(fast, ref, 1e-11)
     np.testing.assert_allclose(fast.predict(X[:, 0]), ref.predict(X[:, 0]), rtol=0, atol=1e-12)
@@ -147,7 +147,8 @@ def test_runs_shifted_by_a_period_go_through_the_kernel(models, monkeypatch):
     monkeypatch.setattr(partial_estep, "_shifted_runs", spy_runs)
     monkeypatch.setattr(partial_estep, "_kernels", Spy())
     model = models[2]
-    lt.partial_update(model, _batch(model, 2.0, 2.0 + TWO_PI / 2), alpha=10.0)
+    lt.partial_update(model, _batch(model, 2.0, 2.0 + TWO_PI / 2), alpha=10.0,
+                      input_marginal="seed")
     assert seen and seen[-1] and calls and np.any(calls[-1][:, 0] < calls[-1][:, 1])
 
 
@@ -161,7 +162,7 @@ def test_compiled_update_matches_numpy_on_any_arc(models, monkeypatch, D, lo, wi
                                                   alpha, n, seed):
     model = models[D]
     X = _batch(model, lo, lo + width, n=n, offset=offset, seed=seed)
-    fast = lt.partial_update(model, X, alpha=alpha)
+    fast = lt.partial_update(model, X, alpha=alpha, input_marginal="seed")
     ref = _numpy_update(model, X, monkeypatch, alpha=alpha)
     assert np.all(np.isfinite(fast.covariances)) and np.all(np.isfinite(fast._precisions))
     assert np.all(np.linalg.eigvalsh(fast.covariances) > 0)
@@ -171,7 +172,8 @@ def test_compiled_update_matches_numpy_on_any_arc(models, monkeypatch, D, lo, wi
 @needs_kernels
 def test_compiled_model_is_a_frozen_value(models):
     model = models[2]
-    new = lt.partial_update(model, _batch(model, 5.5, 6.9), alpha=10.0)  # across 2 pi
+    # across 2 pi
+    new = lt.partial_update(model, _batch(model, 5.5, 6.9), alpha=10.0, input_marginal="seed")
     assert new is not model and not new.means.flags.writeable
     assert not new.covariances.flags.writeable
     assert np.all((new.means[:, 0] >= 0) & (new.means[:, 0] < TWO_PI))
@@ -224,9 +226,9 @@ def test_a_bad_covariance_from_the_kernel_is_named_by_the_model(models, monkeypa
 
     model = models[2]
     X = _batch(model, 0.5, 1.5)
-    expected = lt.partial_update(model, X, alpha=10.0)
+    expected = lt.partial_update(model, X, alpha=10.0, input_marginal="seed")
     monkeypatch.setattr(partial_estep, "_kernels", Reports())
-    got = lt.partial_update(model, X, alpha=10.0)
+    got = lt.partial_update(model, X, alpha=10.0, input_marginal="seed")
     np.testing.assert_array_equal(got.covariances, expected.covariances)
 
 
@@ -268,6 +270,6 @@ def test_a_model_of_sixteen_dimensions_takes_the_numpy_path(monkeypatch):
                                for j in range(15)])
     model = lt.GMM(6, periodic={0: TWO_PI}).fit(X)
     batch = X[(s > 1.0) & (s < 2.0)]
-    new = lt.partial_update(model, batch, alpha=10.0)
+    new = lt.partial_update(model, batch, alpha=10.0, input_marginal="seed")
     ref = _numpy_update(model, batch, monkeypatch, alpha=10.0)
     np.testing.assert_array_equal(new.means, ref.means)

@@ -49,7 +49,7 @@ def test_partial_update_equals_brute_force(periodic):
     # a batch near the origin of the phase, so that wrapping matters, raised by 10 mm
     s = np.r_[rng.uniform(TWO_PI - 0.6, TWO_PI, 60), rng.uniform(0, 0.6, 60)]
     batch = np.c_[s, 0.05 * np.sin(s) + 0.01 + 1e-3 * rng.standard_normal(120)]
-    new = lt.partial_update(model, batch, alpha=10.0)
+    new = lt.partial_update(model, batch, alpha=10.0, input_marginal="seed")
     h_ref, means_ref, covs_ref = brute_force_update(model, batch, 10.0, periodic)
     np.testing.assert_allclose(modified_responsibilities(model, batch).T, h_ref, rtol=1e-8,
                                atol=1e-12)
@@ -65,7 +65,7 @@ def test_four_dimensional_model_brute_force():
     X[:, 0] = s
     model = lt.GMM(5, periodic={0: TWO_PI}).fit(X)
     batch = X[100:160] + np.r_[0, 0.05, -0.02, 0.01]
-    new = lt.partial_update(model, batch, alpha=3.0)
+    new = lt.partial_update(model, batch, alpha=3.0, input_marginal="seed")
     _, means_ref, covs_ref = brute_force_update(model, batch, 3.0, {0: TWO_PI})
     np.testing.assert_allclose(new.means, means_ref, rtol=1e-8, atol=1e-11)
     np.testing.assert_allclose(new.covariances, covs_ref, rtol=1e-8, atol=1e-12)
@@ -73,7 +73,7 @@ def test_four_dimensional_model_brute_force():
 
 def test_large_alpha_does_not_move(rhythmic_model):
     batch = rhythmic_demo(300, seed=3)[:100] + [0, 0.02]
-    new = lt.partial_update(rhythmic_model, batch, alpha=1e12)
+    new = lt.partial_update(rhythmic_model, batch, alpha=1e12, input_marginal="seed")
     np.testing.assert_allclose(new.means, rhythmic_model.means, atol=1e-9)
     np.testing.assert_allclose(new.covariances, rhythmic_model.covariances,
                                atol=rhythmic_model.reg_covar * 1.01)
@@ -91,7 +91,7 @@ def test_locality_of_a_partial_correction(demo):
     for _ in range(4):  # four mini batches of the same correction, as the seed's cycle 2
         s = rng.uniform(lo, hi, 3000)
         y = model.predict(s)[:, 0] + 0.010 + 2e-4 * rng.standard_normal(3000)
-        m = lt.partial_update(m, np.c_[s, y], alpha=10.0)
+        m = lt.partial_update(m, np.c_[s, y], alpha=10.0, input_marginal="seed")
     after = m.predict(s_all)[:, 0]
     inside = (s_all > lo + 0.2) & (s_all < hi - 0.2)
     outside = (s_all < lo - 0.6) | (s_all > hi + 0.6)
@@ -109,14 +109,14 @@ def test_far_batch_underflow_survives(rhythmic_model):
     # the component nearest in phase takes the points
     nearest = np.argmin(np.abs(rhythmic_model.means[:, 0] - 1.25))
     assert h[:, nearest].mean() > 0.3
-    new = lt.partial_update(rhythmic_model, batch)
+    new = lt.partial_update(rhythmic_model, batch, input_marginal="seed")
     assert np.all(np.isfinite(new.means)) and np.all(np.linalg.eigvalsh(new.covariances) > 0)
 
 
 def test_degenerate_batches(rhythmic_model):
     one_phase = np.c_[np.full(500, 2.0), np.full(500, 0.03)]
     for batch in (one_phase, one_phase[:1]):
-        new = lt.partial_update(rhythmic_model, batch)
+        new = lt.partial_update(rhythmic_model, batch, input_marginal="seed")
         assert np.all(np.linalg.eigvalsh(new.covariances) > 0)
 
 
@@ -143,7 +143,7 @@ def test_covariances_stay_positive_definite(rhythmic_model, batches):
     for centre, offset, n, alpha in batches:
         s = centre + np.linspace(0, 0.5, n)
         X = np.c_[s, np.full(n, offset)]
-        m = lt.partial_update(m, X, alpha=alpha)
+        m = lt.partial_update(m, X, alpha=alpha, input_marginal="seed")
         assert np.all(np.isfinite(m.means)) and np.all(np.isfinite(m.covariances))
         assert np.all(np.linalg.eigvalsh(m.covariances) > 0)
         np.testing.assert_array_equal(m.priors, rhythmic_model.priors)
@@ -153,8 +153,8 @@ def test_covariances_stay_positive_definite(rhythmic_model, batches):
 
 def test_shifted_covariance_option(rhythmic_model):
     batch = np.c_[np.linspace(1, 2, 300), np.full(300, 0.08)]
-    seed = lt.partial_update(rhythmic_model, batch)
-    shifted = lt.partial_update(rhythmic_model, batch, covariance="shifted")
+    seed = lt.partial_update(rhythmic_model, batch, input_marginal="seed")
+    shifted = lt.partial_update(rhythmic_model, batch, covariance="shifted", input_marginal="seed")
     np.testing.assert_allclose(seed.means, shifted.means)
     assert np.all(np.linalg.eigvalsh(shifted.covariances - seed.covariances) > -1e-15)
 
@@ -186,13 +186,24 @@ def test_keep_input_marginal_option(demo):
     rng = np.random.default_rng(2)
     s = rng.uniform(2.0, 3.0, 2000)
     batch = np.c_[s, np.full(2000, 0.06)]
-    seed = lt.partial_update(model, batch)
+    seed = lt.partial_update(model, batch, input_marginal="seed")
     keep = lt.partial_update(model, batch, input_marginal="keep")
     # phase marginals untouched
     np.testing.assert_allclose(keep.means[:, 0], model.means[:, 0], atol=1e-12)
     np.testing.assert_allclose(keep.covariances[:, 0, 0], model.covariances[:, 0, 0], rtol=1e-12)
-    # each component's regression line is the seed update's line
+    # a component the batch does not reach comes out exactly as it was (the seed's update
+    # leaves its mean and adds eps I); each other's regression line is the seed update's line
+    eye = model.reg_covar * np.eye(2)
+    reached = []
     for k in range(model.n_components):
+        if (np.array_equal(keep.means[k], model.means[k])
+                and np.array_equal(keep.covariances[k], model.covariances[k])):
+            sd = np.sqrt(np.diag(model.covariances[k]))
+            assert np.all(np.abs(seed.means[k] - model.means[k]) <= 1e-13 * sd)
+            assert np.all(np.abs(seed.covariances[k] - model.covariances[k] - eye)
+                          <= 1e-13 * np.outer(sd, sd))
+            continue
+        reached.append(k)
         slope_seed = seed.covariances[k, 1, 0] / seed.covariances[k, 0, 0]
         slope_keep = keep.covariances[k, 1, 0] / keep.covariances[k, 0, 0]
         assert slope_keep == pytest.approx(slope_seed, rel=1e-9)
@@ -203,6 +214,7 @@ def test_keep_input_marginal_option(demo):
         cond_seed = seed.covariances[k, 1, 1] - slope_seed * seed.covariances[k, 1, 0]
         cond_keep = keep.covariances[k, 1, 1] - slope_keep * keep.covariances[k, 1, 0]
         assert cond_keep == pytest.approx(cond_seed, rel=1e-8)
+    assert 4 <= len(reached) < model.n_components, reached
     assert np.all(np.linalg.eigvalsh(keep.covariances) > 0)
     with pytest.raises(ValueError, match="input_marginal"):
         lt.partial_update(model, batch, input_marginal="freeze")

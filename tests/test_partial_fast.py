@@ -83,7 +83,7 @@ BATCHES = {
 def test_fast_update_equals_exact_log_domain(model, name, alpha, covariance):
     lo, hi, off = BATCHES[name]
     X = _batch(model, lo, hi, offset=off)
-    new = lt.partial_update(model, X, alpha=alpha, covariance=covariance)
+    new = lt.partial_update(model, X, alpha=alpha, covariance=covariance, input_marginal="seed")
     means_ref, cov_ref = exact_update(model, X, alpha, covariance)
     # far batches included: the blend is a sum of PSD terms, nothing large cancels
     assert_close_in_own_units(new, means_ref, cov_ref, 1e-11)
@@ -96,10 +96,10 @@ def test_row_order_does_not_matter(model, name):
     """Sorted, unsorted and rotated (sorted but cut by the centring) batches: same model."""
     lo, hi, off = BATCHES[name]
     X = _batch(model, lo, hi, offset=off)
-    ref = lt.partial_update(model, X)
+    ref = lt.partial_update(model, X, input_marginal="seed")
     rng = np.random.default_rng(5)
     for Xp in (X[rng.permutation(len(X))], np.roll(X, 137, axis=0), X[::-1]):
-        new = lt.partial_update(model, Xp)
+        new = lt.partial_update(model, Xp, input_marginal="seed")
         np.testing.assert_allclose(new.means, ref.means, rtol=1e-12, atol=1e-14)
         np.testing.assert_allclose(new.covariances, ref.covariances, rtol=1e-11, atol=1e-16)
 
@@ -111,7 +111,7 @@ def test_fast_path_equals_general_path(model, name, alpha):
     P/2-centred design, through the same blend: the same model to 1e-12."""
     lo, hi, off = BATCHES[name]
     X = _batch(model, lo, hi, offset=off)
-    fast = lt.partial_update(model, X, alpha=alpha)
+    fast = lt.partial_update(model, X, alpha=alpha, input_marginal="seed")
     design = Design(X, model.periodic)
     h, m, masks = _modified_e_step(model, design, (0,))
     S0, T1, T2 = design.frame_moments(h @ design.Phi.T, design.run_sums(h, masks))
@@ -142,7 +142,7 @@ def test_batch_far_in_phase_from_every_component_uses_the_shifted_exp():
     assert np.sqrt(model.covariances[:, 0, 0]).max() < 0.2
     sb = np.sort(rng.uniform(3.0, 3.3, 500))
     batch = np.c_[sb, np.full(500, 0.01)]
-    new = lt.partial_update(model, batch, alpha=10.0)
+    new = lt.partial_update(model, batch, alpha=10.0, input_marginal="seed")
     means_ref, cov_ref = exact_update(model, batch, 10.0)
     assert np.all(np.isfinite(new.means)) and np.all(np.isfinite(new.covariances))
     assert_close_in_own_units(new, means_ref, cov_ref, 1e-9)
@@ -150,13 +150,14 @@ def test_batch_far_in_phase_from_every_component_uses_the_shifted_exp():
 
 def test_alpha_zero_narrow_batch_gives_a_finite_positive_definite_model(model):
     X = _batch(model, 1.0, 1.2, offset=0.0)
-    new = lt.partial_update(model, X, alpha=0.0)
+    new = lt.partial_update(model, X, alpha=0.0, input_marginal="seed")
     assert np.all(np.isfinite(new.means)) and np.all(np.linalg.eigvalsh(new.covariances) > 0)
 
 
 def test_deterministic_bit_for_bit(model):
     X = _batch(model, 0.5, 2.0, offset=0.01)
-    a, b = lt.partial_update(model, X), lt.partial_update(model, X)
+    a = lt.partial_update(model, X, input_marginal="seed")
+    b = lt.partial_update(model, X, input_marginal="seed")
     np.testing.assert_array_equal(a.means, b.means)
     np.testing.assert_array_equal(a.covariances, b.covariances)
 
@@ -165,7 +166,7 @@ def test_updated_model_is_frozen_and_input_untouched(model):
     X = _batch(model, 0.5, 2.0, offset=0.01)
     X0 = X.copy()
     means0 = model.means.copy()
-    new = lt.partial_update(model, X)
+    new = lt.partial_update(model, X, input_marginal="seed")
     np.testing.assert_array_equal(X, X0)
     np.testing.assert_array_equal(model.means, means0)
     for a in (new.priors, new.means, new.covariances):
@@ -190,6 +191,6 @@ def test_trusted_new_still_checks_definiteness_and_finiteness(model):
        sort=st.booleans())
 def test_fast_update_equals_exact_on_random_arcs(model, start, width, offset, alpha, sort):
     X = _batch(model, start, start + width, n=200, offset=offset, sort=sort)
-    new = lt.partial_update(model, X, alpha=alpha)
+    new = lt.partial_update(model, X, alpha=alpha, input_marginal="seed")
     means_ref, cov_ref = exact_update(model, X, alpha)
     assert_close_in_own_units(new, means_ref, cov_ref, 1e-10)

@@ -29,7 +29,7 @@ def _unpruned(model, X, alpha, monkeypatch):
     with monkeypatch.context() as mp:
         mp.setattr(partial_estep, "PRUNE_EPS", 1e-300)
         mp.setattr(partial_estep, "_PRUNE_MARGIN", 1e6)
-        return lt.partial_update(model, X, alpha=alpha)
+        return lt.partial_update(model, X, alpha=alpha, input_marginal="seed")
 
 
 def _kept(model, X, alpha=10.0):
@@ -47,7 +47,7 @@ def test_pruning_leaves_out_components_and_changes_nothing(model, name, monkeypa
     X = _batch(model, lo, hi)
     keep = _kept(model, X)
     assert keep is not None and 1 <= len(keep) < model.n_components  # something was pruned
-    pruned = lt.partial_update(model, X, alpha=10.0)
+    pruned = lt.partial_update(model, X, alpha=10.0, input_marginal="seed")
     full = _unpruned(model, X, 10.0, monkeypatch)
     # the documented bound: a left-out component moves by < PRUNE_EPS sd; rounding dominates
     assert_close_in_own_units(pruned, full.means, full.covariances, 1e-12)
@@ -79,7 +79,7 @@ def test_a_wrong_estimate_is_caught_by_the_check(model, monkeypatch):
 
     monkeypatch.setattr(partial_estep, "_modified_e_moments", spy)
     monkeypatch.setattr(partial_estep, "_PRUNE_MARGIN", -200.0)
-    new = lt.partial_update(model, X, alpha=10.0)
+    new = lt.partial_update(model, X, alpha=10.0, input_marginal="seed")
     assert calls, "the check did not send the update to the unpruned path"
     means_ref, cov_ref = exact_update(model, X, 10.0)
     assert_close_in_own_units(new, means_ref, cov_ref, 1e-11)
@@ -115,7 +115,7 @@ def test_shifted_runs_of_kept_components(wide_model, lo, hi, n_runs, monkeypatch
 
     monkeypatch.setattr(partial_estep, "_shifted_runs", spy)
     X = _batch(wide_model, lo, hi)
-    new = lt.partial_update(wide_model, X, alpha=10.0)
+    new = lt.partial_update(wide_model, X, alpha=10.0, input_marginal="seed")
     if n_runs is not None:
         assert sum(len(r) for r in runs) == n_runs
     else:
@@ -127,14 +127,15 @@ def test_shifted_runs_of_kept_components(wide_model, lo, hi, n_runs, monkeypatch
 def test_updated_covariances_are_exactly_symmetric(model):
     for lo, hi in list(BATCHES.values()) + [(0.0, TWO_PI)]:
         for covariance in ("seed", "shifted"):
-            new = lt.partial_update(model, _batch(model, lo, hi), alpha=3.0, covariance=covariance)
+            new = lt.partial_update(model, _batch(model, lo, hi), alpha=3.0,
+                                    covariance=covariance, input_marginal="seed")
             np.testing.assert_array_equal(new.covariances, np.swapaxes(new.covariances, 1, 2))
 
 
 def test_closed_form_factorisation_matches_lapack(model):
     """The trusted D = 2 path (closed-form inverse and determinant) against a model built by
     the general path (Cholesky) from the same parameters."""
-    new = lt.partial_update(model, _batch(model, 1.0, 2.0), alpha=10.0)
+    new = lt.partial_update(model, _batch(model, 1.0, 2.0), alpha=10.0, input_marginal="seed")
     ref = lt.GMM.from_params(new.priors, new.means, new.covariances, periodic=new.periodic,
                              reg_covar=new.reg_covar)
     np.testing.assert_allclose(new._precisions, ref._precisions, rtol=1e-12)
@@ -158,7 +159,7 @@ def test_closed_form_refuses_what_is_not_positive_definite(model):
        n=st.integers(5, 400))
 def test_pruned_update_equals_exact_on_random_batches(model, start, width, offset, alpha, n):
     X = _batch(model, start, start + width, n=n, offset=offset, seed=n)
-    new = lt.partial_update(model, X, alpha=alpha)
+    new = lt.partial_update(model, X, alpha=alpha, input_marginal="seed")
     means_ref, cov_ref = exact_update(model, X, alpha)
     assert_close_in_own_units(new, means_ref, cov_ref, 1e-10)
     assert np.all(np.linalg.eigvalsh(new.covariances) > 0)
@@ -169,7 +170,7 @@ def test_tiny_alpha_takes_the_unpruned_path_or_prunes_safely(model, alpha):
     """alpha down to the smallest float: no log of zero, a finite positive-definite model; below
     1e-100 the update is the unpruned one (which shifts each column of exps)."""
     X = _batch(model, 0.5, 0.5 + TWO_PI / 5)
-    new = lt.partial_update(model, X, alpha=alpha)
+    new = lt.partial_update(model, X, alpha=alpha, input_marginal="seed")
     assert np.all(np.isfinite(new.means)) and np.all(np.linalg.eigvalsh(new.covariances) > 0)
     if alpha < 1e-100:
         assert _kept(model, X, alpha) is None
@@ -182,7 +183,7 @@ def test_alpha_zero_with_a_subnormal_weight_stays_finite():
     model = lt.GMM.from_params([0.5, 0.5], [[1.0, 0.0], [4.0, 0.0]],
                                [np.diag([1e-12, 1e-12]), np.diag([0.03 ** 2, 0.01 ** 2])],
                                periodic={0: TWO_PI})
-    new = lt.partial_update(model, np.array([[1.0, 0.0]]), alpha=0.0)
+    new = lt.partial_update(model, np.array([[1.0, 0.0]]), alpha=0.0, input_marginal="seed")
     np.testing.assert_allclose(new.means, [[1.0, 0.0], [1.0, 0.0]], atol=1e-12)
 
 
@@ -195,5 +196,5 @@ def test_covariance_singular_to_lu_but_not_to_cholesky_is_accepted():
     X = np.array([[1.6038696577407527, 0.01727629575330638],
                   [1.515160366902642, 0.016873847192047733],
                   [1.8327178493802307, 0.01831451423754641]])
-    new = lt.partial_update(model, X, alpha=0.0, reg_covar=0.0)
+    new = lt.partial_update(model, X, alpha=0.0, reg_covar=0.0, input_marginal="seed")
     assert np.all(np.isfinite(new._precisions)) and np.all(np.isfinite(new._log_const))

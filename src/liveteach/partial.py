@@ -18,12 +18,16 @@ M-step (DESIGN decision 4), means and covariances only, priors unchanged::
 
 periodic values are seen as ``mu_k + wrap(x_i - mu_k)`` and periodic means are wrapped back.
 
-Locality, measured (``liveteach demo``, ``tests/test_partial.py``): with the seed's alpha = 10 and
-batches of 3000 points, the M-step moves every entry of a mean, the phase included, so a component
-whose phase extent straddles the border of the corrected region is dragged into it, and the replay
-changes by centimetres elsewhere in the cycle. The option ``input_marginal="keep"`` (off by default)
-keeps each component's phase marginal and updates only its regression; it keeps the rest of the
-cycle within a fraction of a millimetre.
+Two variants (``input_marginal``). ``"seed"`` is the M-step above exactly as the seed writes it
+(the paper's method; ``OnlineLearner`` and so the experiments use it). With the seed's alpha = 10
+and batches of 3000 points it moves every entry of a mean, the phase included, so a component whose
+phase extent straddles the border of the corrected region is dragged into it, and the replay
+changes by centimetres elsewhere in the cycle. ``"keep"``, the default of ``partial_update``, keeps
+each component's phase marginal and updates only its regression, which keeps the rest of the
+skill within a fraction of a millimetre (``liveteach demo``, ``tests/test_partial_locality.py``;
+the numbers are in the README). Under both a component the batch does not reach (no
+responsibility, or left out by the pruning below) keeps its mean exactly; under ``"seed"`` its
+covariance gets the M-step's ``eps I``, under ``"keep"`` it comes out exactly as it was.
 
 Computation (``partial_estep.py``, for models whose periodic dimension is the input): the batch is
 framed on the middle of the phase arc it covers, both sets of log-densities come from one product
@@ -62,7 +66,10 @@ from .quadratic import Design
 
 COVARIANCE_BLENDS = ("seed", "shifted")
 _KERNEL_MAX_DIMS = 15  # as _kernels.c checks
-INPUT_MARGINALS = ("update", "keep")
+#: the names of ``partial_update``'s ``input_marginal``; ``"update"`` (the seed's formula's name
+#: before the default became ``"keep"``) is still accepted as an alias of ``"seed"``
+INPUT_MARGINALS = ("keep", "seed")
+_INPUT_MARGINAL_ALIASES = {"update": "seed"}
 
 
 def _check_alpha(alpha) -> float:
@@ -100,7 +107,7 @@ def modified_responsibilities(model: GMM, X_batch, in_dims: Sequence[int] = (0,)
 
 def partial_update(model: GMM, X_batch, alpha: float = 10.0, in_dims: Sequence[int] = (0,),
                    reg_covar: float | None = None, covariance: str = "seed",
-                   input_marginal: str = "update") -> GMM:
+                   input_marginal: str = "keep") -> GMM:
     """One iteration of the seed's modified EM on a mini batch of a partial demonstration.
 
     Parameters
@@ -120,9 +127,10 @@ def partial_update(model: GMM, X_batch, alpha: float = 10.0, in_dims: Sequence[i
         ``"seed"`` (default) blends the old covariance as the seed writes it; ``"shifted"`` also
         adds the shift of the mean, ``alpha (mu_k - mu_k')(mu_k - mu_k')^T``, so that the blend is
         the covariance of the pooled old and new statistics.
-    input_marginal : {"update", "keep"}
-        ``"update"`` (default, the seed) updates every entry of the means and covariances.
-        ``"keep"`` (an option beyond the seed) keeps each component's input marginal
+    input_marginal : {"keep", "seed"}
+        ``"seed"`` (the seed's formula, the paper's method) updates every entry of the means and
+        covariances; ``"update"``, its name before the default changed, is an alias of it.
+        ``"keep"`` (default, an option beyond the seed) keeps each component's input marginal
         ``(mu_k^I, S_k^II)``, for the reason the seed keeps the priors: a partial demonstration
         says where the motion goes over part of the phase, not how the components divide the
         phase. The seed-updated regression of each component is kept exactly: with
@@ -130,7 +138,14 @@ def partial_update(model: GMM, X_batch, alpha: float = 10.0, in_dims: Sequence[i
         new component is ``mu^O = mu'^O + A' (mu^I - mu'^I)``, ``S^OI = A' S^II``,
         ``S^OO = C' + A' S^II A'^T`` (positive definite by construction). GMR then gates the
         updated regression lines with the old phase extents, so a batch cannot drag components
-        along the phase away from the parts of the cycle it does not cover.
+        along the phase away from the parts of the cycle it does not cover. A component the
+        batch does not reach comes out exactly as it was (not with the regression of
+        ``S + eps I``, which would flatten its slope by ``eps / S^II`` at every update): one with
+        no responsibility, one the pruning leaves out (``partial_estep``), or one whose update
+        from the data, ``w_k (D + tr(S_k^-1 C_k) + d_k^T S_k^-1 d_k)`` with ``w_k = N_k /
+        (N_k + alpha)``, ``C_k`` and ``d_k`` the covariance and the offset from ``mu_k`` of the
+        batch as it weighs it, is below ``PRUNE_EPS`` (1e-14: a change below that in its own
+        standard deviations).
 
     Returns
     -------
@@ -143,9 +158,12 @@ def partial_update(model: GMM, X_batch, alpha: float = 10.0, in_dims: Sequence[i
     eps = model.reg_covar if reg_covar is None else float(reg_covar)
     if not math.isfinite(eps) or eps < 0:
         raise ValueError(f"reg_covar must be finite and >= 0, got {reg_covar!r}")
+    if isinstance(input_marginal, str):
+        input_marginal = _INPUT_MARGINAL_ALIASES.get(input_marginal, input_marginal)
     if input_marginal not in INPUT_MARGINALS:
-        raise ValueError(f"input_marginal must be one of {INPUT_MARGINALS}, got "
-                         f"{input_marginal!r}")
+        raise ValueError(f"input_marginal must be one of {INPUT_MARGINALS} ('update' is an "
+                         f"alias of 'seed'), got {input_marginal!r}")
+    local = input_marginal == "keep"
     X = _check_batch(model, X_batch)
     in_dims = tuple(int(d) for d in in_dims)
     _check_in_dims(in_dims, model.n_dims)
@@ -157,7 +175,7 @@ def partial_update(model: GMM, X_batch, alpha: float = 10.0, in_dims: Sequence[i
         res = partial_estep._pruned_e_features(model, design, in_dims[0], alpha, kernels)
         if res is None:  # the unpruned path (see partial_estep)
             S0, T1, T2, m = partial_estep._modified_e_moments(model, design, in_dims, alpha)
-        elif kernels is not None and input_marginal == "update":
+        elif kernels is not None and not local:
             return _compiled_blend(model, *res, alpha, eps, covariance == "shifted", kernels)
         else:
             keep, G, m = res
@@ -169,31 +187,48 @@ def partial_update(model: GMM, X_batch, alpha: float = 10.0, in_dims: Sequence[i
         design = Design(X, model.periodic)
         h, m, masks = _modified_e_step(model, design, in_dims)
         S0, T1, T2 = design.frame_moments(h @ design.Phi.T, design.run_sums(h, masks))
-    means, cov = _blend(model, keep, S0, T1, T2, m, alpha, eps, covariance)
-    if input_marginal == "keep":
-        means, cov = _keep_input_marginal(model.means, model.covariances, means, cov, in_dims)
+    means, cov, moved = _blend(model, keep, S0, T1, T2, m, alpha, eps, covariance, local)
+    if local:
+        _, mu_old, S_old = model._params
+        if np.all(moved):
+            means, cov = _keep_input_marginal(mu_old, S_old, means, cov, in_dims)
+        else:  # the unreached components come out as they were
+            means_m, cov_m = _keep_input_marginal(mu_old[moved], S_old[moved], means[moved],
+                                                  cov[moved], in_dims)
+            means, cov = mu_old.copy(), S_old.copy()
+            means[moved], cov[moved] = means_m, cov_m
     # trusted: cov is symmetric (see _blend) and the priors are the model's own (still factorised)
     return model._new(model._params[0], means, cov, trusted=True)
 
 
-def _blend(model: GMM, keep, S0, T1, T2, m, alpha: float, eps: float, covariance: str):
+def _blend(model: GMM, keep, S0, T1, T2, m, alpha: float, eps: float, covariance: str,
+           find_moved: bool = False):
     """The seed's M-step from the frame moments of the components ``keep`` (None: all).
 
     S0 (K',), T1 (K', D), T2 (K', D, D): sums of h_ik, h_ik z~_ik and h_ik z~_ik z~_ik^T with
     z~_ik the centred point as component k sees it (periodic values within half a period of its
     local mean m_k, shape (K', D)). The components not in ``keep`` keep their means, and their
-    covariances get ``eps I``. Returns new means (K, D) and covariances (K, D, D), the latter
-    exactly symmetric: every term is (i, j)-symmetric elementwise.
+    covariances get ``eps I``. Returns new means (K, D), covariances (K, D, D), the latter
+    exactly symmetric: every term is (i, j)-symmetric elementwise, and, with ``find_moved``, a
+    mask (K,) of the components the batch reaches (``partial_update``'s ``"keep"``: not left
+    out, ``N_k > 0`` and an update from the data of at least ``PRUNE_EPS`` in the component's
+    own units), else None.
     """
     D = m.shape[1]
     denom = S0 + alpha
     empty = None
-    if alpha > 0 or S0.min() > 0:
+    if S0.min() > 0:
         S0s = S0
-    else:  # alpha = 0 and a component with no responsibility: keeps its parameters
-        empty = denom <= 0
-        denom = np.where(empty, 1.0, denom)
-        S0s = np.where(empty, 1.0, S0)
+    else:
+        # A component with N_k = 0 (its responsibilities underflow to exactly 0, or the kernel
+        # left it out of every point) divides by 1: T1 = T2 = 0 give zbar = 0 and C = 0, and
+        # with w_k = 0, r_k = 1 the blend below is exactly mu_k and S_k + eps I, the M-step at
+        # N_k = 0 (0 / 0 here was the NaN of issue 14).
+        none = S0 <= 0
+        S0s = np.where(none, 1.0, S0)
+        if alpha <= 0:  # alpha = 0 as well: 0 / 0 in the M-step; keeps its parameters
+            empty = none
+            denom = np.where(empty, 1.0, denom)
     # The batch as component k weighs it: mean zbar_k and covariance C_k (about zbar_k, so
     # that no large terms cancel when the batch is far from the component). Then
     # mu_k' - mu_k = w_k (zbar_k - m_k) with w_k = N_k / (N_k + alpha), and
@@ -203,14 +238,30 @@ def _blend(model: GMM, keep, S0, T1, T2, m, alpha: float, eps: float, covariance
     # with d_k = zbar_k - m_k and r_k = 1 - w_k. Each product below is taken as v_i v_j or
     # with a scalar, so the result is exactly symmetric. (Per unit weight, then times w_k: a
     # subnormal N_k with alpha = 0 divides by itself, never by 0 or into infinity.)
-    # A component with N_k = 0 (underflow) gets T1 = T2 = 0, so d = -m, C = 0 and w = 0.
     zbar = T1 / S0s[:, None]
     C = T2 / S0s[:, None, None]
     C -= zbar[:, :, None] * zbar[:, None, :]
     w = S0 / denom
     r = alpha / denom  # 1 - w_k
-    C *= w[:, None, None]
     d = zbar - m
+    moved = None
+    if find_moved:
+        # w_k (D + tr(S_k^-1 C_k) + d_k^T S_k^-1 d_k) bounds the change of the mean (in
+        # standard deviations) and of the covariance (whitened) that the data make
+        P = model._precisions if keep is None else model._precisions[keep]
+        effect = np.einsum("kab,kab->k", P, C)
+        effect += np.einsum("ka,kab,kb->k", d, P, d)
+        effect += D
+        effect *= w
+        # (NaN, from a batch that overflows, counts as moved: the result then fails the check)
+        moved_k = ~(effect < partial_estep.PRUNE_EPS)
+        moved_k &= ~(S0 <= 0)
+        if keep is None:
+            moved = moved_k
+        else:
+            moved = np.zeros(model.n_components, dtype=bool)
+            moved[keep] = moved_k
+    C *= w[:, None, None]
     shift = w[:, None] * d
     # "shifted" also adds alpha shift shift^T / (N_k + alpha) = r w^2 d d^T
     d *= (np.sqrt(w * r * (r + w)) if covariance == "shifted" else r * np.sqrt(w))[:, None]
@@ -224,14 +275,14 @@ def _blend(model: GMM, keep, S0, T1, T2, m, alpha: float, eps: float, covariance
         if empty is not None and np.any(empty):
             C[empty] = old[empty]
             means[empty] = mu[empty]
-        return means, C
+        return means, C, moved
     C += r[:, None, None] * old[keep]
     C += eps_eye
     cov = old + eps_eye
     cov[keep] = C
     means = mu.copy()
     means[keep] += shift
-    return means, cov
+    return means, cov, moved
 
 
 def _compiled_blend(model: GMM, keep, G, m, alpha: float, eps: float, shifted: bool,
