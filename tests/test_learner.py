@@ -82,16 +82,27 @@ def test_batches_threshold_nan_and_versions(model):
 
 
 def test_real_update_equals_partial_update(model):
+    """The learner's default update is the seed's formula (the paper's method), not
+    ``partial_update``'s own default, the local variant; ``update=`` chooses another."""
     L = OnlineLearner({1: model}, batch_size=50, alpha=10.0, threshold=0.7)
     s = np.linspace(1.0, 1.5, 50)
     for k, sk in enumerate(s):
         L.offer(k * 1e-3, sk, [0, 0.02, 0], [0, 0.9, 0])
     assert L.models[1] is model  # not swapped before poll
     (v,) = L.poll(0.05)
-    ref = partial_update(model, np.column_stack([s, np.full(50, 0.02)]), alpha=10.0)
+    batch = np.column_stack([s, np.full(50, 0.02)])
+    ref = partial_update(model, batch, alpha=10.0, input_marginal="seed")
     np.testing.assert_allclose(v.model.means, ref.means)
     np.testing.assert_allclose(v.model.covariances, ref.covariances)
     assert L.models[1] is v.model and L.versions[0].model is model
+    local = partial_update(model, batch, alpha=10.0)
+    assert np.abs(local.means - ref.means).max() > 1e-3  # (the phase means move under the seed)
+    L = OnlineLearner({1: model}, batch_size=50, alpha=10.0, threshold=0.7,
+                      update=partial_update)
+    for k, sk in enumerate(s):
+        L.offer(k * 1e-3, sk, [0, 0.02, 0], [0, 0.9, 0])
+    (v,) = L.poll(0.05)
+    np.testing.assert_array_equal(v.model.means, local.means)
 
 
 def test_agent_table_matches_gmr(model):
@@ -159,7 +170,8 @@ def test_flush_on_release_learns_the_partial_buffer(model):
         L2.offer(j * 1e-3, sj, [0, 0.02, 0], [0, 0.9, 0])
     L2.offer(0.08, 1.31, [0, 0.02, 0], [0, 0.6, 0])
     (v,) = L2.poll(0.08)
-    ref = partial_update(model, np.column_stack([s, np.full(80, 0.02)]), alpha=10.0)
+    ref = partial_update(model, np.column_stack([s, np.full(80, 0.02)]), alpha=10.0,
+                         input_marginal="seed")
     np.testing.assert_allclose(v.model.means, ref.means)
 
 

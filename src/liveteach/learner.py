@@ -15,7 +15,8 @@ Learner (:class:`OnlineLearner`)
 Per-axis buffers fill with ``(s, x_i)`` while axis ``i``'s dominance exceeds the threshold (0.7);
 a sample with a non-finite phase or position is never buffered (it is counted in ``rejected``).
 Each full buffer of ``batch_size`` points is one batch: it is handed to :meth:`submit`, which runs
-the update (``partial_update(model, batch, alpha)`` by default, one modified-EM iteration). The
+the update (by default ``seed_update``: ``partial_update(model, batch, alpha,
+input_marginal="seed")``, one iteration of the seed's modified EM, the paper's method). The
 result is not used until :meth:`poll` swaps it in at a tick boundary, so the control loop always
 works with a complete model. Every model version is kept (:class:`ModelVersion`) with its batch's
 phase range and the times it was recorded, learned and swapped in.
@@ -38,6 +39,7 @@ measured and recorded); a worker thread only has to replace :meth:`submit` (queu
 """
 from __future__ import annotations
 
+import functools
 import math
 import time
 from dataclasses import dataclass
@@ -46,10 +48,16 @@ from typing import Callable, Sequence
 import numpy as np
 
 from .guard import guarded_update
+from .partial import partial_update
 
 from .phase import wrap
 
 TWO_PI = 2.0 * np.pi
+
+#: The learner's default update: the seed's modified EM exactly as the paper writes it (eq. (3)
+#: and its M-step), the formula the peg-in-hole experiment reproduces the paper with.
+#: ``partial_update``'s own default is the local variant ``input_marginal="keep"``.
+seed_update = functools.partial(partial_update, input_marginal="seed")
 
 
 def phase_arc(phases: np.ndarray) -> tuple[float, float]:
@@ -168,7 +176,9 @@ class OnlineLearner:
     threshold : float
         Dominance above which samples are buffered, in (0.1, 0.9) (0.7 in the seed).
     update : callable, optional
-        ``update(model, X_batch, alpha) -> model``; default ``liveteach.partial.partial_update``.
+        ``update(model, X_batch, alpha) -> model``; default :data:`seed_update`, the seed's
+        formula (``partial_update(..., input_marginal="seed")``), which the experiments
+        reproduce the paper with; pass ``partial_update`` for the local variant.
     clock : callable
         Wall clock for the update timing (``time.perf_counter``).
     flush_on_release : bool
@@ -203,7 +213,7 @@ class OnlineLearner:
         self.flush_on_release = bool(flush_on_release)
         self.min_flush = int(min_flush)
         if update is None:
-            from .partial import partial_update as update
+            update = seed_update
         self.models = dict(models)
         self.batch_size = int(batch_size)
         self.alpha = float(alpha)
