@@ -58,7 +58,9 @@ def run_model_demo(out_dir, n_components: int = 15, alpha: float = 10.0, batch_s
     inside = (grid > lo) & (grid < hi)
     outside = (grid < lo - 0.5) | (grid > hi + 0.5)
     variants = {}
-    for name in ("update", "keep"):  # the seed's M-step, and the option that keeps the phase
+    # the seed's M-step (the paper's), and the default that keeps the phase marginals; the
+    # summary's keys stay "update" (the seed's, its name before issue 14) and "keep"
+    for key, name in (("update", "seed"), ("keep", "keep")):
         models, update_ms = [model], []
         for batch in batches:
             t0 = time.perf_counter()
@@ -66,7 +68,7 @@ def run_model_demo(out_dir, n_components: int = 15, alpha: float = 10.0, batch_s
             update_ms.append((time.perf_counter() - t0) * 1e3)
         after = models[-1].predict(grid)[:, 0]
         change = (after - before) * 1e3
-        variants[name] = dict(models=models, update_ms=update_ms,
+        variants[key] = dict(models=models, update_ms=update_ms, input_marginal=name,
                               mean_change_inside_mm=float(np.mean(change[inside])),
                               rms_change_outside_mm=float(np.sqrt(np.mean(change[outside] ** 2))),
                               max_change_outside_mm=float(np.abs(change[outside]).max()))
@@ -74,8 +76,10 @@ def run_model_demo(out_dir, n_components: int = 15, alpha: float = 10.0, batch_s
     variants["update"]["models"][-1].save(out / "model_updated_seed.npz")
     variants["keep"]["models"][-1].save(out / "model_updated_keep_phase.npz")
     plot_gmm(model, out / "model_demo.png", data=data, labels=["phase (rad)", cols[1]],
-             updated=[("3 updates, seed M-step", variants["update"]["models"][-1]),
-                      ("3 updates, input_marginal='keep'", variants["keep"]["models"][-1])],
+             updated=[("3 updates, input_marginal='seed' (the paper's M-step)",
+                       variants["update"]["models"][-1]),
+                      ("3 updates, input_marginal='keep' (the default)",
+                       variants["keep"]["models"][-1])],
              title=f"Fit ({n_components} components) and three mini-batch updates keeping the "
                    f"peg up over phase {lo}-{hi} rad")
     summary = {
