@@ -23,11 +23,14 @@ Two variants (``input_marginal``). ``"seed"`` is the M-step above exactly as the
 and batches of 3000 points it moves every entry of a mean, the phase included, so a component whose
 phase extent straddles the border of the corrected region is dragged into it, and the replay
 changes by centimetres elsewhere in the cycle. ``"keep"``, the default of ``partial_update``, keeps
-each component's phase marginal and updates only its regression, which keeps the rest of the
-skill within a fraction of a millimetre (``liveteach demo``, ``tests/test_partial_locality.py``;
-the numbers are in the README). Under both a component the batch does not reach (no
-responsibility, or left out by the pruning below) keeps its mean exactly; under ``"seed"`` its
-covariance gets the M-step's ``eps I``, under ``"keep"`` it comes out exactly as it was.
+each component's phase marginal and updates only its regression, so a batch cannot drag a
+component along the phase; the rest of the skill then stays within a fraction of a millimetre
+where the batch covers the components it changes. It is not local by construction: a component
+only partly covered keeps its whole phase extent, and its line refitted to the covered part is
+extrapolated over the rest (``tests/test_partial_locality.py`` measures both cases; the numbers
+are in the README). Under both a component the batch does not reach (no responsibility, or left
+out by the pruning below) keeps its mean exactly; under ``"seed"`` its covariance gets the
+M-step's ``eps I``, under ``"keep"`` it comes out exactly as it was.
 
 Computation (``partial_estep.py``, for models whose periodic dimension is the input): the batch is
 framed on the middle of the phase arc it covers, both sets of log-densities come from one product
