@@ -71,7 +71,8 @@ def main(rev: str = "HEAD", dims=(2, 4)) -> int:
             t0 = time.perf_counter()
             for _ in range(n):
                 model._gmr_cache.clear()
-                lt.partial_update(model, batch, alpha=10.0)
+                # the learner's update, the seed's formula ("update": its name in every revision)
+                lt.partial_update(model, batch, alpha=10.0, input_marginal="update")
             return (time.perf_counter() - t0) / n * 1e3
 
         res: dict = {}

@@ -96,7 +96,7 @@ def partial_rows(repeats: int) -> list[dict]:
                 # as in the learner: every update starts from the model the last one made, with
                 # nothing cached on it (its per-model E-step terms are part of the update)
                 model._gmr_cache.clear()
-                lt.partial_update(model, batch, alpha=10.0)
+                lt.partial_update(model, batch, alpha=10.0, input_marginal="seed")
             t_ours = median_spread(ours, repeats, 5)
             t_numpy = None
             if kernels is not None:  # the same update without them, for who has no compiler
