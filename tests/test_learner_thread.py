@@ -74,3 +74,16 @@ def test_guard_rejects_a_batch_with_no_phase_extent_and_keeps_the_model():
             reasons = [r.reason for r in learner.rejections]
         assert learner.models[1] is model and not learner.updates()
         assert len(reasons) == 1 and "phase" in reasons[0]
+
+
+def test_both_learners_update_with_the_seeds_formula_by_default():
+    """The experiments reproduce the paper: the learners' default update is the seed's M-step,
+    not ``partial_update``'s own default (the local variant)."""
+    from liveteach.learner import seed_update
+    from liveteach.partial import partial_update
+    model = lt.GMM(4, periodic={0: TWO_PI}).fit(rhythmic_demo(400))
+    assert seed_update.func is partial_update
+    assert seed_update.keywords == {"input_marginal": "seed"}
+    assert OnlineLearner({1: model}, 100, 10.0, 0.7)._update is seed_update
+    tl = ThreadedLearner({1: model}, 100, 10.0, 0.7, threaded=False)
+    assert tl._update is seed_update
