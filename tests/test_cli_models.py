@@ -57,7 +57,7 @@ def test_fit_update_plot(tmp_path, capsys):
     assert main(["update", str(tmp_path / "m.npz"), str(tmp_path / "batch.csv"), "--alpha", "10",
                  "-o", str(tmp_path / "new.npz")]) == 0
     new = lt.GMM.load(tmp_path / "new.npz")
-    ref = lt.partial_update(m, batch, alpha=10, input_marginal="keep")
+    ref = lt.partial_update(m, batch, alpha=10, input_marginal="local")
     np.testing.assert_allclose(new.means, ref.means, rtol=1e-7)  # CSV keeps 10 digits
     assert main(["plot", str(tmp_path / "new.npz"), "--data", str(tmp_path / "batch.csv"),
                  "-o", str(tmp_path / "p.png")]) == 0
@@ -88,14 +88,14 @@ def test_update_reads_time_with_the_stored_period(tour, tmp_path, capsys):
     new = lt.GMM.load(tmp_path / "new.npz")
     assert new.data_info == m.data_info
     phased = np.c_[lt.RhythmicPhase(PERIOD)(batch[:, 0]), batch[:, 1]]
-    ref = lt.partial_update(m, phased, alpha=10, input_marginal="keep")
+    ref = lt.partial_update(m, phased, alpha=10, input_marginal="local")
     np.testing.assert_allclose(new.means, ref.means, rtol=1e-7, atol=1e-12)
     x0_before, x0_after = m.predict(0.0)[0], new.predict(0.0)[0]
     assert abs(x0_before) < 1e-3
     assert abs(x0_after - x0_before) < 1e-4  # 0.1 mm
     assert new.predict(1.9)[0] == pytest.approx(0.05, abs=2e-3)  # the correction is there
     # the old reading (12-14 as rad: 5.7..1.4 across phase 0) is what moved phase 0
-    wrong = lt.partial_update(m, batch, alpha=10, input_marginal="keep")
+    wrong = lt.partial_update(m, batch, alpha=10, input_marginal="local")
     assert wrong.predict(0.0)[0] - x0_before > 0.03
 
 
@@ -198,12 +198,12 @@ def test_input_marginal_option_reaches_partial_update(tour, tmp_path, monkeypatc
                         lambda *a, **k: (seen.append(k.get("input_marginal")), real(*a, **k))[1])
     assert main(["update", str(d / "model.npz"), str(d / "batch.csv"),
                  "-o", str(tmp_path / "k.npz")]) == 0
-    assert seen == ["keep"]  # the CLI's default is the local correction, whatever the library's
+    assert seen == ["local"]  # the CLI's default is the local correction, as the library's
     monkeypatch.undo()
     assert main(["update", str(d / "model.npz"), str(d / "batch.csv"), "--input-marginal", "seed",
                  "-o", str(tmp_path / "s.npz")]) == 0
     phased = np.c_[lt.RhythmicPhase(PERIOD)(batch[:, 0]), batch[:, 1]]
-    ref = lt.partial_update(m, phased, alpha=10, input_marginal="update")  # the seed's M-step
+    ref = lt.partial_update(m, phased, alpha=10, input_marginal="seed")  # the seed's M-step
     np.testing.assert_allclose(lt.GMM.load(tmp_path / "s.npz").means, ref.means, rtol=1e-7,
                                atol=1e-12)
     assert not np.allclose(lt.GMM.load(tmp_path / "k.npz").means, ref.means)
@@ -324,7 +324,7 @@ def test_help_texts_show_the_defaults():
         assert re.search(re.escape(opt) + r".*?\(default: " + re.escape(default) + r"\)",
                          hmm_fit, flags=re.S), opt
     upd = " ".join(_subparser("update").format_help().split())
-    assert "(default: 10)" in upd and "--input-marginal {keep,seed}" in upd
+    assert "(default: 10)" in upd and "--input-marginal {local,keep,seed}" in upd
     assert "local correction" in upd and "paper's exact M-step" in upd
     assert _subparser("plot").description and _subparser("hmm-plot").description
 

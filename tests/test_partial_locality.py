@@ -11,7 +11,8 @@ of the GMR reproduction outside the corrected range:
 - point-to-point, a DiscretePhase as the input, simulated kinesthetic demonstrations whose
   components straddle the corrected range: "keep" moves the rest MORE than "seed" (a component
   keeps its phase extent, and the line refitted to the part the batch covers is extrapolated
-  over the rest of it).
+  over the rest of it); "local", the default, which also weighs the batch against each
+  component's own data outside the corrected range, moves it least.
 """
 from pathlib import Path
 
@@ -30,7 +31,7 @@ def _changes(model, batch, grid, outside):
     """Largest and rms change (mm) of the reproduction on ``grid[outside]``, per variant."""
     before = model.predict(grid)
     out = {}
-    for variant in ("seed", "keep"):
+    for variant in ("seed", "keep", "local"):
         new = lt.partial_update(model, batch, alpha=10.0, input_marginal=variant)
         d = np.linalg.norm(new.predict(grid) - before, axis=1)[outside] * 1e3
         out[variant] = (d.max(), np.sqrt(np.mean(d ** 2)), new)
@@ -52,10 +53,13 @@ def test_rhythmic_tour_keep_is_local():
     keep_at = abs(c["keep"][2].predict(at)[0, 0] - model.predict(at)[0, 0]) * 1e3
     assert 25.0 < seed_at < 27.5  # measured 26.2 mm
     assert keep_at < 0.2  # measured 0.12 mm
+    local_at = abs(c["local"][2].predict(at)[0, 0] - model.predict(at)[0, 0]) * 1e3
+    assert local_at < 0.05  # measured 0.006 mm
     assert c["seed"][0] > 25.0 and c["keep"][0] < 0.25  # measured 26.3 and 0.17 mm
+    assert c["local"][0] < 0.15  # measured 0.11 mm
     # both learn the correction: the peg stays up (30 mm) over the corrected range
     inside = np.linspace(0.5, 1.1, 50)
-    for variant in ("seed", "keep"):
+    for variant in ("seed", "keep", "local"):
         assert np.all(c[variant][2].predict(inside)[:, 0] > 0.025)
 
 
@@ -68,8 +72,10 @@ def test_point_to_point_time_input_keep_is_more_local():
     # measured: rms 0.786 / 0.455 mm beyond 0.05, max 0.697 / 0.316 mm beyond 0.1
     assert near["seed"][1] > 0.7 and near["keep"][1] < 0.52
     assert far["seed"][0] > 0.6 and far["keep"][0] < 0.36
+    # "local": rms 0.075 mm beyond 0.05, max 0.150 mm beyond 0.1
+    assert near["local"][1] < 0.12 and far["local"][0] < 0.2
     t = np.linspace(0.4, 0.6, 50)
-    for variant in ("seed", "keep"):  # measured 4.77 and 4.63 mm
+    for variant in ("seed", "keep", "local"):  # measured 4.77, 4.63 and 4.77 mm
         dy = near[variant][2].predict(t)[:, 1] - model.predict(t)[:, 1]
         assert 0.0044 < dy.mean() < 0.0050
 
@@ -81,7 +87,7 @@ def discrete_model():
     return lt.GMM(8, random_state=0).fit(X), X
 
 
-def test_point_to_point_discrete_phase_keep_is_not_local_when_components_straddle(
+def test_point_to_point_discrete_phase_local_where_keep_is_not(
         discrete_model):
     """The limit of "keep": a correction of z by 10 mm over phase 0.10..0.25 of a skill whose
     components are wide (8 over the whole motion; one at 0.30 +- 0.08 is half covered)."""
@@ -94,7 +100,12 @@ def test_point_to_point_discrete_phase_keep_is_not_local_when_components_straddl
     # measured: max 29.8 mm (seed) and 53.4 mm (keep) outside the corrected range
     assert 25.0 < c["seed"][0] < 35.0
     assert 45.0 < c["keep"][0] < 60.0
+    # "local" weighs the batch against each component's own data outside it: 5.5 mm at most,
+    # next to the corrected range, 2.6 mm beyond 0.05 of it
+    assert c["local"][0] < 7.0
+    far = _changes(model, batch, g, (g < 0.05) | (g > 0.30))
+    assert far["local"][0] < 3.5 and far["seed"][0] > 20.0
     inside = np.linspace(0.13, 0.22, 50)
-    for variant in ("seed", "keep"):  # both learn the 10 mm inside (measured 9.7 mm)
+    for variant in ("seed", "keep", "local"):  # all learn the 10 mm inside (9.8 to 10.6 mm)
         dz = c[variant][2].predict(inside)[:, 2] - model.predict(inside)[:, 2]
         assert 0.0085 < dz.mean() < 0.011

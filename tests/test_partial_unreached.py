@@ -1,4 +1,4 @@
-"""A component the batch does not reach, under both variants of ``partial_update`` (issue 14).
+"""A component the batch does not reach, under every variant of ``partial_update`` (issue 14).
 
 The local variant ``input_marginal="keep"`` divided 0 by 0 in ``_blend`` when a component's
 responsibility underflowed to exactly 0 (the compiled E-step leaves such a component out of every
@@ -18,7 +18,8 @@ from liveteach import partial, partial_estep
 
 DATA = Path(__file__).parent / "data"
 TWO_PI = 2 * np.pi
-VARIANTS = ("keep", "seed")
+VARIANTS = ("local", "keep", "seed")
+KEEP_INPUT = ("local", "keep")  # the variants that keep every input marginal
 
 
 @pytest.fixture(scope="module")
@@ -50,7 +51,7 @@ def test_the_case_component_no_point_reaches(case, variant, compiled, monkeypatc
         new = lt.partial_update(model, batch, alpha=10.0, input_marginal=variant)
     _assert_sound(new)
     np.testing.assert_array_equal(new.means[0], model.means[0])
-    if variant == "keep":
+    if variant in KEEP_INPUT:
         np.testing.assert_array_equal(new.covariances[0], model.covariances[0])
     else:  # the seed's M-step at N_0 = 0: (alpha S) / alpha + eps I
         np.testing.assert_allclose(new.covariances[0],
@@ -62,7 +63,7 @@ def test_the_case_component_no_point_reaches(case, variant, compiled, monkeypatc
     assert 0.004 < dy.mean() < 0.0055
 
 
-@pytest.mark.parametrize("variant", VARIANTS)
+@pytest.mark.parametrize("variant", ("keep", "seed"))
 def test_blend_of_a_component_with_no_responsibility(variant):
     """``_blend`` itself, whichever E-step gives it N_k = 0 exactly: no 0 / 0."""
     model = lt.GMM.from_params([0.5, 0.5], [[0.0, 0.0], [1.0, 0.5]],
@@ -86,7 +87,7 @@ def test_blend_of_a_component_with_no_responsibility(variant):
 
 
 def test_input_marginal_names():
-    assert partial.INPUT_MARGINALS == ("keep", "seed")
+    assert partial.INPUT_MARGINALS == ("local", "keep", "seed")
     model = lt.GMM.load(DATA / "keep_unreached_model.npz")
     batch = np.load(DATA / "keep_unreached_batch.npy")
     seed = lt.partial_update(model, batch, input_marginal="seed")
@@ -94,10 +95,11 @@ def test_input_marginal_names():
     np.testing.assert_array_equal(old_name.means, seed.means)
     np.testing.assert_array_equal(old_name.covariances, seed.covariances)
     default = lt.partial_update(model, batch)
-    keep = lt.partial_update(model, batch, input_marginal="keep")
-    np.testing.assert_array_equal(default.means, keep.means)
+    local = lt.partial_update(model, batch, input_marginal="local")
+    np.testing.assert_array_equal(default.means, local.means)
     assert np.abs(default.means - seed.means).max() > 1e-3
-    with pytest.raises(ValueError, match=r"input_marginal must be one of \('keep', 'seed'\)"):
+    with pytest.raises(ValueError, match=r"input_marginal must be one of \('local', 'keep', "
+                                         r"'seed'\)"):
         lt.partial_update(model, batch, input_marginal="freeze")
 
 
@@ -182,17 +184,24 @@ def _model_and_batch(kind, n_out, n_base, far_in, far_out, far_sd, n, offset):
          offset=0.005, alpha=10.0, variant="keep")  # at the batch in phase, 100 m away
 @example(kind="time", n_out=1, n_base=3, far_in=1e3, far_out=-1e3, far_sd=0.001, n=50,
          offset=0.0, alpha=1e-3, variant="seed")
+@example(kind="time", n_out=2, n_base=3, far_in=11.18, far_out=0.0, far_sd=0.008617, n=192,
+         offset=0.005, alpha=10.0, variant="local")
+@example(kind="rhythmic", n_out=2, n_base=9, far_in=10.74, far_out=12.18, far_sd=0.011032,
+         n=88, offset=0.005, alpha=10.0, variant="local")
+@example(kind="rhythmic", n_out=1, n_base=5, far_in=0.0, far_out=1e5, far_sd=0.01, n=300,
+         offset=0.005, alpha=10.0, variant="local")
 def test_any_component_distance_gives_a_sound_model(kind, n_out, n_base, far_in, far_out,
                                                     far_sd, n, offset, alpha, variant):
     """Finite, positive definite, and a component the batch cannot reach (its own update from
     the data, computed by brute force, below the pruning's bound) unchanged to that bound (the
-    seed adds its M-step's eps I); under "keep" every input marginal is the old one exactly."""
+    seed adds its M-step's eps I); under "local" and "keep" every input marginal is the old one
+    exactly."""
     model, X = _model_and_batch(kind, n_out, n_base, far_in, far_out, far_sd, n, offset)
     with np.errstate(all="ignore"):
         new = lt.partial_update(model, X, alpha=alpha, input_marginal=variant)
     _assert_sound(new)
     np.testing.assert_array_equal(new.priors, model.priors)
-    if variant == "keep":
+    if variant in KEEP_INPUT:
         np.testing.assert_array_equal(new.means[:, 0], model.means[:, 0])
         np.testing.assert_array_equal(new.covariances[:, 0, 0], model.covariances[:, 0, 0])
     if alpha == 0:  # (every component with N_k > 0 moves to the batch: nothing is unreached)

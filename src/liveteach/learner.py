@@ -56,7 +56,7 @@ TWO_PI = 2.0 * np.pi
 
 #: The learner's default update: the seed's modified EM exactly as the paper writes it (eq. (3)
 #: and its M-step), the formula the peg-in-hole experiment reproduces the paper with.
-#: ``partial_update``'s own default is the local variant ``input_marginal="keep"``.
+#: ``partial_update``'s own default is the local variant ``input_marginal="local"``.
 seed_update = functools.partial(partial_update, input_marginal="seed")
 
 

@@ -18,19 +18,21 @@ M-step (DESIGN decision 4), means and covariances only, priors unchanged::
 
 periodic values are seen as ``mu_k + wrap(x_i - mu_k)`` and periodic means are wrapped back.
 
-Two variants (``input_marginal``). ``"seed"`` is the M-step above exactly as the seed writes it
+Three variants (``input_marginal``). ``"seed"`` is the M-step above exactly as the seed writes it
 (the paper's method; ``OnlineLearner`` and so the experiments use it). With the seed's alpha = 10
 and batches of 3000 points it moves every entry of a mean, the phase included, so a component whose
 phase extent straddles the border of the corrected region is dragged into it, and the replay
-changes by centimetres elsewhere in the cycle. ``"keep"``, the default of ``partial_update``, keeps
-each component's phase marginal and updates only its regression, so a batch cannot drag a
-component along the phase; the rest of the skill then stays within a fraction of a millimetre
-where the batch covers the components it changes. It is not local by construction: a component
-only partly covered keeps its whole phase extent, and its line refitted to the covered part is
-extrapolated over the rest (``tests/test_partial_locality.py`` measures both cases; the numbers
-are in the README). Under both a component the batch does not reach (no responsibility, or left
-out by the pruning below) keeps its mean exactly; under ``"seed"`` its covariance gets the
-M-step's ``eps I``, under ``"keep"`` it comes out exactly as it was.
+changes by centimetres elsewhere in the skill. ``"keep"`` keeps each component's phase marginal
+and takes only its seed-updated regression, so a batch cannot drag a component along the phase;
+but a component only partly covered then has its line refitted to the covered part and
+extrapolated over the rest. ``"local"``, the default, keeps the phase marginals too and weighs the
+batch against the component's own data outside the batch's input range (see ``_local_blend``):
+the component's line is fitted to the new data where there is new data and to its old line
+elsewhere. ``tests/test_partial_locality.py`` measures the three (the numbers are in the README).
+Under every variant a component the batch does not reach (no responsibility, left out by the
+pruning below, or an update from the data below ``PRUNE_EPS``) keeps its mean exactly; under
+``"seed"`` its covariance gets the M-step's ``eps I``, under ``"local"`` and ``"keep"`` it comes
+out exactly as it was.
 
 Computation (``partial_estep.py``, for models whose periodic dimension is the input): the batch is
 framed on the middle of the phase arc it covers, both sets of log-densities come from one product
@@ -60,6 +62,7 @@ import math
 from typing import Sequence
 
 import numpy as np
+from scipy.special import ndtr
 
 from . import partial_estep
 from .gaussian import LOG_2PI, cached_constant, check_finite_2d, symmetrize, wrap_values
@@ -71,7 +74,7 @@ COVARIANCE_BLENDS = ("seed", "shifted")
 _KERNEL_MAX_DIMS = 15  # as _kernels.c checks
 #: the names of ``partial_update``'s ``input_marginal``; ``"update"`` (the seed's formula's name
 #: before the default became ``"keep"``) is still accepted as an alias of ``"seed"``
-INPUT_MARGINALS = ("keep", "seed")
+INPUT_MARGINALS = ("local", "keep", "seed")
 _INPUT_MARGINAL_ALIASES = {"update": "seed"}
 
 
@@ -110,7 +113,7 @@ def modified_responsibilities(model: GMM, X_batch, in_dims: Sequence[int] = (0,)
 
 def partial_update(model: GMM, X_batch, alpha: float = 10.0, in_dims: Sequence[int] = (0,),
                    reg_covar: float | None = None, covariance: str = "seed",
-                   input_marginal: str = "keep") -> GMM:
+                   input_marginal: str = "local") -> GMM:
     """One iteration of the seed's modified EM on a mini batch of a partial demonstration.
 
     Parameters
@@ -130,25 +133,26 @@ def partial_update(model: GMM, X_batch, alpha: float = 10.0, in_dims: Sequence[i
         ``"seed"`` (default) blends the old covariance as the seed writes it; ``"shifted"`` also
         adds the shift of the mean, ``alpha (mu_k - mu_k')(mu_k - mu_k')^T``, so that the blend is
         the covariance of the pooled old and new statistics.
-    input_marginal : {"keep", "seed"}
+    input_marginal : {"local", "keep", "seed"}
         ``"seed"`` (the seed's formula, the paper's method) updates every entry of the means and
         covariances; ``"update"``, its name before the default changed, is an alias of it.
-        ``"keep"`` (default, an option beyond the seed) keeps each component's input marginal
+        ``"keep"`` (an option beyond the seed) keeps each component's input marginal
         ``(mu_k^I, S_k^II)``, for the reason the seed keeps the priors: a partial demonstration
         says where the motion goes over part of the phase, not how the components divide the
         phase. The seed-updated regression of each component is kept exactly: with
         ``A' = S'^OI (S'^II)^-1`` and ``C' = S'^OO - A' S'^II A'^T`` from the seed's update, the
         new component is ``mu^O = mu'^O + A' (mu^I - mu'^I)``, ``S^OI = A' S^II``,
-        ``S^OO = C' + A' S^II A'^T`` (positive definite by construction). GMR then gates the
-        updated regression lines with the old phase extents, so a batch cannot drag components
-        along the phase away from the parts of the cycle it does not cover. A component the
-        batch does not reach comes out exactly as it was (not with the regression of
-        ``S + eps I``, which would flatten its slope by ``eps / S^II`` at every update): one with
-        no responsibility, one the pruning leaves out (``partial_estep``), or one whose update
-        from the data, ``w_k (D + tr(S_k^-1 C_k) + d_k^T S_k^-1 d_k)`` with ``w_k = N_k /
-        (N_k + alpha)``, ``C_k`` and ``d_k`` the covariance and the offset from ``mu_k`` of the
-        batch as it weighs it, is below ``PRUNE_EPS`` (1e-14: a change below that in its own
-        standard deviations).
+        ``S^OO = C' + A' S^II A'^T`` (positive definite by construction). ``"local"`` (default,
+        one input dimension) does the same from a blend that also pools, for each component, its
+        own data outside the batch's input range (``_local_blend``), so that a correction of
+        part of the input changes what the model does there and not elsewhere. Under
+        ``"local"`` and ``"keep"`` a component the batch does not reach comes out exactly as
+        it was (not with the regression of ``S + eps I``, which would flatten its slope by
+        ``eps / S^II`` at every update): one with no responsibility, one the pruning leaves out
+        (``partial_estep``), or one whose update from the data, ``w_k (D + tr(S_k^-1 C_k) +
+        d_k^T S_k^-1 d_k)`` with ``w_k = N_k / (N_k + alpha)``, ``C_k`` and ``d_k`` the
+        covariance and the offset from ``mu_k`` of the batch as it weighs it, is below
+        ``PRUNE_EPS`` (1e-14: a change below that in its own standard deviations).
 
     Returns
     -------
@@ -166,7 +170,10 @@ def partial_update(model: GMM, X_batch, alpha: float = 10.0, in_dims: Sequence[i
     if input_marginal not in INPUT_MARGINALS:
         raise ValueError(f"input_marginal must be one of {INPUT_MARGINALS} ('update' is an "
                          f"alias of 'seed'), got {input_marginal!r}")
-    local = input_marginal == "keep"
+    local = input_marginal in ("keep", "local")
+    if input_marginal == "local" and len(in_dims) != 1:
+        raise ValueError(f"input_marginal='local' needs one input dimension, got in_dims="
+                         f"{tuple(in_dims)}: use input_marginal='keep' for several inputs")
     X = _check_batch(model, X_batch)
     in_dims = tuple(int(d) for d in in_dims)
     _check_in_dims(in_dims, model.n_dims)
@@ -190,7 +197,11 @@ def partial_update(model: GMM, X_batch, alpha: float = 10.0, in_dims: Sequence[i
         design = Design(X, model.periodic)
         h, m, masks = _modified_e_step(model, design, in_dims)
         S0, T1, T2 = design.frame_moments(h @ design.Phi.T, design.run_sums(h, masks))
-    means, cov, moved = _blend(model, keep, S0, T1, T2, m, alpha, eps, covariance, local)
+    if input_marginal == "local":
+        means, cov, moved = _local_blend(model, keep, S0, T1, T2, m, X, in_dims[0], alpha, eps,
+                                         covariance)
+    else:
+        means, cov, moved = _blend(model, keep, S0, T1, T2, m, alpha, eps, covariance, local)
     if local:
         _, mu_old, S_old = model._params
         if np.all(moved):
@@ -286,6 +297,101 @@ def _blend(model: GMM, keep, S0, T1, T2, m, alpha: float, eps: float, covariance
     means = mu.copy()
     means[keep] += shift
     return means, cov, moved
+
+
+def _local_blend(model: GMM, keep, S0, T1, T2, m, X, q: int, alpha: float, eps: float,
+                 covariance: str):
+    """The local variant's M-step (``input_marginal="local"``) from the frame moments of the
+    components ``keep`` (None: all), before the input marginals are put back.
+
+    A batch covers part of the input, ``[lo_k, hi_k]`` as component k sees it (its wrapped view
+    on a periodic input). The correction replaces what the old model says there, not what it
+    says elsewhere, so each component pools three groups of data (about its mean ``mu_k``):
+
+    - the old parameters, weight ``alpha`` (the seed's prior): mean 0, covariance ``S_k``;
+    - the old component's own data outside ``[lo_k, hi_k]``: the Gaussian truncated to the two
+      tails of its input, in closed form (truncated-normal moments of the input, the
+      component's regression ``x^O = mu^O + A (x^I - mu^I) + e``, ``e ~ N(0, S^O|I)``, for the
+      outputs), weighted as the batch would have weighed it had it covered that part too:
+      ``W_k = N_k P_out,k / P_in,k`` with ``P_in,k`` the component's input mass in
+      ``[lo_k, hi_k]`` and ``N_k = sum_i h_ik``;
+    - the batch: weight ``N_k``, its weighted mean and covariance.
+
+    A component the batch covers fully (``P_out = 0``) takes the seed's update; one it barely
+    covers keeps its parameters; one it covers in part gets a line fitted to the new data where
+    there is new data and to its old line elsewhere, instead of the new data's line
+    extrapolated over its whole extent. Returns means (K, D), covariances (K, D, D) (exactly
+    symmetric) and the mask (K,) of the components the batch reaches.
+    """
+    K, D = model.n_components, model.n_dims
+    _, mu_all, S_all = model._params
+    rows = np.arange(K) if keep is None else np.asarray(keep)
+    mu, S = mu_all[rows], S_all[rows]
+    # (a NaN, from a batch that overflows, counts as reached: the result then fails the model's
+    # checks instead of passing as unchanged)
+    reached = ~(S0 <= 0)
+    S0s = np.where(reached, S0, 1.0)
+    zbar = T1 / S0s[:, None]
+    C = T2 / S0s[:, None, None]
+    C -= zbar[:, :, None] * zbar[:, None, :]
+    dz = zbar - m  # the batch's mean as the component weighs it, about mu_k
+    # the batch's input extent in each component's view (wrapped about its mean if periodic)
+    dq = X[None, :, q] - mu[:, q, None]
+    P = model.periodic.get(q)
+    if P is not None:
+        dq -= P * np.rint(dq / P)
+    sd = np.sqrt(S[:, q, q])
+    a, b = dq.min(axis=1) / sd, dq.max(axis=1) / sd
+    pa, pb = ndtr(a), ndtr(-b)  # the input mass below and above the batch
+    p_in = np.where(a > 0, ndtr(-a) - pb, np.where(b < 0, ndtr(b) - pa, 1.0 - pa - pb))
+    phi_a, phi_b = np.exp(-0.5 * a * a) / _SQRT_2PI, np.exp(-0.5 * b * b) / _SQRT_2PI
+    p_out = pa + pb
+    reached &= ~(p_in <= 0)
+    # a component whose own update from the batch is below PRUNE_EPS in its own units (the bound
+    # of ``_blend``, with the seed's weight, larger than this one's) is not moved: it comes out
+    # exactly as it was, as under "keep"
+    Pk = model._precisions[rows]
+    w_seed = np.where(reached, S0 / (S0 + alpha), 0.0)
+    effect = np.einsum("kab,kab->k", Pk, C) + np.einsum("ka,kab,kb->k", dz, Pk, dz) + D
+    reached &= ~(w_seed * effect < partial_estep.PRUNE_EPS)
+    ratio = np.where(reached, S0 / np.where(p_in > 0, p_in, 1.0), 0.0)
+    W = ratio * p_out
+    # tails of the standardised input: sum of x phi(x) and of x^2 phi(x) over them
+    e1 = sd * (phi_b - phi_a)
+    e2 = S[:, q, q] * (p_out - a * phi_a + b * phi_b)
+    has_out = W > 0
+    mass = np.where(has_out, p_out, 1.0)
+    E1, E2 = e1 / mass, e2 / mass  # per unit outside mass
+    o = np.array([d for d in range(D) if d != q])
+    A = S[:, o, q] / S[:, q, q][:, None]  # (K', O) regression slopes
+    Cc = S[:, o[:, None], o[None, :]] - A[:, :, None] * A[:, None, :] * S[:, q, q][:, None, None]
+    mo = np.zeros((len(rows), D))
+    mo[:, q] = E1
+    mo[:, o] = A * E1[:, None]
+    var_in = E2 - E1 * E1  # variance of the truncated input about its own mean
+    Cout = np.zeros((len(rows), D, D))
+    Cout[:, q, q] = var_in
+    Cout[:, o, q] = A * var_in[:, None]
+    Cout[:, q, o] = Cout[:, o, q]
+    Cout[:, o[:, None], o[None, :]] = Cc + A[:, :, None] * A[:, None, :] * var_in[:, None, None]
+    Wt = alpha + W + np.where(reached, S0, 0.0)
+    Wt = np.where(reached, Wt, 1.0)
+    wp, wo, wb = alpha / Wt, W / Wt, np.where(reached, S0, 0.0) / Wt
+    dstar = wo[:, None] * mo + wb[:, None] * dz
+    cov = wp[:, None, None] * S + wo[:, None, None] * Cout + wb[:, None, None] * C
+    for wg, mg in ((wo, mo), (wb, dz)) + (((wp, np.zeros_like(dz)),) if covariance == "shifted" else ()):
+        e = mg - dstar
+        cov += wg[:, None, None] * (e[:, :, None] * e[:, None, :])
+    cov = 0.5 * (cov + np.swapaxes(cov, 1, 2)) + eps * _eye(D)
+    means, covs = mu_all.copy(), S_all.copy()
+    means[rows[reached]] = mu[reached] + dstar[reached]
+    covs[rows[reached]] = cov[reached]
+    moved = np.zeros(K, dtype=bool)
+    moved[rows[reached]] = True
+    return means, covs, moved
+
+
+_SQRT_2PI = math.sqrt(2.0 * math.pi)
 
 
 def _compiled_blend(model: GMM, keep, G, m, alpha: float, eps: float, shifted: bool,

@@ -89,11 +89,13 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--alpha", type=_non_negative, default=10.0,
                    help="weight of the old model, >= 0: larger moves the model less; the "
                         "paper uses 10 (default: %(default)g)")
-    p.add_argument("--input-marginal", choices=("keep", "seed"), default="keep",
-                   help="keep (default): a local correction, each component keeps its phase "
-                        "extent and the rest of the skill is unchanged; seed: the paper's exact "
-                        "M-step, which moves every entry of the means (the rest of the cycle "
-                        "moves too)")
+    p.add_argument("--input-marginal", choices=("local", "keep", "seed"), default="local",
+                   help="local (default): a local correction, each component keeps its phase "
+                        "extent and weighs the batch against its own data outside the batch's "
+                        "range, so the rest of the skill stays as it was; keep: the phase "
+                        "extents kept, the regression refitted to the batch alone; seed: the "
+                        "paper's exact M-step, which moves every entry of the means (the rest "
+                        "of the skill moves too)")
     p.add_argument("--period", type=_positive, default=None,
                    help="the batch's first column is time in seconds; convert with this "
                         "period (default: the period stored in the model file)")
@@ -258,14 +260,6 @@ def _fit(args) -> int:
     return 0
 
 
-def _partial_update_name(name: str) -> str:
-    """The ``input_marginal`` name to give ``partial_update`` for the CLI's choice: ``seed`` is
-    the seed's exact M-step, called ``update`` by a ``partial`` module older than that name."""
-    from .. import partial
-    known = getattr(partial, "INPUT_MARGINALS", ())
-    return "update" if name == "seed" and "seed" not in known else name
-
-
 def _update(args) -> int:
     from ..gmm import GMM
     from ..io import load_demo
@@ -276,7 +270,7 @@ def _update(args) -> int:
     X = _as_model_input("update", m, args.model, X, cols, args.batch, args.period)
     try:
         new = partial_update(m, X, alpha=args.alpha,
-                             input_marginal=_partial_update_name(args.input_marginal))
+                             input_marginal=args.input_marginal)
     except ValueError as e:
         raise ValueError(f"cannot update {args.model} with {args.batch}: {e}") from e
     path = new.save(args.output)
@@ -340,8 +334,8 @@ def _demo(args) -> int:
           f"{s['timing']['faster_than_real_time']:.0f}x faster than real time")
     print(f"library demo: replay RMS {lib['replay_rms_mm']:.2f} mm; after 3 updates the rest of "
           f"the cycle moved {lib['updates']['update']['rms_change_outside_mm']:.2f} mm RMS "
-          f"(seed M-step), {lib['updates']['keep']['rms_change_outside_mm']:.2f} mm "
-          f"(input_marginal='keep')")
+          f"(seed M-step), {lib['updates']['local']['rms_change_outside_mm']:.2f} mm "
+          f"(input_marginal='local', the default)")
     print(f"wrote {out}/ (fig3.png, fig4.png, fig5.png, table1.md, summary.json, models/, and "
           f"the session: history.json, log/; see liveteach history {out}) and "
           f"{out / 'model_demo'}/", file=sys.stderr)

@@ -58,9 +58,10 @@ def run_model_demo(out_dir, n_components: int = 15, alpha: float = 10.0, batch_s
     inside = (grid > lo) & (grid < hi)
     outside = (grid < lo - 0.5) | (grid > hi + 0.5)
     variants = {}
-    # the seed's M-step (the paper's), and the default that keeps the phase marginals; the
-    # summary's keys stay "update" (the seed's, its name before issue 14) and "keep"
-    for key, name in (("update", "seed"), ("keep", "keep")):
+    # the seed's M-step (the paper's), the variant that keeps the phase marginals, and the
+    # default ("local"); the summary's keys stay "update" (the seed's, its name before issue 14)
+    # and "keep", "local" is added beside them
+    for key, name in (("update", "seed"), ("keep", "keep"), ("local", "local")):
         models, update_ms = [model], []
         for batch in batches:
             t0 = time.perf_counter()
@@ -75,13 +76,14 @@ def run_model_demo(out_dir, n_components: int = 15, alpha: float = 10.0, batch_s
     model.save(out / "model_original.npz")
     variants["update"]["models"][-1].save(out / "model_updated_seed.npz")
     variants["keep"]["models"][-1].save(out / "model_updated_keep_phase.npz")
+    variants["local"]["models"][-1].save(out / "model_updated_local.npz")
     plot_gmm(model, out / "model_demo.png", data=data,
              labels=["phase s (rad)", f"{cols[1]} (m)"],
              highlight=(lo, hi, f"corrected phase range ({lo}-{hi} rad)"),
              updated=[("3 updates, input_marginal='seed' (the paper's M-step)",
                        variants["update"]["models"][-1]),
-                      ("3 updates, input_marginal='keep' (the default)",
-                       variants["keep"]["models"][-1])],
+                      ("3 updates, input_marginal='local' (the default)",
+                       variants["local"]["models"][-1])],
              title=f"Fit ({n_components} components) and three mini-batch updates keeping the "
                    f"peg up over phase {lo}-{hi} rad")
     summary = {
@@ -92,7 +94,8 @@ def run_model_demo(out_dir, n_components: int = 15, alpha: float = 10.0, batch_s
         "updates": {name: {k: v for k, v in var.items() if k != "models"}
                     for name, var in variants.items()},
         "files": ["model_demo.png", "model_demo.json", "model_original.npz",
-                  "model_updated_seed.npz", "model_updated_keep_phase.npz"],
+                  "model_updated_seed.npz", "model_updated_keep_phase.npz",
+                  "model_updated_local.npz"],
     }
     write_json(out / "model_demo.json", summary)
     return summary
