@@ -5,7 +5,8 @@ import time
 import numpy as np
 import pytest
 
-from liveteach.runtime import ControlLoop, RealClock, SimClock, UpdateWorker
+from liveteach.runtime import (ControlLoop, RealClock, SimClock, UpdateWorker,
+                               format_tick_summary)
 
 
 def add(model, batch):
@@ -70,11 +71,80 @@ def test_failed_update_is_reported_and_loop_keeps_last_good_model():
     assert worker.errors[0].traceback and "FloatingPointError" in worker.errors[0].traceback
 
 
+# Tests that measure wall-clock pacing run one at a time under pytest-xdist (--dist loadgroup).
+timing = pytest.mark.xdist_group("wall_clock_timing")
+
+
+@timing
 def test_real_clock_paces_ticks():
-    stats = ControlLoop(RealClock(1e-3)).run(50, lambda k: None)
+    n, dt = 200, 1e-3
+    t0 = time.perf_counter()
+    stats = ControlLoop(RealClock(dt)).run(n, lambda k: None)
+    wall = time.perf_counter() - t0
     s = stats.summary()
-    assert s["ticks"] == 50 and s["clock"] == "real time"
-    assert "missed deadlines" in stats.table()
+    assert s["ticks"] == n and s["clock"] == "real time"
+    # Paced: tick k cannot start before k * dt, so the run takes at least (n - 1) dt (an unpaced
+    # loop runs these 200 empty ticks in well under 1 ms). Late ticks on a loaded machine only
+    # lengthen the run: the upper bound is loose, and what it lost is reported as slots lost.
+    assert wall >= (n - 1) * dt
+    assert wall < 2 * n * dt + 0.2
+    assert (n - 1) * dt <= s["elapsed_s"] <= wall   # wall also holds the loop's set-up (gc)
+    assert s["slots_lost"] == max(0, round(s["elapsed_s"] / dt) - n)
+    assert s["reanchors"] == int(np.sum(stats.lateness_s > dt))
+    assert np.median(stats.lateness_s) < 0.5 * dt  # ticks start on their slots
+    table = stats.table()
+    assert "missed deadlines" in table and "slots lost" in table and "re-anchored" in table
+
+
+def _stalled_run(catch_up, n=100, stall_at=50, stall_s=0.030, dt=1e-3):
+    def tick(k):
+        if k == stall_at:
+            time.sleep(stall_s)
+
+    clock = RealClock(dt, catch_up=catch_up)
+    t0 = time.perf_counter()
+    stats = ControlLoop(clock).run(n, tick)
+    return stats, clock, time.perf_counter() - t0
+
+
+@timing
+def test_a_stall_counts_the_slots_it_lost_not_only_the_misses():
+    """A tick that sleeps 30 ms: the re-anchored schedule counts it as two misses (the stalled
+    tick and the late one after it), but about 29 slots had no tick; both are reported."""
+    n, dt = 100, 1e-3
+    stats, clock, wall = _stalled_run(catch_up=False)
+    s = stats.summary()
+    assert stats.missed[50] and stats.missed[51]           # the misses, counted as before
+    assert s["missed_deadlines"] == int(stats.missed.sum()) >= 2
+    assert stats.lateness_s[51] >= 0.029                    # the tick after the stall
+    # One re-anchor for the stall (more only if this loaded machine was late elsewhere too).
+    assert s["reanchors"] >= 1 and s["reanchors"] == int(np.sum(stats.lateness_s > dt))
+    assert s["reanchors"] == clock.reanchored
+    # Slots lost: wall time / dt minus the ticks run; at least the 29 the stall skipped, and
+    # exactly what the re-anchors skipped.
+    assert s["slots_lost"] >= 29
+    assert abs(s["slots_lost"] - clock.reanchored_s / dt) <= 2
+    assert s["slots_lost"] <= wall / dt - n + 1           # wall: the test's own stopwatch
+    assert s["slots_lost_fraction"] == pytest.approx(s["slots_lost"] / (n + s["slots_lost"]))
+    assert f"slots lost: {s['slots_lost']} " in stats.table()
+
+
+@timing
+def test_with_catch_up_a_stall_is_many_misses_and_no_lost_slot():
+    stats, clock, wall = _stalled_run(catch_up=True)
+    s = stats.summary()
+    assert s["reanchors"] == 0 and s["slots_lost"] <= 2   # the late ticks ran back to back
+    assert s["missed_deadlines"] >= 28                      # ... each after its deadline
+
+
+def test_sim_clock_loses_no_slot_and_old_summaries_still_format():
+    stats = ControlLoop(SimClock(1e-3)).run(100, lambda k: None)
+    s = stats.summary()
+    assert s["elapsed_s"] == pytest.approx(0.1) and s["slots_lost"] == 0 and s["reanchors"] == 0
+    old = {k: v for k, v in s.items() if k not in ("elapsed_s", "slots_lost",
+                                                   "slots_lost_fraction", "reanchors")}
+    assert "missed deadlines: 0" in format_tick_summary(old)
+    assert "slots lost" not in format_tick_summary(old)
 
 
 def test_loop_stops_early_and_bad_parameters():
@@ -108,6 +178,7 @@ def test_prepare_runs_on_the_worker_and_failures_are_reported():
     worker.close()
 
 
+@timing
 def test_supervised_run_on_the_wall_clock():
     """The peg-in-hole loop paced by RealClock (a short cycle; timing is benchmarked, not
     asserted)."""
@@ -145,6 +216,7 @@ def test_threaded_learning_in_the_supervised_loop():
     assert log.learner.models[1] is log.learner.workers[1]._latest
 
 
+@timing
 def test_idle_hook_runs_between_ticks_outside_their_compute_time():
     calls = []
 

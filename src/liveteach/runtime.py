@@ -18,7 +18,12 @@ Clocks
   velocity; ``catch_up=True`` keeps the fixed schedule.
 
 For every tick the runner records its start lateness (start minus scheduled start), its compute
-time, and whether it missed its deadline (ended after the end of its slot).
+time, and whether it missed its deadline (ended after the end of its slot). Because of the
+re-anchoring, the missed deadlines undercount a stall: a tick that stalls 30 ms is one or two
+misses, but the run lost about 30 slots (the slots that had no tick). :meth:`TickStats.summary`
+therefore also reports the run's wall time, the slots it lost (wall time / dt minus the ticks
+run: the ticks a 1/dt loop would have run in that time and did not) and how many times the
+schedule was re-anchored.
 
 Learning off the control thread
 -------------------------------
@@ -77,6 +82,10 @@ class SimClock:
         """Return the lateness of tick ``k`` in seconds (always 0 in simulated time)."""
         return 0.0
 
+    def elapsed(self, n_ticks: int) -> float:
+        """Simulated time of ``n_ticks`` ticks (s): ``n_ticks * dt``."""
+        return n_ticks * self.dt
+
 
 class RealClock:
     """Wall-clock pacing at ``1/dt`` with coarse sleep and a final spin.
@@ -101,11 +110,22 @@ class RealClock:
         self.spin_s = self.dt if spin_s is None else float(spin_s)
         self.catch_up = bool(catch_up)
         self.t0 = None
+        self.t_start = None
         self.reanchored = 0
+        self.reanchored_s = 0.0
 
     def start(self) -> None:
-        """Start counting slots from now."""
-        self.t0 = time.perf_counter()
+        """Start counting slots from now (and the re-anchor counts from zero)."""
+        self.t0 = self.t_start = time.perf_counter()
+        self.reanchored = 0
+        self.reanchored_s = 0.0
+
+    def elapsed(self, n_ticks: int) -> float:
+        """Wall time (s) from :meth:`start` to the end of tick ``n_ticks - 1``'s slot, or to now
+        if that tick ran past its slot's end."""
+        if self.t_start is None:
+            return 0.0
+        return max(time.perf_counter(), self.t0 + n_ticks * self.dt) - self.t_start
 
     def wait_for_tick(self, k: int) -> float:
         """Wait until tick ``k``'s slot starts; return how late the tick starts (seconds, >= 0)."""
@@ -122,6 +142,7 @@ class RealClock:
                 if late > self.dt and not self.catch_up:
                     self.t0 += late
                     self.reanchored += 1
+                    self.reanchored_s += late
                 return late
 
 
@@ -134,6 +155,11 @@ class TickStats:
     lateness_s, compute_s : arrays, shape (n_ticks,), seconds
     missed : bool array, shape (n_ticks,): the tick ended after its slot
     events : dict name -> list of tick indices (for instance "handoff", "swap")
+    elapsed_s : float or None
+        Wall time of the run (s, from the clock's start to the end of the last tick's slot);
+        simulated time for a :class:`SimClock`. None: ``n_ticks * dt``.
+    reanchors : int
+        How many times a :class:`RealClock` shifted its schedule after a late tick.
     """
 
     dt: float
@@ -142,21 +168,30 @@ class TickStats:
     missed: np.ndarray
     realtime: bool
     events: dict = field(default_factory=dict)
+    elapsed_s: float | None = None
+    reanchors: int = 0
 
     def mark(self, name: str, tick: int) -> None:
         """Record that event ``name`` happened at ``tick``."""
         self.events.setdefault(name, []).append(int(tick))
 
     def summary(self) -> dict:
-        """p50/p99/max compute time and lateness (ms), misses, and the compute time at event ticks.
+        """p50/p99/max compute time and lateness (ms), misses, slots lost, re-anchors, and the
+        compute time at event ticks.
 
         Returns
         -------
-        dict, JSON-ready.
+        dict, JSON-ready. ``missed_deadlines`` counts ticks that ended after their slot;
+        ``elapsed_s`` is the run's wall time (s); ``slots_lost`` = round(elapsed_s / dt) minus
+        the ticks run (>= 0; the slots in which no tick ran, which a re-anchored schedule does
+        not count as misses); ``slots_lost_fraction`` = slots_lost / (ticks + slots_lost);
+        ``reanchors`` how many times the schedule was shifted after a late tick.
         """
         c = self.compute_s * 1e3
         late = self.lateness_s * 1e3
         n = len(c)
+        elapsed = n * self.dt if self.elapsed_s is None else float(self.elapsed_s)
+        lost = max(0, int(round(elapsed / self.dt)) - n)
         out = {
             "clock": "real time" if self.realtime else "simulated time",
             "ticks": n, "dt_ms": self.dt * 1e3,
@@ -164,6 +199,10 @@ class TickStats:
             "lateness_ms": _percentiles(late),
             "missed_deadlines": int(self.missed.sum()),
             "missed_fraction": float(self.missed.mean()) if n else 0.0,
+            "elapsed_s": elapsed,
+            "slots_lost": lost,
+            "slots_lost_fraction": lost / (n + lost) if n + lost else 0.0,
+            "reanchors": int(self.reanchors),
         }
         for name, ticks in self.events.items():
             ticks = [t for t in ticks if 0 <= t < n]
@@ -189,6 +228,10 @@ def format_tick_summary(s: dict) -> str:
         lines.append(f"{label:34s} {p['p50']:8.4f} {p['p99']:8.4f} {p['max']:8.4f}")
     lines.append(f"missed deadlines: {s['missed_deadlines']} "
                  f"({100 * s['missed_fraction']:.3f}% of ticks)")
+    if "slots_lost" in s:  # summaries written before these keys existed have none
+        lines.append(f"slots lost: {s['slots_lost']} ({100 * s['slots_lost_fraction']:.3f}% of "
+                     f"{s['elapsed_s']:.3f} s at {s['dt_ms']:g} ms: no tick ran in them); "
+                     f"schedule re-anchored {s['reanchors']} time(s)")
     return "\n".join(lines)
 
 
@@ -259,6 +302,9 @@ class ControlLoop:
         ran = n_ticks
         try:
             ran = self._loop(n_ticks, tick, progress, late, comp, missed, dt, perf, idle)
+            if hasattr(self.clock, "elapsed"):
+                stats.elapsed_s = self.clock.elapsed(ran)
+            stats.reanchors = int(getattr(self.clock, "reanchored", 0))
         finally:
             if realtime:
                 sys.setswitchinterval(old_switch)
