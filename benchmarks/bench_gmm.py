@@ -2,8 +2,9 @@
 
 Rows: the mini-batch partial update (N=3000, K=15, D=2 and D=4; a batch over a fifth of the cycle,
 as an operator's correction is, and a batch over the whole cycle; each call on a model with nothing
-cached, as the learner's are) against scikit-learn's single warm-start EM step from the same
-parameters; the full fit of a 30 s demonstration at 1 kHz (K=15)
+cached, as the learner's are) against scikit-learn's E-step + M-step from the same parameters
+(``_e_step`` + ``_m_step`` themselves, as bench_hmm times hmmlearn's; its ``fit(max_iter=1)``,
+which adds input checks and a second E-step, is given in the note); the full fit of a 30 s demonstration at 1 kHz (K=15)
 against scikit-learn ``GaussianMixture`` and gmr ``from_samples``, with iterations and scores; one
 scalar GMR query against gmr's ``predict``.
 """
@@ -71,12 +72,47 @@ def partial_update_work(N: int, K: int, D: int) -> tuple[float, float]:
     return float(flops), float(2 * K * N)
 
 
+def sklearn_em_step(model, batch):
+    """scikit-learn's EM step on ``batch`` from ``model``'s parameters, two ways to time it.
+
+    Returns ``(step, fit)``: ``step()`` runs ``GaussianMixture._e_step`` + ``_m_step`` (sklearn
+    1.3-1.9 names; the parameters are reset first, a reassignment of three arrays), the peer's E-
+    and M-step themselves, as bench_hmm times hmmlearn's ``_do_estep`` + ``_do_mstep``;
+    ``fit()`` runs ``fit(max_iter=1)``, which adds the input validation, the initialisation from
+    the given parameters and a final E-step (about twice the step's time). Both give the same
+    parameters (checked here).
+    """
+    from sklearn.mixture import GaussianMixture
+    from sklearn.mixture._gaussian_mixture import _compute_precision_cholesky
+    precisions = np.linalg.inv(model.covariances)
+    sk = GaussianMixture(len(model.priors), covariance_type="full", reg_covar=model.reg_covar,
+                         max_iter=1, tol=0, weights_init=model.priors, means_init=model.means,
+                         precisions_init=precisions)
+
+    def fit():
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            sk.fit(batch)
+    fit()
+    after_fit = (sk.weights_.copy(), sk.means_.copy(), sk.covariances_.copy())
+    start = (np.asarray(model.priors, dtype=float), np.asarray(model.means, dtype=float),
+             _compute_precision_cholesky(np.asarray(model.covariances, dtype=float), "full"))
+
+    def step():
+        sk.weights_, sk.means_, sk.precisions_cholesky_ = start
+        _, log_resp = sk._e_step(batch)
+        sk._m_step(batch, log_resp)
+    step()
+    for a, b in zip(after_fit, (sk.weights_, sk.means_, sk.covariances_)):
+        np.testing.assert_allclose(a, b, rtol=1e-9, atol=1e-15)
+    return step, fit
+
+
 def partial_rows(repeats: int) -> list[dict]:
     import liveteach as lt
     from liveteach import partial_estep
     from liveteach.partial_estep import _pruned_e_moments
     from liveteach.quadratic import Design
-    from sklearn.mixture import GaussianMixture
     rows = []
     gemm_rate, exp_rate = machine_rates()
     kernels = partial_estep._kernels
@@ -108,15 +144,7 @@ def partial_rows(repeats: int) -> list[dict]:
             keep = _pruned_e_moments(model, Design(batch, model.periodic, centre_arc=True), 0,
                                      10.0)[0]
             kept = 15 if keep is None else len(keep)
-            sk = GaussianMixture(15, covariance_type="full", reg_covar=model.reg_covar,
-                                 max_iter=1, tol=0, weights_init=model.priors,
-                                 means_init=model.means,
-                                 precisions_init=np.linalg.inv(model.covariances))
-
-            def peer():
-                with warnings.catch_warnings():
-                    warnings.simplefilter("ignore")
-                    sk.fit(batch)
+            peer, peer_fit = sklearn_em_step(model, batch)
             floors = []
             for K in (15, kept):
                 flops, exps = partial_update_work(3000, K, D)
@@ -124,9 +152,13 @@ def partial_rows(repeats: int) -> list[dict]:
             (flops, exps, floor_ms), (_, _, floor_kept) = floors
             numpy_note = f" (numpy path {t_numpy[0]:.3f} ms)" if t_numpy else ""
             t_peer = median_spread(peer, repeats)
+            t_peer_fit = median_spread(peer_fit, repeats)
             rows.append(_row(f"partial_update N=3000 K=15 D={D}, batch over {label}", t_ours,
-                             "sklearn GaussianMixture one warm EM step", t_peer,
-                             note=f"{path}{numpy_note}; {kept} of 15 components reach the "
+                             "sklearn GaussianMixture _e_step + _m_step from the same "
+                             "parameters", t_peer,
+                             note=f"{path}{numpy_note}; sklearn fit(max_iter=1) "
+                                  f"{t_peer_fit[0]:.3f} ms (input checks and a second E-step "
+                                  f"added); {kept} of 15 components reach the "
                                   f"batch; floor {floor_ms:.3f} ms "
                                   f"for all 15 ({flops / 1e6:.2f} MFLOP at "
                                   f"{gemm_rate / 1e9:.0f} GFLOP/s + {exps / 1e3:.0f}k exp at "
