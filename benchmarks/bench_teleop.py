@@ -8,7 +8,8 @@ The peer is the same tick written as users glue it today, with gmr's ``GMM.predi
 three axes. The scenario row runs ``run_peg_in_hole`` with its defaults (workload included) and
 reports simulated seconds per wall second. The real-time row runs it on the wall clock
 (``liveteach peg-in-hole --realtime --no-workload``: 3 cycles at 1 kHz, learning on a worker
-thread, the session recorded) and reports its tick timing against the 1 ms deadline.
+thread, the session recorded) and reports its tick timing against the 1 ms deadline: missed
+deadlines, slots lost and re-anchors of the schedule (:meth:`liveteach.runtime.TickStats.summary`).
 """
 from __future__ import annotations
 
@@ -120,23 +121,36 @@ def scenario_rows() -> list[dict]:
                      f"real time"}]
 
 
-def realtime_rows() -> list[dict]:
+def realtime_rows(time_scale: float = 1.0) -> list[dict]:
+    """The real-time row: the default run's 3 supervised cycles on the wall clock (``time_scale``
+    < 1 shortens the task, for a quick check of this function).
+
+    The note gives the missed deadlines (ticks that ended after their slot) and, beside them,
+    the slots lost (wall time / dt minus the ticks run: after a late tick the clock re-anchors
+    its schedule, so a 30 ms stall is one or two misses but about 30 slots without a tick) and
+    how many times the schedule was re-anchored.
+    """
     from liveteach.scenarios.peg_in_hole import run_peg_in_hole
     with tempfile.TemporaryDirectory() as d:
-        s = run_peg_in_hole(d, progress=False, realtime=True, workload=False, figures=False)
+        s = run_peg_in_hole(d, progress=False, realtime=True, workload=False, figures=False,
+                            time_scale=time_scale)
     rt = s["realtime"]
     c, late = rt["compute_ms"], rt["lateness_ms"]
-    at_h, at_s = rt["compute_ms_at_handoff"], rt["compute_ms_at_swap"]
-    return [{"name": "peg-in-hole on the wall clock at 1 kHz (--realtime --no-workload: 3 cycles, "
-                     "learning on, session recorded), p99 tick compute time",
+    none = {"max": float("nan")}  # a run without a handoff (too short) has no such entry
+    at_h, at_s = rt.get("compute_ms_at_handoff") or none, rt.get("compute_ms_at_swap") or none
+    scale = "" if time_scale == 1.0 else f", time scale {time_scale:g}"
+    return [{"name": f"peg-in-hole on the wall clock at 1 kHz (--realtime --no-workload: 3 "
+                     f"cycles{scale}, learning on, session recorded), p99 tick compute time",
              "ours_ms_median": c["p99"], "ours_ms_spread": 0.0, "peer": "tick deadline",
              "peer_ms_median": rt["dt_ms"], "ratio": c["p99"] / rt["dt_ms"],
              "note": f"{rt['ticks']} ticks: {rt['missed_deadlines']} missed "
-                     f"({100 * rt['missed_fraction']:.3f} %); compute p50 {c['p50']:.3f} ms, max "
-                     f"{c['max']:.2f} ms; lateness p99 {late['p99']:.3f} ms, max "
-                     f"{late['max']:.2f} ms; {rt['handoff_count']} handoff ticks <= "
-                     f"{at_h['max']:.3f} ms, {rt['swap_count']} swap ticks <= {at_s['max']:.3f} ms; "
-                     f"{s['updates']} updates"}]
+                     f"({100 * rt['missed_fraction']:.3f} %), {rt['slots_lost']} slots lost "
+                     f"({100 * rt['slots_lost_fraction']:.3f} % of {rt['elapsed_s']:.1f} s: no "
+                     f"tick ran in them), schedule re-anchored {rt['reanchors']} times; compute "
+                     f"p50 {c['p50']:.3f} ms, max {c['max']:.2f} ms; lateness p99 {late['p99']:.3f} ms, max "
+                     f"{late['max']:.2f} ms; {rt.get('handoff_count', 0)} handoff ticks <= "
+                     f"{at_h['max']:.3f} ms, {rt.get('swap_count', 0)} swap ticks <= "
+                     f"{at_s['max']:.3f} ms; {s['updates']} updates"}]
 
 
 def run(repeats: int = 15) -> list[dict]:

@@ -63,7 +63,9 @@ def main(cycles: int = 1, record: bool = True) -> int:
     st = log.extra["ticks"]
     late, comp, missed = st.lateness_s * 1e3, st.compute_s * 1e3, st.missed
     idx = np.flatnonzero(missed)
-    print(f"{len(comp)} ticks, {len(idx)} missed ({100 * missed.mean():.3f} %), compute p99 "
+    sm = st.summary()
+    print(f"{len(comp)} ticks, {len(idx)} missed ({100 * missed.mean():.3f} %), {sm['slots_lost']} "
+          f"slots lost, {sm['reanchors']} re-anchors; compute p99 "
           f"{np.percentile(comp, 99):.3f} ms, max {comp.max():.3f} ms")
     ev = sorted(((a - clock.t0) * 1e3, (b - clock.t0) * 1e3, k) for a, b, k in events)
     writes = np.array([s for s, _, k in ev if k == "write"])
