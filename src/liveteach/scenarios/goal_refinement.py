@@ -30,7 +30,9 @@ Choices where the report is silent (documented here)
 * The person is a delayed hand impedance (stiffness, damping, reaction delay, force limit,
   low-pass noise) with slow integral action: they keep pushing until the hand is where they want
   it. They grab the end effector at 40 % of the motion and move their intended hand position from
-  the grasp point to the new goal along a minimum-jerk path that arrives at 85 %.
+  the grasp point to the new goal along a minimum-jerk path that arrives at 80 %.
+* The person's accuracy sets a floor under the goal error, :data:`GUIDANCE_FLOOR_MM` = 6 mm
+  (see there): below it, the error of one refinement to the next is noise, not progress.
 * Forgetting factor eta = 0.6 (weight of the new demonstration).
 * The contact link is known from the grasp (the end effector on link 7, the elbow at the end of
   link 3) rather than identified from the residual.
@@ -362,6 +364,15 @@ def execute(arm: LWR4Arm, duration: float, *, ee_ref: Reference | None = None,
 
 
 # ----------------------------------------------------------------------------- the experiment
+#: mm. How close the simulated person brings the end effector to where they want it: a guided
+#: link follows them only while their push, ``Hand.stiffness`` (500 N/m) times the remaining error
+#: plus their integral term, stays above Task Transition Control's thresholds; at the lower one,
+#: ``ControlGains.f_m`` = 3 N, the interaction task loses the first priority and the arm stops
+#: short. Stiffness alone gives up at f_m / stiffness = 6 mm; the integral action brings them
+#: closer, but not by a fixed amount. A refined model's end point is a weighted mean of these
+#: guided end points, so its goal error decreases only while it is above this floor and moves
+#: within it afterwards (values measured per seed: ``docs/decisions.md``).
+GUIDANCE_FLOOR_MM = 1000.0 * ControlGains.f_m / Hand.stiffness
 FORGETTING = 0.6
 N_STATES = 8
 N_DEMOS = 4
