@@ -1,4 +1,4 @@
-"""Shared fixtures: small seeded rhythmic demonstrations."""
+"""Shared fixtures: small seeded rhythmic demonstrations; the hypothesis profiles."""
 import os
 
 import numpy as np
@@ -7,9 +7,33 @@ from hypothesis import settings
 
 os.environ.setdefault("MPLBACKEND", "Agg")
 
-# Property tests are seeded like every other test: the same examples on every run and machine.
-settings.register_profile("liveteach", derandomize=True, deadline=None, print_blob=True)
-settings.load_profile("liveteach")
+# Hypothesis profiles, chosen with --hypothesis-profile=NAME:
+# - "dev" (the default, `make test`): random examples, a new draw on every run; a failure prints
+#   the seed (`--hypothesis-seed=N` replays the run) and the @reproduce_failure blob.
+# - "ci": derandomized, the same examples on every run and machine (reproducible CI).
+# - "long": random, 10x the examples (1000 where a test sets no count), for long runs.
+settings.register_profile("dev", deadline=None, print_blob=True)
+settings.register_profile("ci", derandomize=True, deadline=None, print_blob=True, database=None)
+settings.register_profile("long", deadline=None, print_blob=True, max_examples=1000)
+LONG_FACTOR = 10
+
+
+def pytest_configure(config):
+    # Here, not at import: this hook sees the command line whatever order the plugins load in.
+    settings.load_profile(config.getoption("hypothesis_profile", None) or "dev")
+
+
+def pytest_collection_modifyitems(config, items):
+    """Under "long", multiply the example count that a test's own @settings fixes (a test's
+    settings override the profile's)."""
+    if (config.getoption("hypothesis_profile", None) or "dev") != "long":
+        return
+    for item in items:
+        fn = getattr(item, "obj", None)
+        own = getattr(fn, "_hypothesis_internal_use_settings", None)
+        if getattr(fn, "is_hypothesis_test", False) and own is not None:
+            fn._hypothesis_internal_use_settings = settings(
+                own, max_examples=LONG_FACTOR * own.max_examples)
 
 TWO_PI = 2 * np.pi
 

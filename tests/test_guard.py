@@ -198,22 +198,48 @@ def test_fuzz_a_chain_of_updates_stays_valid(model, seed):
     """A learner applying many random (good and bad) batches in turn keeps a valid model."""
     rng = np.random.default_rng(seed)
     m = model
-    accepted = 0
+    accepted = expected = 0
     for _ in range(8):
         lo = rng.uniform(0, TWO_PI)
-        X = _batch(lo, lo + rng.uniform(0, 2), int(rng.integers(2, 300)),
+        width = rng.uniform(0, 2)
+        X = _batch(lo, lo + width, int(rng.integers(2, 300)),
                    offset=rng.normal(0, 0.05), seed=int(rng.integers(1000)))
         r = rng.random()
+        # What the guard must say, decided from how the batch was made, in the guard's order
+        # (module docstring): non-finite -> rejected; one phase or an arc under 0.05 rad ->
+        # rejected; 1e300 -> the update fails (overflow) or gives a model that is not sound;
+        # any other batch -> learned.
+        short = width < MIN_PHASE_RANGE - 1e-9
+        boundary = abs(width - MIN_PHASE_RANGE) <= 1e-9  # either answer is right
+        huge = False
         if r < 0.2:
-            X[rng.integers(len(X)), 1] = rng.choice([np.nan, np.inf, 1e300])
+            bad = rng.choice([np.nan, np.inf, 1e300])
+            X[rng.integers(len(X)), 1] = bad
+            huge = bool(np.isfinite(bad))
         elif r < 0.3:
             X[:, 0] = X[0, 0]
+            short, boundary = True, False  # 0 rad, or 1e-15 from the wrap
+        if r < 0.2 and not huge:
+            words = "non-finite"
+        elif boundary:
+            words = None
+        elif short:
+            words = "phase range of"
+        elif huge:
+            words = "update"
+        else:
+            words = ""
         new, reason = guarded_update(m, X, alpha=float(rng.choice([0.0, 10.0])))
+        if words == "":
+            assert reason is None
+            expected += 1
+        elif words is not None:
+            assert new is None and words in reason, (words, reason)
         if new is not None:
             m = new
             accepted += 1
         _sound(m)
-    assert accepted >= 0
+    assert accepted == expected
 
 
 def test_min_phase_range_default_is_documented():
