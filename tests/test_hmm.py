@@ -10,7 +10,12 @@ from liveteach.hmm import HMM, topology_mask
 from liveteach.hmm_numerics import forward_backward, forward_backward_log
 from liveteach.io import ModelFileError
 
-hmmlearn_hmm = pytest.importorskip("hmmlearn.hmm")
+try:  # the peer of the equivalence tests; every other test here runs without it
+    from hmmlearn import hmm as hmmlearn_hmm
+except ImportError:
+    hmmlearn_hmm = None
+needs_hmmlearn = pytest.mark.skipif(hmmlearn_hmm is None,
+                                    reason="hmmlearn is not installed (it is in the test extra)")
 
 
 def random_params(rng, S, M, D, topology):
@@ -52,6 +57,7 @@ def fitted(demos):
 
 
 # ---------------------------------------------------------------- hmmlearn equivalence
+@needs_hmmlearn
 @pytest.mark.parametrize("topology,S,M", [("ergodic", 4, 2), ("left-right", 5, 3),
                                           ("left-right", 3, 1), ("cyclic", 4, 2)])
 def test_score_equals_hmmlearn(topology, S, M):
@@ -75,6 +81,7 @@ def test_score_equals_hmmlearn(topology, S, M):
     assert abs(ours.score(far) - ref.score(far)) <= 1e-8 * abs(ref.score(far))
 
 
+@needs_hmmlearn
 @pytest.mark.parametrize("topology,S,M,reg", [("ergodic", 4, 2, 0.0), ("left-right", 5, 2, 1e-3),
                                               ("left-right", 4, 1, 0.0)])
 def test_weighted_em_step_one_sequence_equals_hmmlearn(topology, S, M, reg):
@@ -95,6 +102,7 @@ def test_weighted_em_step_one_sequence_equals_hmmlearn(topology, S, M, reg):
     np.testing.assert_array_equal(ours.means, params[3])
 
 
+@needs_hmmlearn
 def test_weighted_em_step_weights_equal_repeated_sequences():
     """Integer weights (2, 1) are the same as the first sequence given twice (hmmlearn)."""
     rng = np.random.default_rng(3)
@@ -115,6 +123,7 @@ def test_weighted_em_step_weights_equal_repeated_sequences():
     np.testing.assert_allclose(again.covariances, new.covariances, rtol=1e-10)
 
 
+@needs_hmmlearn
 def test_time_aligned_step_equals_brute_force_with_hmmlearn_posteriors():
     """align="time": posteriors of the time-only HMM (hmmlearn), then the SAPHARI M-step."""
     from scipy.stats import norm
