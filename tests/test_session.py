@@ -335,14 +335,29 @@ def _kill_run(folder, delay):
     first = p.stdout.readline()  # "V 0": the original is saved
     ready = p.stdout.readline()
     assert first.startswith("V 0") and ready.strip() == "READY", (first, ready, p.stderr.read())
+    t_ready = time.time()  # the log exists: its flush schedule has started
     time.sleep(delay)
+    t_kill = time.time()
     p.send_signal(signal.SIGKILL)
     out, err = p.communicate()
     assert p.returncode == -signal.SIGKILL, err
     lines = [first] + out.splitlines()
     versions = [int(x.split()[1]) for x in lines if x.startswith("V ")]
     flushed = [int(x.split()[1]) for x in lines if x.startswith("F ")]
-    return versions, (flushed[-1] if flushed else 0)
+    return versions, (flushed[-1] if flushed else 0), t_ready, t_kill
+
+
+def _last_flush_wall_time(folder):
+    """``time.time()`` at which the last chunk on disk took its rows (its header's
+    ``wall_time``): every row appended before it is on disk. None if no chunk is."""
+    from liveteach.io import load_arrays
+    chunks = sorted((Path(folder) / "log").glob("chunk_*.npz"))
+    return load_arrays(chunks[-1], "SessionLogChunk")[0]["wall_time"] if chunks else None
+
+
+# A kill loses at most the rows since the last flush, flush_every seconds of them (the session
+# log's claim); slack for the write itself and a busy machine's scheduling.
+KILL_SLACK_S = 0.5
 
 
 def test_sigkill_at_random_moments_loses_nothing_completed(tmp_path):
@@ -354,7 +369,8 @@ def test_sigkill_at_random_moments_loses_nothing_completed(tmp_path):
     with ThreadPoolExecutor(max_workers=2) as pool:  # two sessions at a time (2 cores)
         results = list(pool.map(_kill_run, folders, delays))
     totals = {"versions": 0, "rows": 0, "tmp_left": 0, "orphans": 0}
-    for folder, (versions, flushed) in zip(folders, results):
+    gaps = []
+    for folder, (versions, flushed, t_ready, t_kill) in zip(folders, results):
         # every version whose add() returned is in the history and loads, with its lineage
         h = ModelHistory(folder, create=False)
         ids = [r.id for r in h.versions()]
@@ -375,6 +391,10 @@ def test_sigkill_at_random_moments_loses_nothing_completed(tmp_path):
         np.testing.assert_array_equal(d["ref"][:, 2], 3 * k)
         logged = [e["version"] for e in d.events if e["kind"] == "update"]
         assert set(logged) <= set(ids) and logged == sorted(logged)
+        # the kill lost at most the rows of the last flush_every (0.05 s) before it
+        last = _last_flush_wall_time(folder)
+        gaps.append(t_kill - (t_ready if last is None else last))
+        assert gaps[-1] <= 0.05 + KILL_SLACK_S, (folder, gaps[-1])
         totals["versions"] += len(ids)
         totals["rows"] += d.rows
         totals["tmp_left"] += len([p for p in folder.rglob("*.tmp")])
@@ -383,7 +403,8 @@ def test_sigkill_at_random_moments_loses_nothing_completed(tmp_path):
                                   if f"models/{p.name}" not in listed])
     print(f"\n{runs} SIGKILLed sessions: {totals['versions']} model versions and "
           f"{totals['rows']} log rows read back; {totals['tmp_left']} temporary files and "
-          f"{totals['orphans']} unlisted model files left by kills mid-write")
+          f"{totals['orphans']} unlisted model files left by kills mid-write; last flush "
+          f"{1e3 * min(gaps):.0f}-{1e3 * max(gaps):.0f} ms before the kill")
     assert totals["versions"] > runs and totals["rows"] > 1000 * runs
     # a killed session continues: a new history and log on the same folder
     folder = tmp_path / "run00"

@@ -78,7 +78,7 @@ def test_revert_then_resume_learns_from_the_reverted_version(session, tmp_path):
         resume_session(folder, cycles=0)
 
 
-def _kill_scenario(folder, delay, realtime=False, started=None):
+def _kill_scenario(folder, delay, realtime=False, started=None, kill_times=None):
     env = dict(os.environ, PYTHONUNBUFFERED="1", MPLBACKEND="Agg")
     p = subprocess.Popen([sys.executable, "-m", "liveteach.cli", "peg-in-hole", "--no-workload",
                           "--no-progress", "--out", str(folder)] + ["--realtime"] * realtime,
@@ -87,12 +87,30 @@ def _kill_scenario(folder, delay, realtime=False, started=None):
     while not (folder / "history.json").exists() and p.poll() is None \
             and time.monotonic() - t0 < 120:
         time.sleep(0.01)
+    t_recording = time.time()
     time.sleep(delay)
     if started is not None:  # the run's pid and its writer processes just before the kill
         started += [p.pid, _writer_children(p.pid)]
+    t_kill = time.time()
     p.send_signal(signal.SIGKILL)
     _, err = p.communicate()
+    if kill_times is not None:
+        kill_times.append((t_recording, t_kill))
     return p.returncode, err
+
+
+# "A crash loses at most the last second": the session log flushes every second of wall time;
+# slack for the chunk's write (through the writer process in real time) on a busy machine.
+FLUSH_S, KILL_SLACK_S = 1.0, 0.5
+
+
+def _seconds_lost(folder, t_recording, t_kill):
+    """Wall time between the last chunk on disk taking its rows (its header's ``wall_time``; the
+    recording's start if no chunk is) and the kill: what the kill lost is at most this."""
+    from liveteach.io import load_arrays
+    chunks = sorted((folder / "log").glob("chunk_*.npz"))
+    last = load_arrays(chunks[-1], "SessionLogChunk")[0]["wall_time"] if chunks else t_recording
+    return t_kill - last
 
 
 def test_sigkill_of_a_real_session_at_random_moments(tmp_path):
@@ -100,10 +118,13 @@ def test_sigkill_of_a_real_session_at_random_moments(tmp_path):
     rng = np.random.default_rng(11)
     delays = rng.uniform(0.0, 4.0, 6)  # the supervised execution takes ~4-5 s
     folders = [tmp_path / f"kill{i}" for i in range(len(delays))]
+    times = [[] for _ in folders]
     with ThreadPoolExecutor(max_workers=2) as pool:
-        codes = list(pool.map(_kill_scenario, folders, delays))
+        codes = list(pool.map(lambda f, d, t: _kill_scenario(f, d, kill_times=t), folders,
+                              delays, times))
     seen = {"sessions": 0, "versions": 0, "rows": 0}
-    for folder, (code, err) in zip(folders, codes):
+    lost = []
+    for folder, (code, err), ((t_rec, t_kill),) in zip(folders, codes, times):
         assert code in (-signal.SIGKILL, 0), err
         seen["sessions"] += 1
         h = ModelHistory(folder, create=False)
@@ -118,11 +139,15 @@ def test_sigkill_of_a_real_session_at_random_moments(tmp_path):
         if log.rows:
             np.testing.assert_allclose(log["t"], np.arange(log.rows) * 1e-3, atol=1e-9)
         assert {e["version"] for e in log.events if e["kind"] == "update"} <= set(ids)
+        # the kill lost at most the last second of rows (none if the run had logged them all)
+        if log.rows < round(3 * read_config(folder)["period_s"] / 1e-3):
+            lost.append(_seconds_lost(folder, t_rec, t_kill))
+            assert lost[-1] <= FLUSH_S + KILL_SLACK_S, (folder, lost[-1])
         seen["versions"] += len(ids)
         seen["rows"] += log.rows
     print(f"\n{len(folders)} SIGKILLed peg-in-hole sessions (kills {np.round(delays, 2)} s "
           f"into the recording): {seen['versions']} versions and {seen['rows']} log rows "
-          f"read back")
+          f"read back; last flush {np.round(lost, 2)} s before the kills mid-run")
     assert seen["sessions"] == len(folders) and seen["rows"] > 10000
     # a killed session resumes from its last completed version
     folder = folders[0]
@@ -153,8 +178,8 @@ def test_sigkill_of_a_real_time_session(tmp_path):
     """--realtime writes through a writer process: after a SIGKILL the session reads back like
     one written by the loop itself, and the writer has died with the run."""
     folder = tmp_path / "rt"
-    seen = []
-    code, err = _kill_scenario(folder, 2.5, realtime=True, started=seen)
+    seen, times = [], []
+    code, err = _kill_scenario(folder, 2.5, realtime=True, started=seen, kill_times=times)
     assert code == -signal.SIGKILL, err
     pid, writers = seen
     assert len(writers) == 1  # one writer process for the history and the log
@@ -167,5 +192,9 @@ def test_sigkill_of_a_real_time_session(tmp_path):
     for r in h.versions():
         np.linalg.cholesky(h.model(r.id).covariances)
     log = read_log(folder)
-    assert log.rows >= 1000  # 2.5 s of ticks, flushed every second
+    # 2.5 s of ticks, flushed every second: two chunks at least (the rows in them depend on how
+    # many ticks this machine ran in that time: 631 on a loaded 2-core VM, ~2500 on an idle one)
+    assert log.chunks >= 2 and log.rows > 0
     np.testing.assert_allclose(log["t"], np.arange(log.rows) * 1e-3, atol=1e-9)
+    # the kill lost at most the last second (the rows since the last flush)
+    assert _seconds_lost(folder, *times[0]) <= FLUSH_S + KILL_SLACK_S
