@@ -19,8 +19,11 @@ install: $(STAMP)
 demo: $(STAMP)
 	MPLBACKEND=Agg $(VENV)/bin/liveteach demo --out $(OUT)
 
+# Two test processes (pytest-xdist); tests marked xdist_group("wall_clock_timing") (real-time
+# pacing, SIGKILL timing) share one of them, so that two never run at once. The 15 slowest
+# tests are listed at the end. PYTEST_ARGS adds options, e.g. PYTEST_ARGS=--hypothesis-profile=ci
 test: $(STAMP)
-	MPLBACKEND=Agg $(PY) -m pytest
+	MPLBACKEND=Agg $(PY) -m pytest -n 2 --dist loadgroup --durations=15 $(PYTEST_ARGS)
 
 bench: $(STAMP)
 	MPLBACKEND=Agg $(PY) benchmarks/run.py

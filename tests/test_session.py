@@ -360,6 +360,7 @@ def _last_flush_wall_time(folder):
 KILL_SLACK_S = 0.5
 
 
+@pytest.mark.xdist_group("wall_clock_timing")  # kill timing: one at a time
 def test_sigkill_at_random_moments_loses_nothing_completed(tmp_path):
     from concurrent.futures import ThreadPoolExecutor
     rng = np.random.default_rng(7)

@@ -113,6 +113,7 @@ def _seconds_lost(folder, t_recording, t_kill):
     return t_kill - last
 
 
+@pytest.mark.xdist_group("wall_clock_timing")  # kill timing: one at a time
 def test_sigkill_of_a_real_session_at_random_moments(tmp_path):
     from concurrent.futures import ThreadPoolExecutor
     rng = np.random.default_rng(11)
@@ -173,6 +174,7 @@ def _writer_children(parent: int) -> list[int]:
     return out
 
 
+@pytest.mark.xdist_group("wall_clock_timing")  # kill timing: one at a time
 @pytest.mark.skipif(not sys.platform.startswith("linux"), reason="reads /proc")
 def test_sigkill_of_a_real_time_session(tmp_path):
     """--realtime writes through a writer process: after a SIGKILL the session reads back like
