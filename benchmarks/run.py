@@ -1,5 +1,7 @@
 """Run every benchmark, print one table and write benchmarks/results.md and results.json.
 
+The section of results.md under ``## Measured earlier, quoted in the README`` is kept as it is.
+
 ``make bench`` runs this. Every row times liveteach and its peer on identical data in this run;
 ``ratio`` is ours / peer (below 1: liveteach is faster). Not part of ``make test``.
 """
@@ -26,6 +28,20 @@ def _fmt(v, digits=3):
     return "-" if v is None else f"{v:.{digits}g}"
 
 
+KEPT_HEADING = "## Measured earlier, quoted in the README"
+
+
+def kept_section(path: Path) -> str:
+    """The hand-written section of ``results.md`` that a new run keeps (figures the README
+    quotes that ``make bench`` does not measure, each with its date and machine), or ''."""
+    try:
+        old = path.read_text()
+    except OSError:
+        return ""
+    i = old.find(KEPT_HEADING)
+    return "" if i < 0 else "\n" + old[i:]
+
+
 def main() -> int:
     import numpy as np
     import bench_gmm
@@ -50,7 +66,7 @@ def main() -> int:
                      f"| {r.get('note', '')} |")
     text = head + "\n".join(lines) + "\n"
     print(text)
-    (HERE / "results.md").write_text(text)
+    (HERE / "results.md").write_text(text + kept_section(HERE / "results.md"))
     (HERE / "results.json").write_text(json.dumps({"date": stamp, "rows": rows}, indent=2) + "\n")
     return 0
 
