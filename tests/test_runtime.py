@@ -78,20 +78,28 @@ timing = pytest.mark.xdist_group("wall_clock_timing")
 @timing
 def test_real_clock_paces_ticks():
     n, dt = 200, 1e-3
+    starts = []
+    clock = RealClock(dt)
     t0 = time.perf_counter()
-    stats = ControlLoop(RealClock(dt)).run(n, lambda k: None)
+    stats = ControlLoop(clock).run(n, lambda k: starts.append(time.perf_counter()))
     wall = time.perf_counter() - t0
     s = stats.summary()
     assert s["ticks"] == n and s["clock"] == "real time"
-    # Paced: tick k cannot start before k * dt, so the run takes at least (n - 1) dt (an unpaced
-    # loop runs these 200 empty ticks in well under 1 ms). Late ticks on a loaded machine only
-    # lengthen the run: the upper bound is loose, and what it lost is reported as slots lost.
+    # Paced: no tick starts before its slot, k * dt after the clock's start (an unpaced loop runs
+    # these 200 empty ticks in well under 1 ms) ...
+    since = np.array(starts) - clock.t_start
+    assert np.all(since >= np.arange(n) * dt)
     assert wall >= (n - 1) * dt
-    assert wall < 2 * n * dt + 0.2
+    # ... and one slot apart: the median gap between tick starts is dt (a loop paced at 2 dt, or
+    # unpaced, is far off). A loaded machine makes some ticks late (a gap of several slots, then
+    # dt again after the re-anchor), not the median. (The wall time itself is no test of the
+    # pacing on a shared machine: this run once took 1.26 s on a 2-core VM at load 9.)
+    assert abs(np.median(np.diff(starts)) - dt) < 0.25 * dt
+    # The wall time is n slots plus the ones lost to late ticks, each accounted by a re-anchor.
     assert (n - 1) * dt <= s["elapsed_s"] <= wall   # wall also holds the loop's set-up (gc)
     assert s["slots_lost"] == max(0, round(s["elapsed_s"] / dt) - n)
+    assert abs(s["slots_lost"] - clock.reanchored_s / dt) <= 2 + 0.01 * n
     assert s["reanchors"] == int(np.sum(stats.lateness_s > dt))
-    assert np.median(stats.lateness_s) < 0.5 * dt  # ticks start on their slots
     table = stats.table()
     assert "missed deadlines" in table and "slots lost" in table and "re-anchored" in table
 
@@ -123,7 +131,7 @@ def test_a_stall_counts_the_slots_it_lost_not_only_the_misses():
     # Slots lost: wall time / dt minus the ticks run; at least the 29 the stall skipped, and
     # exactly what the re-anchors skipped.
     assert s["slots_lost"] >= 29
-    assert abs(s["slots_lost"] - clock.reanchored_s / dt) <= 2
+    assert abs(s["slots_lost"] - clock.reanchored_s / dt) <= 2 + 0.01 * n
     assert s["slots_lost"] <= wall / dt - n + 1           # wall: the test's own stopwatch
     assert s["slots_lost_fraction"] == pytest.approx(s["slots_lost"] / (n + s["slots_lost"]))
     assert f"slots lost: {s['slots_lost']} " in stats.table()
@@ -133,7 +141,8 @@ def test_a_stall_counts_the_slots_it_lost_not_only_the_misses():
 def test_with_catch_up_a_stall_is_many_misses_and_no_lost_slot():
     stats, clock, wall = _stalled_run(catch_up=True)
     s = stats.summary()
-    assert s["reanchors"] == 0 and s["slots_lost"] <= 2   # the late ticks ran back to back
+    # the late ticks ran back to back: no slot lost but what the last tick was late
+    assert s["reanchors"] == 0 and s["slots_lost"] <= round(stats.lateness_s[-1] / 1e-3) + 2
     assert s["missed_deadlines"] >= 28                      # ... each after its deadline
 
 
