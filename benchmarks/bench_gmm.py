@@ -4,9 +4,9 @@ Rows: the mini-batch partial update (N=3000, K=15, D=2 and D=4; a batch over a f
 as an operator's correction is, and a batch over the whole cycle; each call on a model with nothing
 cached, as the learner's are) against scikit-learn's E-step + M-step from the same parameters
 (``_e_step`` + ``_m_step`` themselves, as bench_hmm times hmmlearn's; its ``fit(max_iter=1)``,
-which adds input checks and a second E-step, is given in the note); the full fit of a 30 s demonstration at 1 kHz (K=15)
-against scikit-learn ``GaussianMixture`` and gmr ``from_samples``, with iterations and scores; one
-scalar GMR query against gmr's ``predict``.
+which adds input checks and a second E-step, is given in the note); the full fit of a 30 s
+demonstration at 1 kHz (K=15) against scikit-learn ``GaussianMixture`` and gmr ``from_samples``,
+with iterations and scores; one scalar GMR query against gmr's ``predict``.
 """
 from __future__ import annotations
 

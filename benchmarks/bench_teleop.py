@@ -147,7 +147,8 @@ def realtime_rows(time_scale: float = 1.0) -> list[dict]:
                      f"({100 * rt['missed_fraction']:.3f} %), {rt['slots_lost']} slots lost "
                      f"({100 * rt['slots_lost_fraction']:.3f} % of {rt['elapsed_s']:.1f} s: no "
                      f"tick ran in them), schedule re-anchored {rt['reanchors']} times; compute "
-                     f"p50 {c['p50']:.3f} ms, max {c['max']:.2f} ms; lateness p99 {late['p99']:.3f} ms, max "
+                     f"p50 {c['p50']:.3f} ms, max {c['max']:.2f} ms; lateness p99 "
+                     f"{late['p99']:.3f} ms, max "
                      f"{late['max']:.2f} ms; {rt.get('handoff_count', 0)} handoff ticks <= "
                      f"{at_h['max']:.3f} ms, {rt.get('swap_count', 0)} swap ticks <= "
                      f"{at_s['max']:.3f} ms; {s['updates']} updates"}]
