@@ -6,6 +6,7 @@ import time
 from pathlib import Path
 
 from .. import io as lio
+from .criteria import describe, judge
 from .peg_in_hole import run_peg_in_hole
 
 #: (fault kind, intensities as fault specs); see liveteach.sim.faults for the spec syntax
@@ -21,41 +22,16 @@ DEFAULT_GRID = (
 
 
 def outcome(summary: dict, threshold: float = 0.7) -> list[str]:
-    """The experiment's criteria that a run fails (empty: the run meets all of them).
-
-    The run must end with the blocked holes avoided and the open ones inserted, judged on the
-    final models' reference over a whole cycle (``depth_final_model_mm``): blocked holes at
-    least 2 mm above the plate, open holes at least 80 % of the first cycle's depth. Besides:
-    locality under 2 mm outside the person's interventions and the recorded modified ranges
-    (``locality_outside_interventions_mm``), the operator's dominance under the threshold in the
-    first cycle (no takeover before the caps), at least one update. A run that stopped safely
-    fails none of these: its outcome is the stop (see :func:`cell_outcome`).
-    """
-    fails = []
-    for h in summary["holes"]:
-        first, fin = h["depth_first_cycle_mm"], h["depth_final_model_mm"]
-        if h["blocked"] and not (fin is not None and fin <= -2.0):
-            fails.append(f"hole {h['hole']} not avoided")
-        if not h["blocked"] and first and not (fin is not None and fin >= 0.8 * first):
-            fails.append(f"hole {h['hole']} lost depth")
-    loc = summary["locality_outside_interventions_mm"]
-    if not (loc is not None and loc < 2.0):
-        fails.append("locality " + ("-" if loc is None else f"{loc:.1f} mm"))
-    if not summary["dominance_max"]["first_cycle"] < threshold:
-        fails.append("operator in control in the first cycle")
-    if summary["updates"] < 1:
-        fails.append("nothing learned")
-    return fails
+    """The experiment's criteria that a run fails (empty: the run meets all of them): exactly
+    :func:`liveteach.scenarios.criteria.judge`, the criteria of the experiment's tests."""
+    return judge(summary, threshold)
 
 
 def cell_outcome(summary: dict, threshold: float = 0.7) -> str:
-    """One cell of the fault table: ``"ok"``, ``"stopped safely at T s: REASON"`` or the failed
-    criteria of :func:`outcome` joined by ``"; "``."""
-    if summary.get("stopped"):
-        st = summary["stopped"]
-        return f"stopped safely at {st['t_s']:.1f} s: {st['reason']}"
-    fails = outcome(summary, threshold)
-    return "ok" if not fails else "; ".join(fails)
+    """One cell of the fault table: ``"ok"``, the failed criteria of :func:`outcome` joined by
+    ``"; "``, or ``"stopped safely at T s: REASON; model left: ..."`` with the state the run
+    left its final model in (see :func:`liveteach.scenarios.criteria.describe`)."""
+    return describe(summary, threshold)
 
 
 def _yes_no(v) -> str:
@@ -75,8 +51,9 @@ def run_fault_table(out_dir, grid=DEFAULT_GRID, seed: int = 0, progress: bool = 
 
     Returns
     -------
-    list of dict, one per cell: kind, spec, outcome ("ok" or the failed criteria), the hole
-    depths, locality, last-cycle dominance, updates, refused batches, fault episodes, wall time.
+    list of dict, one per cell: kind, spec, outcome (:func:`cell_outcome`), the final-model
+    hole depths, locality (``locality_rms_mm``, ``locality_max_mm`` with its margin, and the
+    diagnostic ``locality_outside_interventions_mm``), last-cycle dominance, updates, refused batches, fault episodes, wall time.
     """
     import sys
     out = Path(out_dir)
@@ -90,9 +67,13 @@ def run_fault_table(out_dir, grid=DEFAULT_GRID, seed: int = 0, progress: bool = 
                                 figures=False, progress=False)
             rows.append({"kind": kind, "spec": spec, "outcome": cell_outcome(s),
                          "depth_final_model_mm": [h["depth_final_model_mm"] for h in s["holes"]],
-                         "locality_rms_mm": s["locality_outside_interventions_mm"],
+                         "locality_rms_mm": s["locality_rms_mm"],
+                         "locality_max_mm": s["locality_max_mm"],
+                         "locality_max_margin_rad": s["locality_max_margin_rad"],
+                         "locality_outside_interventions_mm":
+                             s["locality_outside_interventions_mm"],
                          "corrected_in_last_cycle": None if s["stopped"] else bool(
-                             s["dominance_max"]["per_cycle"][-1] > 0.7),
+                             not s["dominance_max"]["last_cycle"] < 0.7),
                          "dominance_last_cycle": s["dominance_max"]["last_cycle"],
                          "updates": s["updates"], "rejected_batches": len(s["rejected_batches"]),
                          "fault_episodes": len(s["fault_episodes"]),
@@ -100,19 +81,25 @@ def run_fault_table(out_dir, grid=DEFAULT_GRID, seed: int = 0, progress: bool = 
             if progress:
                 print(f"{spec:28s} {rows[-1]['outcome']}", file=sys.stderr, flush=True)
             lio.write_json(out / "faults.json", rows)
-    lines = ["| fault | spec | outcome | final-model depth at holes 1-4 (mm) | locality (mm) | "
-             "corrected again in the last cycle | updates | refused batches | fault episodes |",
-             "|---|---|---|---|---|---|---|---|---|"]
+    lines = ["| fault | spec | outcome | final-model depth at holes 1-4 (mm) | locality RMS "
+             "(mm) | largest change (mm) | corrected again in the last cycle | updates | "
+             "refused batches | fault episodes |",
+             "|---|---|---|---|---|---|---|---|---|---|"]
+    margin = rows[0]["locality_max_margin_rad"] if rows else None
     for r in rows:
         depths = ", ".join("-" if d is None else f"{d:.1f}" for d in r["depth_final_model_mm"])
-        loc = "-" if r["locality_rms_mm"] is None else f"{r['locality_rms_mm']:.2f}"
-        lines.append(f"| {r['kind']} | `{r['spec']}` | {r['outcome']} | {depths} | {loc} | "
+        loc, mx = ("-" if v is None else f"{v:.2f}" for v in (r["locality_rms_mm"],
+                                                               r["locality_max_mm"]))
+        lines.append(f"| {r['kind']} | `{r['spec']}` | {r['outcome']} | {depths} | {loc} | {mx} | "
                      f"{_yes_no(r['corrected_in_last_cycle'])} | {r['updates']} | "
                      f"{r['rejected_batches']} | {r['fault_episodes']} |")
     head = (f"Peg-in-hole (hole 1 blocked, seed {seed}) under injected faults; every cell "
             "measured by `liveteach faults`. Depth: how far the final models' reference goes "
-            "into each hole (negative: above the plate). Locality: RMS change of the reference "
-            "outside the person's interventions. \"Stopped safely\": the link monitor "
-            "(liveteach.safety.LinkMonitor) halted the slave.\n\n")
+            "into each hole (negative: above the plate). Locality RMS: RMS change of the final "
+            "models' y reference outside the modified phase arcs; largest change: its largest "
+            f"change outside those arcs widened by {margin} rad. Outcome: the criteria of "
+            "liveteach.scenarios.criteria that the run fails. \"Stopped safely\": the link "
+            "monitor (liveteach.safety.LinkMonitor) halted the slave; \"model left\": the "
+            "criteria the final model then fails.\n\n")
     lio.atomic_write_text(out / "faults.md", head + "\n".join(lines) + "\n")
     return rows

@@ -59,6 +59,7 @@ from ..safety import (DEFAULT_TIMEOUT, HoldLast, LinkMonitor, MasterWatchdog, Sa
 from ..sim.faults import FaultyDevices, parse_faults
 from ..learner import GMRAgent, OnlineLearner, check_learning_params, contiguous_arcs, in_arcs
 from ..sim.operator import OperatorParams, SimulatedOperator, TaskPlan, demonstrate
+from .criteria import LOCALITY_MAX_MARGIN_RAD
 from ..sim.rig import (HOLE_CENTERS, MASTER_MAX_FORCE, SLAVE_WORKSPACE, SLAVE_Y_RANGE, TIMESTEP,
                        SimulatedRig, check_hole)
 
@@ -462,13 +463,21 @@ def measure_run(log: RunLog, agent0: GMRAgent, blocked, threshold: float) -> dic
     - ``modified_phase_ranges``: the phase arcs of every run of ticks with the operator's
       dominance above the threshold;
     - ``locality_rms_mm``: RMS difference of the y reference between the original and the final
-      model outside those ranges, over the phase grid;
+      model outside those ranges, over the phase grid (``locality_rms_margin_rad``: 0, the
+      ranges as recorded);
+    - ``locality_max_mm``: the largest ``|y_final - y_original|`` on the grid outside those
+      ranges widened by ``locality_max_margin_rad`` (``criteria.LOCALITY_MAX_MARGIN_RAD``) on
+      each side; ``locality_edge_max_mm``: the same outside the ranges as recorded (the join
+      at the arcs' edges, a diagnostic);
     - ``locality_outside_interventions_mm``: the same outside the phase arcs of the simulated
       person's interventions (from the decision to push to letting go). Under faults that cut
       a correction short (a stale link hands the authority back mid-push) the model also moves
       in the rest of the region the person was correcting; the first measure counts that, this
       one does not. Without faults the two differ little;
-    - ``dominance_max`` per cycle that ran, ``updates``, ``cycles_run``.
+    - ``dominance_max`` per cycle that ran, ``updates``, ``cycles_run``, ``stopped`` (the
+      run's safe stop or None).
+
+    :func:`liveteach.scenarios.criteria.judge` judges this dict as it judges a summary.
     """
     cycles = max(int(np.ceil(log.t[-1] / log.period - 1e-9)), 1)
     d_first = hole_depths_mm(log.ref[log.cycle_mask(0)])
@@ -485,21 +494,36 @@ def measure_run(log: RunLog, agent0: GMRAgent, blocked, threshold: float) -> dic
     # one intervention is one region even if the dominance dips under the threshold for a moment
     arcs = contiguous_arcs(log.phase[rec], log.t[rec], gap=MERGE_GAP_S)
 
+    change = np.abs(y1 - y0) * 1000
+
+    def outside(a, margin=0.0):
+        """Grid points outside the arcs ``a`` widened by ``margin`` rad on each side."""
+        return ~in_arcs(grid, [(lo - margin, hi + margin) for lo, hi in a]) if a else \
+            np.ones(grid.shape, bool)
+
     def rms_outside(a):
-        outside = ~in_arcs(grid, a) if a else np.ones(grid.shape, bool)
-        return float(np.sqrt(np.mean((y1[outside] - y0[outside]) ** 2)) * 1000) \
-            if outside.any() else None
+        out = outside(a)
+        return float(np.sqrt(np.mean(change[out] ** 2))) if out.any() else None
+
+    def max_outside(a, margin=0.0):
+        out = outside(a, margin)
+        return float(change[out].max()) if out.any() else None
 
     pushing = np.zeros(len(log.t), dtype=bool)
     for t0, t1, *_ in log.operator.log.interventions:
         pushing |= (log.t >= t0) & (log.t <= (log.t[-1] if t1 is None else t1))
     person = contiguous_arcs(log.phase[pushing], log.t[pushing], gap=MERGE_GAP_S)
     return {"holes": holes, "modified_phase_ranges": arcs, "locality_rms_mm": rms_outside(arcs),
+            "locality_rms_margin_rad": 0.0,
+            "locality_max_mm": max_outside(arcs, LOCALITY_MAX_MARGIN_RAD),
+            "locality_max_margin_rad": LOCALITY_MAX_MARGIN_RAD,
+            "locality_edge_max_mm": max_outside(arcs),
             "intervention_phase_ranges": person,
             "locality_outside_interventions_mm": rms_outside(arcs + person),
             "dominance_max": [float(log.gamma[log.cycle_mask(c), DAD_AXIS].max())
                               for c in range(cycles)],
-            "updates": len(log.learner.updates(DAD_AXIS)), "cycles_run": cycles}
+            "updates": len(log.learner.updates(DAD_AXIS)), "cycles_run": cycles,
+            "stopped": log.extra.get("stopped")}
 
 
 def hole_depths_mm(ref: np.ndarray) -> list[float | None]:
@@ -623,7 +647,8 @@ def run_peg_in_hole(out_dir, *, blocked=(1,), cycles: int = 3, batch_size: int =
     first/last cycle, positive into the hole. ``locality_rms_mm``: RMS over the phase grid of the
     difference between the original and the final y reference outside the modified phase ranges,
     which are the phase arcs of every run of ticks with the operator's dominance above the
-    threshold (``modified_phase_ranges``).
+    threshold (``modified_phase_ranges``); ``locality_max_mm`` and the other measures: see
+    :func:`measure_run`; :func:`liveteach.scenarios.criteria.judge` judges the summary.
     """
     blocked = parse_blocked(blocked)
     if isinstance(cycles, bool) or not isinstance(cycles, (int, np.integer)) or cycles < 3:
@@ -744,6 +769,8 @@ def run_peg_in_hole(out_dir, *, blocked=(1,), cycles: int = 3, batch_size: int =
         "cycles_run": meas["cycles_run"],
         "holes": holes,
         "locality_rms_mm": locality,
+        **{k: meas[k] for k in ("locality_rms_margin_rad", "locality_max_mm",
+                                "locality_max_margin_rad", "locality_edge_max_mm")},
         "locality_outside_interventions_mm": meas["locality_outside_interventions_mm"],
         "intervention_phase_ranges": [list(a) for a in meas["intervention_phase_ranges"]],
         "updates": len(ups),
