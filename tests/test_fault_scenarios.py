@@ -12,7 +12,9 @@ from liveteach.scenarios.peg_in_hole import run_peg_in_hole
 from liveteach.session import ModelHistory, read_log
 from liveteach.sim.rig import SLAVE_WORKSPACE, SLAVE_Y_RANGE
 
-OK_CELLS = ["dropout:0.05", "dropout:0.6", "nan:0.01", "nan:0.2", "stale:0.05", "stale:0.2",
+#: cells that meet every criterion (stale:0.2 does not: its measured outcome is pinned in
+#: tests/test_peg_in_hole.py::test_fault_cells_are_measured)
+OK_CELLS = ["dropout:0.05", "dropout:0.6", "nan:0.01", "nan:0.2", "stale:0.05",
             "delay:0.02", "delay:0.1", "delay:0.02,jitter:0.08", "spike:5", "spike:100",
             "letgo:1.5"]
 
@@ -78,4 +80,10 @@ def test_cli_reports_the_stop_and_exits_3(tmp_path, capsys):
     err = capsys.readouterr().err
     assert code == 3
     assert "stopped safely at t = " in err and "master link stale" in err and "limit 30 %" in err
-    assert (tmp_path / "run" / "summary.json").exists()
+    s = json.loads((tmp_path / "run" / "summary.json").read_text())
+    # the fault table names the state the stopped run left its model in (measured: the saved
+    # final model still goes 6.4 mm into the blocked hole)
+    assert cell_outcome(s) == (
+        "stopped safely at 23.0 s: master link stale 30.0 % of the last 10 s (limit 30 %): the "
+        "operator cannot take over reliably; model left: hole 1 entered 6.4 mm, locality 2.3 mm "
+        "RMS (limit 2.0)")

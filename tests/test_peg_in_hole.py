@@ -250,23 +250,41 @@ def test_criteria_are_at_least_as_strict_as_the_tests_were(first, last, blocked,
 
 
 @pytest.fixture(scope="module")
-def fitted():
-    plan = TaskPlan()
-    t, X, T = P.record_demonstration(0, plan)
-    models, _ = P.fit_models(t, X, T)
-    agent0 = GMRAgent(models)
-    return plan, models, T, agent0, P.cap_time_after_last_insertion(agent0, T, plan)
+def fits():
+    """The original models of a seed's demonstration, fitted once per seed in this module."""
+    cache = {}
+
+    def fit(seed):
+        if seed not in cache:
+            plan = TaskPlan()
+            t, X, T = P.record_demonstration(seed, plan)
+            models, _ = P.fit_models(t, X, T)
+            agent0 = GMRAgent(models)
+            cache[seed] = (plan, models, T, agent0,
+                           P.cap_time_after_last_insertion(agent0, T, plan))
+        return cache[seed]
+    return fit
 
 
+@pytest.fixture(scope="module")
+def fitted(fits):
+    return fits(0)
+
+
+#: seeds the blocked-hole sets are tested on; every set meets the criteria on seeds 0-2
+#: (seed 3 fails five of the seven sets on locality: docs/decisions.md, "Criteria")
+PAIR_SEEDS = (0, 1)
+
+
+@pytest.mark.parametrize("seed", PAIR_SEEDS)
 @pytest.mark.parametrize("blocked", [(3,), (1, 2), (1, 3), (1, 4), (2, 3), (2, 4), (3, 4)])
-def test_other_blocked_holes(fitted, blocked):
+def test_other_blocked_holes(fits, blocked, seed):
     # every pair of blocked holes; (1, 4) corrects hole 4 at the end of cycle 2, right before hole
     # 1 at the start of cycle 3: the authority must be back with the agent by the cycle boundary
-    plan, models, T, agent0, cap_t = fitted
-    log = P.supervise(models, T, cycles=3, blocked=blocked, cap_time=cap_t, plan=plan, seed=0)
+    plan, models, T, agent0, cap_t = fits(seed)
+    log = P.supervise(models, T, cycles=3, blocked=blocked, cap_time=cap_t, plan=plan, seed=seed)
     m = P.measure_run(log, agent0, blocked, 0.7)
-    check_must(m["holes"], m["locality_rms_mm"], m["dominance_max"][0], m["dominance_max"][-1],
-               m["updates"])
+    assert judge(m) == []
     # one correction per blocked hole, all in cycle 2, each handed back (dominance under the
     # threshold) within a second, before the next correction starts
     iv = log.operator.log.interventions
@@ -332,14 +350,20 @@ def test_cli_reports_bad_input(tmp_path, capsys):
 
 
 def test_fault_cells_are_measured(tmp_path):
-    from liveteach.scenarios.faults import outcome, run_fault_table
+    from liveteach.scenarios.faults import run_fault_table
     rows = run_fault_table(tmp_path, grid=(("dropout", ("dropout:0.05",)),
                                            ("stale", ("stale:0.2",))), progress=False)
     assert [r["spec"] for r in rows] == ["dropout:0.05", "stale:0.2"]
     assert rows[0]["outcome"] == "ok"  # 5 % lost samples: the experiment still works
     assert rows[1]["fault_episodes"] > 10
+    # measured: a stale link hands the authority back in the middle of a push, and the model
+    # also moves in the rest of the region the person was correcting (outside the person's
+    # interventions the change stays small: the old, looser criterion passed this cell)
+    assert rows[1]["outcome"] == ("locality 3.5 mm RMS (limit 2.0); largest change 2.0 mm beyond "
+                                  "0.30 rad of the arcs (limit 1.0)")
+    assert rows[1]["locality_outside_interventions_mm"] < 1.0
     summary = json.loads((tmp_path / "runs" / "stale_0.2" / "summary.json").read_text())
-    assert summary["config"]["faults"] and outcome(summary) == (
-        [] if rows[1]["outcome"] == "ok" else rows[1]["outcome"].split("; "))
+    assert summary["config"]["faults"] and summary["stopped"] is None
+    assert rows[1]["locality_rms_mm"] == summary["locality_rms_mm"]
     text = (tmp_path / "faults.md").read_text()
     assert "`dropout:0.05`" in text and "`stale:0.2`" in text
