@@ -1,7 +1,8 @@
 """Measure the peg-in-hole criteria's inputs over seeds and blocked-hole sets (docs/decisions.md,
 "Criteria of the peg-in-hole experiment").
 
-    PYTHONPATH=src python benchmarks/criteria_margins.py --seeds 0,1,2,3 --blocked 1,3,12,13,14,23,24,34
+    PYTHONPATH=src python benchmarks/criteria_margins.py --seeds 0,1,2,3 \
+        --blocked 1,3,12,13,14,23,24,34
 
 One line per run: the largest change of the y reference outside the modified arcs widened by
 each margin (mm), the RMS outside the arcs, the blocked holes' last-cycle depth, the last

@@ -28,8 +28,8 @@ from ..sim.rig import CAP_HALF
 #: learned. A run's own threshold is passed to :func:`judge` when it differs.
 DOMINANCE_THRESHOLD = 0.7
 #: Cycle 1 must insert at least this deep at every hole (mm): the original agent reproduces
-#: the four-hole demonstration (inserts 10-12 mm of the 15 mm holes); 5 mm is a third of the
-#: hole, so a reference that only dips into a hole does not count as an insertion.
+#: the four-hole demonstration; 5 mm is a third of the 15 mm hole, so a reference that only
+#: dips into a hole does not count as an insertion.
 MIN_FIRST_DEPTH_MM = 5.0
 #: An open hole must still be inserted at least this fraction of its cycle-1 depth: the
 #: correction of a blocked hole must not undo the rest of the task (a lost insertion is a
@@ -39,10 +39,10 @@ OPEN_DEPTH_FRACTION = 0.8
 #: on the plate (liveteach.sim.rig), so a reference less than this above the plate presses into
 #: the cap.
 CAP_HEIGHT_MM = 2 * CAP_HALF[1] * 1000
-#: Margin (mm) above the cap that a blocked hole's reference must keep: the slave tracks the
-#: reference within a fraction of a millimetre when the agent leads (its velocity loop lags
-#: the command by ~10 ms at insertion speeds of a few cm/s), so with 2 mm the peg stays clear
-#: of the cap instead of resting on it; the corrected references hold 13-17 mm above the plate.
+#: Margin (mm) above the cap that a blocked hole's reference must keep: while the agent leads,
+#: the slave stays within a fraction of a millimetre below its reference, so with 2 mm the peg
+#: stays clear of the cap instead of resting on it, and a reference that only grazes the cap
+#: top does not count as avoiding the hole.
 CAP_MARGIN_MM = 2.0
 #: A blocked hole is avoided when its depth (mm, + into the hole) is at most this: the
 #: reference stays ``CAP_HEIGHT_MM + CAP_MARGIN_MM`` above the plate.

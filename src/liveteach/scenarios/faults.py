@@ -53,7 +53,8 @@ def run_fault_table(out_dir, grid=DEFAULT_GRID, seed: int = 0, progress: bool = 
     -------
     list of dict, one per cell: kind, spec, outcome (:func:`cell_outcome`), the final-model
     hole depths, locality (``locality_rms_mm``, ``locality_max_mm`` with its margin, and the
-    diagnostic ``locality_outside_interventions_mm``), last-cycle dominance, updates, refused batches, fault episodes, wall time.
+    diagnostic ``locality_outside_interventions_mm``), last-cycle dominance, updates, refused
+    batches, fault episodes, wall time.
     """
     import sys
     out = Path(out_dir)
