@@ -487,7 +487,9 @@ def test_cli_faults_refuses_earlier_runs_and_moves_them_aside(tmp_path, capsys, 
         assert not Path(folder).exists()
         write_config(folder, {"scenario": "peg-in-hole"})
         return {"stopped": {"t_s": 1.0, "reason": "test"}, "holes": [], "updates": 0,
-                "locality_outside_interventions_mm": None, "dominance_max": {"last_cycle": 0},
+                "locality_rms_mm": None, "locality_max_mm": None,
+                "locality_max_margin_rad": None, "locality_outside_interventions_mm": None,
+                "dominance_max": {"first_cycle": 0, "last_cycle": 0, "per_cycle": [0]},
                 "rejected_batches": [], "fault_episodes": []}
     monkeypatch.setattr(F, "run_peg_in_hole", fake_run)
     rows = F.run_fault_table(out, grid=(("dropout", ("dropout:0.01",)),), progress=False,
