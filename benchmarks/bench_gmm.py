@@ -134,6 +134,11 @@ def partial_rows(repeats: int) -> list[dict]:
                 model._gmr_cache.clear()
                 lt.partial_update(model, batch, alpha=10.0, input_marginal="seed")
             t_ours = median_spread(ours, repeats, 5)
+
+            def ours_default():  # the library's default, input_marginal="local" (numpy path)
+                model._gmr_cache.clear()
+                lt.partial_update(model, batch, alpha=10.0)
+            t_local = median_spread(ours_default, repeats, 5)
             t_numpy = None
             if kernels is not None:  # the same update without them, for who has no compiler
                 partial_estep._kernels = None
@@ -151,6 +156,8 @@ def partial_rows(repeats: int) -> list[dict]:
                 floors.append((flops, exps, (flops / gemm_rate + exps / exp_rate) * 1e3))
             (flops, exps, floor_ms), (_, _, floor_kept) = floors
             numpy_note = f" (numpy path {t_numpy[0]:.3f} ms)" if t_numpy else ""
+            numpy_note += (f"; the library's default input_marginal='local' "
+                           f"{t_local[0]:.3f} ms")
             t_peer = median_spread(peer, repeats)
             t_peer_fit = median_spread(peer_fit, repeats)
             rows.append(_row(f"partial_update N=3000 K=15 D={D}, batch over {label}", t_ours,

@@ -11,6 +11,9 @@ from liveteach.scenarios.goal_refinement import (GUIDANCE_FLOOR_MM, START_Q, Con
                                                  run_goal_refinement)
 from liveteach.sim.arm import LWR4Arm
 
+# one xdist worker for the whole module: its module-scoped scenario runs are made once
+pytestmark = pytest.mark.xdist_group("test_goal_refinement")
+
 
 @pytest.fixture(scope="module")
 def result(tmp_path_factory):

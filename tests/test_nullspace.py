@@ -7,6 +7,9 @@ import pytest
 from liveteach.hmm import HMM
 from liveteach.scenarios.nullspace import run_nullspace
 
+# one xdist worker for the whole module: its module-scoped scenario runs are made once
+pytestmark = pytest.mark.xdist_group("test_nullspace")
+
 
 @pytest.fixture(scope="module")
 def result(tmp_path_factory):

@@ -16,6 +16,9 @@ from liveteach.scenarios import peg_in_hole as P
 from liveteach.scenarios.criteria import describe, judge
 from liveteach.sim.operator import TaskPlan
 
+# one xdist worker for the whole module: its module-scoped scenario runs are made once
+pytestmark = pytest.mark.xdist_group("test_peg_in_hole")
+
 
 def check_must_before(holes, locality, dom_first, dom_last, updates, threshold=0.7):
     """The criteria these tests applied before ``criteria.judge`` (kept as a reference: judge
