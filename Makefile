@@ -17,7 +17,7 @@ $(STAMP): pyproject.toml setup.py src/liveteach/_kernels.c src/liveteach/_kernel
 install: $(STAMP)
 
 demo: $(STAMP)
-	MPLBACKEND=Agg $(VENV)/bin/liveteach demo --out $(OUT)
+	MPLBACKEND=Agg $(VENV)/bin/liveteach demo --force --out $(OUT)
 
 # Two test processes (pytest-xdist); tests marked xdist_group("wall_clock_timing") (real-time
 # pacing, SIGKILL timing) share one of them, so that two never run at once. The 15 slowest
@@ -29,4 +29,4 @@ bench: $(STAMP)
 	MPLBACKEND=Agg $(PY) benchmarks/run.py
 
 clean:
-	rm -rf $(VENV) results
+	rm -rf $(VENV) results results.old-*

@@ -343,3 +343,15 @@ def test_model_demo_job(tmp_path):
     assert summary["replay_rms_mm"] < 3.0
     assert summary["updates"]["update"]["mean_change_inside_mm"] > 10
     assert summary["updates"]["keep"]["rms_change_outside_mm"] < 1.0
+
+
+def test_demo_refuses_an_earlier_session_unless_forced(tmp_path, capsys):
+    """`make demo` twice: the second run moves the first aside (--force), never over it."""
+    from liveteach.session import write_config
+    out = tmp_path / "results"
+    write_config(out, {"scenario": "peg-in-hole"})
+    assert main(["demo", "--out", str(out), "--no-progress"]) == 2
+    err = capsys.readouterr().err
+    assert "--force" in err and str(out) in err and (out / "session.json").exists()
+    assert build_parser().parse_args(["demo", "--force"]).force
+    assert "--force" in open(Path(__file__).parents[1] / "Makefile").read().split("demo:")[1]

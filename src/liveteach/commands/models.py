@@ -125,6 +125,9 @@ def register(sub: argparse._SubParsersAction) -> None:
                                    "library demo (fit, mini-batch updates) into OUT/model_demo.")
     p.add_argument("--out", default="results", help="output folder (default: results)")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    p.add_argument("--force", action="store_true",
+                   help="if OUT already holds a session (an earlier demo), move it aside to "
+                        "OUT.old-<date-time> first (nothing is deleted)")
     p.set_defaults(func=_demo)
 
 
@@ -321,7 +324,7 @@ def _demo(args) -> int:
     from ..scenarios.model_demo import run_model_demo
     from ..scenarios.peg_in_hole import run_peg_in_hole
     out = Path(args.out)
-    s = run_peg_in_hole(out, progress=not args.no_progress)
+    s = run_peg_in_hole(out, progress=not args.no_progress, force=args.force)
     lib = run_model_demo(out / "model_demo")
     def mm(v):
         return "n/a" if v is None else f"{v:.1f}"
