@@ -8,9 +8,11 @@ from hypothesis import settings
 os.environ.setdefault("MPLBACKEND", "Agg")
 
 # Hypothesis profiles, chosen with --hypothesis-profile=NAME:
-# - "dev" (the default, `make test`): random examples, a new draw on every run; a failure prints
-#   the seed (`--hypothesis-seed=N` replays the run) and the @reproduce_failure blob.
-# - "ci": derandomized, the same examples on every run and machine (reproducible CI).
+# - "dev" (the default of `make test` on a developer's machine): random examples, a new draw on
+#   every run; a failure prints the seed (`--hypothesis-seed=N` replays the run) and the
+#   @reproduce_failure blob.
+# - "ci" (the default where the environment says CI=true, as the project's CI runs `make test`):
+#   derandomized, the same examples on every run and machine, so a landing is reproducible.
 # - "long": random, 10x the examples (1000 where a test sets no count), for long runs.
 settings.register_profile("dev", deadline=None, print_blob=True)
 settings.register_profile("ci", derandomize=True, deadline=None, print_blob=True, database=None)
@@ -20,13 +22,17 @@ LONG_FACTOR = 10
 
 def pytest_configure(config):
     # Here, not at import: this hook sees the command line whatever order the plugins load in.
-    settings.load_profile(config.getoption("hypothesis_profile", None) or "dev")
+    settings.load_profile(config.getoption("hypothesis_profile", None) or _default_profile())
+
+
+def _default_profile() -> str:
+    return "ci" if os.environ.get("CI", "").lower() in ("true", "1") else "dev"
 
 
 def pytest_collection_modifyitems(config, items):
     """Under "long", multiply the example count that a test's own @settings fixes (a test's
     settings override the profile's)."""
-    if (config.getoption("hypothesis_profile", None) or "dev") != "long":
+    if (config.getoption("hypothesis_profile", None) or _default_profile()) != "long":
         return
     for item in items:
         fn = getattr(item, "obj", None)
