@@ -166,7 +166,11 @@ def test_compiled_update_matches_numpy_on_any_arc(models, monkeypatch, D, lo, wi
     ref = _numpy_update(model, X, monkeypatch, alpha=alpha)
     assert np.all(np.isfinite(fast.covariances)) and np.all(np.isfinite(fast._precisions))
     assert np.all(np.linalg.eigvalsh(fast.covariances) > 0)
-    assert_same_model(fast, ref, 1e-10)
+    # at the seed's alpha and above, 1e-10; at small alpha the update follows a few points alone
+    # and the scatter about the frame's centre loses about eps (|zbar - centre| / sd')^2 on
+    # either path (partial.py: 3e-9 at alpha = 1e-6; a random run found 1.02e-10 at alpha = 1e-3
+    # with 3 points)
+    assert_same_model(fast, ref, 1e-10 if alpha >= 10.0 else 5e-9)
 
 
 @needs_kernels
