@@ -68,3 +68,25 @@ def test_import_liveteach_does_not_load_mujoco():
     code = "import sys, liveteach; print('mujoco' in sys.modules)"
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
     assert out.stdout.strip() == "False"
+
+
+def test_import_liveteach_does_not_load_the_writer_process_module():
+    """The models import ``liveteach.io``; its writes import ``liveteach.file_writer`` (subprocess,
+    signal, fcntl, ctypes) at the first write, not with ``import liveteach`` (numpy itself imports
+    subprocess, so the test looks for our module)."""
+    code = "import sys, liveteach; print('liveteach.file_writer' in sys.modules)"
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    assert out.stdout.strip() == "False"
+
+
+def test_io_atomic_write_buffers_still_writes(tmp_path):
+    """``liveteach.io.atomic_write_buffers`` stays a name of ``io`` and loads the writer module
+    only when it writes."""
+    path = tmp_path / "f.bin"
+    code = ("import sys; from liveteach.io import atomic_write_buffers as w; "
+            "print('liveteach.file_writer' in sys.modules); "
+            f"w({str(path)!r}, [b'ab', bytearray(b'c')]); "
+            "print('liveteach.file_writer' in sys.modules)")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    assert out.stdout.split() == ["False", "True"]
+    assert path.read_bytes() == b"abc"

@@ -26,7 +26,6 @@ from typing import Any, Mapping
 
 import numpy as np
 
-from .file_writer import atomic_write_buffers  # noqa: F401 - part of this module's API
 
 FORMAT = "liveteach-model"
 FORMAT_VERSION = 1
@@ -59,6 +58,19 @@ def model_path(path: str | os.PathLike) -> Path:
     """The path :func:`save_arrays` writes for ``path``: ``.npz`` appended if it has no suffix."""
     path = Path(path)
     return path.with_suffix(".npz") if path.suffix == "" else path
+
+
+def atomic_write_buffers(path: str | os.PathLike, buffers) -> None:
+    """Write ``buffers`` (bytes-like objects, in order) to ``path`` through a temporary file,
+    fsync and a rename: :func:`liveteach.file_writer.atomic_write_buffers`.
+
+    ``file_writer`` is imported here, at the first write, not with this module: it imports
+    subprocess, signal, fcntl and ctypes for its writer process, and the models that import this
+    module (``GMM.save``, ``HMM.save``) must not load them with ``import liveteach``.
+    """
+    from .file_writer import atomic_write_buffers as write
+
+    write(path, buffers)
 
 
 def atomic_write_bytes(path: str | os.PathLike, data: bytes) -> None:
@@ -158,11 +170,11 @@ def _npz_steps(arrays: Mapping[str, np.ndarray]):
     list of byte buffers, the arrays' memory used in place; a generator that yields None after
     each member, then the list.
 
-    Written by hand rather than with ``np.savez``: ``zipfile`` runs a lot of Python per member
-    (measured on a writer thread beside a 1 kHz control loop: a session log chunk every second
-    cost ~1 missed tick in 1000). Here the per-member work is two small headers and
-    ``zlib.crc32``, little enough for the loop's thread between ticks; the buffers then go to
-    the file in one ``os.writev`` (``liveteach.file_writer``).
+    Written by hand rather than with ``np.savez``: ``zipfile`` runs a lot of Python per member,
+    which on a writer thread beside a 1 kHz control loop cost the loop missed ticks
+    (``docs/decisions.md``, "io: the .npz written by hand"). Here the per-member work is two
+    small headers and ``zlib.crc32``, little enough for the loop's thread between ticks; the
+    buffers then go to the file in one ``os.writev`` (``liveteach.file_writer``).
     """
     bufs, central, offset = [], [], 0
     for name, arr in arrays.items():
