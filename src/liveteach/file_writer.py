@@ -6,15 +6,10 @@ one. :class:`WriterProcess` hands such writes to a child Python process that doe
 
 Why a process and not a thread. A second Python thread that wakes up while a 1 kHz loop runs
 must take the GIL from the loop's thread; the loop's thread then waits, blocked, until the other
-thread holds it, and later until it is given back. On this project's 2-vCPU VM each of those
-hand-offs can wait for an idle vCPU to be woken by the host, which measured up to 16 ms.
-Measured (2026-12-13, ``liveteach.runtime.ControlLoop`` on the wall clock, 20,000 ticks):
-
-- a loop doing nothing: 0 missed deadlines; the same loop with a thread that wakes once a second
-  to build 160 kB: 14-22 missed, the latest tick 11-12 ms late; the same work in a child
-  process: 0-2 missed;
-- one cycle of the peg-in-hole scenario with its session recorded (18,629 ticks): 53-66 missed
-  with the log written by a thread, 1-7 with the writes in a child process.
+thread holds it, and later until it is given back. On a virtual machine each of those
+hand-offs can wait for an idle virtual CPU to be woken by the host, for longer than a tick, so a
+writer thread costs the loop missed deadlines that the same work in a child process does not
+(the measurements: ``docs/decisions.md``, "file_writer: writes in a child process").
 
 The child is started with the interpreter running this process, on this file as a script (it
 imports only the standard library, so it starts in milliseconds and loads neither numpy nor

@@ -224,7 +224,7 @@ def normalize_log_weights(log_w: np.ndarray, axis: int = 0) -> tuple[np.ndarray,
     m = np.max(log_w, axis=axis, keepdims=True)
     # An all -inf column (impossible under finite parameters) would give NaN: keep it finite.
     m = np.where(np.isfinite(m), m, 0.0)
-    # Clipping at -700 keeps exp out of the subnormal range (two orders of magnitude slower)
+    # Clipping at -700 keeps exp out of the subnormal range (far slower)
     # and changes a weight by less than 1e-304 relative to the largest one.
     w = np.exp(np.maximum(log_w - m, -700.0))
     s = np.sum(w, axis=axis, keepdims=True)

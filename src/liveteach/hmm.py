@@ -830,10 +830,9 @@ class HMM:
         correction is, by design, far from the old path at the place it corrects (a new goal
         100 mm away is some 40 standard deviations of the end state), and the joint E-step then
         hands those frames to whichever state is broadest, so the end states never see the
-        correction (five simulated demonstrations, 10 states, goal moved 100 mm, eta = 0.5: after
-        four joint refinements the end point is still 14-57 mm off over three seeds, against
-        6-8 mm, i.e. (1 - eta)^4 of the offset plus the demonstrations' scatter, with time
-        alignment; ``tests/test_hmm.py``). Aligning by time attributes every corrected frame to
+        correction (``tests/test_hmm.py``; the figures: ``docs/decisions.md``, "hmm"). With time
+        alignment the end point's error after n refinements is about (1 - eta)^n of the offset
+        plus the demonstrations' scatter. Aligning by time attributes every corrected frame to
         the state active at that time, and the report's M-step moves that state by ``eta`` of
         the correction.
         ``align="joint"`` gives the E-step of plain Baum-Welch.

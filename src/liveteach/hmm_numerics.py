@@ -280,8 +280,8 @@ def _forward_backward_scaled(log_b, startprob, transmat):
     ones = np.ones(S)
     c = np.empty(T)
     alphas = [None] * T
-    # Hot loops: ndarray methods on length-S vectors (~1.5 us a frame); a zero or NaN scale is
-    # detected after the loop and sends the sequence to the log domain.
+    # Hot loops: ndarray methods on length-S vectors (the cost of a frame: docs/decisions.md);
+    # a zero or NaN scale is detected after the loop and sends the sequence to the log domain.
     with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
         a = startprob * b[0]
         ct = a.dot(ones)

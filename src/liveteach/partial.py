@@ -43,11 +43,10 @@ allow it, and the blend is computed from each component's weighted batch mean an
 sum of positive semi-definite terms (no cancellation for batches far from the model) that is
 exactly symmetric. Where the compiled kernels are built (``_kernels.c``, optional), the E-step
 after the choice of components and the blend with the new model's factorisation run there, in
-two calls, to rounding the same numbers as the numpy path (``tests/test_kernels.py``) in about
-half the time (``benchmarks/results.md``). Measured against an exact log-domain
-computation with explicit wrapped differences (``tests/test_partial_fast.py``,
-``tests/test_partial_pruned.py``, and a review's fuzz of 12,000 random models and batches
-against a long-double brute force): 4e-11 or better in each
+two calls, to rounding the same numbers as the numpy path (``tests/test_kernels.py``) in less
+time (the figures: ``benchmarks/results.md``). Against an exact log-domain computation with
+explicit wrapped differences (``tests/test_partial_fast.py``, ``tests/test_partial_pruned.py``;
+how the bound was found: ``docs/decisions.md``, "partial: accuracy"): 4e-11 or better in each
 component's own units at the seed's alpha = 10, far batches included. The scatter is formed about
 the batch frame's centre and loses about eps (|zbar - centre| / sd')^2, so at small alpha, where
 the update follows the batch alone, the covariance error grows: 4e-10 at alpha = 0.5, 3e-9 at

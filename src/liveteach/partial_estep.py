@@ -93,7 +93,7 @@ def _modified_e_step(model: GMM, design: Design, in_dims: tuple[int, ...]):
     # log pi_k + logaddexp(a, b) == logaddexp(log pi_k + a, log pi_k + b). Normalising by the
     # per-sample max of the input terms b alone is safe: a - b = log N(x^O | x^I) is bounded
     # above by the conditional density's peak, far below exp's overflow. Differences below
-    # -700 are clipped: exp stays out of the subnormal range (100x slower) and changes by
+    # -700 are clipped: exp stays out of the subnormal range (far slower) and changes by
     # less than 1e-304 relative to the largest term.
     L -= L[K:].max(axis=0)
     np.maximum(L, -700.0, out=L)
@@ -191,7 +191,7 @@ def _modified_e_moments(model: GMM, design: Design, in_dims: tuple[int, ...], al
         return E
 
     # exp of the log-terms as they are, clipped at -700 so that exp stays out of the subnormal
-    # range (100x slower): the normalisation below removes any common factor of a column.
+    # range (far slower): the normalisation below removes any common factor of a column.
     # That is safe when every column's sum is far from under- and overflow, the usual case
     # (the input terms of the components nearest in phase are near their peaks), and the
     # terms clipped are then below e^-650 relative to their column's sum. Otherwise (a batch
@@ -391,7 +391,7 @@ def _pruned_e_features(model: GMM, design: Design, q: int, alpha: float, kernels
     W[:, 0] = const[rows] - 0.5 * _sum(mk2 * Lm, axis=1)
     W[:, 1:1 + D] = Lm
     mk = mk2[:Kk]
-    # in base 2: exp2 is 10 % faster than exp here, and scaling the coefficients is free
+    # in base 2: exp2 is faster than exp (decisions.md), and scaling the coefficients is free
     W *= _LOG2E
     E = W @ Phi  # rows k: log2 pi_k N(x; ...), rows Kk + k: log2 pi_k N(x^I; ...)
     if runs:
@@ -403,11 +403,11 @@ def _pruned_e_features(model: GMM, design: Design, q: int, alpha: float, kernels
         Phi1 = Phi[:1 + D]
         for k, _, sl in runs:
             E[k::Kk, sl] += delta[k::Kk] @ Phi1[:, sl]
-    # exp of the log-terms as they are, clipped at 2^-1000 (exp of a subnormal result is 100x
+    # exp of the log-terms as they are, clipped at 2^-1000 (exp of a subnormal result is far
     # slower); the normalisation removes any common factor of a column, which is safe while
     # the column sums stay far from under- and overflow (checked; else the unpruned path,
     # which shifts each column first).
-    np.fmax(E, -1000.0, out=E)  # (fmax: E has no NaN; 10 % faster than maximum)
+    np.fmax(E, -1000.0, out=E)  # (fmax: E has no NaN, and fmax is faster than maximum)
     np.exp2(E, out=E)
     c = E[:Kk]
     c += E[Kk:]

@@ -193,7 +193,7 @@ class Design:
             if dim not in wrapped:
                 # into [-P/2, P/2): the wrapped data, relative to the centre of the period
                 ZT[dim] -= P * np.floor(ZT[dim] / P + 0.5)
-        if rotation is not None:  # two slice copies (a gather is ten times slower)
+        if rotation is not None:  # two slice copies (a gather is slower)
             head = ZT[:, :rotation].copy()
             ZT[:, :N - rotation] = ZT[:, rotation:]  # (numpy copies overlapping slices right)
             ZT[:, N - rotation:] = head
@@ -229,7 +229,7 @@ class Design:
 
     def _fill_quadratic(self) -> None:
         # quadratic rows (i, j >= i) in the order of ``pairs``, one product of two rows each
-        # (faster than broadcasting a block of rows, measured)
+        # (faster than broadcasting a block of rows)
         Phi, D = self._Phi, self.d
         for r, (i, j) in enumerate(self.pairs):
             np.multiply(Phi[1 + i], Phi[1 + j], out=Phi[1 + D + r])

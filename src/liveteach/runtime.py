@@ -6,13 +6,11 @@ Clocks
 - :class:`SimClock`: simulated time, ticks run back to back as fast as the machine allows; for
   experiments. Results never depend on the machine's speed (see :class:`UpdateWorker`).
 - :class:`RealClock`: paced at ``1/dt`` on ``time.perf_counter``: sleep coarsely until a margin
-  before the tick's slot, then spin the last fraction. Measured on this 2-core virtual machine
-  (peg-in-hole, learning on the worker, 18.6 s runs): spinning the last 0.2 ms of each 1 ms slot,
-  the loop missed 1.4 % of its deadlines (the OS wakes a sleeping thread late); 0.6 ms, 0.7 %;
-  0.9 ms, 1.0 % (the short sleeps still let the core idle); spinning the whole slot, 0.1 %, and
-  the median tick fell from 0.19 to 0.05 ms (a core that never idles keeps its clock and caches
-  warm). The default spin is therefore the whole slot: the loop sleeps only when more than a
-  slot ahead, and owns one core; the learning worker uses the other.
+  before the tick's slot, then spin the last fraction. The OS wakes a sleeping thread late, and
+  even short sleeps let the core idle, while a core that never idles keeps its clock and caches
+  warm: the default spin is therefore the whole slot (the fewest missed deadlines and the
+  shortest ticks; ``docs/decisions.md``, "runtime: RealClock spins the whole slot"). The loop
+  sleeps only when more than a slot ahead, and owns one core; the learning worker uses the other.
   A tick that starts more than a slot late re-anchors the schedule (one miss, then ticks on
   time again) instead of running the missed slots back to back, which would step the commanded
   velocity; ``catch_up=True`` keeps the fixed schedule.
@@ -31,8 +29,8 @@ Learning off the control thread
 thread is enough: the update is numpy work (matrix products, exp) that releases the GIL, and a
 thread shares the model without copying or pickling it, which a process would need. (The
 session's file writes, by contrast, go to a child process, ``liveteach.file_writer``: a thread
-woken every second for them cost the loop 50-60 missed ticks per 18,600 on this project's VM,
-through GIL hand-offs; the learner's two or three updates per run cost 0-8.) Each result
+woken every second for them costs the loop missed ticks through GIL hand-offs, far more than the
+learner's two or three updates per run; ``docs/decisions.md``, "file_writer".) Each result
 comes back through a single-slot handoff and is swapped in at the start of a tick by
 :meth:`UpdateWorker.poll`. Batches are chained: each is learned on top of the previous result, so
 none is lost or learned twice, and a failing update is reported and skipped, leaving the last good

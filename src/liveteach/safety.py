@@ -207,8 +207,8 @@ class MasterWatchdog:
         float, the ceiling in [0, 1].
         """
         # fresh = within the timeout, whether or not a sample arrived on this very tick: a
-        # jittery link delivers in bursts (measured: 20 ms jitter leaves 3 ticks in 4 without a
-        # new sample), and demanding one per tick kept the ceiling from ever recovering
+        # jittery link delivers in bursts, leaving most ticks without a new sample
+        # (docs/decisions.md), and demanding one per tick kept the ceiling from ever recovering
         self.stale = not (age <= self.timeout)  # True for NaN age
         if not self.stale:
             self._fresh_for += self.dt

@@ -43,9 +43,9 @@ The history and the log together, as a control loop uses them: :meth:`SessionRec
 appends the tick's signals, :meth:`SessionRecorder.version` adds a swapped-in model to the history
 and logs an ``"update"`` event naming its version id, :meth:`SessionRecorder.event` logs faults,
 rejections, stops. With ``background=True`` (a real-time loop) the history's writes (a model file
-and ``history.json``, each fsynced: a few ms) and the log's chunk writes are made by a writer
-process (:class:`liveteach.file_writer.WriterProcess`; a writer thread cost the loop its GIL
-hand-offs, see that module), so a tick only queues them, and the encoding happens between ticks
+and ``history.json``, each fsynced: longer than a tick) and the log's chunk writes are made by a
+writer process (:class:`liveteach.file_writer.WriterProcess`; a writer thread cost the loop its
+GIL hand-offs, see that module), so a tick only queues them, and the encoding happens between ticks
 (:meth:`SessionRecorder.idle`). ``liveteach peg-in-hole`` records its supervised execution into its
 output folder this way, and ``liveteach resume DIR`` continues from the current versions, with
 the same history and log (it logs a ``"resume"`` event first, since simulated time restarts at 0).
@@ -207,8 +207,9 @@ class ModelHistory(_FirstWriteError):
     def _history_bytes(self) -> bytes:
         """``history.json``, as ``io.write_json`` lays it out, with each version's text encoded
         once: a real-time loop rewrites the file at every version, between two ticks, and
-        encoding every record again cost 3.5 ms at 100 versions and 33 ms at 1,000 (measured);
-        this way the encoding grows only by a copy of the text."""
+        encoding every record again grows with the history to many ticks' worth
+        (``docs/decisions.md``, "session: what runs between ticks"); this way the encoding
+        grows only by a copy of the text."""
         parts = []
         for i in sorted(self.records):
             text = self._record_text.get(i)
@@ -366,9 +367,9 @@ class SessionLog(_FirstWriteError):
         Wall clock for the flush schedule (``time.monotonic``).
     background : bool
         Write the chunks in a writer process (``liveteach.file_writer``; for a real-time loop: a
-        flush then only encodes the buffer, ~0.1 ms for a second of ticks, instead of also
-        writing and fsyncing the file, a few ms). A write error is raised by the next
-        :meth:`flush` or :meth:`close`.
+        flush then only encodes the buffer, a fraction of a tick for a second of ticks,
+        instead of also writing and fsyncing the file, longer than a tick). A write error is
+        raised by the next :meth:`flush` or :meth:`close`.
     writer : liveteach.file_writer.WriterProcess, optional
         With ``background``: the writer process to use (shared with a :class:`ModelHistory`;
         the caller closes it after this log). By default the log starts and closes its own.
@@ -485,8 +486,8 @@ class SessionLog(_FirstWriteError):
         """One step of a flush, for a loop that flushes between ticks (``auto_flush=False``).
 
         When ``flush_every`` has passed, the rows and events are taken (a copy) and their chunk
-        is encoded over the following calls, one array per call (~40 us each), then handed to
-        the writer: no call does more than a small part of a flush."""
+        is encoded over the following calls, one array per call (a small part of a tick), then
+        handed to the writer: no call does more than a small part of a flush."""
         w = self._writer
         if w is not None:  # the rest of a chunk into the pipe, and the writer's answers
             if w.pending:
@@ -733,8 +734,8 @@ class SessionRecorder:
         current one (queued with ``background``)."""
         item = (model, int(axis), phase_range, int(n_points), alpha, t, note)
         if self._writer is not None:
-            # encoded and handed to the writer by idle(), between ticks (measured: a swap
-            # tick that also woke a writer took 0.56 ms instead of 0.2)
+            # encoded and handed to the writer by idle(), between ticks: a swap tick that also
+            # woke the writer was more than twice as long (docs/decisions.md, "session")
             self._versions_pending.append(item)
         else:
             self._add(*item)

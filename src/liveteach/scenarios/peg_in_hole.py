@@ -70,7 +70,7 @@ DAD_AXIS = 1  #: y, vertical: the insertion direction
 #: components per axis: 20 rather than the "typical" 15, because four insertions make about
 #: twenty segments (hover, descend, dwell, ascend, transit per hole) and with fewer components the
 #: GMR of a partially updated model extrapolates component slopes into the gaps left by
-#: components the batch pulled in phase (measured: locality 3-8 mm with 15, below 2 mm with 20)
+#: components the batch pulled in phase (the locality with each: ``docs/decisions.md``)
 N_COMPONENTS = 20
 #: EM stops when the mean log-likelihood per sample changes by less than this (x and z are
 #: step-like and creep for hundreds of iterations at 1e-5 without visibly changing the GMR)
@@ -81,13 +81,11 @@ FIT_TOL = 1e-4
 #: coupling's pull ~1e-3 W. 0.5 mW separates them.
 POWER_DEADBAND = 5e-4
 #: Power (W) at or below which an *outflow* (F V < 0) counts as no change. Lower than the inflow
-#: deadband because the two failure modes differ (measured in this scenario): a hand holding the
-#: slave against the agent's drag is pushed back slowly, about -0.1 mW, which must not read as
-#: yielding (at 0.1 mW the dominance collapses in the middle of a correction); a relaxed hand
+#: deadband because the two failure modes differ: a hand holding the slave against the agent's
+#: drag is pushed back slowly, about -0.1 mW, which must not read as yielding; a relaxed hand
 #: yielding to the agent's pull at the operator's full authority absorbs only up to ~0.6 mW
-#: (pull ``K_c (1 - gamma) v_fb_max`` ~ 0.1 N), which at 0.5 mW was mostly lost, so the authority
-#: stayed with the operator for seconds after a correction whenever the agent moved slowly
-#: (e.g. holes 1 and 4 blocked: seconds into the next cycle). 0.3 mW lies between the two.
+#: (pull ``K_c (1 - gamma) v_fb_max`` ~ 0.1 N), which must read as yielding. 0.3 mW lies between
+#: the two (what 0.1 and 0.5 mW did in this scenario: ``docs/decisions.md``).
 #: Negative tremor power on a still handle only pushes a counter that is already at -n_max.
 OUTFLOW_DEADBAND = 3e-4
 #: counter clamp (see liveteach.authority): gamma in [0.138, 0.862]
@@ -95,11 +93,11 @@ N_MAX = 1.5
 #: runs of recorded ticks closer than this (s) belong to one intervention (one modified region)
 MERGE_GAP_S = 0.5
 #: Learn the partial buffer when the dominance falls back to the threshold (see
-#: :class:`liveteach.learner.OnlineLearner`; an extension of the seed's fixed batches). Measured:
-#: with fixed batches the tail of a correction waits for the next correction's batch (which then
-#: mixes two holes), and the last correction's tail is never learned; with two blocked holes the
-#: agent then still heads into a blocked hole in the last cycle (e.g. holes 2 and 3 blocked), and
-#: across seeds 0-4 about a third of the two-hole runs fail without it.
+#: :class:`liveteach.learner.OnlineLearner`; an extension of the seed's fixed batches): with
+#: fixed batches the tail of a correction waits for the next correction's batch (which then
+#: mixes two holes), and the last correction's tail is never learned, so with two blocked holes
+#: the agent can still head into a blocked hole in the last cycle (how often:
+#: ``docs/decisions.md``).
 FLUSH_ON_RELEASE = True
 #: after a safe stop the command is zero; the run goes on this many ticks so the slave comes to
 #: rest (its velocity loop lags the command by ~10 ms) before it ends
@@ -378,7 +376,7 @@ def supervise(models, period: float, *, cycles: int, blocked=(), cap_time: float
                 recorder.event("stop", t, reason=reason)
         # the coupling's damping runs in the master's own haptic loop, on its local velocity: fed
         # with the link's delayed velocity it is a delayed damper, which shakes the handle
-        # (measured: 20 ms at K_c = 30 N s/m oscillates at ~3 Hz, the hand's power always < 0)
+        # (an example: docs/decisions.md)
         f_m = limit_force(np.minimum(np.maximum(
             coup(gamma, v_a, truth.master_vel, hold_fc(st.contact_force)), -fmax), fmax))
         dev.command(v_cmd, f_m)
