@@ -6,7 +6,8 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from liveteach.authority import DynamicAuthority, blend, dominance, energy_increment, update_counter
+from liveteach.authority import (STEP, DynamicAuthority, blend, counter_step, dominance,
+                                 energy_increment)
 
 
 def test_dominance_closed_form_and_bounds():
@@ -71,11 +72,36 @@ def test_vectorised_laws_match_class():
     F, V = rng.normal(size=(500, 3)), rng.normal(size=(500, 3))
     a = DynamicAuthority(enabled=(True, True, True), n0=0.0, n_max=1.5)
     n = np.zeros(3)
+    ref = np.zeros(3)
     for f, v in zip(F, V):
         a.update(f, v)
-        n = update_counter(n, energy_increment(f, v, 0.001), n_max=1.5)
+        dE = energy_increment(f, v, 0.001)
+        n = np.array([counter_step(float(ni), float(di), n_max=1.5) for ni, di in zip(n, dE)])
+        ref = np.clip(ref + STEP * np.sign(dE), -1.5, 1.5)  # the seed's law, written out
     np.testing.assert_allclose(a.n, n, atol=1e-12)
     np.testing.assert_allclose(a.gamma, dominance(n))
+    np.testing.assert_array_equal(a.n, n)  # the class runs the same law, bit for bit
+    np.testing.assert_allclose(n, ref, atol=1e-12)
+
+
+def test_counter_step_by_hand_with_both_deadbands():
+    # inflow above the inflow deadband steps up, within it holds; the same for outflow
+    assert counter_step(0.0, 2e-6, 0.01, 2.0, 1e-6, 3e-6) == 0.01
+    assert counter_step(0.0, 1e-6, 0.01, 2.0, 1e-6, 3e-6) == 0.0
+    assert counter_step(0.0, -2e-6, 0.01, 2.0, 1e-6, 3e-6) == 0.0
+    assert counter_step(0.0, -4e-6, 0.01, 2.0, 1e-6, 3e-6) == -0.01
+    # the clamp, and a NaN increment (no information) leaves the counter alone
+    assert counter_step(1.995, 1.0, 0.01, 2.0) == 2.0
+    assert counter_step(-1.995, -1.0, 0.01, 2.0) == -2.0
+    assert counter_step(0.3, float("nan"), 0.01, 2.0) == 0.3
+    # the class's deadbands are powers (W): counter_step gets them as energies (J) per tick
+    a = DynamicAuthority(enabled=[True], n0=0.0, dt=1e-3, power_deadband=1e-3,
+                         outflow_deadband=3e-3)
+    for f, v in [(0.1, 0.02), (0.1, 0.005), (0.1, -0.02), (0.1, -0.04)]:
+        expect = counter_step(a.n[0], f * v * 1e-3, STEP, 2.0, 1e-6, 3e-6)
+        a.update([f], [v])
+        assert a.n[0] == expect
+    assert a.n[0] == pytest.approx(0.0, abs=1e-15)  # +, hold, hold, -
 
 
 def test_blend_per_axis():
@@ -84,6 +110,12 @@ def test_blend_per_axis():
     v_ag = np.array([3.0, -1.0, 1.0])
     np.testing.assert_allclose(blend(g, v_op, v_ag), [3.0, 0.7 * 2 - 0.3 * 1, -0.9 + 0.1])
     np.testing.assert_allclose(blend(g, v_op, v_ag), np.diag(g) @ v_op + (np.eye(3) - np.diag(g)) @ v_ag)
+    # per axis with floats, as the safety layer calls it on every tick: the same numbers
+    assert [blend(float(a), float(b), float(c)) for a, b, c in zip(g, v_op, v_ag)] == \
+        blend(g, v_op, v_ag).tolist()
+    a = DynamicAuthority(enabled=(True, True, True), n0=[-50.0, np.arctanh(0.5), 50.0])
+    np.testing.assert_allclose(a.blend([1.0, 2.0, -1.0], [3.0, -1.0, 1.0]),
+                               blend(a.gamma, v_op, v_ag))
 
 
 @settings(max_examples=50, deadline=None)

@@ -42,14 +42,15 @@ def test_models_do_not_import_worlds(module):
 @pytest.mark.parametrize("module", CONTROL_LAWS)
 def test_control_laws_take_arrays(module):
     allowed = ("numpy", "math", "__future__", "dataclasses", "typing", "liveteach.transition",
-               "liveteach.transition.damped_pinv")
+               "liveteach.transition.damped_pinv", "liveteach.authority")  # (laws of one layer)
     bad = [n for n in _imports(module) if not n.startswith(allowed)]
     assert not bad, f"{module} imports {bad}"
 
 
 #: modules held to a closer list than their layer's (names and what they import under them)
-EXACT_IMPORTS = {"guard": ("__future__", "typing", "numpy", "liveteach.partial"),
-                 "safety": ("__future__", "math", "numpy"),
+EXACT_IMPORTS = {"guard": ("__future__", "typing", "numpy", "liveteach.partial",
+                           "liveteach.phase"),
+                 "safety": ("__future__", "math", "numpy", "liveteach.authority"),
                  # run as a script by its own child process: the standard library only
                  "file_writer": ("__future__", "itertools", "os", "select", "signal", "struct",
                                  "subprocess", "sys", "threading", "collections", "pathlib",

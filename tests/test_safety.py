@@ -6,6 +6,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
+from liveteach.authority import blend
 from liveteach.safety import (OMNI_MAX_FORCE, PREMIUM_MAX_VELOCITY, HoldLast, MasterWatchdog,
                               SafeCommand, limit_force, limit_norm, limit_velocity,
                               workspace_clamp)
@@ -13,6 +14,16 @@ from liveteach.safety import (OMNI_MAX_FORCE, PREMIUM_MAX_VELOCITY, HoldLast, Ma
 DT = 1e-3
 LO, HI = np.array([-0.1, -0.035, -0.19]), np.array([0.1, 0.235, 0.19])
 vec3 = st.lists(st.floats(-10, 10, allow_nan=False), min_size=3, max_size=3).map(np.array)
+
+
+def test_command_is_the_authority_blend_per_axis():
+    """Fresh data, slow velocities, away from the walls: the command is exactly the seed's blend
+    ``V_sd = W V_op + (I - W) V_agent`` of :func:`liveteach.authority.blend` (the one law)."""
+    safe = SafeCommand(LO, HI, dt=DT)
+    g, vm, va = [0.2, 0.7, 0.0], [0.004, -0.003, 0.002], [0.001, 0.002, -0.003]
+    v = safe(g, vm, va, np.zeros(3), 0.0, True)
+    assert v.tolist() == [blend(a, b, c) for a, b, c in zip(g, vm, va)]
+    assert v.tolist() == blend(np.array(g), np.array(vm), np.array(va)).tolist()
 
 
 # ---------------------------------------------------------------- limits

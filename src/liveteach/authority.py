@@ -44,13 +44,14 @@ def dominance(n):
     Parameters
     ----------
     n : float or array
-        Energy counters (dimensionless).
+        Energy counters (dimensionless). A float (the tick's case) is computed with
+        ``math.tanh``, without numpy's per-call overhead.
 
     Returns
     -------
     float or array of the same shape, in (0.1, 0.9).
     """
-    return GAMMA_MID + GAMMA_SPAN * np.tanh(n)
+    return GAMMA_MID + GAMMA_SPAN * (math.tanh(n) if isinstance(n, (float, int)) else np.tanh(n))
 
 
 def energy_increment(force, velocity, dt: float):
@@ -58,61 +59,70 @@ def energy_increment(force, velocity, dt: float):
 
     Parameters
     ----------
-    force : array, shape (n_axes,)
+    force : float or array, shape (n_axes,)
         Hand force on the master, N.
-    velocity : array, shape (n_axes,)
+    velocity : float or array, shape (n_axes,)
         Master velocity, m/s.
     dt : float
         Control period, s.
 
     Returns
     -------
-    array, shape (n_axes,), J.
+    float or array, shape (n_axes,), J.
     """
-    return np.asarray(force, dtype=float) * np.asarray(velocity, dtype=float) * dt
+    return force * velocity * dt
 
 
-def update_counter(n, d_energy, step: float = STEP, n_max: float = np.inf, deadband: float = 0.0):
-    """One step of the seed's counter law, with the clamp.
+def counter_step(n: float, d_energy: float, step: float = STEP, n_max: float = math.inf,
+                 db_in: float = 0.0, db_out: float = 0.0) -> float:
+    """One step of the seed's counter law on one axis, with the clamp and the deadbands.
+
+    ``n + step`` if ``dE > db_in``, ``n - step`` if ``dE < -db_out``, else ``n`` (a NaN
+    increment too: no information), clamped to ``[-n_max, n_max]``. The one home of the law:
+    :meth:`DynamicAuthority.update` calls it on every tick.
 
     Parameters
     ----------
-    n : array, shape (n_axes,)
-        Current counters.
-    d_energy : array, shape (n_axes,)
-        Energy increments, J.
+    n : float
+        Current counter.
+    d_energy : float
+        Energy increment ``dE``, J.
     step : float
         Counter step (0.01 in the seed).
     n_max : float
-        Clamp, ``n`` stays in ``[-n_max, n_max]``.
-    deadband : float
-        Increments with ``|dE| <= deadband`` (J) count as zero.
+        Clamp.
+    db_in, db_out : float
+        Inflow and outflow deadbands, J (>= 0; 0 is exactly the seed).
 
     Returns
     -------
-    array, shape (n_axes,), the new counters.
+    float, the new counter.
     """
-    d = np.asarray(d_energy, dtype=float)
-    sign = np.where(d > deadband, 1.0, np.where(d < -deadband, -1.0, 0.0))
-    return np.clip(np.asarray(n, dtype=float) + step * sign, -n_max, n_max)
+    if d_energy > db_in:  # NaN compares False: no change
+        return min(n + step, n_max)
+    if d_energy < -db_out:
+        return max(n - step, -n_max)
+    return n
 
 
 def blend(gamma, v_op, v_agent):
     """Slave velocity command ``V_sd = W V_op + (I - W) V_agent``, ``W = diag(gamma)``.
 
+    Per axis ``gamma v_op + (1 - gamma) v_agent``. The one home of the law: the safety layer
+    (:class:`liveteach.safety.SafeCommand`) calls it per axis with floats on every tick.
+
     Parameters
     ----------
-    gamma : array, shape (n_axes,)
+    gamma : float or array, shape (n_axes,)
         Operator dominance per axis (0 on axes without DAD).
-    v_op, v_agent : array, shape (n_axes,)
+    v_op, v_agent : float or array, shape (n_axes,)
         Operator (master) and agent velocities, m/s.
 
     Returns
     -------
-    array, shape (n_axes,), m/s.
+    float or array, shape (n_axes,), m/s.
     """
-    g = np.asarray(gamma, dtype=float)
-    return g * np.asarray(v_op, dtype=float) + (1.0 - g) * np.asarray(v_agent, dtype=float)
+    return gamma * v_op + (1.0 - gamma) * v_agent
 
 
 class DynamicAuthority:
@@ -192,18 +202,13 @@ class DynamicAuthority:
         A non-finite force or velocity on an axis counts as "no information": its counter is left
         unchanged for that tick.
         """
-        # scalar loop over the DAD axes: this runs every 1 ms tick (same law as update_counter)
+        # scalar loop over the DAD axes: this runs every 1 ms tick
         db_in = self.power_deadband * self.dt
         db_out = self.outflow_deadband * self.dt
         for i in self._axes:
-            dE = float(hand_force[i]) * float(master_velocity[i]) * self.dt
-            n = self.n[i]
-            if dE > db_in:  # NaN compares False: no change
-                n = min(n + self.step, self.n_max)
-            elif dE < -db_out:
-                n = max(n - self.step, -self.n_max)
-            self.n[i] = n
-            self.gamma[i] = GAMMA_MID + GAMMA_SPAN * math.tanh(n)
+            dE = energy_increment(float(hand_force[i]), float(master_velocity[i]), self.dt)
+            n = self.n[i] = counter_step(self.n[i], dE, self.step, self.n_max, db_in, db_out)
+            self.gamma[i] = dominance(n)
         return self.gamma.copy()
 
     @property
@@ -212,5 +217,5 @@ class DynamicAuthority:
         return np.diag(self.gamma)
 
     def blend(self, v_op, v_agent) -> np.ndarray:
-        """``V_sd`` with the current dominance; see :func:`blend`."""
-        return blend(self.gamma, v_op, v_agent)
+        """``V_sd`` with the current dominance, shape (n_axes,); see :func:`blend`."""
+        return blend(self.gamma, np.asarray(v_op, dtype=float), np.asarray(v_agent, dtype=float))

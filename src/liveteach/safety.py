@@ -59,6 +59,8 @@ import math
 
 import numpy as np
 
+from .authority import blend
+
 OMNI_MAX_FORCE = 3.3  #: N, PHANToM Omni peak force
 PREMIUM_MAX_VELOCITY = 0.5  #: m/s, commanded slave speed limit (see the module docstring)
 DEFAULT_TIMEOUT = 0.05  #: s, age of master data beyond which it is stale
@@ -352,7 +354,8 @@ class SafeCommand:
                 self.gamma = np.zeros(n)
                 return np.zeros(n)
         # plain floats: this runs every 1 ms tick on 3-vectors, where numpy calls cost more
-        # than the arithmetic (same laws as limit_norm and workspace_clamp)
+        # than the arithmetic (same laws as limit_norm and workspace_clamp; the blend is
+        # authority.blend, per axis)
         vm = self._vm
         if valid:
             target = _limit_list([float(v) for v in v_master], self.v_max)
@@ -365,7 +368,7 @@ class SafeCommand:
             gi = float(gi)
             gl.append((gi if gi < c else c) if math.isfinite(gi) else 0.0)
         self.gamma = np.array(gl)
-        v = _limit_list([g * m + (1.0 - g) * a * sa for g, m, a in zip(gl, vm, va)], self.v_max)
+        v = _limit_list([blend(g, m, a * sa) for g, m, a in zip(gl, vm, va)], self.v_max)
         lo, hi, margin = self._lo, self._hi, self.margin
         for i, x in enumerate(x_slave):
             vi = v[i]
