@@ -3,7 +3,13 @@ import numpy as np
 import pytest
 
 from liveteach.datasets import (COLUMNS, DEFAULT_GOAL, DEFAULT_START, kinesthetic_demos,
-                                min_jerk_profile, minimum_jerk)
+                                minimum_jerk)
+from liveteach.phase import min_jerk
+
+
+def min_jerk_profile(tau):
+    """The position of the one minimum-jerk law, :func:`liveteach.phase.min_jerk`."""
+    return min_jerk(tau)[0]
 
 
 def test_min_jerk_profile_closed_form():

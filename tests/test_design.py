@@ -2,9 +2,11 @@
 on the shortest arc holding the phases and sorted along it, by slices for a recorded batch
 (sorted, or sorted but for wraps at 2 pi), against a plain wrap and stable sort."""
 import numpy as np
+import pytest
 from hypothesis import given, settings, strategies as st
 
-from liveteach.quadratic import Design
+from liveteach.phase import shortest_arc, wrap_centered
+from liveteach.quadratic import Design, _arc_frame
 
 TWO_PI = 2 * np.pi
 
@@ -47,3 +49,24 @@ def test_unsorted_batch_falls_back_to_a_sort():
     z, order = _reference(X, d.centre[0])
     np.testing.assert_array_equal(d.Z[:, 0], z[order])
     assert abs(d.centre[0] - 0.5 * (s.min() + s.max())) < 1e-12
+
+
+@settings(max_examples=150, deadline=None)
+@given(start=st.floats(0.0, TWO_PI), width=st.floats(0.0, TWO_PI * 0.999),
+       n=st.integers(1, 300), roll=st.integers(0, 299), seed=st.integers(0, 5),
+       shuffle=st.booleans())
+def test_arc_frame_is_the_reference_shortest_arc(start, width, n, roll, seed, shuffle):
+    """The design's fast frame (on slices, for recorded batches) centres the data on the middle
+    of :func:`liveteach.phase.shortest_arc`, the reference, for recorded and shuffled phases."""
+    rng = np.random.default_rng(seed)
+    s = np.roll(np.sort(rng.uniform(start, start + width, n)) % TWO_PI, roll % n)
+    if shuffle:
+        s = rng.permutation(s)
+    a, b = shortest_arc(s)
+    c, order, _ = _arc_frame(s.copy(), TWO_PI)
+    assert 0.0 <= c < TWO_PI
+    assert abs(wrap_centered(c - 0.5 * (a + b))) <= 1e-12
+    if order is not None:  # framed: the values about c span the reference arc's length
+        v = s.copy()
+        _arc_frame(v, TWO_PI)
+        assert float(v.max() - v.min()) == pytest.approx(b - a, abs=1e-12)

@@ -7,7 +7,7 @@ import pytest
 from liveteach.cli import main
 from liveteach.hmm import HMM
 from liveteach.scenarios.goal_refinement import (GUIDANCE_FLOOR_MM, START_Q, ControlGains, Hand,
-                                                 Reference, execute, minimum_jerk,
+                                                 Reference, execute, min_jerk_between,
                                                  run_goal_refinement)
 from liveteach.sim.arm import LWR4Arm
 
@@ -76,7 +76,7 @@ def test_person_guidance_moves_the_end_effector_and_returns_control():
     arm = LWR4Arm(q0=START_Q)
     x0 = arm.ee_position()
     t = np.arange(0, 1.0, 0.01)
-    ref = Reference(t, minimum_jerk(x0, x0, t, 0, 1.0))           # hold still
+    ref = Reference(t, min_jerk_between(x0, x0, t, 0, 1.0))       # hold still
     target = x0 + np.array([0.0, 0.05, 0.0])
     hand = Hand("link7", lambda tt, xs: target if tt < 1.2 else None, seed=0)
     rec = execute(arm, 2.0, ee_ref=ref, hand=hand)

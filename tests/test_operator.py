@@ -4,8 +4,9 @@ import pytest
 
 from liveteach.gmm import GMM
 from liveteach.scenarios import peg_in_hole as P
+from liveteach.phase import min_jerk
 from liveteach.sim.operator import (OperatorParams, PlanTrajectory, SimulatedOperator, TaskPlan,
-                                    demonstrate, min_jerk)
+                                    demonstrate)
 from liveteach.sim.rig import HOLE_CENTERS, SimulatedRig
 
 

@@ -3,7 +3,7 @@ import pytest
 from hypothesis import given, strategies as st
 
 import liveteach as lt
-from liveteach.phase import wrap, wrap_centered
+from liveteach.phase import min_jerk, shortest_arc, wrap, wrap_centered
 
 
 def test_rhythmic_phase_values():
@@ -38,3 +38,41 @@ def test_wrap_ranges(x):
     assert -np.pi <= c < np.pi
     # same point on the circle
     assert abs(np.cos(w) - np.cos(x)) < 1e-9 and abs(np.sin(c) - np.sin(x)) < 1e-9
+
+
+@given(st.lists(st.floats(-30, 30), min_size=1, max_size=50),
+       st.sampled_from([1.0, 2 * np.pi, 7.5]))
+def test_shortest_arc_is_the_brute_force_smallest_arc(ph, period):
+    a, b = shortest_arc(ph, period)
+    assert 0 <= a < period and a <= b < a + period
+    w = np.mod(ph, period)
+    # brute force: the arcs that start at a sample and hold every sample
+    brute = min(np.max(np.mod(w - s, period)) for s in w)
+    assert b - a == pytest.approx(brute, abs=1e-9)
+    d = wrap(np.asarray(ph) - a, period)
+    d = np.where(d > period - 1e-9, d - period, d)  # (a sample at the start, rounded below it)
+    assert np.all(d <= b - a + 1e-9)
+
+
+def test_shortest_arc_cases():
+    assert shortest_arc([0.2, 0.6, 0.4], 1.0) == pytest.approx((0.2, 0.6))
+    assert shortest_arc([0.2, 0.9, 0.5], 1.0) == pytest.approx((0.9, 1.5))  # 0.6 over 0, not 0.7
+    assert shortest_arc([0.95, 0.05], 1.0) == pytest.approx((0.95, 1.05))  # across 0
+    assert shortest_arc([3.0], 10.0) == (3.0, 3.0)
+    with pytest.raises(ValueError, match="empty"):
+        shortest_arc([])
+
+
+def test_min_jerk_closed_form_scalar_and_array_alike():
+    tau = np.linspace(-0.2, 1.2, 1401)
+    s, ds = min_jerk(tau)
+    u = np.clip(tau, 0, 1)
+    np.testing.assert_allclose(s, 10 * u ** 3 - 15 * u ** 4 + 6 * u ** 5, atol=1e-15)
+    np.testing.assert_allclose(ds, 30 * u ** 2 * (1 - u) ** 2, atol=1e-14)
+    # the derivative is the derivative of s (central differences inside (0, 1))
+    inner = (tau > 0.01) & (tau < 0.99)
+    np.testing.assert_allclose(np.gradient(s, tau)[inner], ds[inner], atol=2e-4)
+    assert min_jerk(0.5) == (0.5, 1.875) and min_jerk(-1.0) == (0.0, 0.0)
+    # one law: a float (the simulated person's every tick) and an array give the same bits
+    scalars = [min_jerk(float(x)) for x in tau]
+    assert [a for a, _ in scalars] == s.tolist() and [b for _, b in scalars] == ds.tolist()

@@ -23,26 +23,13 @@ from __future__ import annotations
 
 import numpy as np
 
+from .phase import min_jerk
+
 COLUMNS = ["t", "x", "y", "z"]
 
 #: Default start and goal (metres, in front of a 7-DOF arm's base), 0.36 m apart.
 DEFAULT_START = (0.45, -0.20, 0.40)
 DEFAULT_GOAL = (0.55, 0.12, 0.25)
-
-
-def min_jerk_profile(tau) -> np.ndarray:
-    """Normalised minimum-jerk position ``s(tau) = 10 tau^3 - 15 tau^4 + 6 tau^5``.
-
-    Parameters
-    ----------
-    tau : array, normalised time, clipped to [0, 1]
-
-    Returns
-    -------
-    array, same shape, from 0 to 1 with zero velocity and acceleration at both ends
-    """
-    tau = np.clip(np.asarray(tau, dtype=float), 0.0, 1.0)
-    return tau ** 3 * (10.0 + tau * (-15.0 + 6.0 * tau))
 
 
 def minimum_jerk(start, goal, duration: float, rate: float = 100.0) -> np.ndarray:
@@ -63,7 +50,7 @@ def minimum_jerk(start, goal, duration: float, rate: float = 100.0) -> np.ndarra
         raise ValueError(f"start has {start.size} coordinates, goal has {goal.size}")
     duration, rate = _positive(duration, "duration"), _positive(rate, "rate")
     t = np.arange(int(round(duration * rate)) + 1) / rate
-    s = min_jerk_profile(t / duration)
+    s = min_jerk(t / duration)[0]
     return np.column_stack([t, start + (goal - start) * s[:, None]])
 
 
@@ -123,7 +110,7 @@ def kinesthetic_demos(n_demos: int = 5, start=DEFAULT_START, goal=DEFAULT_GOAL,
         n = max(int(round(T_d * rate)) + 1, 2)
         t = np.arange(n) / rate
         tau = np.clip(t / T_d, 0.0, 1.0)
-        s = min_jerk_profile(tau + k * tau * (1.0 - tau))
+        s = min_jerk(tau + k * tau * (1.0 - tau))[0]
         bump = 16.0 * tau ** 2 * (1.0 - tau) ** 2
         pos = start + (goal_d - start) * s[:, None] + bump[:, None] * detour
         pos = pos + noise * rng.standard_normal(pos.shape)

@@ -30,6 +30,7 @@ from typing import Callable, NamedTuple
 import numpy as np
 
 from .partial import partial_update
+from .phase import shortest_arc
 
 MIN_PHASE_RANGE = 0.05  #: rad, smallest phase arc a batch must cover
 MAX_CONDITION = 1e12  #: largest condition number of a covariance in an accepted model
@@ -46,6 +47,8 @@ class Guarded(NamedTuple):
 def phase_extent(phases: np.ndarray, period: float | None) -> float:
     """Length of the smallest interval (arc, on a periodic phase) that holds every phase.
 
+    On a periodic phase the arc is :func:`liveteach.phase.shortest_arc`'s.
+
     Parameters
     ----------
     phases : array, shape (N,), N >= 1, finite
@@ -59,9 +62,8 @@ def phase_extent(phases: np.ndarray, period: float | None) -> float:
     p = np.asarray(phases, dtype=float).ravel()
     if period is None:
         return float(p.max() - p.min())
-    p = np.sort(np.mod(p, period))
-    gaps = np.diff(np.concatenate([p, [p[0] + period]]))
-    return max(0.0, float(period - gaps.max()))
+    start, end = shortest_arc(p, period)
+    return end - start
 
 
 def model_problem(model, max_condition: float = MAX_CONDITION, check_dims=(0,)) -> str | None:

@@ -50,7 +50,7 @@ import numpy as np
 from .guard import guarded_update
 from .partial import partial_update
 
-from .phase import wrap
+from .phase import shortest_arc, wrap
 
 TWO_PI = 2.0 * np.pi
 
@@ -61,7 +61,8 @@ seed_update = functools.partial(partial_update, input_marginal="seed")
 
 
 def phase_arc(phases: np.ndarray) -> tuple[float, float]:
-    """Smallest arc of the circle [0, 2*pi) that holds every phase.
+    """Smallest arc of the circle [0, 2*pi) that holds every phase (the rhythmic phase's
+    :func:`liveteach.phase.shortest_arc`).
 
     Parameters
     ----------
@@ -72,16 +73,7 @@ def phase_arc(phases: np.ndarray) -> tuple[float, float]:
     (start, end) : floats with ``0 <= start < 2*pi`` and ``start <= end < start + 2*pi``; the arc
     runs counter-clockwise from ``start`` to ``end`` (``end`` may exceed ``2*pi`` when it wraps).
     """
-    p = np.sort(np.atleast_1d(wrap(np.asarray(phases, dtype=float))))
-    if p.size == 0:
-        raise ValueError("phases is empty")
-    gaps = np.diff(np.concatenate([p, [p[0] + TWO_PI]]))
-    j = int(np.argmax(gaps))  # the largest gap is outside the arc
-    start = p[(j + 1) % p.size]
-    end = p[j] if j + 1 < p.size else p[j]
-    if end < start:
-        end += TWO_PI
-    return float(start), float(end)
+    return shortest_arc(phases, TWO_PI)
 
 
 def contiguous_arcs(phases, times, gap: float = 0.0015) -> list[tuple[float, float]]:

@@ -2,7 +2,8 @@
 
 A rhythmic skill uses a phase that grows linearly over one cycle and wraps at 2*pi; a discrete
 (point-to-point) skill uses an exponentially decaying phase from 1 to 0, as in the teleoperation
-paper, section II.
+paper, section II. Also here, as the one home of each: the shortest arc that holds a set of
+phases (:func:`shortest_arc`) and the minimum-jerk time scaling (:func:`min_jerk`).
 """
 from __future__ import annotations
 
@@ -47,6 +48,67 @@ def wrap_centered(x, period: float = TWO_PI):
     """
     half = 0.5 * period
     return wrap(np.asarray(x) + half, period) - half
+
+
+def shortest_arc(phases, period: float = TWO_PI) -> tuple[float, float]:
+    """Smallest arc of the circle ``[0, period)`` that holds every phase.
+
+    The arc is the circle minus the largest gap between circularly consecutive (sorted, wrapped)
+    phases. This is the reference: the learner's batch arcs, the guard's phase extent and the
+    partial update's frame (``quadratic._arc_frame``, a fast path held equal to this by a test)
+    all measure the arc this way.
+
+    Parameters
+    ----------
+    phases : array, shape (N,), N >= 1
+        Phases, in the unit of ``period`` (radians for a rhythmic phase).
+    period : float
+        Length of the period, > 0.
+
+    Returns
+    -------
+    (start, end) : floats with ``0 <= start < period`` and ``start <= end < start + period``;
+    the arc runs counter-clockwise from ``start`` to ``end`` (``end`` may exceed ``period`` when
+    it wraps); ``end - start`` is its length. Of two equally large gaps the first after sorting
+    is left out.
+    """
+    p = np.sort(np.atleast_1d(wrap(np.asarray(phases, dtype=float), period)))
+    if p.size == 0:
+        raise ValueError("phases is empty")
+    gaps = np.diff(np.concatenate([p, [p[0] + period]]))
+    j = int(np.argmax(gaps))  # the largest gap is outside the arc
+    start, end = p[(j + 1) % p.size], p[j]
+    if end < start:
+        end += period
+    return float(start), float(end)
+
+
+def min_jerk(tau):
+    """Minimum-jerk time scaling (Flash & Hogan 1985) and its derivative, the one home of the law.
+
+    ``s(tau) = 10 tau^3 - 15 tau^4 + 6 tau^5`` and ``ds/dtau = 30 tau^2 (1 - tau)^2``, with
+    ``tau`` clipped to [0, 1]: ``s`` goes from 0 to 1 with zero velocity and acceleration at
+    both ends. A point-to-point motion from ``x_0`` to ``x_1`` over ``[t_0, t_1]`` is
+    ``x_0 + (x_1 - x_0) s((t - t_0) / (t_1 - t_0))``: the simulated person's plan
+    (:mod:`liveteach.sim.operator`), the simulated demonstrations (:mod:`liveteach.datasets`)
+    and the arm experiments' guided motions use it.
+
+    Parameters
+    ----------
+    tau : float or array
+        Normalised time ``(t - t_0) / (t_1 - t_0)``. A float (the simulated person's case, every
+        tick) is computed with plain floats, without numpy's per-call overhead.
+
+    Returns
+    -------
+    (s, ds) : floats, or arrays of the shape of ``tau``; ``ds`` is per unit of ``tau``.
+    """
+    if isinstance(tau, (float, int)):
+        tau = min(max(float(tau), 0.0), 1.0)
+    else:
+        tau = np.clip(np.asarray(tau, dtype=float), 0.0, 1.0)
+    t2 = tau * tau
+    return t2 * tau * (10.0 - 15.0 * tau + 6.0 * t2), 30.0 * t2 * (1.0 - tau) ** 2
 
 
 class RhythmicPhase:

@@ -41,6 +41,9 @@ def _arc_frame(v: np.ndarray, P: float):
     when it is a rotation, ``r_[arange(start, N), arange(start)]``. Otherwise ``v`` is left
     alone and the order is None.
 
+    A fast path: the reference arc is :func:`liveteach.phase.shortest_arc`, and
+    ``tests/test_design.py`` holds this centre equal to that arc's middle.
+
     Returns
     -------
     c : float, in [0, P)

@@ -46,9 +46,9 @@ from typing import Callable
 
 import numpy as np
 
-from liveteach.datasets import min_jerk_profile
 from liveteach.io import write_json
 from liveteach.observer import MomentumObserver, contact_wrench
+from liveteach.phase import min_jerk
 from liveteach.sim.arm import JOINT_LIMITS, N_DOF, VELOCITY_LIMITS, LWR4Arm
 from liveteach.transition import Task, TaskTransitionController
 
@@ -107,9 +107,10 @@ class Reference:
                 (1 - a) * self._v[i] + a * self._v[i + 1])
 
 
-def minimum_jerk(x0, x1, t, t0: float, t1: float) -> np.ndarray:
-    """Minimum-jerk interpolation from ``x0`` (at ``t0``) to ``x1`` (at ``t1``), shape (len(t), D)."""
-    s = min_jerk_profile((np.asarray(t, dtype=float) - t0) / (t1 - t0))[:, None]
+def min_jerk_between(x0, x1, t, t0: float, t1: float) -> np.ndarray:
+    """Minimum-jerk interpolation from ``x0`` (at ``t0``) to ``x1`` (at ``t1``), shape (len(t), D);
+    see :func:`liveteach.phase.min_jerk`."""
+    s = min_jerk((np.asarray(t, dtype=float) - t0) / (t1 - t0))[0][:, None]
     return np.asarray(x0) + (np.asarray(x1) - np.asarray(x0)) * s
 
 
@@ -407,7 +408,7 @@ def _guide_intent(new_goal, t_grab: float, t_arrive: float) -> Callable:
             return None
         if "x0" not in state:
             state["x0"] = np.array(x_seen)
-        return minimum_jerk(state["x0"], new_goal, [t], t_grab, t_arrive)[0]
+        return min_jerk_between(state["x0"], new_goal, [t], t_grab, t_arrive)[0]
     return intent
 
 

@@ -53,17 +53,11 @@ from dataclasses import dataclass, field, replace
 
 import numpy as np
 
+from ..phase import min_jerk  # the person's motions are minimum-jerk
 from .rig import HOLE_CENTERS, RigState, TIMESTEP, check_hole
 
 #: nominal durations (s) of one hole's slot: hover, descend, dwell, ascend, transit to the next
 NOMINAL_SEGMENTS = (0.9, 0.85, 0.9, 0.85, 1.2)
-
-
-def min_jerk(tau):
-    """Minimum-jerk profile ``10 tau^3 - 15 tau^4 + 6 tau^5`` and its derivative, tau clipped to [0, 1]."""
-    tau = min(max(tau, 0.0), 1.0)
-    t2 = tau * tau
-    return t2 * tau * (10.0 - 15.0 * tau + 6.0 * t2), 30.0 * t2 * (1.0 - tau) ** 2
 
 
 @dataclass(frozen=True)
