@@ -187,26 +187,6 @@ def log_gaussian(diff: np.ndarray, prec_chol: np.ndarray) -> np.ndarray:
     return (log_det_half - 0.5 * D * LOG_2PI)[:, None] - 0.5 * maha
 
 
-def log_gaussian_points(X: np.ndarray, means: np.ndarray, covariances: np.ndarray,
-                        periodic: Mapping[int, float] | None = None) -> np.ndarray:
-    """Log-density of every point under every Gaussian (convenience, validates PD).
-
-    Parameters
-    ----------
-    X : array, shape (N, D)
-    means : array, shape (K, D)
-    covariances : array, shape (K, D, D)
-    periodic : mapping dim -> period, optional
-
-    Returns
-    -------
-    log_pdf : array, shape (K, N)
-    """
-    periodic = periodic or {}
-    prec = precision_cholesky(cholesky_factors(covariances))
-    return log_gaussian(differences(np.asarray(X, float), np.asarray(means, float), periodic), prec)
-
-
 def normalize_log_weights(log_w: np.ndarray, axis: int = 0) -> tuple[np.ndarray, np.ndarray]:
     """Normalise log-weights along ``axis`` without underflow (log-sum-exp).
 

@@ -47,7 +47,6 @@ are identical on any machine.
 from __future__ import annotations
 
 import gc
-import math
 import queue
 import sys
 import threading
@@ -517,8 +516,3 @@ class UpdateWorker:
                     # of it, so its batch is kept.
                     self._slot = rec
             self._jobs.task_done()
-
-
-def ticks_for(seconds: float, dt: float) -> int:
-    """Number of ticks covering ``seconds`` at period ``dt``."""
-    return int(math.ceil(seconds / dt - 1e-9))

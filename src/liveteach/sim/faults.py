@@ -305,12 +305,6 @@ class FaultyDevices:
         self.truth: RigState | None = None
         self.counts = {"dropout": 0, "nan": 0}
 
-    @property
-    def letting_go(self) -> bool:
-        """The operator's hand is off the handle now."""
-        return self._letgo is not None and self._letgo.active(self._now(), self.rng,
-                                                              self.episodes, "letgo")
-
     def _now(self) -> float:
         # the time of this tick's read (apply_hand_force comes after it); a read if none yet
         return self._cache_t if self._cache_t is not None else float(self.inner.read().t)
