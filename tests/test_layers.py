@@ -10,7 +10,7 @@ import pytest
 SRC = Path(__file__).resolve().parents[1] / "src" / "liveteach"
 
 NUMERICS_AND_MODELS = ["phase", "gaussian", "quadratic", "gmm", "partial", "partial_estep", "hmm",
-                       "hmm_numerics", "datasets", "guard"]
+                       "hmm_numerics", "datasets", "guard", "convergence", "validation"]
 CONTROL_LAWS = ["authority", "coupling", "observer", "transition", "safety"]
 FORBIDDEN_FOR_MODELS = ("mujoco", "liveteach.sim", "liveteach.scenarios", "liveteach.cli",
                         "liveteach.commands", "liveteach.learner", "liveteach.runtime")
@@ -42,7 +42,7 @@ def test_models_do_not_import_worlds(module):
 @pytest.mark.parametrize("module", CONTROL_LAWS)
 def test_control_laws_take_arrays(module):
     allowed = ("numpy", "math", "__future__", "dataclasses", "typing", "liveteach.transition",
-               "liveteach.transition.damped_pinv")
+               "liveteach.transition.damped_pinv", "liveteach.validation")
     bad = [n for n in _imports(module) if not n.startswith(allowed)]
     assert not bad, f"{module} imports {bad}"
 
@@ -50,6 +50,9 @@ def test_control_laws_take_arrays(module):
 #: modules held to a closer list than their layer's (names and what they import under them)
 EXACT_IMPORTS = {"guard": ("__future__", "typing", "numpy", "liveteach.partial"),
                  "safety": ("__future__", "math", "numpy"),
+                 # numerics every layer may use: the standard library and numpy only
+                 "convergence": ("__future__", "math"),
+                 "validation": ("__future__", "math", "numbers", "numpy"),
                  # run as a script by its own child process: the standard library only
                  "file_writer": ("__future__", "itertools", "os", "select", "signal", "struct",
                                  "subprocess", "sys", "threading", "collections", "pathlib",
