@@ -518,3 +518,27 @@ def test_save_load_round_trip(tmp_path, fitted):
     (tmp_path / "junk.npz").write_bytes(b"not a zip")
     with pytest.raises(ModelFileError):
         HMM.load(tmp_path / "junk.npz")
+
+
+def test_fitted_attributes_have_a_trailing_underscore_and_old_names_read_only(tmp_path, fitted,
+                                                                              demos):
+    durations = [d[-1, 0] - d[0, 0] for d in demos]
+    assert fitted.time_span_ == pytest.approx((0.0, np.mean(durations)))
+    assert fitted.n_samples_ == pytest.approx(np.mean([len(d) for d in demos]))
+    # the names before scikit-learn's style stay, as read-only aliases
+    assert fitted.time_span == fitted.time_span_ and fitted.n_samples == fitted.n_samples_
+    with pytest.raises(AttributeError):
+        fitted.n_samples = 3.0
+    with pytest.raises(AttributeError):
+        fitted.time_span = (0.0, 1.0)
+    # the file keeps its keys (an interface): "time_span" and "n_samples"
+    from liveteach.io import load_arrays
+    fitted.save(tmp_path / "m.npz")
+    header, _ = load_arrays(tmp_path / "m.npz", "HMM", ("startprob",))
+    assert header["time_span"] == list(fitted.time_span_)
+    assert header["n_samples"] == fitted.n_samples_
+    assert "time_span_" not in header and "n_samples_" not in header
+    refined = fitted.refine(demos[0])  # every derived model has them too
+    assert refined.time_span_ is not None and refined.n_samples == refined.n_samples_
+    unfitted = HMM(3)
+    assert unfitted.time_span_ is None and unfitted.n_samples is None

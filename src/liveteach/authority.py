@@ -33,6 +33,8 @@ import math
 
 import numpy as np
 
+from .validation import check_real
+
 STEP = 0.01
 GAMMA_MID = 0.5
 GAMMA_SPAN = 0.4
@@ -149,19 +151,14 @@ class DynamicAuthority:
         self.enabled = np.array([bool(e) for e in enabled])
         if self.enabled.ndim != 1 or self.enabled.size == 0:
             raise ValueError(f"enabled must be a non-empty sequence of booleans, got {enabled!r}")
-        for name, v in (("dt", dt), ("step", step), ("n_max", n_max)):
-            if not (np.isfinite(v) and v > 0):
-                raise ValueError(f"{name} must be finite and > 0, got {v!r}")
-        if not (np.isfinite(power_deadband) and power_deadband >= 0):
-            raise ValueError(f"power_deadband must be finite and >= 0 (W), got {power_deadband!r}")
+        dt, step, n_max = (check_real(name, v, min=0, include=(False, True))
+                           for name, v in (("dt", dt), ("step", step), ("n_max", n_max)))
+        power_deadband = check_real("power_deadband", power_deadband, min=0, note="W")
         if outflow_deadband is None:
             outflow_deadband = power_deadband
-        if not (np.isfinite(outflow_deadband) and outflow_deadband >= 0):
-            raise ValueError(f"outflow_deadband must be finite and >= 0 (W), got "
-                             f"{outflow_deadband!r}")
-        self.outflow_deadband = float(outflow_deadband)
-        self.dt, self.step, self.n_max = float(dt), float(step), float(n_max)
-        self.power_deadband = float(power_deadband)
+        self.outflow_deadband = check_real("outflow_deadband", outflow_deadband, min=0, note="W")
+        self.dt, self.step, self.n_max = dt, step, n_max
+        self.power_deadband = power_deadband
         self._n0 = n0
         self.reset()
 

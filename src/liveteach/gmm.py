@@ -18,11 +18,13 @@ from typing import Any, Mapping, Sequence
 import numpy as np
 
 from . import io as _io
+from .convergence import ConvergenceMonitor
 from .gaussian import (LOG_2PI, NotPositiveDefiniteError, check_finite_2d, check_periodic,
                        cholesky_factors, differences, normalize_log_weights, precision_cholesky,
                        symmetrize, wrap_values)
 from .phase import RhythmicPhase
 from .quadratic import Design
+from .validation import check_choice, check_int, check_real
 
 _FLOOR = 10 * np.finfo(float).eps  # added to responsibility sums, as scikit-learn does
 
@@ -202,18 +204,12 @@ class GMM:
                  reg_covar: float = 1e-6, tol: float = 1e-5, max_iter: int = 500,
                  init: str = "phase", init_dim: int = 0, random_state=None,
                  data_info: "DataInfo | None" = None):
-        if isinstance(n_components, bool) or not isinstance(n_components, (int, np.integer)) \
-                or n_components < 1:
-            raise ValueError(f"n_components must be an integer >= 1, got {n_components!r}")
-        reg_covar = float(reg_covar)
-        if not np.isfinite(reg_covar) or reg_covar < 0:
-            raise ValueError(f"reg_covar must be finite and >= 0, got {reg_covar!r}")
-        if not float(tol) >= 0:
-            raise ValueError(f"tol must be >= 0, got {tol!r}")
-        if int(max_iter) < 1:
-            raise ValueError(f"max_iter must be >= 1, got {max_iter!r}")
-        if init not in ("phase", "kmeans++"):
-            raise ValueError(f"init must be 'phase' or 'kmeans++', got {init!r}")
+        n_components = check_int("n_components", n_components, min=1)
+        reg_covar = check_real("reg_covar", reg_covar, min=0)
+        tol = check_real("tol", tol, min=0, finite=False)
+        max_iter = check_int("max_iter", max_iter, min=1)
+        init = check_choice("init", init, ("phase", "kmeans++"))
+        init_dim = check_int("init_dim", init_dim, min=0)
         if data_info is not None and not isinstance(data_info, DataInfo):
             raise TypeError(f"data_info must be a DataInfo or None, got "
                             f"{type(data_info).__name__}")
@@ -490,17 +486,13 @@ class GMM:
         X = wrap_values(X, self.periodic)
         design = Design(X, self.periodic)
         self._set_params(*self._initial_params(X, design))
-        prev = -np.inf
-        self.converged_ = False
-        self.n_iter_ = 0
-        for it in range(1, self.max_iter + 1):
+        monitor = ConvergenceMonitor(self.tol, self.max_iter)
+        while monitor.running:
             resp, ll, m, masks = self._e_step(design)
-            if abs(ll - prev) < self.tol:
-                self.converged_ = True
+            if monitor.report(ll):
                 break
-            prev = ll
             self._set_params(*m_step(design, resp, m, masks, self.reg_covar), trusted=True)
-            self.n_iter_ = it
+        self.n_iter_, self.converged_ = monitor.iter, monitor.converged
         self.n_samples_ = N
         return self
 

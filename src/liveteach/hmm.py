@@ -34,11 +34,13 @@ import numpy as np
 from scipy.special import logsumexp
 
 from . import io as _io
+from .convergence import ConvergenceMonitor
 from .gaussian import LOG_2PI, NotPositiveDefiniteError, check_finite_2d, symmetrize
 from .gmm import GMM
 from .hmm_numerics import (emission_factors, emissions, forward_backward,
                            forward_backward_batch, forward_log_likelihood,
                            mixture_responsibilities)
+from .validation import check_choice, check_int, check_real
 
 TOPOLOGIES = ("left-right", "cyclic", "ergodic")
 _SUM_TOL = 1e-6  # tolerance on "rows sum to one"
@@ -125,10 +127,13 @@ class HMM:
     means : array, shape (S, M, D)
     covariances : array, shape (S, M, D, D)
         Read-only arrays; every update returns a new HMM.
-    time_span : tuple (t_start, t_end) or None
+    time_span_ : tuple (t_start, t_end) or None
         Mean start and end time of the demonstrations (seconds), weighted like the statistics.
-    n_samples : float or None
+    n_samples_ : float or None
         Mean number of frames of the demonstrations (weighted likewise).
+    time_span, n_samples
+        Read-only aliases of ``time_span_`` and ``n_samples_``, kept for existing scripts (the
+        model file keeps the keys ``time_span`` and ``n_samples``).
     n_iter_ : int
     converged_ : bool
     """
@@ -136,31 +141,18 @@ class HMM:
     def __init__(self, n_states: int, n_mix: int = 1, topology: str = "left-right",
                  reg_covar: float = 1e-6, tol: float = 1e-4, max_iter: int = 100,
                  random_state=None, time_dim: int | None = 0, normalize_time: bool = True):
-        for name, v in (("n_states", n_states), ("n_mix", n_mix)):
-            if isinstance(v, bool) or not isinstance(v, (int, np.integer)) or v < 1:
-                raise ValueError(f"{name} must be an integer >= 1, got {v!r}")
-        if topology not in TOPOLOGIES:
-            raise ValueError(f"topology must be one of {TOPOLOGIES}, got {topology!r}")
-        reg_covar = float(reg_covar)
-        if not np.isfinite(reg_covar) or reg_covar < 0:
-            raise ValueError(f"reg_covar must be finite and >= 0, got {reg_covar!r}")
-        if not float(tol) >= 0:
-            raise ValueError(f"tol must be >= 0, got {tol!r}")
-        if isinstance(max_iter, bool) or int(max_iter) < 1:
-            raise ValueError(f"max_iter must be an integer >= 1, got {max_iter!r}")
-        if time_dim is not None and (isinstance(time_dim, bool) or int(time_dim) < 0):
-            raise ValueError(f"time_dim must be a column index >= 0 or None, got {time_dim!r}")
-        self.n_states = int(n_states)
-        self.n_mix = int(n_mix)
-        self.topology = topology
-        self.reg_covar = reg_covar
-        self.tol = float(tol)
-        self.max_iter = int(max_iter)
+        self.n_states = check_int("n_states", n_states, min=1)
+        self.n_mix = check_int("n_mix", n_mix, min=1)
+        self.topology = check_choice("topology", topology, TOPOLOGIES)
+        self.reg_covar = check_real("reg_covar", reg_covar, min=0)
+        self.tol = check_real("tol", tol, min=0, finite=False)
+        self.max_iter = check_int("max_iter", max_iter, min=1)
         self.random_state = random_state
-        self.time_dim = None if time_dim is None else int(time_dim)
+        self.time_dim = check_int("time_dim", time_dim, min=0, allow_none=True,
+                                  note="a column index")
         self.normalize_time = bool(normalize_time)
-        self.time_span: tuple[float, float] | None = None
-        self.n_samples: float | None = None
+        self.time_span_: tuple[float, float] | None = None
+        self.n_samples_: float | None = None
         self.n_iter_ = 0
         self.converged_ = False
         self._params = None
@@ -206,12 +198,8 @@ class HMM:
         S, M = weights.shape
         model = cls(S, n_mix=M, topology=topology, reg_covar=reg_covar, **kwargs)
         model._set_params(startprob, transmat, weights, means, covariances)
-        model.time_span = None if time_span is None else _check_span(time_span)
-        if n_samples is not None:
-            n_samples = float(n_samples)
-            if not np.isfinite(n_samples) or n_samples < 1:
-                raise ValueError(f"n_samples must be a finite number >= 1, got {n_samples!r}")
-        model.n_samples = n_samples
+        model.time_span_ = None if time_span is None else _check_span(time_span)
+        model.n_samples_ = check_real("n_samples", n_samples, min=1, allow_none=True)
         return model
 
     def _settings(self) -> dict:
@@ -222,7 +210,7 @@ class HMM:
     def _new(self, params, time_span, n_samples) -> "HMM":
         m = HMM(self.n_states, **self._settings())
         m._set_params(*params)
-        m.time_span, m.n_samples = time_span, n_samples
+        m.time_span_, m.n_samples_ = time_span, n_samples
         return m
 
     def _set_params(self, startprob, transmat, weights, means, covariances) -> None:
@@ -323,6 +311,18 @@ class HMM:
     def n_dims(self) -> int:
         """Observation dimension D (time column included)."""
         return self.means.shape[2]
+
+    # Kept for existing scripts: the fitted attributes were named without the trailing
+    # underscore before they took scikit-learn's style. Read-only; files keep their keys.
+    @property
+    def time_span(self) -> tuple[float, float] | None:
+        """Alias of :attr:`time_span_` (read-only), kept for existing scripts."""
+        return self.time_span_
+
+    @property
+    def n_samples(self) -> float | None:
+        """Alias of :attr:`n_samples_` (read-only), kept for existing scripts."""
+        return self.n_samples_
 
     # ------------------------------------------------------------------ input checks
     def _check_sequences(self, sequences, n_dims: int | None, min_len: int,
@@ -574,26 +574,21 @@ class HMM:
 
         Returns
         -------
-        self, with ``n_iter_``, ``converged_``, ``time_span`` and ``n_samples`` set.
+        self, with ``n_iter_``, ``converged_``, ``time_span_`` and ``n_samples_`` set.
         """
         raw = self._check_sequences(sequences, None, self.n_states)
         seqs = [self._model_space(X) for X in raw]
         self._set_params(*self._k_bins(seqs))
         w = np.ones(len(seqs))
         n_frames = sum(len(X) for X in seqs)
-        prev = -np.inf
-        self.converged_ = False
-        self.n_iter_ = 0
-        for it in range(1, self.max_iter + 1):
+        monitor = ConvergenceMonitor(self.tol, self.max_iter)
+        while monitor.running:
             st, ll = self._statistics(seqs, w, align)
-            ll /= n_frames
-            if ll - prev < self.tol:
-                self.converged_ = True
+            if monitor.report(ll / n_frames):
                 break
-            prev = ll
             self._set_params(*self._m_step(st))
-            self.n_iter_ = it
-        self.time_span, self.n_samples = self._summary(raw, w)
+        self.n_iter_, self.converged_ = monitor.iter, monitor.converged
+        self.time_span_, self.n_samples_ = self._summary(raw, w)
         return self
 
     def _k_bins(self, seqs):
@@ -671,7 +666,7 @@ class HMM:
         array, shape (S,), summing to one
         """
         self._require_fitted()
-        n = int(round(self.n_samples)) if self.n_samples else n_steps
+        n = int(round(self.n_samples_)) if self.n_samples_ else n_steps
         if not n or n < 1:
             raise ValueError("the model has no n_samples; pass n_steps")
         w = self._occupancy(int(n)).mean(axis=0)
@@ -703,7 +698,7 @@ class HMM:
             raise ValueError("this HMM has no time dimension (time_dim=None): generate by n_steps")
         if n_steps is not None and rate is not None:
             raise ValueError("give n_steps or rate, not both")
-        span = self.time_span
+        span = self.time_span_
         if span is None:
             mu_t = self.means[:, :, self.time_dim]
             half = np.sqrt(3.0 * self.covariances[:, :, self.time_dim, self.time_dim])
@@ -716,13 +711,13 @@ class HMM:
             raise ValueError(f"duration must be a finite number > 0 (seconds), got {duration!r}")
         if n_steps is None:
             if rate is None:
-                if not self.n_samples:
+                if not self.n_samples_:
                     raise ValueError("the model has no sampling information; pass n_steps or "
                                      "rate")
-                if self.n_samples < 2:
+                if self.n_samples_ < 2:
                     raise ValueError("the model's demonstrations had a single frame; pass "
                                      "n_steps or rate")
-                rate = (self.n_samples - 1.0) / full
+                rate = (self.n_samples_ - 1.0) / full
             rate = float(rate)
             if not np.isfinite(rate) or rate <= 0:
                 raise ValueError(f"rate must be a finite number > 0 (Hz), got {rate!r}")
@@ -783,7 +778,7 @@ class HMM:
                 raise ValueError("duration and rate need a time dimension; this HMM has "
                                  "time_dim=None, pass n_steps")
             n = n_steps if n_steps is not None else (
-                int(round(self.n_samples)) if self.n_samples else None)
+                int(round(self.n_samples_)) if self.n_samples_ else None)
             if n is None or isinstance(n, bool) or int(n) < 1:
                 raise ValueError(f"n_steps must be an integer >= 1, got {n_steps!r}")
             p = self._occupancy(int(n))                                       # (n, S)
@@ -909,9 +904,9 @@ class HMM:
                               "topology": self.topology, "reg_covar": self.reg_covar,
                               "tol": self.tol, "max_iter": self.max_iter,
                               "time_dim": self.time_dim, "normalize_time": self.normalize_time,
-                              "time_span": None if self.time_span is None else list(
-                                  self.time_span),
-                              "n_samples": self.n_samples, "n_iter": self.n_iter_,
+                              "time_span": None if self.time_span_ is None else list(
+                                  self.time_span_),
+                              "n_samples": self.n_samples_, "n_iter": self.n_iter_,
                               "converged": self.converged_})
 
     @classmethod

@@ -51,6 +51,7 @@ from .guard import guarded_update
 from .partial import partial_update
 
 from .phase import wrap
+from .validation import check_int, check_real
 
 TWO_PI = 2.0 * np.pi
 
@@ -344,16 +345,14 @@ class OnlineLearner:
 
 def check_learning_params(batch_size, alpha, threshold, n_components: int = 1) -> None:
     """Validate the learner's meta-parameters; ``ValueError`` naming the bad one."""
-    if isinstance(batch_size, bool) or not isinstance(batch_size, (int, np.integer)):
-        raise ValueError(f"batch_size must be an integer, got {batch_size!r}")
+    n_components = check_int("n_components", n_components, min=1)
+    batch_size = check_int("batch_size", batch_size)
     if batch_size < n_components:
         raise ValueError(f"batch_size={batch_size} is below the number of model components "
                          f"({n_components}); a batch must hold at least one point per component")
-    if not (np.isfinite(alpha) and alpha >= 0):
-        raise ValueError(f"alpha must be finite and >= 0, got {alpha!r}")
-    if not (np.isfinite(threshold) and 0.1 < threshold < 0.9):
-        raise ValueError(f"threshold must lie in (0.1, 0.9), the range of the dominance, got "
-                         f"{threshold!r}")
+    check_real("alpha", alpha, min=0)
+    check_real("threshold", threshold, min=0.1, max=0.9, include=(False, False),
+               note="the range of the dominance")
 
 
 class GMRAgent:

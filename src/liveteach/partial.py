@@ -65,10 +65,12 @@ import numpy as np
 from scipy.special import ndtr
 
 from . import partial_estep
+from .convergence import ConvergenceMonitor
 from .gaussian import LOG_2PI, cached_constant, check_finite_2d, symmetrize, wrap_values
 from .gmm import GMM, _check_in_dims
 from .partial_estep import _modified_e_moments, _modified_e_step
 from .quadratic import Design
+from .validation import check_int, check_real
 
 COVARIANCE_BLENDS = ("seed", "shifted")
 _KERNEL_MAX_DIMS = 15  # as _kernels.c checks
@@ -79,10 +81,7 @@ _INPUT_MARGINAL_ALIASES = {"update": "seed"}
 
 
 def _check_alpha(alpha) -> float:
-    alpha = float(alpha)
-    if not math.isfinite(alpha) or alpha < 0:
-        raise ValueError(f"alpha must be a finite number >= 0, got {alpha!r}")
-    return alpha
+    return check_real("alpha", alpha, min=0)
 
 
 def _check_batch(model: GMM, X_batch, name: str = "X_batch") -> np.ndarray:
@@ -162,9 +161,7 @@ def partial_update(model: GMM, X_batch, alpha: float = 10.0, in_dims: Sequence[i
     alpha = _check_alpha(alpha)
     if covariance not in COVARIANCE_BLENDS:
         raise ValueError(f"covariance must be one of {COVARIANCE_BLENDS}, got {covariance!r}")
-    eps = model.reg_covar if reg_covar is None else float(reg_covar)
-    if not math.isfinite(eps) or eps < 0:
-        raise ValueError(f"reg_covar must be finite and >= 0, got {reg_covar!r}")
+    eps = model.reg_covar if reg_covar is None else check_real("reg_covar", reg_covar, min=0)
     if isinstance(input_marginal, str):
         input_marginal = _INPUT_MARGINAL_ALIASES.get(input_marginal, input_marginal)
     if input_marginal not in INPUT_MARGINALS:
@@ -509,7 +506,8 @@ def direct_update(model: GMM, X_batch, n_old: int | None = None, tol: float | No
     n_old = int(n_old if n_old is not None else model.n_samples_)
     if n_old <= 0:
         raise ValueError("direct_update needs n_old > 0: the number of samples the model summarises")
-    tol = model.tol if tol is None else float(tol)
+    tol = model.tol if tol is None else check_real("tol", tol, min=0, finite=False)
+    max_iter = check_int("max_iter", max_iter, min=0)
     E_old = n_old * model.priors
     mu_old, S_old = model.means, model.covariances
     D = model.n_dims
@@ -517,14 +515,11 @@ def direct_update(model: GMM, X_batch, n_old: int | None = None, tol: float | No
     m_old = design.local_means(mu_old)
     masks_old = design.shift_masks(m_old)
     cur = model
-    prev = -np.inf
-    it = 0
-    for it in range(1, max_iter + 1):
+    monitor = ConvergenceMonitor(tol, max_iter)
+    while monitor.running:
         resp, ll, _, _ = cur._e_step(design)
-        if abs(ll - prev) < tol:
-            it -= 1
+        if monitor.report(ll):
             break
-        prev = ll
         # Statistics relative to the old means (wrapped), so periodic data pool correctly.
         S0, S1, S2 = design.moments(resp, m_old, masks_old)
         E_new = E_old + S0
@@ -537,7 +532,7 @@ def direct_update(model: GMM, X_batch, n_old: int | None = None, tol: float | No
         priors = E_new / E_new.sum()
         cur = model._new(priors, mu_old + shift, cov, trusted=True)
     cur.n_samples_ = n_old + len(X)
-    cur.n_iter_ = it
+    cur.n_iter_ = monitor.iter
     return cur
 
 

@@ -64,6 +64,7 @@ from ..sim.operator import OperatorParams, SimulatedOperator, TaskPlan, demonstr
 from .criteria import LOCALITY_MAX_MARGIN_RAD
 from ..sim.rig import (HOLE_CENTERS, MASTER_MAX_FORCE, SLAVE_WORKSPACE, SLAVE_Y_RANGE, TIMESTEP,
                        SimulatedRig, check_hole)
+from ..validation import check_int
 
 AXES = "xyz"
 DAD_AXIS = 1  #: y, vertical: the insertion direction
@@ -688,14 +689,10 @@ def run_peg_in_hole(out_dir, *, blocked=(1,), cycles: int = 3, batch_size: int =
     :func:`measure_run`; :func:`liveteach.scenarios.criteria.judge` judges the summary.
     """
     blocked = parse_blocked(blocked)
-    if isinstance(cycles, bool) or not isinstance(cycles, (int, np.integer)) or cycles < 3:
-        raise ValueError(f"cycles must be an integer >= 3 (original, correction, learned), got "
-                         f"{cycles!r}")
+    check_int("cycles", cycles, min=3, note="original, correction, learned")
     check_learning_params(batch_size, alpha, threshold, n_components)
-    for name, v in (("workload_operators", workload_operators), ("workload_cycles",
-                                                                 workload_cycles)):
-        if isinstance(v, bool) or not isinstance(v, (int, np.integer)) or v < 1:
-            raise ValueError(f"{name} must be an integer >= 1, got {v!r}")
+    check_int("workload_operators", workload_operators, min=1)
+    check_int("workload_cycles", workload_cycles, min=1)
     fault_cfg = parse_faults(faults)  # a bad spec fails before anything is written
     plan = TaskPlan().scaled(time_scale)
     out = Path(out_dir)

@@ -51,6 +51,7 @@ from ..session import (ModelHistory, SessionError, SessionRecorder, read_config,
                        write_config)
 from ..sim.operator import TaskPlan
 from ..sim.rig import TIMESTEP
+from ..validation import check_int
 from .peg_in_hole import (AXES, DAD_AXIS, N_COMPONENTS, Progress, cap_time_after_last_insertion,
                           fit_models, measure_run, supervise)
 
@@ -138,9 +139,7 @@ def resume_session(session_dir, cycles: int | None = None, progress: bool = True
     ValueError
         ``cycles`` < 1.
     """
-    if cycles is not None and (isinstance(cycles, bool) or not isinstance(cycles, int)
-                               or cycles < 1):
-        raise ValueError(f"cycles must be an integer >= 1, got {cycles!r}")
+    cycles = check_int("cycles", cycles, min=1, allow_none=True)
     folder = Path(session_dir)
     cfg = read_config(folder)
     if cfg.get("scenario") != "peg-in-hole":
