@@ -133,9 +133,11 @@ def test_messages_keep_their_words():
     with pytest.raises(ValueError, match=r"^cycles must be an integer >= 3 \(original, "
                                          r"correction, learned\), got 2$"):
         _peg(cycles=2)
-    with pytest.raises(ValueError, match=r"^threshold must be a finite number in \(0\.1, 0\.9\) "
-                                         r"\(the range of the dominance\), got 0\.95$"):
+    with pytest.raises(ValueError, match=r"^threshold must lie in \(0\.1, 0\.9\), the range of "
+                                         r"the dominance, got 0\.95$"):
         check_learning_params(3000, 10.0, 0.95)
+    with pytest.raises(ValueError, match=r"^threshold must lie in .* got True$"):
+        check_learning_params(3000, 10.0, True)
     with pytest.raises(ValueError, match=r"^power_deadband must be a finite number >= 0 \(W\), "
                                          r"got -1$"):
         DynamicAuthority(power_deadband=-1)
@@ -191,7 +193,10 @@ REAL_PARAMS = {
 @pytest.mark.parametrize("value", [True, False, np.bool_(True), "1.0", float("nan"), [1.0]])
 def test_real_parameters_refuse_bools_strings_and_nan(small_model, what, value):
     call, _ = REAL_PARAMS[what]
-    with pytest.raises(InvalidParameterError, match=REAL_MESSAGE.format(name=_name(what))):
+    # threshold keeps its own words ("threshold must lie in (0.1, 0.9), ..."): tests match them
+    shape = (r"^threshold must lie in \(0\.1, 0\.9\)" if what.endswith("threshold")
+             else REAL_MESSAGE.format(name=_name(what)))
+    with pytest.raises(InvalidParameterError, match=shape):
         call(small_model, value)
 
 

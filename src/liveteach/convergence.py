@@ -35,9 +35,8 @@ class ConvergenceMonitor:
     statistics, and the regularised (``+ reg_covar I``) M-steps of ``GMM`` and ``HMM``, and the
     HMM's M-step with scatter about the old means, are not exact maximisers either; a decrease
     of more than ``tol`` is the parameters still moving, not convergence. (``HMM.fit`` stopped on
-    the signed change ``ll_t - ll_{t-1} < tol`` before; on every test and scenario of the
-    package its log-likelihood never decreased by ``tol`` or more, so the two rules stop at the
-    same iteration there: see ``tests/test_convergence.py``.)
+    the signed change ``ll_t - ll_{t-1} < tol`` before, hmmlearn's rule; the two rules differ
+    only after a decrease of ``tol`` or more: docs/decisions.md, "One stopping rule".)
 
     Parameters
     ----------

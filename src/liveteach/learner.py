@@ -51,7 +51,7 @@ from .guard import guarded_update
 from .partial import partial_update
 
 from .phase import wrap
-from .validation import check_int, check_real
+from .validation import InvalidParameterError, check_int, check_real
 
 TWO_PI = 2.0 * np.pi
 
@@ -351,8 +351,11 @@ def check_learning_params(batch_size, alpha, threshold, n_components: int = 1) -
         raise ValueError(f"batch_size={batch_size} is below the number of model components "
                          f"({n_components}); a batch must hold at least one point per component")
     check_real("alpha", alpha, min=0)
-    check_real("threshold", threshold, min=0.1, max=0.9, include=(False, False),
-               note="the range of the dominance")
+    try:
+        check_real("threshold", threshold, min=0.1, max=0.9, include=(False, False))
+    except InvalidParameterError:  # its words kept: scripts and tests match them
+        raise InvalidParameterError(f"threshold must lie in (0.1, 0.9), the range of the "
+                                    f"dominance, got {threshold!r}") from None
 
 
 class GMRAgent:
