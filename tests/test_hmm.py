@@ -3,7 +3,7 @@ import warnings
 
 import numpy as np
 import pytest
-from hypothesis import given, settings, strategies as st
+from hypothesis import example, given, settings, strategies as st
 
 from liveteach.datasets import DEFAULT_GOAL, DEFAULT_START, kinesthetic_demos
 from liveteach.hmm import HMM, topology_mask
@@ -489,6 +489,9 @@ def test_posteriors_sum_to_one_and_covariances_stay_pd(seed, S, M, topology, shi
 @settings(max_examples=15, deadline=None)
 @given(eta=st.floats(0.01, 1.0), seed=st.integers(0, 10_000),
        dz=st.floats(-0.1, 0.1))
+# a demonstration that ends 8.2 mm from its nominal goal (the person's noise): the refinement
+# goes where it was guided, not to the nominal goal (found by a random run)
+@example(eta=1.0, seed=596, dz=0.0)
 def test_refine_invariants(fitted, eta, seed, dz):
     goal = np.asarray(DEFAULT_GOAL) + np.array([0.0, 0.0, dz])
     demo = kinesthetic_demos(1, goal=goal, seed=seed)[0]
@@ -497,8 +500,10 @@ def test_refine_invariants(fitted, eta, seed, dz):
     np.testing.assert_allclose(new.transmat.sum(axis=1), 1.0, atol=1e-12)
     assert np.all(new.transmat[~topology_mask(10, "left-right")] == 0)
     old_end, new_end = fitted.generate()[-1, 1:], new.generate()[-1, 1:]
-    # The end point moves toward the demonstrated goal, never past the old distance (+3 mm).
-    assert np.linalg.norm(new_end - goal) <= np.linalg.norm(old_end - goal) + 0.003
+    # The end point moves toward where the demonstration ended (the person's noise puts that up
+    # to ~8 mm from the nominal goal), never past the old distance (+3 mm).
+    demo_end = demo[-1, 1:]
+    assert np.linalg.norm(new_end - demo_end) <= np.linalg.norm(old_end - demo_end) + 0.003
 
 
 # ---------------------------------------------------------------- files
