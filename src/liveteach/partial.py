@@ -358,9 +358,11 @@ def _local_blend(model: GMM, keep, S0, T1, T2, m, X, q: int, alpha: float, eps: 
     has_out = W > 0
     mass = np.where(has_out, p_out, 1.0)
     E1, E2 = e1 / mass, e2 / mass  # per unit outside mass
-    o = np.array([d for d in range(D) if d != q])
-    A = S[:, o, q] / S[:, q, q][:, None]  # (K', O) regression slopes
-    Cc = S[:, o[:, None], o[None, :]] - A[:, :, None] * A[:, None, :] * S[:, q, q][:, None, None]
+    # each component's regression on the input, as GMR has it: slopes (K', O), conditional
+    # covariances (K', O, O)
+    t = model._gmr_terms((q,))
+    o = np.array(t["out_dims"])
+    A, Cc = t["slope"][rows, :, 0], t["cond_cov"][rows]
     mo = np.zeros((len(rows), D))
     mo[:, q] = E1
     mo[:, o] = A * E1[:, None]
@@ -375,10 +377,13 @@ def _local_blend(model: GMM, keep, S0, T1, T2, m, X, q: int, alpha: float, eps: 
     wp, wo, wb = alpha / Wt, W / Wt, np.where(reached, S0, 0.0) / Wt
     dstar = wo[:, None] * mo + wb[:, None] * dz
     cov = wp[:, None, None] * S + wo[:, None, None] * Cout + wb[:, None, None] * C
-    for wg, mg in ((wo, mo), (wb, dz)) + (((wp, np.zeros_like(dz)),) if covariance == "shifted" else ()):
+    spread = [(wo, mo), (wb, dz)]  # each group's mean about the pooled one
+    if covariance == "shifted":
+        spread.append((wp, np.zeros_like(dz)))
+    for wg, mg in spread:
         e = mg - dstar
         cov += wg[:, None, None] * (e[:, :, None] * e[:, None, :])
-    cov = 0.5 * (cov + np.swapaxes(cov, 1, 2)) + eps * _eye(D)
+    cov = symmetrize(cov) + eps * _eye(D)
     means, covs = mu_all.copy(), S_all.copy()
     means[rows[reached]] = mu[reached] + dstar[reached]
     covs[rows[reached]] = cov[reached]
