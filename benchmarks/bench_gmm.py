@@ -110,14 +110,14 @@ def sklearn_em_step(model, batch):
 
 def partial_rows(repeats: int) -> list[dict]:
     import liveteach as lt
-    from liveteach import partial_estep
-    from liveteach.partial_estep import _pruned_e_moments
-    from liveteach.quadratic import Design
+    from liveteach.models import partial_estep
+    from liveteach.models.partial_estep import _pruned_e_moments
+    from liveteach.numerics.quadratic import Design
     rows = []
     gemm_rate, exp_rate = machine_rates()
     kernels = partial_estep._kernels
     path = (f"compiled kernels, {kernels.info()[1]}" if kernels is not None
-            else "numpy path (liveteach._kernels not built)")
+            else "numpy path (liveteach.models._kernels not built)")
     for D in (2, 4):
         X = demonstration(10.0, D=D)
         model = lt.GMM(15, periodic={0: TWO_PI}).fit(X)

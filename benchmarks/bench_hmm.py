@@ -15,7 +15,7 @@ import numpy as np
 
 def _problem(n_states=10, n_dims=3, n_frames=1000, n_seq=2, seed=0):
     """Random left-right parameters and sequences sampled from them."""
-    from liveteach.hmm import HMM
+    from liveteach.models.hmm import HMM
 
     rng = np.random.default_rng(seed)
     S, D = n_states, n_dims
@@ -93,7 +93,7 @@ def run(repeats: int = 20) -> list[dict]:
     # The recursion alone, on the same emission log-likelihoods: ours (numpy, scaled) against
     # hmmlearn's C++ log-domain forward, backward and xi sum (its default implementation).
     from hmmlearn import _hmmc
-    from liveteach.hmm_numerics import forward_backward_batch
+    from liveteach.numerics.forward_backward import forward_backward_batch
 
     log_b = [ref._compute_log_likelihood(s) for s in seqs]
     pi, A = params[0], params[1]

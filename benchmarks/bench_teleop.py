@@ -3,13 +3,13 @@
 The tick is what runs at 1 kHz, without the world's physics step: the phase, the agent (GMR
 reference of the three axes, tabulated at each model swap; and, as a variant, three direct scalar
 GMR queries), DAD, the velocity blend, the coupling force, and the learner's offer of the sample;
-a third row adds the safety layer that every scenario run has (:mod:`liveteach.safety`).
+a third row adds the safety layer that every scenario run has (:mod:`liveteach.control.safety`).
 The peer is the same tick written as users glue it today, with gmr's ``GMM.predict`` for the
 three axes. The scenario row runs ``run_peg_in_hole`` with its defaults (workload included) and
 reports simulated seconds per wall second. The real-time row runs it on the wall clock
 (``liveteach peg-in-hole --realtime --no-workload``: 3 cycles at 1 kHz, learning on a worker
 thread, the session recorded) and reports its tick timing against the 1 ms deadline: missed
-deadlines, slots lost and re-anchors of the schedule (:meth:`liveteach.runtime.TickStats.summary`).
+deadlines, slots lost and re-anchors of the schedule (:meth:`liveteach.runtime.loop.TickStats.summary`).
 """
 from __future__ import annotations
 
@@ -32,9 +32,10 @@ def _models():
 
 def tick_rows(repeats: int) -> list[dict]:
     from gmr import GMM as GmrGMM
-    from liveteach.authority import DynamicAuthority
-    from liveteach.coupling import KinestheticCoupling
-    from liveteach.learner import GMRAgent, OnlineLearner
+    from liveteach.control.authority import DynamicAuthority
+    from liveteach.control.coupling import KinestheticCoupling
+    from liveteach.control.agent import GMRAgent
+    from liveteach.learning.learner import OnlineLearner
     models = _models()
     agent = GMRAgent(models)
     auth = DynamicAuthority(enabled=(False, True, False), dt=1e-3)
@@ -74,7 +75,7 @@ def tick_rows(repeats: int) -> list[dict]:
         learner.offer(t, s, x, gamma)
         return v_cmd, f_m
 
-    from liveteach.safety import HoldLast, LinkMonitor, MasterWatchdog, SafeCommand, limit_force
+    from liveteach.control.safety import HoldLast, LinkMonitor, MasterWatchdog, SafeCommand, limit_force
     safe = SafeCommand(np.array([-0.0975, -0.035, -0.1875]), np.array([0.0975, 0.235, 0.1875]),
                        MasterWatchdog(timeout=0.05))
     monitor, hold_x, hold_f = LinkMonitor(), HoldLast(x), HoldLast(f_c)

@@ -16,7 +16,9 @@ import argparse
 
 import numpy as np
 
-from liveteach.learner import GMRAgent, in_arcs
+from liveteach.control.agent import GMRAgent
+
+from liveteach.learning.learner import in_arcs
 from liveteach.scenarios import peg_in_hole as P
 from liveteach.scenarios.criteria import judge
 from liveteach.sim.operator import TaskPlan

@@ -5,8 +5,8 @@ Run: PYTHONPATH=src python benchmarks/partial_locality.py
 """
 import numpy as np, liveteach as lt
 from pathlib import Path
-from liveteach.datasets import kinesthetic_demos
-from liveteach.phase import DiscretePhase
+from liveteach.models.datasets import kinesthetic_demos
+from liveteach.numerics.phase import DiscretePhase
 V = ("seed", "keep", "local")
 def report(name, model, batch, g, masks, inside, col):
     before = model.predict(g)

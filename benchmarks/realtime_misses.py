@@ -5,13 +5,13 @@ recorder's log-chunk encodes and the hand-offs of chunks to the writer.
 Usage: ``.venv/bin/python benchmarks/realtime_misses.py [CYCLES] [rec|norec]`` (default 1, rec).
 Prints the misses, the ticks slower than 0.25 ms by their distance after the last chunk hand-off,
 and each miss with the recorder event before it. A diagnostic, not part of ``make bench``: it
-wraps two private methods of ``liveteach.session.SessionLog``.
+wraps two private methods of ``liveteach.storage.session.SessionLog``.
 
 Measured 2026-12-13 with it: when the chunks were written by a writer thread, slow ticks were
 10-20x more frequent 10-80 ms after a write, on tmpfs and without fsync too, and one cycle missed
 35-80 deadlines with the recorder against 0-8 without. The cause was the thread itself (a thread
 waking once a second beside an empty loop: 14-22 misses per 20,000 ticks; in a child process:
-0-2), so the writes moved to ``liveteach.file_writer.WriterProcess``: 1-19 misses per cycle.
+0-2), so the writes moved to ``liveteach.storage.writer_process.WriterProcess``: 1-19 misses per cycle.
 """
 from __future__ import annotations
 
@@ -24,9 +24,9 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "src"))
 
-from liveteach import session as S  # noqa: E402
-from liveteach.learner import GMRAgent  # noqa: E402
-from liveteach.runtime import RealClock  # noqa: E402
+from liveteach.storage import session as S  # noqa: E402
+from liveteach.control.agent import GMRAgent  # noqa: E402
+from liveteach.runtime.loop import RealClock  # noqa: E402
 from liveteach.scenarios import peg_in_hole as pih  # noqa: E402
 
 

@@ -6,7 +6,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from liveteach.authority import (STEP, DynamicAuthority, blend, counter_step, dominance,
+from liveteach.control.authority import (STEP, DynamicAuthority, blend, counter_step, dominance,
                                  energy_increment)
 
 

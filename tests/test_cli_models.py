@@ -9,7 +9,7 @@ import pytest
 
 import liveteach as lt
 from liveteach.cli import build_parser, main
-from liveteach.io import load_arrays, save_demo_csv
+from liveteach.storage.files import load_arrays, save_demo_csv
 
 from conftest import TWO_PI, rhythmic_demo
 
@@ -143,7 +143,7 @@ def test_time_column_without_a_period_is_refused_not_guessed(tour, tmp_path, cap
 def test_data_info_survives_every_derived_model(tour, tmp_path):
     _, m, batch = tour
     info = m.data_info
-    assert info == lt.gmm.DataInfo(("t", "x"), 10.0, 0.0)
+    assert info == lt.models.gmm.DataInfo(("t", "x"), 10.0, 0.0)
     phased = np.c_[lt.RhythmicPhase(PERIOD)(batch[:, 0]), batch[:, 1]]
     derived = [m.em_step(phased), lt.partial_update(m, phased, input_marginal="keep"),
                lt.partial_update(m, phased, input_marginal="update"),  # (the compiled path)
@@ -152,7 +152,7 @@ def test_data_info_survives_every_derived_model(tour, tmp_path):
     derived[1].save(tmp_path / "d.npz")
     assert lt.GMM.load(tmp_path / "d.npz").data_info == info
     with pytest.raises(ValueError, match="period"):
-        lt.gmm.DataInfo(("t",), period=0.0)
+        lt.models.gmm.DataInfo(("t",), period=0.0)
     assert info.phase_of(np.array([0.0, 2.5, 12.0])) == pytest.approx([0.0, np.pi / 2,
                                                                        0.4 * np.pi])
 
@@ -190,7 +190,7 @@ def test_axis_label_units():
 
 # ---------------------------------------------------------------- item 2 (CLI side)
 def test_input_marginal_option_reaches_partial_update(tour, tmp_path, monkeypatch):
-    import liveteach.partial as lp
+    import liveteach.models.partial as lp
     d, m, batch = tour
     seen = []
     real = lp.partial_update
@@ -347,7 +347,7 @@ def test_model_demo_job(tmp_path):
 
 def test_demo_refuses_an_earlier_session_unless_forced(tmp_path, capsys):
     """`make demo` twice: the second run moves the first aside (--force), never over it."""
-    from liveteach.session import write_config
+    from liveteach.storage.session import write_config
     out = tmp_path / "results"
     write_config(out, {"scenario": "peg-in-hole"})
     assert main(["demo", "--out", str(out), "--no-progress"]) == 2

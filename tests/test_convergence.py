@@ -1,13 +1,13 @@
-"""The one stopping rule of every EM loop (liveteach.convergence), checked on the monitor and on
+"""The one stopping rule of every EM loop (liveteach.numerics.convergence), checked on the monitor and on
 each loop against the same loop written out with the public one-step functions."""
 import numpy as np
 import pytest
 from hypothesis import given, strategies as st
 
 import liveteach as lt
-from liveteach.convergence import ConvergenceMonitor
-from liveteach.datasets import kinesthetic_demos
-from liveteach.partial import direct_update
+from liveteach.numerics.convergence import ConvergenceMonitor
+from liveteach.models.datasets import kinesthetic_demos
+from liveteach.models.partial import direct_update
 
 from conftest import TWO_PI, rhythmic_demo
 

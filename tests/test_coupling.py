@@ -2,7 +2,7 @@
 import numpy as np
 import pytest
 
-from liveteach.coupling import KinestheticCoupling, coupling_force
+from liveteach.control.coupling import KinestheticCoupling, coupling_force
 
 
 def test_coupling_force_by_hand():

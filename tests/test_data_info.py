@@ -1,11 +1,11 @@
-"""GMM.data_info (liveteach.gmm.DataInfo): the model file's column names and time base."""
+"""GMM.data_info (liveteach.models.gmm.DataInfo): the model file's column names and time base."""
 import json
 
 import numpy as np
 from hypothesis import given, settings, strategies as st
 
-from liveteach.gmm import DataInfo
-from liveteach.phase import RhythmicPhase
+from liveteach.models.gmm import DataInfo
+from liveteach.numerics.phase import RhythmicPhase
 
 names = st.lists(st.text(min_size=1, max_size=8), min_size=1, max_size=4)
 periods = st.floats(1e-3, 1e4)

@@ -1,14 +1,14 @@
-"""Tests of liveteach.datasets: simulated kinesthetic demonstrations."""
+"""Tests of liveteach.models.datasets: simulated kinesthetic demonstrations."""
 import numpy as np
 import pytest
 
-from liveteach.datasets import (COLUMNS, DEFAULT_GOAL, DEFAULT_START, kinesthetic_demos,
+from liveteach.models.datasets import (COLUMNS, DEFAULT_GOAL, DEFAULT_START, kinesthetic_demos,
                                 minimum_jerk)
-from liveteach.phase import min_jerk
+from liveteach.numerics.phase import min_jerk
 
 
 def min_jerk_profile(tau):
-    """The position of the one minimum-jerk law, :func:`liveteach.phase.min_jerk`."""
+    """The position of the one minimum-jerk law, :func:`liveteach.numerics.phase.min_jerk`."""
     return min_jerk(tau)[0]
 
 

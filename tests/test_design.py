@@ -5,8 +5,8 @@ import numpy as np
 import pytest
 from hypothesis import given, settings, strategies as st
 
-from liveteach.phase import shortest_arc, wrap_centered
-from liveteach.quadratic import Design, _arc_frame
+from liveteach.numerics.phase import shortest_arc, wrap_centered
+from liveteach.numerics.quadratic import Design, _arc_frame
 
 TWO_PI = 2 * np.pi
 
@@ -57,7 +57,7 @@ def test_unsorted_batch_falls_back_to_a_sort():
        shuffle=st.booleans())
 def test_arc_frame_is_the_reference_shortest_arc(start, width, n, roll, seed, shuffle):
     """The design's fast frame (on slices, for recorded batches) centres the data on the middle
-    of :func:`liveteach.phase.shortest_arc`, the reference, for recorded and shuffled phases."""
+    of :func:`liveteach.numerics.phase.shortest_arc`, the reference, for recorded and shuffled phases."""
     rng = np.random.default_rng(seed)
     s = np.roll(np.sort(rng.uniform(start, start + width, n)) % TWO_PI, roll % n)
     if shuffle:

@@ -9,7 +9,7 @@ import pytest
 from liveteach import cli
 from liveteach.scenarios.faults import cell_outcome, outcome
 from liveteach.scenarios.peg_in_hole import run_peg_in_hole
-from liveteach.session import ModelHistory, read_log
+from liveteach.storage.session import ModelHistory, read_log
 from liveteach.sim.rig import SLAVE_WORKSPACE, SLAVE_Y_RANGE
 
 #: cells that meet every criterion (stale:0.2 does not: its measured outcome is pinned in

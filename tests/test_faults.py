@@ -270,8 +270,8 @@ def test_wired_loop_on_the_rig_hands_back_without_a_jump():
     """The wiring the scenario is meant to use, on the MuJoCo rig: faults in, safety laws out.
     The hand moves the handle up and down (DAD gives it authority on y), the master goes stale
     for 0.3 s now and then, 2 % of the samples are NaN."""
-    from liveteach.authority import DynamicAuthority
-    from liveteach.safety import HoldLast, MasterWatchdog, SafeCommand, limit_force
+    from liveteach.control.authority import DynamicAuthority
+    from liveteach.control.safety import HoldLast, MasterWatchdog, SafeCommand, limit_force
     from liveteach.sim.rig import SLAVE_WORKSPACE, SLAVE_Y_RANGE, SimulatedRig
     rig = SimulatedRig()
     dev = FaultyDevices(rig, "stale:0.3:0.6,nan:0.02", rng=0)

@@ -6,7 +6,7 @@ import pytest
 from hypothesis import given, settings, strategies as st, HealthCheck
 
 import liveteach as lt
-from liveteach.io import ModelFileError
+from liveteach.storage.files import ModelFileError
 
 from conftest import TWO_PI, rhythmic_demo
 

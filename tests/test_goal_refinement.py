@@ -5,7 +5,7 @@ import numpy as np
 import pytest
 
 from liveteach.cli import main
-from liveteach.hmm import HMM
+from liveteach.models.hmm import HMM
 from liveteach.scenarios.goal_refinement import (GUIDANCE_FLOOR_MM, START_Q, ControlGains, Hand,
                                                  Reference, execute, min_jerk_between,
                                                  run_goal_refinement)

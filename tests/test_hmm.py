@@ -1,14 +1,14 @@
-"""Tests of liveteach.hmm: hmmlearn equivalence, generation, refinement, bad input, files."""
+"""Tests of liveteach.models.hmm: hmmlearn equivalence, generation, refinement, bad input, files."""
 import warnings
 
 import numpy as np
 import pytest
 from hypothesis import example, given, settings, strategies as st
 
-from liveteach.datasets import DEFAULT_GOAL, DEFAULT_START, kinesthetic_demos
-from liveteach.hmm import HMM, topology_mask
-from liveteach.hmm_numerics import forward_backward, forward_backward_log
-from liveteach.io import ModelFileError
+from liveteach.models.datasets import DEFAULT_GOAL, DEFAULT_START, kinesthetic_demos
+from liveteach.models.hmm import HMM, topology_mask
+from liveteach.numerics.forward_backward import forward_backward, forward_backward_log
+from liveteach.storage.files import ModelFileError
 
 try:  # the peer of the equivalence tests; every other test here runs without it
     from hmmlearn import hmm as hmmlearn_hmm
@@ -183,7 +183,7 @@ def test_covariance_statistics_centred_on_old_means():
 @pytest.mark.parametrize("scale", [0.5, 4.0, 60.0, 400.0])
 def test_forward_backward_scaled_equals_log_domain(scale):
     """Blocked, per-frame scaled and log-domain recursions agree (the last two are fallbacks)."""
-    from liveteach.hmm_numerics import _forward_backward_blocked, _forward_backward_scaled
+    from liveteach.numerics.forward_backward import _forward_backward_blocked, _forward_backward_scaled
     rng = np.random.default_rng(0)
     log_b = rng.normal(size=(300, 6)) * scale
     A = rng.uniform(size=(6, 6)) * topology_mask(6, "cyclic")
@@ -209,7 +209,7 @@ def test_forward_backward_scaled_equals_log_domain(scale):
 
 
 def test_forward_backward_batch_equals_one_by_one():
-    from liveteach.hmm_numerics import forward_backward_batch
+    from liveteach.numerics.forward_backward import forward_backward_batch
     rng = np.random.default_rng(4)
     A = rng.uniform(size=(5, 5)) * topology_mask(5, "left-right")
     A /= A.sum(axis=1, keepdims=True)
@@ -367,8 +367,8 @@ def test_fit_time_aligned_no_route_splitting_and_smooth_refinements(demos):
 
 def test_commands_fit_refine_plot(tmp_path, demos):
     from liveteach.cli import main
-    from liveteach.datasets import COLUMNS
-    from liveteach.io import save_demo_csv
+    from liveteach.models.datasets import COLUMNS
+    from liveteach.storage.files import save_demo_csv
     paths = []
     for i, d in enumerate(demos):
         paths.append(str(tmp_path / f"demo{i}.csv"))
@@ -537,7 +537,7 @@ def test_fitted_attributes_have_a_trailing_underscore_and_old_names_read_only(tm
     with pytest.raises(AttributeError):
         fitted.time_span = (0.0, 1.0)
     # the file keeps its keys (an interface): "time_span" and "n_samples"
-    from liveteach.io import load_arrays
+    from liveteach.storage.files import load_arrays
     fitted.save(tmp_path / "m.npz")
     header, _ = load_arrays(tmp_path / "m.npz", "HMM", ("startprob",))
     assert header["time_span"] == list(fitted.time_span_)

@@ -1,7 +1,7 @@
 import numpy as np
 import pytest
 
-from liveteach.io import load_demo, save_demo_csv, save_arrays, load_arrays, ModelFileError
+from liveteach.storage.files import load_demo, save_demo_csv, save_arrays, load_arrays, ModelFileError
 
 
 def test_csv_round_trip(tmp_path):
@@ -54,7 +54,7 @@ def test_hand_written_npz_reads_back_as_numpy_writes_it(tmp_path):
     import io as stdio
     import zipfile
 
-    from liveteach import io as lio
+    from liveteach.storage import files as lio
     rng = np.random.default_rng(0)
     arrays = {"f8": rng.random((100, 3)), "i8": np.arange(5), "empty": np.zeros((0, 3)),
               "scalar": np.array(3.5), "fortran": rng.random((4, 3)).T, "bool": np.array([1, 0],
@@ -80,7 +80,7 @@ def test_hand_written_npz_reads_back_as_numpy_writes_it(tmp_path):
 def test_text_file_named_npz_is_refused_without_pickle_advice(tmp_path):
     """Issue 14, item 8: numpy takes a file that is not a zip for a pickle and advises
     ``allow_pickle``; a model or demonstration file that is not an archive is refused first."""
-    from liveteach.io import model_path
+    from liveteach.storage.files import model_path
     fake = tmp_path / "demo.npz"
     fake.write_text("t,x\n0,1\n1,2\n")
     with pytest.raises(ModelFileError) as e:
@@ -100,7 +100,7 @@ def test_text_file_named_npz_is_refused_without_pickle_advice(tmp_path):
 def test_malformed_time_base_is_a_model_file_error(tmp_path):
     import liveteach as lt
     m = lt.GMM.from_params([1.0], [[1.0, 0.0]], [np.eye(2)], periodic={0: 2 * np.pi})
-    arrays, meta = m._file_contents()
+    arrays, meta = m.to_arrays()
     save_arrays(tmp_path / "m.npz", "GMM", arrays,
                 {**meta, "columns": ["t", "x"], "time_base": {"column": "t", "period": -1}})
     with pytest.raises(ModelFileError, match="period"):

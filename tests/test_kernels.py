@@ -1,4 +1,4 @@
-"""The compiled fast path of the partial update (``liveteach._kernels``) against the numpy path
+"""The compiled fast path of the partial update (``liveteach.models._kernels``) against the numpy path
 it replaces, for every vector width this CPU runs: the same models to rounding, its exp2 against
 a long-double reference, and its errors."""
 import shutil
@@ -8,12 +8,12 @@ import pytest
 from hypothesis import HealthCheck, given, settings, strategies as st
 
 import liveteach as lt
-from liveteach import partial_estep
+from liveteach.models import partial_estep
 
 from conftest import TWO_PI, rhythmic_demo
 
 kernels = partial_estep._kernels
-needs_kernels = pytest.mark.skipif(kernels is None, reason="liveteach._kernels is not built")
+needs_kernels = pytest.mark.skipif(kernels is None, reason="liveteach.models._kernels is not built")
 
 
 def _lane_counts():
@@ -37,7 +37,7 @@ LANES = _lane_counts()
 @pytest.fixture(params=LANES or [None], ids=lambda n: f"{n} lanes")
 def lanes(request):
     if request.param is None:
-        pytest.skip("liveteach._kernels is not built")
+        pytest.skip("liveteach.models._kernels is not built")
     before = kernels.use_lanes(request.param)
     yield request.param
     kernels.use_lanes(before)

@@ -1,5 +1,6 @@
-"""The layer rules of DESIGN.md, checked on the source: models and control laws never reach into
-worlds, scenarios or the command line."""
+"""The layers, checked on the source tree (``docs/architecture.md``): each folder of
+``src/liveteach`` imports only the folders below it, and ``import liveteach`` loads neither MuJoCo
+nor the writer-process module."""
 import ast
 import subprocess
 import sys
@@ -9,89 +10,177 @@ import pytest
 
 SRC = Path(__file__).resolve().parents[1] / "src" / "liveteach"
 
-NUMERICS_AND_MODELS = ["phase", "gaussian", "quadratic", "gmm", "partial", "partial_estep", "hmm",
-                       "hmm_numerics", "datasets", "guard", "convergence", "validation"]
-CONTROL_LAWS = ["authority", "coupling", "observer", "transition", "safety"]
-FORBIDDEN_FOR_MODELS = ("mujoco", "liveteach.sim", "liveteach.scenarios", "liveteach.cli",
-                        "liveteach.commands", "liveteach.learner", "liveteach.runtime")
+#: The layers from the bottom up. A module may import its own layer and the layers before it.
+#: ``devices`` is one module (the hardware seam: state types and protocols, no MuJoCo).
+LAYERS = ("numerics", "models", "control", "learning", "storage", "devices", "runtime", "sim",
+          "plots", "scenarios", "cli")
+
+#: What each layer may import from outside the package (the standard library is always allowed).
+#: MuJoCo only in the worlds and what drives them; matplotlib only where figures are drawn.
+THIRD_PARTY = {"numerics": {"numpy", "scipy"}, "models": {"numpy", "scipy"},
+               "control": {"numpy"}, "learning": {"numpy"}, "storage": {"numpy"},
+               "devices": {"numpy"}, "runtime": {"numpy"},
+               "sim": {"numpy", "mujoco"}, "plots": {"numpy", "matplotlib"},
+               "scenarios": {"numpy", "scipy", "mujoco", "matplotlib"},
+               "cli": {"numpy"}}
+
+STDLIB = set(sys.stdlib_module_names)
 
 
-def _imports(module: str) -> set[str]:
-    path = SRC / f"{module}.py"
-    if not path.exists():
-        pytest.skip(f"{module}.py not present")
-    names = set()
-    for node in ast.walk(ast.parse(path.read_text())):
-        if isinstance(node, ast.Import):
-            names.update(a.name for a in node.names)
-        elif isinstance(node, ast.ImportFrom):
-            base = node.module or ""
-            if node.level:  # relative: resolve against the package
-                base = "liveteach" + ("." + base if base else "")
-            names.add(base)
-            names.update(f"{base}.{a.name}" for a in node.names)
-    return names
+def _layer_of(path: Path) -> str:
+    rel = path.relative_to(SRC)
+    return rel.parts[0].removesuffix(".py")
 
 
-@pytest.mark.parametrize("module", NUMERICS_AND_MODELS)
-def test_models_do_not_import_worlds(module):
-    bad = [n for n in _imports(module) if n.startswith(FORBIDDEN_FOR_MODELS)]
-    assert not bad, f"{module} imports {bad}"
+def _modules() -> list[Path]:
+    return sorted(p for p in SRC.rglob("*.py") if p.name != "__init__.py" or p.parent != SRC)
 
 
-@pytest.mark.parametrize("module", CONTROL_LAWS)
-def test_control_laws_take_arrays(module):
-    allowed = ("numpy", "math", "__future__", "dataclasses", "typing", "liveteach.transition",
-               "liveteach.transition.damped_pinv", "liveteach.authority",  # (laws of one layer)
-               "liveteach.validation")
-    bad = [n for n in _imports(module) if not n.startswith(allowed)]
-    assert not bad, f"{module} imports {bad}"
+def _import_nodes(path: Path):
+    """(absolute name, inside a function) for everything ``path`` imports."""
+    rel = path.relative_to(SRC.parent).with_suffix("")
+    package = list(rel.parts[:-1])
+    out = []
+
+    def visit(node, in_function):
+        for child in ast.iter_child_nodes(node):
+            lazy = in_function or isinstance(child, (ast.FunctionDef, ast.AsyncFunctionDef))
+            if isinstance(child, ast.Import):
+                out.extend((a.name, in_function) for a in child.names)
+            elif isinstance(child, ast.ImportFrom):
+                if child.level:
+                    base = package[:len(package) - (child.level - 1)]
+                    mod = ".".join(base + ([child.module] if child.module else []))
+                else:
+                    mod = child.module
+                if mod == "liveteach":  # from liveteach import x: a module or a name of ours
+                    out.extend((f"liveteach.{a.name}", in_function) for a in child.names)
+                else:
+                    out.append((mod, in_function))
+            visit(child, lazy)
+
+    visit(ast.parse(path.read_text()), False)
+    return out
 
 
-#: modules held to a closer list than their layer's (names and what they import under them)
-EXACT_IMPORTS = {"guard": ("__future__", "typing", "numpy", "liveteach.partial",
-                           "liveteach.phase"),
-                 "safety": ("__future__", "math", "numpy", "liveteach.authority"),
+def _imports(path: Path) -> set[str]:
+    """Absolute names of everything ``path`` imports (relative imports resolved)."""
+    return {name for name, _ in _import_nodes(path)}
+
+
+#: The one kind of call upward: a model's ``save``/``load`` are thin calls into storage, imported
+#: inside the method (so a model module never loads storage, and ``import liveteach`` does not).
+LAZY_UPWARD = {"models/gmm.py": {"liveteach.storage.models"},
+               "models/hmm.py": {"liveteach.storage.models"}}
+
+
+def test_every_module_lives_in_a_layer():
+    stray = [str(p.relative_to(SRC)) for p in _modules() if _layer_of(p) not in LAYERS]
+    assert not stray, f"modules outside the layer folders: {stray}; put each in a layer"
+
+
+def test_the_tree_is_the_layers():
+    """Every layer is a folder (``devices`` a module), and every folder of the package is a layer
+    (``data`` holds the bundled demonstrations)."""
+    folders = {p.name for p in SRC.iterdir() if p.is_dir() and not p.name.startswith("__")}
+    assert folders - {"data"} == set(LAYERS) - {"devices"}
+    assert (SRC / "devices.py").is_file()
+
+
+@pytest.mark.parametrize("path", _modules(), ids=lambda p: str(p.relative_to(SRC)))
+def test_layers_import_only_layers_below(path):
+    layer = _layer_of(path)
+    rank = LAYERS.index(layer)
+    lazy_ok = LAZY_UPWARD.get(str(path.relative_to(SRC)), set())
+    bad = []
+    for name, in_function in _import_nodes(path):
+        if in_function and name in lazy_ok:
+            continue
+        top = name.split(".")[0]
+        if top == "liveteach":
+            parts = name.split(".")
+            if len(parts) == 1:
+                bad.append(name)          # the package itself: reaches its public names
+                continue
+            target = parts[1]
+            if target not in LAYERS or LAYERS.index(target) > rank:
+                bad.append(name)
+        elif top not in STDLIB and top not in THIRD_PARTY[layer]:
+            bad.append(name)
+    assert not bad, (f"{path.relative_to(SRC)} (layer {layer!r}) imports {sorted(bad)}; a layer "
+                     f"imports only {LAYERS[:rank + 1]} and {sorted(THIRD_PARTY[layer])}")
+
+
+@pytest.mark.xfail(strict=True, reason="issue 15 item 3: the arm experiments' shared parts and the "
+                   "peg-in-hole run that faults and resume reuse move below the scenarios")
+def test_no_scenario_imports_another():
+    """What two experiments share lives below them (runtime, sim), not in one of them."""
+    scenarios = SRC / "scenarios"
+    for path in scenarios.glob("*.py"):
+        others = {f"liveteach.scenarios.{p.stem}" for p in scenarios.glob("*.py")
+                  if p.stem not in (path.stem, "__init__", "criteria")}
+        bad = sorted(n for n in _imports(path) if any(n == o or n.startswith(o + ".")
+                                                       for o in others))
+        assert not bad, f"scenarios/{path.name} imports {bad}"
+
+
+#: modules held to a closer list than their layer's (what they import from the package)
+EXACT_IMPORTS = {"learning/guard.py": ("liveteach.models.partial", "liveteach.numerics.phase"),
+                 "control/safety.py": ("liveteach.control.authority",),
                  # numerics every layer may use: the standard library and numpy only
-                 "convergence": ("__future__", "math"),
-                 "validation": ("__future__", "math", "numbers", "numpy"),
+                 "numerics/convergence.py": (),
+                 "numerics/validation.py": (),
                  # run as a script by its own child process: the standard library only
-                 "file_writer": ("__future__", "itertools", "os", "select", "signal", "struct",
-                                 "subprocess", "sys", "threading", "collections", "pathlib",
-                                 "typing", "fcntl", "ctypes")}
+                 "storage/writer_process.py": ()}
 
 
 @pytest.mark.parametrize("module", sorted(EXACT_IMPORTS))
 def test_modules_import_only_their_list(module):
     allowed = EXACT_IMPORTS[module]
-    bad = [n for n in _imports(module) if not any(n == a or n.startswith(a + ".")
-                                                 for a in allowed)]
+    ours = [n for n in _imports(SRC / module) if n.startswith("liveteach")]
+    bad = [n for n in ours if not any(n == a or n.startswith(a + ".") for a in allowed)]
     assert not bad, f"{module} imports {bad}"
+    if module == "storage/writer_process.py":
+        other = [n for n in _imports(SRC / module) if n.split(".")[0] not in STDLIB]
+        assert not other, f"{module} runs with the standard library only, imports {other}"
+
+
+def test_the_check_sees_a_bad_import(tmp_path, monkeypatch):
+    """The rule catches a model that imports a world (a planted file, not the tree)."""
+    bad = tmp_path / "liveteach" / "models" / "bad.py"
+    bad.parent.mkdir(parents=True)
+    bad.write_text("from liveteach.sim.rig import TeleopRig\nimport mujoco\n"
+                   "def save(m):\n    from liveteach.storage.models import save_model\n")
+    monkeypatch.setattr(sys.modules[__name__], "SRC", tmp_path / "liveteach")
+    with pytest.raises(AssertionError, match="liveteach.sim.rig") as e:
+        test_layers_import_only_layers_below(bad)
+    assert "mujoco" in str(e.value)
+    assert "liveteach.storage.models" in str(e.value)  # lazily allowed only where listed
+
+
+def _loaded_after_import(module: str) -> bool:
+    code = f"import sys, liveteach; print({module!r} in sys.modules)"
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    return out.stdout.strip() == "True"
 
 
 def test_import_liveteach_does_not_load_mujoco():
-    code = "import sys, liveteach; print('mujoco' in sys.modules)"
-    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
-    assert out.stdout.strip() == "False"
+    assert not _loaded_after_import("mujoco")
 
 
 def test_import_liveteach_does_not_load_the_writer_process_module():
-    """The models import ``liveteach.io``; its writes import ``liveteach.file_writer`` (subprocess,
-    signal, fcntl, ctypes) at the first write, not with ``import liveteach`` (numpy itself imports
-    subprocess, so the test looks for our module)."""
-    code = "import sys, liveteach; print('liveteach.file_writer' in sys.modules)"
-    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
-    assert out.stdout.strip() == "False"
+    """The models' files go through ``liveteach.storage``; its writes import the writer-process
+    module (subprocess, signal, fcntl, ctypes) at the first write, not with ``import liveteach``
+    (numpy itself imports subprocess, so the test looks for our module)."""
+    assert not _loaded_after_import("liveteach.storage.writer_process")
 
 
-def test_io_atomic_write_buffers_still_writes(tmp_path):
-    """``liveteach.io.atomic_write_buffers`` stays a name of ``io`` and loads the writer module
-    only when it writes."""
+def test_atomic_write_buffers_loads_the_writer_only_when_it_writes(tmp_path):
     path = tmp_path / "f.bin"
-    code = ("import sys; from liveteach.io import atomic_write_buffers as w; "
-            "print('liveteach.file_writer' in sys.modules); "
+    code = ("import sys; from liveteach.storage.files import atomic_write_buffers as w; "
+            "print('liveteach.storage.writer_process' in sys.modules); "
             f"w({str(path)!r}, [b'ab', bytearray(b'c')]); "
-            "print('liveteach.file_writer' in sys.modules)")
+            "print('liveteach.storage.writer_process' in sys.modules)")
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
     assert out.stdout.split() == ["False", "True"]
     assert path.read_bytes() == b"abc"

@@ -4,10 +4,11 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from liveteach.gmm import GMM
-from liveteach.learner import (GMRAgent, OnlineLearner, check_learning_params, contiguous_arcs,
+from liveteach.models.gmm import GMM
+from liveteach.control.agent import GMRAgent
+from liveteach.learning.learner import (OnlineLearner, check_learning_params, contiguous_arcs,
                                in_arcs, phase_arc)
-from liveteach.partial import partial_update
+from liveteach.models.partial import partial_update
 
 TWO_PI = 2 * np.pi
 

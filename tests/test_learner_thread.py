@@ -4,8 +4,8 @@ import time
 import numpy as np
 
 import liveteach as lt
-from liveteach.learner import OnlineLearner
-from liveteach.learner_thread import ThreadedLearner
+from liveteach.learning.learner import OnlineLearner
+from liveteach.learning.learner_thread import ThreadedLearner
 
 from conftest import TWO_PI, rhythmic_demo
 
@@ -79,8 +79,8 @@ def test_guard_rejects_a_batch_with_no_phase_extent_and_keeps_the_model():
 def test_both_learners_update_with_the_seeds_formula_by_default():
     """The experiments reproduce the paper: the learners' default update is the seed's M-step,
     not ``partial_update``'s own default (the local variant)."""
-    from liveteach.learner import seed_update
-    from liveteach.partial import partial_update
+    from liveteach.learning.learner import seed_update
+    from liveteach.models.partial import partial_update
     model = lt.GMM(4, periodic={0: TWO_PI}).fit(rhythmic_demo(400))
     assert seed_update.func is partial_update
     assert seed_update.keywords == {"input_marginal": "seed"}

@@ -4,7 +4,7 @@ import json
 import numpy as np
 import pytest
 
-from liveteach.hmm import HMM
+from liveteach.models.hmm import HMM
 from liveteach.scenarios.nullspace import run_nullspace
 
 # one xdist worker for the whole module: its module-scoped scenario runs are made once

@@ -3,7 +3,7 @@ import numpy as np
 import pytest
 from hypothesis import given, settings, strategies as st
 
-from liveteach.observer import MomentumObserver, contact_wrench
+from liveteach.control.observer import MomentumObserver, contact_wrench
 from liveteach.sim.arm import HOME, LWR4Arm
 
 K_O = 50.0

@@ -2,9 +2,9 @@
 import numpy as np
 import pytest
 
-from liveteach.gmm import GMM
+from liveteach.models.gmm import GMM
 from liveteach.scenarios import peg_in_hole as P
-from liveteach.phase import min_jerk
+from liveteach.numerics.phase import min_jerk
 from liveteach.sim.operator import (OperatorParams, PlanTrajectory, SimulatedOperator, TaskPlan,
                                     demonstrate)
 from liveteach.sim.rig import HOLE_CENTERS, SimulatedRig

@@ -5,7 +5,7 @@ from hypothesis import given, settings, strategies as st, HealthCheck
 from scipy.stats import multivariate_normal, norm
 
 import liveteach as lt
-from liveteach.partial import modified_responsibilities
+from liveteach.models.partial import modified_responsibilities
 
 from conftest import TWO_PI, rhythmic_demo
 

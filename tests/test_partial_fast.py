@@ -7,9 +7,9 @@ import pytest
 from hypothesis import given, settings, strategies as st, HealthCheck
 
 import liveteach as lt
-from liveteach.gaussian import NotPositiveDefiniteError
-from liveteach.partial import _modified_e_step
-from liveteach.quadratic import Design
+from liveteach.numerics.gaussian import NotPositiveDefiniteError
+from liveteach.models.partial import _modified_e_step
+from liveteach.numerics.quadratic import Design
 
 from conftest import TWO_PI, rhythmic_demo
 

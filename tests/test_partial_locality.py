@@ -20,8 +20,8 @@ import numpy as np
 import pytest
 
 import liveteach as lt
-from liveteach.datasets import kinesthetic_demos
-from liveteach.phase import DiscretePhase
+from liveteach.models.datasets import kinesthetic_demos
+from liveteach.numerics.phase import DiscretePhase
 
 DATA = Path(__file__).parent / "data"
 TWO_PI = 2 * np.pi

@@ -6,9 +6,9 @@ import pytest
 from hypothesis import given, settings, strategies as st, HealthCheck
 
 import liveteach as lt
-from liveteach import partial_estep
-from liveteach.gaussian import NotPositiveDefiniteError
-from liveteach.quadratic import Design
+from liveteach.models import partial_estep
+from liveteach.numerics.gaussian import NotPositiveDefiniteError
+from liveteach.numerics.quadratic import Design
 
 from conftest import TWO_PI, rhythmic_demo
 from test_partial_fast import assert_close_in_own_units, exact_update

@@ -14,7 +14,7 @@ from scipy.special import logsumexp
 from scipy.stats import multivariate_normal, norm
 
 import liveteach as lt
-from liveteach import partial, partial_estep
+from liveteach.models import partial, partial_estep
 
 DATA = Path(__file__).parent / "data"
 TWO_PI = 2 * np.pi
@@ -40,7 +40,7 @@ def _assert_sound(new):
 def test_the_case_component_no_point_reaches(case, variant, compiled, monkeypatch):
     model, batch = case
     if compiled and partial_estep._kernels is None:
-        pytest.skip("liveteach._kernels is not built")
+        pytest.skip("liveteach.models._kernels is not built")
     if not compiled:
         monkeypatch.setattr(partial_estep, "_kernels", None)
     assert model.n_components == 10 and batch.shape == (996, 3)

@@ -8,8 +8,8 @@ import pytest
 from hypothesis import given, settings, strategies as st
 
 from liveteach import cli
-from liveteach.learner import GMRAgent
-from liveteach.session import read_log
+from liveteach.control.agent import GMRAgent
+from liveteach.storage.session import read_log
 from liveteach.sim.rig import HOLE_CENTERS
 from liveteach.scenarios import criteria as C
 from liveteach.scenarios import peg_in_hole as P
@@ -94,7 +94,7 @@ def test_outputs_are_written_from_measurements(default_run):
               "models/original_x.npz", "models/original_y.npz", "models/original_z.npz",
               "models/final_y.npz", "models/y_update_01.npz"):
         assert (out / f).is_file(), f
-    from liveteach.gmm import GMM
+    from liveteach.models.gmm import GMM
     s = json.loads((out / "summary.json").read_text())
     log = read_log(out)
     t, phase, gamma, ref, slave = (log[k] for k in ("t", "phase", "gamma", "ref", "slave"))

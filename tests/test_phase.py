@@ -3,7 +3,7 @@ import pytest
 from hypothesis import given, strategies as st
 
 import liveteach as lt
-from liveteach.phase import min_jerk, shortest_arc, wrap, wrap_centered
+from liveteach.numerics.phase import min_jerk, shortest_arc, wrap, wrap_centered
 
 
 def test_rhythmic_phase_values():

@@ -12,7 +12,7 @@ from matplotlib.legend import Legend
 import liveteach.plots.arm as arm_plots
 import liveteach.plots.gmm as gmm_plots
 import liveteach.plots.teleop as tplots
-from liveteach.gmm import GMM
+from liveteach.models.gmm import GMM
 from liveteach.plots import style
 from liveteach.scenarios import peg_in_hole as P
 

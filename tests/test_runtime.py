@@ -5,8 +5,8 @@ import time
 import numpy as np
 import pytest
 
-from liveteach.runtime import (ControlLoop, RealClock, SimClock, UpdateWorker,
-                               format_tick_summary)
+from liveteach.learning.worker import UpdateWorker
+from liveteach.runtime.loop import ControlLoop, RealClock, SimClock, format_tick_summary
 
 
 def add(model, batch):
@@ -191,7 +191,7 @@ def test_prepare_runs_on_the_worker_and_failures_are_reported():
 def test_supervised_run_on_the_wall_clock():
     """The peg-in-hole loop paced by RealClock (a short cycle; timing is benchmarked, not
     asserted)."""
-    from liveteach.learner_thread import ThreadedLearner
+    from liveteach.learning.learner_thread import ThreadedLearner
     from liveteach.scenarios import peg_in_hole as P
     from liveteach.sim.operator import TaskPlan
     plan = TaskPlan().scaled(0.12)

@@ -6,8 +6,8 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from liveteach.authority import blend
-from liveteach.safety import (OMNI_MAX_FORCE, PREMIUM_MAX_VELOCITY, HoldLast, MasterWatchdog,
+from liveteach.control.authority import blend
+from liveteach.control.safety import (OMNI_MAX_FORCE, PREMIUM_MAX_VELOCITY, HoldLast, MasterWatchdog,
                               SafeCommand, limit_force, limit_norm, limit_velocity,
                               workspace_clamp)
 
@@ -18,7 +18,7 @@ vec3 = st.lists(st.floats(-10, 10, allow_nan=False), min_size=3, max_size=3).map
 
 def test_command_is_the_authority_blend_per_axis():
     """Fresh data, slow velocities, away from the walls: the command is exactly the seed's blend
-    ``V_sd = W V_op + (I - W) V_agent`` of :func:`liveteach.authority.blend` (the one law)."""
+    ``V_sd = W V_op + (I - W) V_agent`` of :func:`liveteach.control.authority.blend` (the one law)."""
     safe = SafeCommand(LO, HI, dt=DT)
     g, vm, va = [0.2, 0.7, 0.0], [0.004, -0.003, 0.002], [0.001, 0.002, -0.003]
     v = safe(g, vm, va, np.zeros(3), 0.0, True)
@@ -238,7 +238,7 @@ def test_command_respects_limits_and_walls():
 
 # ---------------------------------------------------------------- safe stop
 def test_link_monitor_trips_on_a_long_outage_with_its_numbers():
-    from liveteach.safety import LinkMonitor
+    from liveteach.control.safety import LinkMonitor
     mon = LinkMonitor(dt=DT, window=10.0, max_stale_fraction=0.3, max_outage=1.0)
     out = [mon.update(False) for _ in range(500)] + [mon.update(True) for _ in range(1500)]
     tripped = [k for k, r in enumerate(out) if r is not None]
@@ -248,7 +248,7 @@ def test_link_monitor_trips_on_a_long_outage_with_its_numbers():
 
 
 def test_link_monitor_trips_on_the_stale_share_only_over_a_full_window():
-    from liveteach.safety import LinkMonitor
+    from liveteach.control.safety import LinkMonitor
     mon = LinkMonitor(dt=DT, window=1.0, max_stale_fraction=0.3, max_outage=5.0)
     pattern = [True] * 40 + [False] * 60  # 40 % stale in bursts of 40 ms
     res = [mon.update(s) for _ in range(20) for s in pattern]

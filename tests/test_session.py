@@ -12,9 +12,9 @@ import pytest
 
 import liveteach as lt
 from liveteach.cli import main
-from liveteach.io import ModelFileError
-from liveteach.partial import partial_update
-from liveteach.session import (FIG4_SIGNALS, ModelHistory, SessionError, SessionLog,
+from liveteach.storage.files import ModelFileError
+from liveteach.models.partial import partial_update
+from liveteach.storage.session import (FIG4_SIGNALS, ModelHistory, SessionError, SessionLog,
                                SessionRecorder, read_config, read_log, write_config)
 
 TWO_PI = 2 * np.pi
@@ -94,8 +94,8 @@ def test_history_file_is_the_json_of_the_whole_history(tmp_path, model):
     for byte what io.write_json makes of the whole history (any version, note, revert)."""
     from dataclasses import asdict
 
-    from liveteach.io import json_bytes
-    from liveteach.session import FORMAT_VERSION, HISTORY_FORMAT
+    from liveteach.storage.files import json_bytes
+    from liveteach.storage.session import FORMAT_VERSION, HISTORY_FORMAT
 
     def expected(h):
         return json_bytes({"format": HISTORY_FORMAT, "format_version": FORMAT_VERSION,
@@ -294,9 +294,9 @@ def test_log_errors(tmp_path):
 CHILD = r"""
 import sys, time
 import numpy as np
-from liveteach.gmm import GMM
-from liveteach.partial import partial_update
-from liveteach.session import ModelHistory, SessionLog
+from liveteach.models.gmm import GMM
+from liveteach.models.partial import partial_update
+from liveteach.storage.session import ModelHistory, SessionLog
 folder = sys.argv[1]
 s = np.linspace(0, 2 * np.pi, 400, endpoint=False)
 m = GMM(4, periodic={0: 2 * np.pi}).fit(np.c_[s, 0.05 * np.sin(s)])
@@ -350,7 +350,7 @@ def _kill_run(folder, delay):
 def _last_flush_wall_time(folder):
     """``time.time()`` at which the last chunk on disk took its rows (its header's
     ``wall_time``): every row appended before it is on disk. None if no chunk is."""
-    from liveteach.io import load_arrays
+    from liveteach.storage.files import load_arrays
     chunks = sorted((Path(folder) / "log").glob("chunk_*.npz"))
     return load_arrays(chunks[-1], "SessionLogChunk")[0]["wall_time"] if chunks else None
 
@@ -446,7 +446,7 @@ def test_cli_history_and_revert(tmp_path, model, capsys):
 
 # ---------------------------------------------------------------- output folders (issue 14, item 4)
 def test_a_folder_holding_a_session_is_refused_or_moved_aside(tmp_path):
-    from liveteach.session import (SessionExistsError, move_aside, prepare_output_folder,
+    from liveteach.storage.session import (SessionExistsError, move_aside, prepare_output_folder,
                                    session_markers)
     assert prepare_output_folder(tmp_path / "new") is None and (tmp_path / "new").is_dir()
     other = tmp_path / "other"  # a folder with files that are not a session is used as it is
@@ -513,7 +513,7 @@ def test_cli_revert_to_the_current_version_says_so_and_changes_nothing(tmp_path,
 
 
 def test_demo_log_is_its_own_folder(tmp_path):
-    from liveteach.session import DEMO_SIGNALS
+    from liveteach.storage.session import DEMO_SIGNALS
     with SessionLog(tmp_path, signals=DEMO_SIGNALS, name="demo") as log:
         for k in range(5):
             log.append(k * 1e-3, [k, 2 * k, 3 * k])

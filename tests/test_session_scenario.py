@@ -13,7 +13,7 @@ import pytest
 from liveteach import cli
 from liveteach.scenarios.peg_in_hole import run_peg_in_hole
 from liveteach.scenarios.resume import resume_session
-from liveteach.session import ModelHistory, SessionError, read_config, read_log
+from liveteach.storage.session import ModelHistory, SessionError, read_config, read_log
 
 
 @pytest.fixture(scope="module")
@@ -34,7 +34,7 @@ def test_the_run_is_recorded_while_it_runs(session):
     assert [r.parent for r in ups] == [originals[1].id, ups[0].id]
     assert all(r.alpha == 10.0 for r in ups)
     # the final model of the run is the current version, bit for bit
-    from liveteach.gmm import GMM
+    from liveteach.models.gmm import GMM
     final = GMM.load(folder / "models" / "final_y.npz")
     cur = h.current_model(1)
     np.testing.assert_array_equal(cur.means, final.means)
@@ -107,7 +107,7 @@ FLUSH_S, KILL_SLACK_S = 1.0, 0.5
 def _seconds_lost(folder, t_recording, t_kill):
     """Wall time between the last chunk on disk taking its rows (its header's ``wall_time``; the
     recording's start if no chunk is) and the kill: what the kill lost is at most this."""
-    from liveteach.io import load_arrays
+    from liveteach.storage.files import load_arrays
     chunks = sorted((folder / "log").glob("chunk_*.npz"))
     last = load_arrays(chunks[-1], "SessionLogChunk")[0]["wall_time"] if chunks else t_recording
     return t_kill - last
@@ -168,7 +168,7 @@ def _writer_children(parent: int) -> list[int]:
             state = open(f"/proc/{d}/stat").read().split(")")[-1].split()[0]
         except OSError:
             continue
-        if state != "Z" and any(a.endswith(b"file_writer.py") for a in cmd) \
+        if state != "Z" and any(a.endswith(b"writer_process.py") for a in cmd) \
                 and str(parent).encode() in cmd:
             out.append(int(d))
     return out
@@ -206,7 +206,7 @@ def test_sigkill_of_a_real_time_session(tmp_path):
 def test_a_session_folder_is_refused_then_moved_aside_with_force(tmp_path, capsys):
     """Item 4: a run into a folder holding a session refuses (one line, exit 2); with --force
     the old session is moved aside intact and the new folder holds only the new run's files."""
-    from liveteach.session import write_config
+    from liveteach.storage.session import write_config
     folder = tmp_path / "out"
     stale = {"fig5.png": b"old fig5", "resume_01.json": b"{}", "summary.json": b"{}",
              "models/y_update_03.npz": b"old model"}
@@ -284,7 +284,7 @@ def test_sigkill_during_the_demonstration_and_the_fit(session, tmp_path, capsys)
     and resume fits the same models from it and ends where the uninterrupted run ended."""
     from concurrent.futures import ThreadPoolExecutor
 
-    from liveteach.gmm import GMM
+    from liveteach.models.gmm import GMM
     ref_folder, ref = session
     full = read_log(ref_folder, "demo")
     demo_f, fit_f = tmp_path / "killed_in_demo", tmp_path / "killed_in_fit"

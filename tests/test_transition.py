@@ -4,7 +4,7 @@ import pytest
 import scipy.linalg
 from hypothesis import assume, given, settings, strategies as st
 
-from liveteach.transition import (Task, TaskTransitionController, critically_damped_step,
+from liveteach.control.transition import (Task, TaskTransitionController, critically_damped_step,
                                   damped_pinv, prioritized_solution)
 
 

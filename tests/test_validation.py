@@ -1,4 +1,4 @@
-"""Every class and function takes and refuses the same kinds of numbers (liveteach.validation):
+"""Every class and function takes and refuses the same kinds of numbers (liveteach.numerics.validation):
 booleans are not numbers, numpy integers are integers, floats are not integers; one message
 shape, naming the parameter and its range."""
 import re
@@ -8,11 +8,11 @@ import pytest
 from hypothesis import given, settings, strategies as st
 
 import liveteach as lt
-from liveteach.authority import DynamicAuthority
-from liveteach.learner import OnlineLearner, check_learning_params
-from liveteach.partial import direct_update
-from liveteach.session import SessionError
-from liveteach.validation import (InvalidParameterError, check_choice, check_int, check_real)
+from liveteach.control.authority import DynamicAuthority
+from liveteach.learning.learner import OnlineLearner, check_learning_params
+from liveteach.models.partial import direct_update
+from liveteach.storage.session import SessionError
+from liveteach.numerics.validation import (InvalidParameterError, check_choice, check_int, check_real)
 
 from conftest import TWO_PI, rhythmic_demo
 

@@ -4,12 +4,12 @@ Motion models (GMM/GMR over a phase, the mini-batched partial-demonstration upda
 Gaussian-mixture emissions), shared-control laws, and MuJoCo worlds for the experiments of the
 teleoperation paper and the SAPHARI report. See the README for a tour.
 """
-from .gmm import GMM
-from .hmm import HMM
-from .observer import MomentumObserver, contact_wrench
-from .partial import direct_update, partial_update, refit_update
-from .phase import DiscretePhase, RhythmicPhase, wrap, wrap_centered
-from .transition import Task, TaskTransitionController, damped_pinv, prioritized_solution
+from liveteach.models.gmm import GMM
+from liveteach.models.hmm import HMM
+from liveteach.control.observer import MomentumObserver, contact_wrench
+from liveteach.models.partial import direct_update, partial_update, refit_update
+from liveteach.numerics.phase import DiscretePhase, RhythmicPhase, wrap, wrap_centered
+from liveteach.control.transition import Task, TaskTransitionController, damped_pinv, prioritized_solution
 
 # Worlds and scenarios (liveteach.sim, liveteach.scenarios) import MuJoCo and are not imported here.
 

@@ -12,7 +12,7 @@ import numpy as np  # noqa: E402
 from matplotlib.lines import Line2D  # noqa: E402
 from matplotlib.ticker import MaxNLocator  # noqa: E402
 
-from .style import save_figure  # noqa: E402
+from liveteach.plots.style import save_figure
 
 AXES = ("x", "y", "z")
 DPI = 110

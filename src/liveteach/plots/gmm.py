@@ -8,7 +8,7 @@ from typing import Sequence
 
 import numpy as np
 
-from .style import new_figure, save_figure
+from liveteach.plots.style import new_figure, save_figure
 
 TWO_PI = 2 * np.pi
 

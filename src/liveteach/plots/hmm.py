@@ -15,7 +15,7 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
-from ..io import atomic_write_bytes  # noqa: E402
+from liveteach.storage.files import atomic_write_bytes
 
 
 def plot_hmm(model, demos: Sequence[np.ndarray] | None, path, labels: Sequence[str] | None = None,
@@ -24,7 +24,7 @@ def plot_hmm(model, demos: Sequence[np.ndarray] | None, path, labels: Sequence[s
 
     Parameters
     ----------
-    model : liveteach.hmm.HMM
+    model : liveteach.models.hmm.HMM
     demos : list of arrays, shape (T_d, D), optional
         Demonstrations in the model's columns (time in column ``model.time_dim``, seconds).
     path : path of the PNG to write

@@ -10,7 +10,7 @@ import matplotlib
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 
-from ..io import atomic_write_bytes  # noqa: E402
+from liveteach.storage.files import atomic_write_bytes
 
 #: average glyph width of the default font (DejaVu Sans) in ems: the first guess of a caption's
 #: line length, which :func:`add_caption` then shortens until the caption fits

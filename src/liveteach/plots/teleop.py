@@ -15,7 +15,7 @@ from matplotlib.patches import Ellipse  # noqa: E402
 from matplotlib.ticker import MaxNLocator  # noqa: E402
 from matplotlib.transforms import blended_transform_factory  # noqa: E402
 
-from .style import add_caption, save_figure  # noqa: E402
+from liveteach.plots.style import add_caption, save_figure
 
 TWO_PI = 2.0 * np.pi
 DPI = 110

@@ -22,7 +22,7 @@ The limits are below, each with why; the numbers they were chosen from are in
 """
 from __future__ import annotations
 
-from ..sim.rig import CAP_HALF
+from liveteach.sim.rig import CAP_HALF
 
 #: The seed's dominance threshold (0.7): above it the operator is in control and his data is
 #: learned. A run's own threshold is passed to :func:`judge` when it differs.

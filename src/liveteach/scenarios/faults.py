@@ -6,10 +6,10 @@ import sys
 import time
 from pathlib import Path
 
-from .. import io as lio
-from ..session import SessionExistsError, move_aside, session_markers
-from .criteria import describe, judge
-from .peg_in_hole import run_peg_in_hole
+from liveteach.storage import files as lio
+from liveteach.storage.session import SessionExistsError, move_aside, session_markers
+from liveteach.scenarios.criteria import describe, judge
+from liveteach.scenarios.peg_in_hole import run_peg_in_hole
 
 #: (fault kind, intensities as fault specs); see liveteach.sim.faults for the spec syntax
 DEFAULT_GRID = (
@@ -53,7 +53,7 @@ def run_fault_table(out_dir, grid=DEFAULT_GRID, seed: int = 0, progress: bool = 
         One line per cell on stderr.
     force : bool
         ``out_dir/runs`` holding sessions of an earlier table is refused
-        (:class:`liveteach.session.SessionExistsError`) unless ``force``, which moves it aside
+        (:class:`liveteach.storage.session.SessionExistsError`) unless ``force``, which moves it aside
         to ``runs.old-YYYYmmdd-HHMMSS`` first (nothing is deleted), as ``liveteach peg-in-hole``
         does with its folder.
 
@@ -117,7 +117,7 @@ def run_fault_table(out_dir, grid=DEFAULT_GRID, seed: int = 0, progress: bool = 
             "models' y reference outside the modified phase arcs; largest change: its largest "
             f"change outside those arcs widened by {margin} rad. Outcome: the criteria of "
             "liveteach.scenarios.criteria that the run fails. \"Stopped safely\": the link "
-            "monitor (liveteach.safety.LinkMonitor) halted the slave; \"model left\": the "
+            "monitor (liveteach.control.safety.LinkMonitor) halted the slave; \"model left\": the "
             "criteria the final model then fails.\n\n")
     lio.atomic_write_text(out / "faults.md", head + "\n".join(lines) + "\n")
     return rows

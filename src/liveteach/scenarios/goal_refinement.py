@@ -8,7 +8,7 @@ The experiment
 1. Kinesthetic teaching: a simulated person guides the gravity-compensated arm (interaction task
    first) along the motion they intend, a minimum-jerk path from the start to the goal with a
    lift in the middle, a little different each time; the recorded end-effector paths (100 Hz) are
-   the demonstrations of an HMM (:class:`liveteach.hmm.HMM`, left-right), whose Gaussian-regression
+   the demonstrations of an HMM (:class:`liveteach.models.hmm.HMM`, left-right), whose Gaussian-regression
    trajectory is the motion primitive.
 2. The arm executes the primitive (end-effector task first, orientation held). The distance
    between the end point and the *new* goal, 100 mm from the old one, is ``goal_error_mm[0]``.
@@ -46,11 +46,11 @@ from typing import Callable
 
 import numpy as np
 
-from liveteach.io import write_json
-from liveteach.observer import MomentumObserver, contact_wrench
-from liveteach.phase import min_jerk
+from liveteach.storage.files import write_json
+from liveteach.control.observer import MomentumObserver, contact_wrench
+from liveteach.numerics.phase import min_jerk
 from liveteach.sim.arm import JOINT_LIMITS, N_DOF, VELOCITY_LIMITS, LWR4Arm
-from liveteach.transition import Task, TaskTransitionController
+from liveteach.control.transition import Task, TaskTransitionController
 
 DT = 0.001            # control period, s
 RECORD_EVERY = 10     # record at 100 Hz
@@ -109,7 +109,7 @@ class Reference:
 
 def min_jerk_between(x0, x1, t, t0: float, t1: float) -> np.ndarray:
     """Minimum-jerk interpolation from ``x0`` (at ``t0``) to ``x1`` (at ``t1``), shape (len(t), D);
-    see :func:`liveteach.phase.min_jerk`."""
+    see :func:`liveteach.numerics.phase.min_jerk`."""
     s = min_jerk((np.asarray(t, dtype=float) - t0) / (t1 - t0))[0][:, None]
     return np.asarray(x0) + (np.asarray(x1) - np.asarray(x0)) * s
 
@@ -461,9 +461,9 @@ def run_goal_refinement(out_dir, *, seed: int = 0, refinements: int = 4,
     distances in mm between the executed end point and the new goal, before refinement and after
     each; plus goals, timings and controller statistics).
     """
-    from liveteach.datasets import kinesthetic_demos
-    from liveteach.hmm import HMM
-    from liveteach.io import save_demo_csv
+    from liveteach.models.datasets import kinesthetic_demos
+    from liveteach.models.hmm import HMM
+    from liveteach.storage.files import save_demo_csv
 
     if isinstance(refinements, bool) or int(refinements) != refinements or refinements < 1:
         raise ValueError(f"refinements must be an integer >= 1, got {refinements!r}")

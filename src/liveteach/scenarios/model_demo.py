@@ -8,10 +8,10 @@ from pathlib import Path
 
 import numpy as np
 
-from ..gmm import GMM
-from ..io import load_demo, write_json
-from ..partial import partial_update
-from ..phase import TWO_PI, RhythmicPhase
+from liveteach.models.gmm import GMM
+from liveteach.storage.files import load_demo, write_json
+from liveteach.models.partial import partial_update
+from liveteach.numerics.phase import TWO_PI, RhythmicPhase
 
 
 def bundled_demo() -> tuple[np.ndarray, list[str]]:
@@ -34,7 +34,7 @@ def run_model_demo(out_dir, n_components: int = 15, alpha: float = 10.0, batch_s
     -------
     dict, the summary written to ``model_demo.json``.
     """
-    from ..plots.gmm import plot_gmm
+    from liveteach.plots.gmm import plot_gmm
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     X, cols = bundled_demo()

@@ -36,10 +36,8 @@ from pathlib import Path
 import numpy as np
 import scipy.linalg
 
-from liveteach.io import save_demo_csv, write_json
-from liveteach.scenarios.goal_refinement import (DEMO_DURATION, GOAL, N_DEMOS, N_STATES, SETTLE,
-                                                 START_Q, ControlGains, Hand, Reference, execute,
-                                                 kinesthetic_teaching)
+from liveteach.storage.files import save_demo_csv, write_json
+from liveteach.scenarios.goal_refinement import DEMO_DURATION, GOAL, N_DEMOS, N_STATES, SETTLE, START_Q, ControlGains, Hand, Reference, execute, kinesthetic_teaching
 from liveteach.sim.arm import LWR4Arm, Obstacle
 
 N_PUSH_DEMOS = 3
@@ -87,8 +85,8 @@ def run_nullspace(out_dir, *, seed: int = 0, progress: bool = True) -> dict:
     -------
     dict: the summary (see the module docstring for the fields).
     """
-    from liveteach.datasets import kinesthetic_demos
-    from liveteach.hmm import HMM
+    from liveteach.models.datasets import kinesthetic_demos
+    from liveteach.models.hmm import HMM
 
     out = Path(out_dir)
     (out / "demos").mkdir(parents=True, exist_ok=True)

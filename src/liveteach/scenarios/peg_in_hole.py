@@ -26,18 +26,18 @@
    seed's NASA-TLX questionnaire.
 
 5. **Session and safety.** The supervised execution is recorded into the output folder while it
-   runs (:class:`liveteach.session.SessionRecorder`: every model version with its parent, the
+   runs (:class:`liveteach.storage.session.SessionRecorder`: every model version with its parent, the
    Fig. 4 signals, updates, faults, refused batches, flushed every second), so ``liveteach
    history``, ``revert`` and ``resume`` work on it. Every tick goes through the safety layer
-   (:mod:`liveteach.safety`); with faults injected (``faults=``) the controller reads the devices
+   (:mod:`liveteach.control.safety`); with faults injected (``faults=``) the controller reads the devices
    through :class:`liveteach.sim.faults.FaultyDevices`, and an unusable master link stops the run
    safely (``summary["stopped"]``).
 
 Choices where the seed is silent are documented where they are made: the rig
 (:mod:`liveteach.sim.rig`), the person (:mod:`liveteach.sim.operator`), the control laws
-(:mod:`liveteach.authority`; here ``n_max = 1.5``, a 0.5 mW inflow and a 0.3 mW outflow power
+(:mod:`liveteach.control.authority`; here ``n_max = 1.5``, a 0.5 mW inflow and a 0.3 mW outflow power
 deadband, see ``N_MAX``, ``POWER_DEADBAND`` and ``OUTFLOW_DEADBAND``), the agent
-(:class:`liveteach.learner.GMRAgent`, ``k_p = 10 1/s`` saturated at 25 mm/s).
+(:class:`liveteach.control.agent.GMRAgent`, ``k_p = 10 1/s`` saturated at 25 mm/s).
 """
 from __future__ import annotations
 
@@ -48,23 +48,21 @@ from pathlib import Path
 
 import numpy as np
 
-from .. import io as lio
-from ..authority import DynamicAuthority
-from ..coupling import KinestheticCoupling
-from ..gmm import GMM
-from ..learner_thread import ThreadedLearner
-from ..runtime import ControlLoop, RealClock, SimClock
-from ..session import (DEMO_SIGNALS, SessionLog, SessionRecorder, prepare_output_folder,
-                       write_config)
-from ..safety import (DEFAULT_TIMEOUT, HoldLast, LinkMonitor, MasterWatchdog, SafeCommand,
-                      limit_force)
-from ..sim.faults import FaultyDevices, parse_faults
-from ..learner import GMRAgent, OnlineLearner, check_learning_params, contiguous_arcs, in_arcs
-from ..sim.operator import OperatorParams, SimulatedOperator, TaskPlan, demonstrate
-from .criteria import LOCALITY_MAX_MARGIN_RAD
-from ..sim.rig import (HOLE_CENTERS, MASTER_MAX_FORCE, SLAVE_WORKSPACE, SLAVE_Y_RANGE, TIMESTEP,
-                       SimulatedRig, check_hole)
-from ..validation import check_int
+from liveteach.storage import files as lio
+from liveteach.control.authority import DynamicAuthority
+from liveteach.control.coupling import KinestheticCoupling
+from liveteach.models.gmm import GMM
+from liveteach.learning.learner_thread import ThreadedLearner
+from liveteach.runtime.loop import ControlLoop, RealClock, SimClock
+from liveteach.storage.session import DEMO_SIGNALS, SessionLog, SessionRecorder, prepare_output_folder, write_config
+from liveteach.control.safety import DEFAULT_TIMEOUT, HoldLast, LinkMonitor, MasterWatchdog, SafeCommand, limit_force
+from liveteach.sim.faults import FaultyDevices, parse_faults
+from liveteach.control.agent import GMRAgent
+from liveteach.learning.learner import OnlineLearner, check_learning_params, contiguous_arcs, in_arcs
+from liveteach.sim.operator import OperatorParams, SimulatedOperator, TaskPlan, demonstrate
+from liveteach.scenarios.criteria import LOCALITY_MAX_MARGIN_RAD
+from liveteach.sim.rig import HOLE_CENTERS, MASTER_MAX_FORCE, SLAVE_WORKSPACE, SLAVE_Y_RANGE, TIMESTEP, SimulatedRig, check_hole
+from liveteach.numerics.validation import check_int
 
 AXES = "xyz"
 DAD_AXIS = 1  #: y, vertical: the insertion direction
@@ -89,12 +87,12 @@ POWER_DEADBAND = 5e-4
 #: the two (what 0.1 and 0.5 mW did in this scenario: ``docs/decisions.md``).
 #: Negative tremor power on a still handle only pushes a counter that is already at -n_max.
 OUTFLOW_DEADBAND = 3e-4
-#: counter clamp (see liveteach.authority): gamma in [0.138, 0.862]
+#: counter clamp (see liveteach.control.authority): gamma in [0.138, 0.862]
 N_MAX = 1.5
 #: runs of recorded ticks closer than this (s) belong to one intervention (one modified region)
 MERGE_GAP_S = 0.5
 #: Learn the partial buffer when the dominance falls back to the threshold (see
-#: :class:`liveteach.learner.OnlineLearner`; an extension of the seed's fixed batches): with
+#: :class:`liveteach.learning.learner.OnlineLearner`; an extension of the seed's fixed batches): with
 #: fixed batches the tail of a correction waits for the next correction's batch (which then
 #: mixes two holes), and the last correction's tail is never learned, so with two blocked holes
 #: the agent can still head into a blocked hole in the last cycle (how often:
@@ -186,7 +184,7 @@ class RunLog:
 
 def record_demonstration(seed: int, plan: TaskPlan, log=None):
     """The operator's single teleoperated demonstration; see :func:`demonstrate` (``log``: a
-    :class:`liveteach.session.SessionLog` that records it as it is taken)."""
+    :class:`liveteach.storage.session.SessionLog` that records it as it is taken)."""
     rng = np.random.default_rng([seed, 1])
     rig = SimulatedRig()
     return demonstrate(rig, plan, OperatorParams(), rng, log=log)
@@ -250,18 +248,18 @@ def supervise(models, period: float, *, cycles: int, blocked=(), cap_time: float
         Seed of the operator's noise.
     flush_on_release : bool, optional
         Learner option (see :class:`OnlineLearner`); default ``FLUSH_ON_RELEASE``.
-    clock : liveteach.runtime.SimClock or RealClock, optional
+    clock : liveteach.runtime.loop.SimClock or RealClock, optional
         Simulated time by default; a ``RealClock`` paces every tick (the world's step included)
         on the wall clock.
     threaded : bool
-        Learn on a worker thread (:class:`liveteach.learner_thread.ThreadedLearner`), the agent's
+        Learn on a worker thread (:class:`liveteach.learning.learner_thread.ThreadedLearner`), the agent's
         new reference tabulated there too; for real time. The default learns at the tick a batch
         closes, which is deterministic.
     faults : str, list of str or FaultConfig, optional
         Fault injection (:mod:`liveteach.sim.faults`, e.g. ``"dropout:0.05"``): the controller
         then reads the devices through :class:`FaultyDevices`.
 
-    recorder : liveteach.session.SessionRecorder, optional
+    recorder : liveteach.storage.session.SessionRecorder, optional
         Records the run while it goes: every tick's Fig. 4 signals, every swapped-in model as a
         version of the history, fault episodes, refused batches and a safe stop as events, and
         what the simulated person knows (``"person"`` events with
@@ -271,17 +269,17 @@ def supervise(models, period: float, *, cycles: int, blocked=(), cap_time: float
         What the person knew at the end of an earlier run of the session
         (:meth:`SimulatedOperator.restore`; a resume).
 
-    The safety laws (:mod:`liveteach.safety`) act on every run, faults or not: the slave is
-    commanded through :class:`~liveteach.safety.SafeCommand` (stale or missing master data hands
+    The safety laws (:mod:`liveteach.control.safety`) act on every run, faults or not: the slave is
+    commanded through :class:`~liveteach.control.safety.SafeCommand` (stale or missing master data hands
     the authority back to the agent smoothly, watchdog timeout the link's delay and jitter plus
     50 ms; non-finite samples are held and never learned; command and displayed force limited;
-    the slave kept in its workspace), and a :class:`~liveteach.safety.LinkMonitor` stops the run
+    the slave kept in its workspace), and a :class:`~liveteach.control.safety.LinkMonitor` stops the run
     safely (the slave brought to a halt, learning off) when the master link is unusable; the
     reason is in ``extra["stopped"]``. Without faults none of them binds.
 
     Returns
     -------
-    RunLog, with the tick timing (:class:`liveteach.runtime.TickStats`) in ``extra["ticks"]``
+    RunLog, with the tick timing (:class:`liveteach.runtime.loop.TickStats`) in ``extra["ticks"]``
     and ``extra["stopped"]`` (None, or ``t_s``, ``halted_t_s`` (command at zero) and ``reason``
     of a safe stop; the run then goes on ``SETTLE_TICKS`` so that the slave comes to rest);
     after a stop its arrays end there.
@@ -639,11 +637,11 @@ def run_peg_in_hole(out_dir, *, blocked=(1,), cycles: int = 3, batch_size: int =
     ----------
     out_dir : path
         Output folder (created): fig3.png, fig4.png, fig5.png, table1.md, models/*.npz,
-        summary.json, and the session (:mod:`liveteach.session`): ``session.json`` (written
+        summary.json, and the session (:mod:`liveteach.storage.session`): ``session.json`` (written
         before the demonstration, completed after the fit), ``demo/`` (the demonstration,
         recorded as it is taken, flushed every second), ``history.json``, ``models/v*.npz``,
         ``log/``. A folder that already holds a session is refused
-        (:class:`liveteach.session.SessionExistsError`) unless ``force``.
+        (:class:`liveteach.storage.session.SessionExistsError`) unless ``force``.
     blocked : int, str or sequence of int
         Holes blocked near the end of cycle 1 (1-4, visiting order).
     cycles : int
@@ -838,7 +836,7 @@ def run_peg_in_hole(out_dir, *, blocked=(1,), cycles: int = 3, batch_size: int =
         + [{"reason": e.error} for e in getattr(learner, "errors", [])],
     }
     if figures:
-        from ..plots import teleop as tplots
+        from liveteach.plots import teleop as tplots
         tplots.fig3(out / "fig3.png", t_demo, X_demo[:, DAD_AXIS], period, models[DAD_AXIS],
                     agent0.phases, y0, [GMRAgent([v.model]).table(0) for v in ups],
                     blocked=blocked)

@@ -1,6 +1,6 @@
 """Continue a recorded teaching session (``liveteach resume SESSION_DIR``).
 
-A peg-in-hole run records its session into its output folder (:mod:`liveteach.session`): the
+A peg-in-hole run records its session into its output folder (:mod:`liveteach.storage.session`): the
 settings (``session.json``, written before the demonstration), the demonstration as it is taken
 (``demo/``), every model version (``history.json``, ``models/v*.npz``) and the log. Resuming
 runs further supervised cycles from the *current* version of each axis (after a ``liveteach
@@ -44,16 +44,14 @@ from pathlib import Path
 
 import numpy as np
 
-from .. import io as lio
-from ..learner import GMRAgent
-from ..runtime import RealClock
-from ..session import (ModelHistory, SessionError, SessionRecorder, read_config, read_log,
-                       write_config)
-from ..sim.operator import TaskPlan
-from ..sim.rig import TIMESTEP
-from ..validation import check_int
-from .peg_in_hole import (AXES, DAD_AXIS, N_COMPONENTS, Progress, cap_time_after_last_insertion,
-                          fit_models, measure_run, supervise)
+from liveteach.storage import files as lio
+from liveteach.control.agent import GMRAgent
+from liveteach.runtime.loop import RealClock
+from liveteach.storage.session import ModelHistory, SessionError, SessionRecorder, read_config, read_log, write_config
+from liveteach.sim.operator import TaskPlan
+from liveteach.sim.rig import TIMESTEP
+from liveteach.numerics.validation import check_int
+from liveteach.scenarios.peg_in_hole import AXES, DAD_AXIS, N_COMPONENTS, Progress, cap_time_after_last_insertion, fit_models, measure_run, supervise
 
 
 def recorded_demonstration(folder):
@@ -232,7 +230,7 @@ def resume_session(session_dir, cycles: int | None = None, progress: bool = True
         "timing": {"wall_s": time.perf_counter() - wall0, "simulated_s": len(log.t) * TIMESTEP}}
     lio.write_json(folder / f"resume_{n_resume:02d}.json", summary)
     if figures:
-        from ..plots import teleop as tplots
+        from liveteach.plots import teleop as tplots
         stem = folder / f"resume_{n_resume:02d}"
         agent = GMRAgent(models)
         t_d, y_d = (demo[0], demo[1][:, DAD_AXIS]) if demo is not None else (np.empty(0),) * 2

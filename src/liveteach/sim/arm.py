@@ -17,7 +17,7 @@ motors' ``ctrlrange``: MuJoCo clips every command to them).
 Masses and inertias are not published; the model uses solid cylinders of radius 0.06 m with link
 masses 3.0, 3.0, 2.7, 2.7, 2.0, 1.8, 0.8 kg (16 kg in all, the LWR4's weight class) and a rotor
 armature of 0.02 kg m^2 per joint (part of ``M(q)`` as MuJoCo reports it). Joints have no passive
-damping or friction, so the rigid-body model that :mod:`liveteach.observer` uses is exact; the
+damping or friction, so the rigid-body model that :mod:`liveteach.control.observer` uses is exact; the
 only unknown torques are the ones a person (or an obstacle) applies.
 
 Control: torque-controlled at 1 kHz (``timestep = 0.001``, semi-implicit Euler). Underneath the

@@ -50,7 +50,7 @@ from dataclasses import dataclass, field, replace
 
 import numpy as np
 
-from .rig import RigState
+from liveteach.sim.rig import RigState
 
 FAULT_KINDS = ("dropout", "nan", "stale", "delay", "jitter", "spike", "letgo")
 EPISODIC = ("stale", "spike", "letgo")

@@ -53,8 +53,8 @@ from dataclasses import dataclass, field, replace
 
 import numpy as np
 
-from ..phase import min_jerk  # the person's motions are minimum-jerk
-from .rig import HOLE_CENTERS, RigState, TIMESTEP, check_hole
+from liveteach.numerics.phase import min_jerk
+from liveteach.sim.rig import HOLE_CENTERS, RigState, TIMESTEP, check_hole
 
 #: nominal durations (s) of one hole's slot: hover, descend, dwell, ascend, transit to the next
 NOMINAL_SEGMENTS = (0.9, 0.85, 0.9, 0.85, 1.2)
@@ -547,7 +547,7 @@ def demonstrate(rig, plan: TaskPlan, params: OperatorParams, rng: np.random.Gene
     rng : Generator
     timing_jitter, height_jitter : float
         See :meth:`TaskPlan.waypoints`.
-    log : liveteach.session.SessionLog, optional
+    log : liveteach.storage.session.SessionLog, optional
         Records the demonstration as it is taken (signals ``t``, ``slave``: each tick's rig time
         and peg tip, the values returned below before ``t`` is shifted to start at 0), between
         a ``"demonstration_start"`` event (``period_s``, ``samples`` planned) and a

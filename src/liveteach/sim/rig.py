@@ -37,11 +37,11 @@ teleoperation loop (:class:`TeleopDevices`), so real devices can replace this si
 """
 from __future__ import annotations
 
-from dataclasses import dataclass
-from typing import Protocol
 
 import mujoco
 import numpy as np
+
+from liveteach.devices import RigState, TeleopDevices  # noqa: F401  (the seam, re-exported)
 
 HOLE_X = 0.030  #: half spacing of the holes along x (m)
 HOLE_Z = 0.025  #: half spacing of the holes along z (m)
@@ -69,46 +69,6 @@ MASTER_ORIGIN = np.array([0.5, 0.1, 0.0])
 SLAVE_Y_RANGE = (-0.035, 0.235)
 #: where unused caps are parked (below the table, out of reach)
 CAP_PARK = np.array([-0.1, -0.5, 0.0])
-
-
-@dataclass(frozen=True)
-class RigState:
-    """One reading of both devices (all arrays shape (3,), world axes x, y, z).
-
-    Attributes
-    ----------
-    t : float
-        Time, s.
-    master_pos, master_vel : array
-        Handle position relative to the master's workspace centre (m) and velocity (m/s).
-    hand_force : array
-        Force of the operator's hand on the handle, N.
-    slave_pos, slave_vel : array
-        Peg tip position (m) and velocity (m/s) in the world frame.
-    contact_force : array
-        Force of the environment on the peg, N.
-    """
-
-    t: float
-    master_pos: np.ndarray
-    master_vel: np.ndarray
-    hand_force: np.ndarray
-    slave_pos: np.ndarray
-    slave_vel: np.ndarray
-    contact_force: np.ndarray
-
-
-class TeleopDevices(Protocol):
-    """The device interface the teleoperation loop needs (simulated or real)."""
-
-    def read(self) -> RigState:
-        """Current state of master and slave."""
-
-    def command(self, v_slave: np.ndarray, f_master: np.ndarray) -> None:
-        """Set the slave's velocity command (m/s, (3,)) and the master's display force (N, (3,))."""
-
-    def step(self) -> None:
-        """Advance by one control period (1 ms)."""
 
 
 def _box(name, center, half, rgba="0.75 0.77 0.8 1", extra=""):

@@ -1,0 +1,764 @@
+"""Gaussian mixture model over (phase, position) with EM and Gaussian mixture regression (GMR).
+
+The model follows the teleoperation paper, section II: full covariances, standard EM with
+``reg_covar * I`` in every M-step, and GMR for retrieval. Any dimension can be periodic
+(``periodic={dim: period}``); a periodic value is seen by component k as
+``mu_k + wrap(x - mu_k)`` with ``wrap`` into ``[-P/2, P/2)`` in every pdf, E-step, M-step sum and
+GMR term, and periodic means are wrapped into ``[0, P)`` after every M-step (DESIGN decision 1).
+
+A fitted model is a value: its arrays are read-only, ``em_step`` and the partial update return new
+models, and the per-component terms that GMR needs are computed once and cached.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Any, Mapping, Sequence
+
+import numpy as np
+
+from liveteach.numerics.convergence import ConvergenceMonitor
+from liveteach.numerics.gaussian import LOG_2PI, NotPositiveDefiniteError, check_finite_2d, check_periodic, cholesky_factors, differences, normalize_log_weights, precision_cholesky, symmetrize, wrap_values
+from liveteach.numerics.phase import RhythmicPhase
+from liveteach.numerics.quadratic import Design
+from liveteach.numerics.validation import check_choice, check_int, check_real
+
+_FLOOR = 10 * np.finfo(float).eps  # added to responsibility sums, as scikit-learn does
+
+
+def _readonly(a: np.ndarray) -> np.ndarray:
+    a = np.array(a, dtype=float, copy=True)
+    a.flags.writeable = False
+    return a
+
+
+def m_step(design: Design, resp_kn: np.ndarray, m_old: np.ndarray, masks,
+           reg_covar: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Standard M-step from responsibilities, computed from moments about the old means.
+
+    With ``d_ik = x_i - mu_k`` (wrapped on periodic dimensions), ``N_k = sum_i r_ik`` and
+    ``delta_k = sum_i r_ik d_ik / N_k``: ``mu_k' = mu_k + delta_k`` (which is ``sum_i r_ik x_i / N_k``
+    with periodic values unwrapped around ``mu_k``) and
+    ``S_k' = sum_i r_ik (d_ik - delta_k)(d_ik - delta_k)^T / N_k + reg_covar I``.
+
+    Parameters
+    ----------
+    design : Design of the data X, shape (N, D)
+    resp_kn : array, shape (K, N), columns summing to one
+    m_old : array, shape (K, D), old means in the design's centred frame
+    masks : the design's shift masks for ``m_old``
+    reg_covar : float
+
+    Returns
+    -------
+    priors (K,), means (K, D) wrapped into the period, covariances (K, D, D)
+    """
+    D = design.d
+    S0, S1, S2 = design.moments(resp_kn, m_old, masks)
+    nk = S0 + _FLOOR
+    delta = S1 / nk[:, None]
+    cov = (S2 - delta[:, :, None] * S1[:, None, :] - S1[:, :, None] * delta[:, None, :]
+           + S0[:, None, None] * delta[:, :, None] * delta[:, None, :]) / nk[:, None, None]
+    cov = symmetrize(cov)
+    cov[:, np.arange(D), np.arange(D)] += reg_covar
+    means = wrap_values(m_old + delta + design.centre, design.periodic)
+    return nk / nk.sum(), means, cov
+
+
+@dataclass(frozen=True)
+class DataInfo:
+    """What the columns of a model's data are: plain data that the model carries and its file
+    stores, so that later files (an update's batch, a plot's data) are read the same way.
+
+    Set by whoever fits a model from a file (``liveteach fit``); the numerics never read it. Every
+    model derived from one that has it carries it (``em_step``, ``partial_update``, ``fit`` on the
+    same object, ``save``/``load``); a model file written before it existed loads with
+    ``data_info = None`` (no names, no period).
+
+    Attributes
+    ----------
+    columns : tuple of str
+        Names of the fitted file's columns, in order (e.g. ``("t", "x")``); column 0 is the
+        model's input (the phase of a rhythmic skill, or time for a point-to-point one).
+    period : float or None
+        Seconds per cycle when column 0 of the file was time in seconds, turned into the phase
+        by :meth:`phase_of`; None when column 0 was the input itself (a phase in rad, or the
+        time of a model that is not rhythmic).
+    t0 : float
+        Time (s) at which the phase is 0 (0 for :class:`~liveteach.numerics.phase.RhythmicPhase`).
+    """
+
+    columns: tuple[str, ...] = ()
+    period: float | None = None
+    t0: float = 0.0
+
+    def __post_init__(self):
+        object.__setattr__(self, "columns", tuple(str(c) for c in self.columns))
+        if self.period is not None:
+            period = float(self.period)
+            if not (math.isfinite(period) and period > 0):
+                raise ValueError(f"period must be a finite number > 0 (seconds), got "
+                                 f"{self.period!r}")
+            object.__setattr__(self, "period", period)
+        t0 = float(self.t0)
+        if not math.isfinite(t0):
+            raise ValueError(f"t0 must be finite (seconds), got {self.t0!r}")
+        object.__setattr__(self, "t0", t0)
+
+    @property
+    def time_column(self) -> str | None:
+        """Name of the time column the phase is computed from; None without a period."""
+        if self.period is None:
+            return None
+        return self.columns[0] if self.columns else "t"
+
+    def phase_of(self, t) -> np.ndarray:
+        """Phase (rad, in ``[0, 2 pi)``) at times ``t`` (s, any shape):
+        ``RhythmicPhase(period)(t - t0)``."""
+        if self.period is None:
+            raise ValueError("no period: this model's input was not converted from time")
+        return RhythmicPhase(self.period)(np.asarray(t, dtype=float) - self.t0)
+
+    def to_header(self) -> dict[str, Any]:
+        """The model file header's fields: ``columns`` (list of str) and ``time_base``
+        (``{"column", "unit": "s", "period", "t0"}``, or None without a period)."""
+        tb = None
+        if self.period is not None:
+            tb = {"column": self.time_column, "unit": "s", "period": self.period, "t0": self.t0}
+        return {"columns": list(self.columns), "time_base": tb}
+
+    @classmethod
+    def from_header(cls, header: Mapping[str, Any]) -> "DataInfo | None":
+        """Read :meth:`to_header`'s fields back; None when the header has neither (an older
+        file). Raises ``ValueError``/``TypeError`` on malformed fields."""
+        if "columns" not in header and "time_base" not in header:
+            return None
+        cols = header.get("columns") or []
+        if not isinstance(cols, list) or not all(isinstance(c, str) for c in cols):
+            raise ValueError(f"'columns' must be a list of names, got {cols!r}")
+        tb = header.get("time_base")
+        if tb is None:
+            return cls(tuple(cols))
+        if not isinstance(tb, dict) or "period" not in tb:
+            raise ValueError(f"'time_base' must hold a period, got {tb!r}")
+        if not cols:
+            cols = [str(tb.get("column", "t"))]
+        return cls(tuple(cols), float(tb["period"]), float(tb.get("t0", 0.0)))
+
+
+def _check_in_dims(in_dims: tuple[int, ...], D: int) -> None:
+    """Raise ``ValueError`` unless ``in_dims`` are distinct dimensions of D leaving an output."""
+    for d in in_dims:
+        if not 0 <= d < D:
+            raise ValueError(f"input dimension {d} does not exist in a model with {D} dims")
+    if len(set(in_dims)) != len(in_dims) or len(in_dims) >= D:
+        raise ValueError(f"in_dims must be distinct and leave at least one output, "
+                         f"got {in_dims} for D={D}")
+
+
+class GMM:
+    """Gaussian mixture model with full covariances and optional periodic dimensions.
+
+    Parameters
+    ----------
+    n_components : int
+        Number of Gaussians K, >= 1.
+    periodic : mapping dim -> period, optional
+        Periodic dimensions, e.g. ``{0: 2*np.pi}`` for a rhythmic phase in column 0.
+    reg_covar : float
+        Added to the diagonal of every covariance in every M-step (the seed's ``eps I``), >= 0.
+    tol : float
+        EM stops when the mean log-likelihood per sample changes by less than ``tol``.
+    max_iter : int
+        Maximum number of EM iterations.
+    init : {"phase", "kmeans++"}
+        ``"phase"`` (default, deterministic): the data are cut into K consecutive bins of equal
+        width along column ``init_dim`` (the phase) and each component starts from its bin's mean
+        and covariance, as LfD toolkits do. ``"kmeans++"``: k-means++ seeding (with
+        ``random_state``) followed by a few Lloyd iterations on standardised data.
+    init_dim : int
+        Column used by the phase initialisation (default 0).
+    random_state : int or numpy Generator, optional
+        Seed for ``init="kmeans++"`` and for ``sample``.
+    data_info : DataInfo, optional
+        What the data's columns are (names, the period a time column was converted with);
+        carried by every model derived from this one and stored in its file, never used by the
+        numerics.
+
+    Attributes
+    ----------
+    priors : array, shape (K,)
+    means : array, shape (K, D)
+    covariances : array, shape (K, D, D)
+    n_iter_ : int
+        EM iterations run by ``fit``.
+    converged_ : bool
+    n_samples_ : int
+        Number of samples the model was fitted to (used by the direct-update baseline).
+    """
+
+    def __init__(self, n_components: int, periodic: Mapping[int, float] | None = None,
+                 reg_covar: float = 1e-6, tol: float = 1e-5, max_iter: int = 500,
+                 init: str = "phase", init_dim: int = 0, random_state=None,
+                 data_info: "DataInfo | None" = None):
+        n_components = check_int("n_components", n_components, min=1)
+        reg_covar = check_real("reg_covar", reg_covar, min=0)
+        tol = check_real("tol", tol, min=0, finite=False)
+        max_iter = check_int("max_iter", max_iter, min=1)
+        init = check_choice("init", init, ("phase", "kmeans++"))
+        init_dim = check_int("init_dim", init_dim, min=0)
+        if data_info is not None and not isinstance(data_info, DataInfo):
+            raise TypeError(f"data_info must be a DataInfo or None, got "
+                            f"{type(data_info).__name__}")
+        self.n_components = int(n_components)
+        self.periodic = dict(periodic or {})
+        self.reg_covar = reg_covar
+        self.tol = float(tol)
+        self.max_iter = int(max_iter)
+        self.init = init
+        self.init_dim = int(init_dim)
+        self.random_state = random_state
+        self.data_info = data_info
+        self.n_iter_ = 0
+        self.converged_ = False
+        self.n_samples_ = 0
+        self._params = None
+
+    # ------------------------------------------------------------------ construction
+    @classmethod
+    def from_params(cls, priors, means, covariances, periodic: Mapping[int, float] | None = None,
+                    reg_covar: float = 1e-6, **kwargs) -> "GMM":
+        """A model from given parameters, validated.
+
+        Parameters
+        ----------
+        priors : array, shape (K,), positive, summing to one
+        means : array, shape (K, D)
+        covariances : array, shape (K, D, D), symmetric positive definite
+        periodic : mapping dim -> period, optional
+        reg_covar : float
+        **kwargs : further constructor arguments (tol, max_iter, ...)
+
+        Returns
+        -------
+        GMM
+        """
+        priors = np.asarray(priors, dtype=float)
+        means = np.asarray(means, dtype=float)
+        covariances = np.asarray(covariances, dtype=float)
+        if priors.ndim != 1:
+            raise ValueError(f"priors must have shape (K,), got {priors.shape}")
+        K = priors.shape[0]
+        if means.ndim != 2 or means.shape[0] != K:
+            raise ValueError(f"means must have shape ({K}, D), got {means.shape}")
+        D = means.shape[1]
+        if covariances.shape != (K, D, D):
+            raise ValueError(f"covariances must have shape ({K}, {D}, {D}), got "
+                             f"{covariances.shape}")
+        model = cls(K, periodic=periodic, reg_covar=reg_covar, **kwargs)
+        model._set_params(priors, means, covariances)
+        return model
+
+    def _new(self, priors, means, covariances, trusted: bool = False) -> "GMM":
+        """A model with the same settings and new parameters.
+
+        ``trusted=True`` is for parameters computed here (an M-step): fresh float arrays that
+        the new model takes over (wrapped and frozen in place), covariances symmetric by
+        construction, finite priors summing to one. It skips those checks but still checks the
+        means are finite and factorises every covariance, so a matrix that is not positive
+        definite still raises.
+        """
+        m = self._empty_like()
+        same_priors = trusted and self._params is not None and priors is self._params[0]
+        m._set_params(priors, means, covariances, trusted=trusted,
+                      log_priors=self._log_priors if same_priors else None)
+        return m
+
+    def _new_factored(self, means, covariances, precisions, log_const) -> "GMM":
+        """A model with this model's settings and priors and new, already factorised, parameters.
+
+        For the compiled update (``partial._compiled_blend``), which has checked the means are
+        finite and factorised every covariance: fresh arrays, taken over as ``_new`` does
+        (periodic means wrapped, frozen), with ``precisions = inv(covariances)`` (K, D, D) and
+        ``log_const = log pi_k + log det(2 pi S_k)^(-1/2)`` (K,).
+        """
+        m = self._empty_like()
+        m._take_over(self._params[0], means, covariances)
+        m._precisions = precisions
+        m._log_priors = self._log_priors
+        m._log_const = log_const
+        m._gmr_cache = {}
+        return m
+
+    def _empty_like(self) -> "GMM":
+        m = GMM.__new__(GMM)
+        m.__dict__.update(n_components=self.n_components, periodic=dict(self.periodic),
+                          reg_covar=self.reg_covar, tol=self.tol, max_iter=self.max_iter,
+                          init=self.init, init_dim=self.init_dim, random_state=self.random_state,
+                          data_info=self.data_info, n_iter_=0, converged_=False,
+                          n_samples_=self.n_samples_, _params=None)
+        return m
+
+    def _set_params(self, priors, means, covariances, trusted: bool = False,
+                    log_priors=None) -> None:
+        if trusted and log_priors is not None:
+            return self._set_trusted(priors, means, covariances, log_priors)
+        means = np.asarray(means, dtype=float)
+        covariances = np.asarray(covariances, dtype=float)
+        K, D = means.shape
+        if log_priors is None:
+            priors = np.asarray(priors, dtype=float)
+            if not np.all(np.isfinite(priors)) or np.any(priors <= 0):
+                raise ValueError(f"priors must be finite and > 0, got {priors}")
+            if abs(priors.sum() - 1.0) > 1e-6:
+                raise ValueError(f"priors must sum to 1, they sum to {priors.sum():.9g}")
+            priors = _readonly(priors if abs(priors.sum() - 1.0) < 1e-12 else priors / priors.sum())
+        if not np.all(np.isfinite(means)):
+            k = int(np.argwhere(~np.isfinite(means))[0][0])
+            raise ValueError(f"means of component {k} are not finite")
+        if not trusted and not np.allclose(covariances, np.swapaxes(covariances, 1, 2),
+                                           rtol=1e-8, atol=1e-12):
+            k = int(np.argmax(np.abs(covariances - np.swapaxes(covariances, 1, 2)).max(axis=(1, 2))))
+            raise NotPositiveDefiniteError(f"covariance of component {k} is not symmetric")
+        if not trusted:
+            self.periodic = check_periodic(self.periodic, D)
+            # symmetric to 1e-8 (checked above): made exactly symmetric, as updates keep it
+            covariances = symmetrize(covariances)
+        chol = cholesky_factors(covariances)
+        if trusted:  # fresh arrays computed for this model: wrapped and frozen in place
+            self._take_over(priors, means, covariances)
+        else:
+            self._params = (priors, _readonly(wrap_values(means, self.periodic)),
+                            _readonly(covariances))
+        prec_chol = precision_cholesky(chol)
+        self._precisions = np.matmul(prec_chol, np.swapaxes(prec_chol, 1, 2))
+        self._log_priors = np.log(priors) if log_priors is None else log_priors
+        log_det_half = np.log(np.diagonal(prec_chol, axis1=1, axis2=2)).sum(axis=1)
+        self._log_const = self._log_priors + log_det_half - 0.5 * D * LOG_2PI
+        self._gmr_cache: dict = {}
+
+    def _set_trusted(self, priors, means, covariances, log_priors) -> None:
+        """``_set_params`` for an update's fresh arrays and the old model's priors.
+
+        The same checks as the general path, with fewer passes: the finiteness of the means is
+        checked through their sum, and a covariance that is not positive definite or finite is
+        found through its Cholesky factor, then named by ``cholesky_factors``. The precisions
+        are ``inv(S)`` in one batched call (the general path forms them from the factor; the two
+        agree to rounding) and ``log det(S)^(-1/2)`` is ``-sum log diag(L)``; for D = 2 both
+        come in closed form from the determinant, and a matrix is positive definite iff its
+        first entry and its determinant are positive.
+        """
+        if not math.isfinite(float(np.add.reduce(means, axis=None))):
+            bad = np.argwhere(~np.isfinite(means))
+            if len(bad):  # (else a sum that overflowed)
+                raise ValueError(f"means of component {int(bad[0][0])} are not finite")
+        D = means.shape[1]
+        prec = None
+        if D == 2:
+            # closed form: S = [[a, b], [b, c]] is positive definite iff a > 0 and det > 0;
+            # inv(S) = [[c, -b], [-b, a]] / det (fewer calls than the LAPACK factorisation)
+            a, b, c = covariances[:, 0, 0], covariances[:, 0, 1], covariances[:, 1, 1]
+            det = a * c
+            det -= b * b
+            if (float(np.minimum.reduce(a)) > 0.0 and float(np.minimum.reduce(det)) > 0.0
+                    and math.isfinite(float(np.add.reduce(det)))):
+                log_det_half = np.log(det)
+                log_det_half *= -0.5
+                prec = np.empty_like(covariances)
+                inv_det = 1.0 / det
+                np.multiply(c, inv_det, out=prec[:, 0, 0])
+                np.multiply(a, inv_det, out=prec[:, 1, 1])
+                np.multiply(b, -inv_det, out=prec[:, 0, 1])
+                prec[:, 1, 0] = prec[:, 0, 1]
+        if prec is None:
+            try:
+                chol = np.linalg.cholesky(covariances)
+            except np.linalg.LinAlgError:
+                chol = None
+            if chol is None or not math.isfinite(float(chol.sum())):
+                chol = cholesky_factors(covariances)  # raises, naming the component
+            log_det_half = -np.log(np.diagonal(chol, axis1=1, axis2=2)).sum(axis=1)
+            try:
+                prec = np.linalg.inv(covariances)
+            except np.linalg.LinAlgError:  # singular to LU, not to Cholesky: from the factor
+                prec_chol = precision_cholesky(chol)
+                prec = np.matmul(prec_chol, np.swapaxes(prec_chol, 1, 2))
+        self._take_over(priors, means, covariances)
+        self._precisions = prec
+        self._log_priors = log_priors
+        log_det_half += log_priors
+        log_det_half -= 0.5 * D * LOG_2PI
+        self._log_const = log_det_half
+        self._gmr_cache = {}
+
+    def _take_over(self, priors, means, covariances) -> None:
+        """Keep fresh parameter arrays computed for this model: periodic means wrapped into
+        ``[0, P)`` in place, every array frozen."""
+        for dim, P in self.periodic.items():
+            col = means[:, dim]
+            np.mod(col, P, out=col)
+            col[col >= P] -= P
+        means.flags.writeable = False
+        covariances.flags.writeable = False
+        self._params = (priors, means, covariances)
+
+    def _require_fitted(self):
+        if self._params is None:
+            raise ValueError("this GMM has no parameters yet: call fit(X) or use GMM.from_params")
+
+    @property
+    def priors(self) -> np.ndarray:
+        """Mixing weights, shape (K,)."""
+        self._require_fitted()
+        return self._params[0]
+
+    @property
+    def means(self) -> np.ndarray:
+        """Component means, shape (K, D)."""
+        self._require_fitted()
+        return self._params[1]
+
+    @property
+    def covariances(self) -> np.ndarray:
+        """Component covariances, shape (K, D, D)."""
+        self._require_fitted()
+        return self._params[2]
+
+    @property
+    def n_dims(self) -> int:
+        """Number of dimensions D."""
+        return self.means.shape[1]
+
+    # ------------------------------------------------------------------ validation helpers
+    def _check_X(self, X, name: str = "X") -> np.ndarray:
+        return check_finite_2d(X, name, n_cols=self.n_dims if self._params is not None else None)
+
+    # ------------------------------------------------------------------ EM
+    def _log_weighted(self, design: Design):
+        """log(pi_k N(x_i; mu_k, S_k)), shape (K, N), with the local means and shift masks."""
+        m = design.local_means(self.means)
+        masks = design.shift_masks(m)
+        return design.log_densities(m, self._precisions, self._log_const, masks=masks), m, masks
+
+    def _e_step(self, design: Design):
+        log_w, m, masks = self._log_weighted(design)
+        resp, log_norm = normalize_log_weights(log_w, axis=0)
+        return resp, float(np.mean(log_norm)), m, masks
+
+    def em_step(self, X) -> "GMM":
+        """One standard EM iteration (E-step then M-step with ``reg_covar``), as a new model.
+
+        Parameters
+        ----------
+        X : array, shape (N, D)
+
+        Returns
+        -------
+        GMM
+        """
+        self._require_fitted()
+        design = Design(self._check_X(X), self.periodic)
+        resp, _, m, masks = self._e_step(design)
+        return self._new(*m_step(design, resp, m, masks, self.reg_covar), trusted=True)
+
+    def fit(self, X) -> "GMM":
+        """Fit by EM until the mean log-likelihood changes by less than ``tol``.
+
+        Parameters
+        ----------
+        X : array, shape (N, D), N >= n_components; column ``init_dim`` is the phase for the
+            default initialisation.
+
+        Returns
+        -------
+        self, with ``n_iter_``, ``converged_`` and ``n_samples_`` set.
+        """
+        X = check_finite_2d(X, "X")
+        N, D = X.shape
+        if N < self.n_components:
+            raise ValueError(f"X has {N} samples, fewer than n_components={self.n_components}")
+        self.periodic = check_periodic(self.periodic, D)
+        if not 0 <= self.init_dim < D:
+            raise ValueError(f"init_dim={self.init_dim} does not exist in data with {D} columns")
+        X = wrap_values(X, self.periodic)
+        design = Design(X, self.periodic)
+        self._set_params(*self._initial_params(X, design))
+        monitor = ConvergenceMonitor(self.tol, self.max_iter)
+        while monitor.running:
+            resp, ll, m, masks = self._e_step(design)
+            if monitor.report(ll):
+                break
+            self._set_params(*m_step(design, resp, m, masks, self.reg_covar), trusted=True)
+        self.n_iter_, self.converged_ = monitor.iter, monitor.converged
+        self.n_samples_ = N
+        return self
+
+    def _initial_params(self, X: np.ndarray, design: Design):
+        if design.order is not None:  # responsibilities are in the design's row order
+            X = X[design.order]
+        K = self.n_components
+        N, D = X.shape
+        if self.init == "phase":
+            col = X[:, self.init_dim]
+            if self.init_dim in self.periodic:
+                lo, hi = 0.0, self.periodic[self.init_dim]
+            else:
+                lo, hi = float(col.min()), float(col.max())
+            if hi > lo:
+                labels = np.minimum(((col - lo) / (hi - lo) * K).astype(int), K - 1)
+            else:
+                labels = np.arange(N) * K // N
+            # A bin left empty (data covering part of the phase) takes points by rank instead.
+            if np.unique(labels).size < K:
+                labels = np.empty(N, dtype=int)
+                labels[np.argsort(col, kind="stable")] = np.arange(N) * K // N
+        else:
+            labels = _kmeanspp_labels(X, K, np.random.default_rng(self.random_state))
+        resp = np.zeros((K, N))
+        resp[labels, np.arange(N)] = 1.0
+        # Start the periodic means at the bin centres' circular mean so that wrapped differences
+        # of a bin are small; then one M-step from those responsibilities.
+        means0 = np.empty((K, D))
+        for k in range(K):
+            pts = X[labels == k]
+            means0[k] = _circular_mean(pts, self.periodic) if len(pts) else X.mean(axis=0)
+        m0 = design.local_means(means0)
+        return m_step(design, resp, m0, design.shift_masks(m0), self.reg_covar)
+
+    # ------------------------------------------------------------------ scoring
+    def score_samples(self, X) -> np.ndarray:
+        """Log-likelihood of each sample, shape (N,)."""
+        self._require_fitted()
+        design = Design(self._check_X(X), self.periodic)
+        return design.unsort(normalize_log_weights(self._log_weighted(design)[0], axis=0)[1])
+
+    def score(self, X) -> float:
+        """Mean log-likelihood per sample of X (shape (N, D))."""
+        return float(np.mean(self.score_samples(X)))
+
+    def responsibilities(self, X) -> np.ndarray:
+        """Posterior probability of each component for each sample, shape (N, K)."""
+        self._require_fitted()
+        design = Design(self._check_X(X), self.periodic)
+        return design.unsort(normalize_log_weights(self._log_weighted(design)[0], axis=0)[0]).T
+
+    def sample(self, n_samples: int, random_state=None) -> np.ndarray:
+        """Draw samples, periodic dimensions wrapped into their period.
+
+        Parameters
+        ----------
+        n_samples : int
+        random_state : int or Generator, optional (default: the model's ``random_state``)
+
+        Returns
+        -------
+        X : array, shape (n_samples, D)
+        """
+        self._require_fitted()
+        rng = np.random.default_rng(self.random_state if random_state is None else random_state)
+        counts = rng.multinomial(int(n_samples), self.priors)
+        chol = np.linalg.cholesky(self.covariances)
+        out = [self.means[k] + rng.standard_normal((c, self.n_dims)) @ chol[k].T
+               for k, c in enumerate(counts)]
+        X = np.concatenate(out, axis=0)
+        return wrap_values(X[rng.permutation(len(X))], self.periodic)
+
+    # ------------------------------------------------------------------ GMR
+    def _gmr_terms(self, in_dims: tuple[int, ...]):
+        terms = self._gmr_cache.get(in_dims)
+        if terms is not None:
+            return terms
+        D = self.n_dims
+        _check_in_dims(in_dims, D)
+        out_dims = tuple(d for d in range(D) if d not in in_dims)
+        i, o = np.array(in_dims), np.array(out_dims)
+        S = self.covariances
+        S_ii = S[:, i[:, None], i[None, :]]
+        S_oi = S[:, o[:, None], i[None, :]]
+        S_oo = S[:, o[:, None], o[None, :]]
+        chol_ii = cholesky_factors(S_ii, "input covariance")
+        prec_ii = precision_cholesky(chol_ii)
+        # slope_k = S_oi S_ii^-1 = S_oi P P^T
+        slope = np.matmul(np.matmul(S_oi, prec_ii), np.swapaxes(prec_ii, 1, 2))
+        cond_cov = symmetrize(S_oo - np.matmul(slope, np.swapaxes(S_oi, 1, 2)))
+        log_norm = (self._log_priors + np.log(np.diagonal(prec_ii, axis1=1, axis2=2)).sum(1)
+                    - 0.5 * len(in_dims) * LOG_2PI)
+        mu_i = np.ascontiguousarray(self.means[:, i])
+        mu_o = np.ascontiguousarray(self.means[:, o])
+        periodic_in = {j: self.periodic[d] for j, d in enumerate(in_dims) if d in self.periodic}
+        periodic_out = {j: self.periodic[d] for j, d in enumerate(out_dims) if d in self.periodic}
+        scalar = None
+        if len(in_dims) == 1:
+            # Fast path for one scalar input: 1-D arrays, precision as a plain vector.
+            prec = prec_ii[:, 0, 0] ** 2
+            period = periodic_in.get(0)
+            scalar = (mu_i[:, 0].copy(), -0.5 * prec, log_norm.copy(), mu_o, slope[:, :, 0].copy(),
+                      period)
+        terms = dict(in_dims=in_dims, out_dims=out_dims, mu_i=mu_i, mu_o=mu_o, slope=slope,
+                     cond_cov=cond_cov, prec_ii=prec_ii, log_norm=log_norm,
+                     prec_in=np.matmul(prec_ii, np.swapaxes(prec_ii, 1, 2)),
+                     periodic_in=periodic_in, periodic_out=periodic_out, scalar=scalar)
+        self._gmr_cache[in_dims] = terms
+        return terms
+
+    def predict(self, x_in, in_dims: Sequence[int] = (0,), return_cov: bool = False):
+        """Gaussian mixture regression: E[x_out | x_in] and optionally Cov[x_out | x_in].
+
+        ``h_k = pi_k N(x_in; mu_k^I, S_k^II) / sum_l ...``,
+        ``m_k = mu_k^O + S_k^OI (S_k^II)^-1 (x_in - mu_k^I)``, mean ``sum_k h_k m_k`` and
+        covariance ``sum_k h_k (S_k^OO - S_k^OI (S_k^II)^-1 S_k^IO + m_k m_k^T) - mean mean^T``
+        (the spread between components included). Periodic input dimensions use wrapped
+        differences; periodic outputs are wrapped into their period.
+
+        Parameters
+        ----------
+        x_in : float, or array of shape (N,) (one input dimension) or (N, len(in_dims))
+        in_dims : sequence of int
+            Input dimensions; the outputs are the remaining ones in increasing order.
+        return_cov : bool
+
+        Returns
+        -------
+        mean : array, shape (D_out,) for a scalar ``x_in``, else (N, D_out)
+        cov : array, shape (D_out, D_out) or (N, D_out, D_out), if ``return_cov``
+        """
+        self._require_fitted()
+        t = self._gmr_terms(tuple(int(d) for d in in_dims))
+        if not return_cov and t["scalar"] is not None and isinstance(x_in, (float, int,
+                                                                          np.floating)):
+            return self._predict_scalar(float(x_in), t["scalar"], t["periodic_out"])
+        scalar_input = np.ndim(x_in) == 0
+        x = np.asarray(x_in, dtype=float)
+        n_in = len(t["in_dims"])
+        x = x.reshape(-1, n_in) if (x.ndim <= 1) else x
+        x = check_finite_2d(x, "x_in", n_cols=n_in)
+        diff = differences(x, t["mu_i"], t["periodic_in"])  # (K, N, I)
+        log_w = t["log_norm"][:, None] - 0.5 * np.einsum(
+            "kni,kni->kn", *(2 * [np.matmul(diff, t["prec_ii"])]))
+        h, _ = normalize_log_weights(log_w, axis=0)  # (K, N)
+        m = t["mu_o"][:, None, :] + np.matmul(diff, np.swapaxes(t["slope"], 1, 2))  # (K, N, O)
+        mean = np.einsum("kn,kno->no", h, m)
+        if return_cov:
+            cov = np.einsum("kn,koq->noq", h, t["cond_cov"]) + np.einsum("kn,kno,knq->noq", h, m, m)
+            cov -= mean[:, :, None] * mean[:, None, :]
+            cov = symmetrize(cov)
+        if t["periodic_out"]:
+            mean = wrap_values(mean, t["periodic_out"])
+        if scalar_input:
+            return (mean[0], cov[0]) if return_cov else mean[0]
+        return (mean, cov) if return_cov else mean
+
+    @staticmethod
+    def _predict_scalar(s: float, terms, periodic_out) -> np.ndarray:
+        mu_i, neg_half_prec, log_norm, mu_o, slope, period = terms
+        if not math.isfinite(s):
+            raise ValueError(f"x_in must be finite, got {s}")
+        d = s - mu_i
+        if period is not None:
+            d = (d + 0.5 * period) % period - 0.5 * period
+        log_w = log_norm + neg_half_prec * d * d
+        w = np.exp(log_w - log_w.max())
+        out = (w @ (mu_o + slope * d[:, None])) / w.sum()
+        if periodic_out:
+            out = wrap_values(out, periodic_out)
+        return out
+
+    # ------------------------------------------------------------------ files
+    #: class name written in a model file's header, and the arrays a file must hold
+    FILE_CLASS = "GMM"
+    FILE_ARRAYS = ("priors", "means", "covariances")
+
+    def to_arrays(self) -> tuple[dict, dict]:
+        """The model as arrays plus JSON-ready metadata: ``({"priors": (K,), "means": (K, D),
+        "covariances": (K, D, D)}, {"periodic", "reg_covar", "tol", "max_iter", "n_samples"}
+        and :class:`DataInfo`'s ``columns`` and ``time_base`` when the model has one)``. The
+        arrays are the model's own (not copies): do not modify them."""
+        self._require_fitted()
+        meta = {"periodic": {str(k): v for k, v in self.periodic.items()},
+                "reg_covar": self.reg_covar, "tol": self.tol, "max_iter": self.max_iter,
+                "n_samples": self.n_samples_}
+        if self.data_info is not None:  # added fields: readers before them ignore them
+            meta.update(self.data_info.to_header())
+        return ({"priors": self.priors, "means": self.means, "covariances": self.covariances},
+                meta)
+
+    @classmethod
+    def from_arrays(cls, arrays, meta) -> "GMM":
+        """The model :meth:`to_arrays` gave (``meta`` may lack the optional fields); raises
+        ``KeyError``, ``TypeError`` or ``ValueError`` for parameters it refuses."""
+        periodic = {int(k): float(v) for k, v in meta.get("periodic", {}).items()}
+        model = cls.from_params(arrays["priors"], arrays["means"], arrays["covariances"],
+                                periodic=periodic, reg_covar=float(meta["reg_covar"]),
+                                tol=float(meta.get("tol", 1e-5)),
+                                max_iter=int(meta.get("max_iter", 500)),
+                                data_info=DataInfo.from_header(meta))
+        model.n_samples_ = int(meta.get("n_samples", 0))
+        return model
+
+    def save(self, path):
+        """Save as ``.npz`` with a JSON header (:func:`liveteach.storage.models.save_model`).
+
+        Parameters
+        ----------
+        path : path; ``.npz`` appended if it has no suffix.
+
+        Returns
+        -------
+        pathlib.Path written (with the suffix).
+        """
+        from liveteach.storage.models import save_model  # storage is the layer above the models
+        return save_model(self, path)
+
+    def file_buffers(self) -> list:
+        """The bytes :meth:`save` writes, as a list of buffers (for a writer elsewhere:
+        ``liveteach.storage.writer_process``); the model's arrays are referenced, not copied."""
+        from liveteach.storage.models import model_buffers
+        return model_buffers(self)
+
+    @classmethod
+    def load(cls, path) -> "GMM":
+        """Load a model saved by :meth:`save`; refuses corrupt, foreign or pickle-bearing files
+        (:func:`liveteach.storage.models.load_model`).
+
+        Returns
+        -------
+        GMM, predicting bit-for-bit as the saved one.
+        """
+        from liveteach.storage.models import load_model
+        return load_model(cls, path)
+
+    def __repr__(self) -> str:
+        state = f"D={self.n_dims}" if self._params is not None else "unfitted"
+        return f"GMM(n_components={self.n_components}, periodic={self.periodic}, {state})"
+
+
+def _circular_mean(pts: np.ndarray, periodic: Mapping[int, float]) -> np.ndarray:
+    """Mean of points, circular on the periodic dimensions; shape (D,)."""
+    m = pts.mean(axis=0)
+    for d, P in periodic.items():
+        ang = pts[:, d] * (2 * np.pi / P)
+        m[d] = (np.arctan2(np.sin(ang).mean(), np.cos(ang).mean()) % (2 * np.pi)) * P / (2 * np.pi)
+    return m
+
+
+def _kmeanspp_labels(X: np.ndarray, K: int, rng: np.random.Generator, n_iter: int = 10):
+    """k-means++ seeding then Lloyd iterations on standardised data; labels, shape (N,)."""
+    Z = (X - X.mean(0)) / np.maximum(X.std(0), 1e-12)
+    centres = [Z[rng.integers(len(Z))]]
+    d2 = np.sum((Z - centres[0]) ** 2, axis=1)
+    for _ in range(1, K):
+        p = d2 / d2.sum() if d2.sum() > 0 else np.full(len(Z), 1.0 / len(Z))
+        centres.append(Z[rng.choice(len(Z), p=p)])
+        d2 = np.minimum(d2, np.sum((Z - centres[-1]) ** 2, axis=1))
+    C = np.array(centres)
+    for _ in range(n_iter):
+        labels = np.argmin(((Z[:, None, :] - C[None]) ** 2).sum(-1), axis=1)
+        for k in range(K):
+            if np.any(labels == k):
+                C[k] = Z[labels == k].mean(0)
+    labels = np.argmin(((Z[:, None, :] - C[None]) ** 2).sum(-1), axis=1)
+    # Give every component at least one point so that no bin is empty.
+    for k in range(K):
+        if not np.any(labels == k):
+            labels[rng.integers(len(Z))] = k
+    return labels
