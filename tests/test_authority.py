@@ -137,3 +137,85 @@ def test_bad_parameters():
         DynamicAuthority(power_deadband=-1)
     with pytest.raises(ValueError, match="enabled"):
         DynamicAuthority(enabled=[])
+
+
+# ------------------------------------------------------------------ letting go (issue 17)
+DT = 0.001
+
+
+def _push_then_let_go(a, push_s=1.0, after_s=1.5):
+    """A scripted drag: 1 N along a handle moving at 50 mm/s, then the hand off (0 N) while the
+    handle coasts to rest; returns gamma per tick."""
+    g = []
+    for k in range(int(round(push_s / DT))):
+        g.append(a.update([1.0], [0.05])[0])
+    v = 0.05
+    for k in range(int(round(after_s / DT))):
+        v *= 0.99
+        g.append(a.update([0.0], [v])[0])
+    return np.array(g)
+
+
+def test_without_release_letting_go_leaves_the_authority_with_the_person():
+    g = _push_then_let_go(DynamicAuthority(enabled=[True], n_max=2.0))
+    assert g[999] == pytest.approx(0.5 + 0.4 * math.tanh(2.0))
+    assert g[-1] == g[999]                      # the seed's law: zero power changes nothing
+
+
+def test_letting_go_returns_the_authority_within_a_second():
+    a = DynamicAuthority(enabled=[True], n_max=2.0, release_force=0.05)
+    g = _push_then_let_go(a)
+    assert g[999] == pytest.approx(0.5 + 0.4 * math.tanh(2.0))
+    after = g[1000:]
+    # by hand: 0.15 s of waiting (the 150th idle tick, index 149, is the first that decays),
+    # then 0.004 per tick from n = 2: n = 0 after 500 decaying ticks (index 648, gamma = 0.5 to
+    # rounding), n < 0 at the next, n = -2 after 1000
+    assert after[148] == g[999] and after[149] < after[148]
+    k_half = int(np.argmax(after < 0.5))
+    assert k_half in (648, 649)
+    assert (k_half + 1) * DT <= 1.0              # within a second of letting go
+    assert after[-1] == pytest.approx(0.5 - 0.4 * math.tanh(2.0))   # back to the clamp
+    assert np.all(np.diff(after) <= 0)           # falls smoothly, never jumps back
+
+
+def test_holding_still_against_the_agent_keeps_the_authority():
+    """A hand that holds the handle still pushes with a force: zero power, but not let go."""
+    a = DynamicAuthority(enabled=[True], n_max=2.0, release_force=0.05)
+    for _ in range(1000):
+        a.update([1.0], [0.05])
+    for _ in range(3000):
+        g = a.update([0.8], [0.0])[0]
+    assert g == pytest.approx(0.5 + 0.4 * math.tanh(2.0))
+
+
+def test_a_short_lift_does_not_release_and_restarts_the_wait():
+    a = DynamicAuthority(enabled=[True], n_max=2.0, release_force=0.05)
+    for _ in range(1000):
+        a.update([1.0], [0.05])
+    for _ in range(3):
+        for _ in range(140):                     # 0.14 s off: shorter than release_after
+            a.update([0.0], [0.0])
+        a.update([0.3], [0.0])                   # touched again: the wait starts over
+    assert a.n[0] == 2.0
+
+
+@settings(max_examples=60, deadline=None)
+@given(st.lists(st.tuples(st.floats(0.06, 5.0), st.sampled_from([-1.0, 1.0]),
+                          st.floats(-0.2, 0.2)), min_size=1, max_size=300))
+def test_while_the_person_pushes_the_law_is_the_seeds(seq):
+    """With every force above the release force, the counters are exactly the seed's."""
+    seed = DynamicAuthority(enabled=[True], n_max=1.5, power_deadband=5e-4)
+    rel = DynamicAuthority(enabled=[True], n_max=1.5, power_deadband=5e-4, release_force=0.05)
+    for mag, sign, v in seq:
+        f = mag * sign
+        assert rel.update([f], [v])[0] == seed.update([f], [v])[0]
+    assert rel.n[0] == seed.n[0]
+
+
+def test_release_parameters_are_checked():
+    with pytest.raises(ValueError, match="release_force"):
+        DynamicAuthority(release_force=-0.1)
+    with pytest.raises(ValueError, match="release_rate"):
+        DynamicAuthority(release_force=0.1, release_rate=0.0)
+    with pytest.raises(ValueError, match="release_after"):
+        DynamicAuthority(release_force=0.1, release_after=-1)

@@ -26,6 +26,16 @@ Choices where the seed is silent
   random-walk the counter. With a zero outflow deadband any energy flowing back to the operator
   counts as yielding: authority then drifts back to the agent unless the operator keeps putting
   energy in.
+- **Letting go** (``release_force``, off by default: exactly the seed). The counter falls only on
+  negative power, so a person who simply lets go of the handle (a mouse released, a hand lifted:
+  zero force) leaves the authority with the person whenever the agent already does what the
+  person held. With ``release_force`` set (N), an axis on which the hand force stays at or below
+  it for ``release_after`` seconds counts as let go, and its counter then falls by
+  ``release_rate`` per second toward ``-n_max``; any larger force restarts the wait and the seed's
+  law alone acts. A person holding the handle still against the agent pushes with a force, so
+  keeps the authority; a hand lifted off gives it back. With the defaults (0.15 s, 4 /s) the
+  authority goes from the clamp ``gamma(n_max)`` to below 0.5 (``n < 0``) within 0.65 s of
+  letting go.
 """
 from __future__ import annotations
 
@@ -107,6 +117,30 @@ def counter_step(n: float, d_energy: float, step: float = STEP, n_max: float = m
     return n
 
 
+def release_step(n: float, idle_s: float, rate: float, dt: float, n_max: float,
+                 after: float) -> float:
+    """The counter of an axis the hand has let go of (see "Letting go" above): unchanged while
+    the hand has been off for less than ``after`` s (``idle_s``), then ``n - rate dt``, never
+    below ``-n_max``.
+
+    Parameters
+    ----------
+    n : float, current counter
+    idle_s : float, how long the hand force has been at or below the release force, s
+    rate : float, counter units per second (> 0)
+    dt : float, control period, s
+    n_max : float, clamp
+    after : float, s
+
+    Returns
+    -------
+    float, the new counter.
+    """
+    if idle_s < after:
+        return n
+    return max(n - rate * dt, -n_max)
+
+
 def blend(gamma, v_op, v_agent):
     """Slave velocity command ``V_sd = W V_op + (I - W) V_agent``, ``W = diag(gamma)``.
 
@@ -146,6 +180,13 @@ class DynamicAuthority:
         Inflow power (W) at or below which an increment counts as zero; 0 is exactly the seed.
     outflow_deadband : float, optional
         The same for outflow (``F V < 0``); default equal to ``power_deadband``.
+    release_force : float, optional
+        Hand force (N) at or below which an axis counts as let go (see "Letting go"); None (the
+        default) is exactly the seed: no release.
+    release_after : float
+        Seconds the force must stay at or below ``release_force`` before the counter falls.
+    release_rate : float
+        How fast the counter falls then, per second (> 0).
 
     Attributes
     ----------
@@ -157,7 +198,8 @@ class DynamicAuthority:
 
     def __init__(self, enabled=(False, True, False), dt: float = 0.001, step: float = STEP,
                  n_max: float = 2.0, n0=None, power_deadband: float = 0.0,
-                 outflow_deadband: float | None = None):
+                 outflow_deadband: float | None = None, release_force: float | None = None,
+                 release_after: float = 0.15, release_rate: float = 4.0):
         self.enabled = np.array([bool(e) for e in enabled])
         if self.enabled.ndim != 1 or self.enabled.size == 0:
             raise ValueError(f"enabled must be a non-empty sequence of booleans, got {enabled!r}")
@@ -169,6 +211,11 @@ class DynamicAuthority:
         self.outflow_deadband = check_real("outflow_deadband", outflow_deadband, min=0, note="W")
         self.dt, self.step, self.n_max = dt, step, n_max
         self.power_deadband = power_deadband
+        self.release_force = (None if release_force is None else
+                              check_real("release_force", release_force, min=0, note="N"))
+        self.release_after = check_real("release_after", release_after, min=0, note="s")
+        self.release_rate = check_real("release_rate", release_rate, min=0,
+                                       include=(False, True), note="per second")
         self._n0 = n0
         self.reset()
 
@@ -181,6 +228,7 @@ class DynamicAuthority:
         self.n = np.where(self.enabled, np.clip(n, -self.n_max, self.n_max), 0.0)
         self.gamma = np.where(self.enabled, dominance(self.n), 0.0)
         self._axes = [int(i) for i in np.flatnonzero(self.enabled)]
+        self.idle_s = np.zeros(self.enabled.shape)  # how long each axis's hand has been off
 
     def update(self, hand_force, master_velocity) -> np.ndarray:
         """Advance one tick from the operator's force and the handle velocity.
@@ -197,14 +245,24 @@ class DynamicAuthority:
         Notes
         -----
         A non-finite force or velocity on an axis counts as "no information": its counter is left
-        unchanged for that tick.
+        unchanged for that tick (and, with a release force, neither starts nor ends a release).
         """
         # scalar loop over the DAD axes: this runs every 1 ms tick
         db_in = self.power_deadband * self.dt
         db_out = self.outflow_deadband * self.dt
+        release = self.release_force
         for i in self._axes:
-            dE = energy_increment(float(hand_force[i]), float(master_velocity[i]), self.dt)
-            n = self.n[i] = counter_step(self.n[i], dE, self.step, self.n_max, db_in, db_out)
+            f = float(hand_force[i])
+            dE = energy_increment(f, float(master_velocity[i]), self.dt)
+            n = counter_step(self.n[i], dE, self.step, self.n_max, db_in, db_out)
+            if release is not None and f == f:  # (NaN: no information)
+                if abs(f) <= release:
+                    self.idle_s[i] += self.dt
+                    n = release_step(n, self.idle_s[i], self.release_rate, self.dt, self.n_max,
+                                     self.release_after)
+                else:
+                    self.idle_s[i] = 0.0
+            self.n[i] = n
             self.gamma[i] = dominance(n)
         return self.gamma.copy()
 
