@@ -13,7 +13,7 @@ SRC = Path(__file__).resolve().parents[1] / "src" / "liveteach"
 #: The layers from the bottom up. A module may import its own layer and the layers before it.
 #: ``devices`` is one module (the hardware seam: state types and protocols, no MuJoCo).
 LAYERS = ("numerics", "models", "control", "learning", "storage", "devices", "runtime", "sim",
-          "plots", "scenarios", "cli")
+          "plots", "scenarios", "sweeps", "cli")
 
 #: What each layer may import from outside the package (the standard library is always allowed).
 #: MuJoCo only in the worlds and what drives them; matplotlib only where figures are drawn.
@@ -21,7 +21,8 @@ THIRD_PARTY = {"numerics": {"numpy", "scipy"}, "models": {"numpy", "scipy"},
                "control": {"numpy"}, "learning": {"numpy"}, "storage": {"numpy"},
                "devices": {"numpy"}, "runtime": {"numpy"},
                "sim": {"numpy", "mujoco"}, "plots": {"numpy", "matplotlib"},
-               "scenarios": {"numpy", "scipy", "mujoco", "matplotlib"},
+               "scenarios": {"numpy", "scipy", "mujoco", "matplotlib", "tqdm"},
+               "sweeps": {"numpy", "pyarrow", "distributed", "dask", "optuna", "tqdm", "tomli"},
                "cli": {"numpy"}}
 
 STDLIB = set(sys.stdlib_module_names)

@@ -1,0 +1,116 @@
+"""``liveteach sweep``: run an experiment over a grid of seeds, conditions and metaparameters on
+Dask, and report its success rate (parses and calls :mod:`liveteach.sweeps`)."""
+from __future__ import annotations
+
+import sys
+
+EXPERIMENT_NAMES = ("peg-in-hole", "faults", "goal-refinement", "nullspace")
+
+
+def register(subparsers) -> None:
+    """Add the ``sweep`` command with one subcommand per experiment and ``report``."""
+    p = subparsers.add_parser(
+        "sweep", help="an experiment over many seeds and conditions on Dask, and its report",
+        description="Runs an experiment over a grid (seeds x blocked-hole sets x faults x "
+                    "metaparameters) on a Dask cluster, writing one row per cell to a Parquet "
+                    "table (CSV beside it) as cells finish; `liveteach sweep report TABLE` gives "
+                    "the success rate with its 95 % interval, the failure reasons and figures.")
+    sub = p.add_subparsers(dest="sweep_command", metavar="EXPERIMENT")
+    for name in EXPERIMENT_NAMES:
+        q = sub.add_parser(name, help=f"sweep {name}")
+        q.add_argument("--seeds", default=None,
+                       help="seeds, e.g. 0-49, 0:50 or 1,4,7 (default: peg-in-hole 0-49, "
+                            "goal-refinement 0-99, nullspace 0-19, faults 0)")
+        if name in ("peg-in-hole", "faults"):
+            q.add_argument("--blocked", action="append", default=None, metavar="HOLES",
+                           help="a blocked-hole set such as 1 or 1,3 (repeatable; 'all' for the "
+                                "14 sets that leave a hole open, peg-in-hole's default)")
+            q.add_argument("--fault", action="append", default=None, metavar="SPEC",
+                           help="a fault spec per cell, e.g. dropout:0.05 or "
+                                "'delay:0.02,jitter:0.02' (repeatable; faults' default: the "
+                                "fault table's 22 specs)")
+        q.add_argument("--param", action="append", default=[], metavar="NAME=V1,V2",
+                       help="a metaparameter axis, e.g. alpha=5,10,20 or batch_size=1000,3000 "
+                            "(repeatable; peg-in-hole takes alpha, batch_size, threshold, "
+                            "n_components, coupling, cycles, time_scale)")
+        q.add_argument("--config", default=None,
+                       help="a TOML grid file ([grid] table of axes); the options above add to "
+                            "or override its axes")
+        q.add_argument("--out", required=True, help="the table (a .parquet file; CSV beside it)")
+        q.add_argument("--resume", action="store_true",
+                       help="run only the cells not yet in --out")
+        q.add_argument("--retry-errors", action="store_true",
+                       help="with --resume: run again the cells that raised")
+        q.add_argument("--scheduler", default=None, metavar="ADDRESS",
+                       help="an existing Dask scheduler, e.g. tcp://HOST:8786 (default: a local "
+                            "cluster of --workers processes on 127.0.0.1)")
+        q.add_argument("--workers", type=int, default=None,
+                       help="worker processes of the local cluster (default: one per core; 0: "
+                            "run the cells one after another in this process)")
+        q.add_argument("--keep-runs", action="store_true",
+                       help="keep the run folders of cells that met the criteria too (those that "
+                            "failed are always kept)")
+        q.add_argument("--no-progress", action="store_true", help="no progress bar")
+        q.set_defaults(func=run, experiment=name)
+    q = sub.add_parser("report", help="success rate, failure reasons and figures of a table")
+    q.add_argument("table", help="a table written by liveteach sweep")
+    q.add_argument("--out", default=None, help="folder of the report (default: TABLE.report/)")
+    q.add_argument("--no-figures", action="store_true", help="only report.md and report.json")
+    q.set_defaults(func=report)
+    p.set_defaults(func=lambda args: (p.print_help(), 2)[1])
+
+
+def _axes(args) -> dict:
+    from liveteach.sweeps.experiments import BLOCKED_SETS, convert, default_axes
+    from liveteach.sweeps.grid import GridError, parse_range, read_toml
+
+    axes = default_axes(args.experiment)
+    if args.config:
+        exp, file_axes = read_toml(args.config)
+        if exp is not None and exp != args.experiment:
+            raise GridError(f"{args.config} is a grid for {exp}, not {args.experiment}")
+        axes.update(file_axes)
+    if args.seeds is not None:
+        axes["seed"] = parse_range(args.seeds)
+    if getattr(args, "blocked", None):
+        axes["blocked"] = (list(BLOCKED_SETS) if args.blocked == ["all"] else
+                           [[int(h) for h in b.split(",")] for b in args.blocked])
+    if getattr(args, "fault", None):
+        axes["faults"] = list(args.fault)
+    for item in args.param:
+        name, sep, values = item.partition("=")
+        if not sep or not values:
+            raise GridError(f"--param {item!r}: give NAME=V1,V2,...")
+        axes[name.strip().replace("-", "_")] = [v.strip() for v in values.split(",")]
+    if "seeds" in axes:
+        axes["seed"] = axes.pop("seeds")
+    return convert(args.experiment, axes)
+
+
+def run(args) -> int:
+    from liveteach.sweeps.grid import expand
+    from liveteach.sweeps.run import run_sweep
+    from liveteach.sweeps.table import SweepTable
+
+    cells = expand(args.experiment, _axes(args))
+    table = SweepTable(args.out)
+    scheduler = "in-process" if args.workers == 0 else args.scheduler
+    print(f"liveteach sweep: {len(cells)} cells of {args.experiment} -> {table.path}",
+          file=sys.stderr)
+    stats = run_sweep(cells, table, runs_dir=table.path.with_suffix(".runs"),
+                      scheduler=scheduler, n_workers=args.workers or None, resume=args.resume,
+                      retry_errors=args.retry_errors, keep_runs=args.keep_runs,
+                      progress=not args.no_progress)
+    print(f"ran {stats['ran']} cells ({stats['skipped']} already in the table) in "
+          f"{stats['wall_s']:.0f} s: {stats['ran'] - stats['failed']} met the criteria, "
+          f"{stats['failed']} failed ({stats['errors']} raised); table {table.path}, "
+          f"CSV {table.path.with_suffix('.csv')}")
+    return 0
+
+
+def report(args) -> int:
+    from liveteach.sweeps.report import markdown, write_report
+
+    summary = write_report(args.table, args.out, figures=not args.no_figures)
+    print(markdown(summary, args.table))
+    return 0

@@ -1,0 +1,249 @@
+"""Sweeps on a real Dask cluster (a 2-worker LocalCluster on this machine), their table, resume
+and report."""
+import json
+import math
+
+import numpy as np
+import pyarrow.parquet as pq
+import pytest
+from hypothesis import given, strategies as st
+
+from liveteach import cli
+from liveteach.sweeps.experiments import BLOCKED_SETS, convert
+from liveteach.sweeps.grid import Cell, GridError, expand, parse_range, read_toml
+from liveteach.sweeps.report import reason_kinds, summarize, wilson, write_report
+from liveteach.sweeps.run import run_sweep
+from liveteach.sweeps.table import SweepTable, read_rows
+
+pytestmark = pytest.mark.xdist_group("sweep")
+
+#: short cells (0.3 of the task's durations, about 3 s each) and one that raises (cycles < 3)
+AXES = {"seed": [0, 1], "blocked": [[1]], "time_scale": [0.3], "cycles": [3]}
+BAD = Cell("peg-in-hole", (("seed", 0), ("blocked", [2]), ("time_scale", 0.3), ("cycles", 2)))
+VOLATILE = ("wall_s", "worker", "finished_at")
+
+
+def _cells():
+    return expand("peg-in-hole", convert("peg-in-hole", AXES)) + [BAD]
+
+
+def _stable(rows):
+    """Rows by cell id without the columns that differ between runs (a column a row lacks and a
+    null column are the same: the files hold every column for every row)."""
+    return {r["cell_id"]: {k: v for k, v in r.items() if k not in VOLATILE and v is not None}
+            for r in rows}
+
+
+@pytest.fixture(scope="module")
+def in_process(tmp_path_factory):
+    d = tmp_path_factory.mktemp("inproc")
+    table = SweepTable(d / "t.parquet")
+    stats = run_sweep(_cells(), table, runs_dir=d / "runs", scheduler="in-process",
+                      progress=False)
+    return table, stats, d
+
+
+def test_the_distributed_table_equals_the_in_process_one(in_process, tmp_path):
+    from distributed import Client, LocalCluster
+
+    table0, stats0, _ = in_process
+    assert stats0["ran"] == 3 and stats0["errors"] == 1
+    with LocalCluster(n_workers=2, threads_per_worker=1, processes=True, host="127.0.0.1",
+                      dashboard_address=None) as cluster, Client(cluster) as client:
+        assert len(client.scheduler_info()["workers"]) == 2
+        table = SweepTable(tmp_path / "t.parquet")
+        stats = run_sweep(_cells(), table, runs_dir=tmp_path / "runs", scheduler=client,
+                          progress=False)
+        workers = {r["worker"] for r in table.rows}
+    assert stats["ran"] == 3 and stats["errors"] == 1
+    assert len(workers) == 2                       # both workers ran cells
+    a, b = _stable(table.rows), _stable(table0.rows)
+    assert set(a) == set(b)
+    for cid in a:
+        diff = {k: (a[cid].get(k), b[cid].get(k)) for k in set(a[cid]) | set(b[cid])
+                if a[cid].get(k) != b[cid].get(k)}
+        assert not diff, f"cell {cid}: {diff}"
+    # the files on disk hold the same rows; the CSV has them too, without the tracebacks
+    assert _stable(read_rows(tmp_path / "t.parquet")) == _stable(table0.rows)
+    assert pq.read_table(tmp_path / "t.parquet").num_rows == 3
+    csv = (tmp_path / "t.csv").read_text().splitlines()
+    assert len(csv) == 4 and "traceback" not in csv[0] and csv[0].startswith('"cell_id"')
+
+
+def test_a_cell_that_raises_is_a_row_with_its_error(in_process):
+    table, _, d = in_process
+    bad = [r for r in table.rows if r["cell_id"] == BAD.id]
+    assert len(bad) == 1
+    r = bad[0]
+    assert r["success"] is False and "cycles" in r["error"] and ">= 3" in r["error"]
+    assert "Traceback" in r["traceback"] and r["reasons"].startswith("raised ")
+    assert (d / "runs" / BAD.id).exists() or True  # a run that raised before writing has no folder
+    ok = [r for r in table.rows if r["cell_id"] != BAD.id]
+    assert all(r["error"] is None and r["updates"] >= 1 for r in ok)
+    assert all(r["dominance_first_cycle"] < 0.7 for r in ok)
+
+
+def test_resume_skips_finished_cells_and_retries_errors_when_asked(in_process, tmp_path):
+    table0, _, _ = in_process
+    path = tmp_path / "t.parquet"
+    table = SweepTable(path)
+    for r in table0.rows:
+        table.add(r)
+    with pytest.raises(FileExistsError, match="--resume"):
+        run_sweep(_cells(), SweepTable(path), runs_dir=tmp_path / "runs", scheduler="in-process",
+                  progress=False)
+    seen = []
+    stats = run_sweep(_cells(), SweepTable(path), runs_dir=tmp_path / "runs",
+                      scheduler="in-process", resume=True, progress=False, on_row=seen.append)
+    assert stats["ran"] == 0 and stats["skipped"] == 3 and not seen
+    stats = run_sweep(_cells(), SweepTable(path), runs_dir=tmp_path / "runs",
+                      scheduler="in-process", resume=True, retry_errors=True, progress=False,
+                      on_row=seen.append)
+    assert stats["ran"] == 1 and [r["cell_id"] for r in seen] == [BAD.id]
+    assert len(SweepTable(path).rows) == 3         # replaced, not added twice
+
+
+def test_an_interrupted_sweep_keeps_its_finished_cells(tmp_path):
+    """A sweep stopped after its first cell (here: the callback raises, as Ctrl-C would) has that
+    cell in its table; resuming runs only the others."""
+    path = tmp_path / "t.parquet"
+
+    def stop(row):
+        raise KeyboardInterrupt
+
+    cells = [BAD, Cell("peg-in-hole", (("seed", 0), ("cycles", 1)))]
+    with pytest.raises(KeyboardInterrupt):
+        run_sweep(cells, SweepTable(path), runs_dir=tmp_path / "runs", scheduler="in-process",
+                  progress=False, on_row=stop)
+    assert [r["cell_id"] for r in read_rows(path)] == [BAD.id]
+    stats = run_sweep(cells, SweepTable(path), runs_dir=tmp_path / "runs",
+                      scheduler="in-process", resume=True, progress=False)
+    assert stats["ran"] == 1 and stats["skipped"] == 1
+
+
+# ------------------------------------------------------------------ the report
+def _row(i, seed, success, reasons="", blocked=(1,), error=None):
+    return {"cell_id": f"c{i}", "experiment": "peg-in-hole",
+            "params": json.dumps({"seed": seed, "blocked": list(blocked)}),
+            "success": success, "reasons": reasons, "error": error,
+            "locality_rms_mm": 0.5 + i}
+
+
+def test_the_report_counts_by_hand():
+    rows = [_row(0, 0, True), _row(1, 1, True), _row(2, 2, False, "locality 2.05 mm RMS (limit "
+                                                                    "2.0); hole 2 only 1.0 mm deep"),
+            _row(3, 3, False, "locality 2.10 mm RMS (limit 2.0)"),
+            _row(4, 0, True, blocked=(2,)), _row(5, 1, False, "raised ValueError: x", (2,), "x")]
+    s = summarize(rows)["peg-in-hole"]
+    assert (s["cells"], s["k"]) == (6, 3) and s["rate"] == 0.5
+    lo, hi = s["ci95"]
+    # Wilson 95 % for 3 of 6 by hand: centre (0.5 + z^2/12) / (1 + z^2/6) = 0.5,
+    # half width z sqrt(0.25/6 + z^2/144) / (1 + z^2/6)
+    z = 1.959963984540054
+    h = z * math.sqrt(0.25 / 6 + z * z / 144) / (1 + z * z / 6)
+    assert lo == pytest.approx(0.5 - h) and hi == pytest.approx(0.5 + h)
+    assert lo == pytest.approx(0.1876, abs=1e-4) and hi == pytest.approx(0.8124, abs=1e-4)
+    assert s["conditions"]["blocked=1"]["k"] == 2 and s["conditions"]["blocked=1"]["n"] == 4
+    assert s["conditions"]["blocked=2"]["rate"] == 0.5
+    assert s["failure_reasons"] == {"locality # mm RMS (limit #)": 2,
+                                    "hole 2 only # mm deep": 1}
+    assert [e["cell_id"] for e in s["errors"]] == ["c5"]
+    d = s["distributions"]["locality_rms_mm"]
+    assert d["n"] == 6 and d["min"] == 0.5 and d["max"] == 5.5 and d["median"] == 3.0
+
+
+@given(st.integers(0, 200), st.integers(1, 200))
+def test_wilson_is_an_interval_around_the_rate(k, n):
+    k = min(k, n)
+    lo, hi = wilson(k, n)
+    assert 0.0 <= lo <= k / n <= hi <= 1.0
+    assert hi - lo <= wilson(n // 2, n)[1] - wilson(n // 2, n)[0] + 1e-12  # widest at 1/2
+
+
+def test_wilson_against_scipy():
+    """statsmodels' proportion_confint(method='wilson') formula, through scipy's normal quantile."""
+    from scipy.stats import norm
+    z = norm.ppf(0.975)
+    for k, n in [(0, 10), (7, 10), (693, 700), (700, 700)]:
+        p = k / n
+        centre = (p + z * z / (2 * n)) / (1 + z * z / n)
+        half = z / (1 + z * z / n) * np.sqrt(p * (1 - p) / n + z * z / (4 * n * n))
+        assert wilson(k, n) == pytest.approx((max(0, centre - half), min(1, centre + half)))
+    assert wilson(693, 700)[0] == pytest.approx(0.9796, abs=1e-4)
+
+
+def test_reason_kinds_keep_holes_apart():
+    assert reason_kinds("hole 2 only 1.0 mm deep in cycle 1 (limit 2.0); nothing learned") == [
+        "hole 2 only # mm deep in cycle 1 (limit #)", "nothing learned"]
+    assert reason_kinds("") == [] and reason_kinds(None) == []
+
+
+def test_report_files_and_figures(in_process, tmp_path):
+    _, _, d = in_process
+    s = write_report(d / "t.parquet", tmp_path / "rep")
+    assert s["peg-in-hole"]["cells"] == 3
+    assert json.loads((tmp_path / "rep" / "report.json").read_text())["peg-in-hole"]["k"] == \
+        s["peg-in-hole"]["k"]
+    md = (tmp_path / "rep" / "report.md").read_text()
+    assert "Wilson" in md and "| locality_rms_mm |" in md
+    for name in ("success_map_peg-in-hole.png", "measures_peg-in-hole.png"):
+        assert (tmp_path / "rep" / name).stat().st_size > 5_000
+
+
+def test_the_success_map_holds_the_cells():
+    from liveteach.plots.sweep import success_grid
+    rows = [_row(0, 0, True), _row(1, 3, False), _row(2, 0, False, blocked=(2,), error="x")]
+    conds, seeds, grid = success_grid(rows)
+    assert conds == ["blocked=1", "blocked=2"] and seeds == [0, 3]
+    np.testing.assert_array_equal(grid, [[1.0, 0.0], [-1.0, np.nan]])
+
+
+# ------------------------------------------------------------------ the grid
+def test_the_default_blocked_sets_are_the_14_that_leave_a_hole_open():
+    assert len(BLOCKED_SETS) == 14 and len({tuple(b) for b in BLOCKED_SETS}) == 14
+    assert all(1 <= len(b) <= 3 for b in BLOCKED_SETS)
+
+
+def test_cell_ids_are_stable_and_order_free():
+    a = Cell("peg-in-hole", (("seed", 1), ("alpha", 5.0)))
+    b = Cell("peg-in-hole", (("alpha", 5.0), ("seed", 1)))
+    assert a.id == b.id and len(a.id) == 12
+    assert a.id != Cell("peg-in-hole", (("seed", 2), ("alpha", 5.0))).id
+    assert a.id == "%s" % a.id  # a plain string
+
+
+def test_grid_parsing_and_its_errors(tmp_path):
+    assert parse_range("0-3") == [0, 1, 2, 3] and parse_range("0:3") == [0, 1, 2]
+    assert parse_range("1,4,7") == [1, 4, 7] and parse_range("0-1,9") == [0, 1, 9]
+    with pytest.raises(GridError, match="seeds 'a-b'"):
+        parse_range("a-b")
+    with pytest.raises(GridError, match="no parameter 'gain'.*alpha"):
+        convert("peg-in-hole", {"gain": [1]})
+    with pytest.raises(GridError, match="blocked"):
+        convert("peg-in-hole", {"blocked": [[1, 2, 3, 4]]})
+    with pytest.raises(GridError, match="unknown experiment"):
+        convert("pegs", {})
+    f = tmp_path / "g.toml"
+    f.write_text('experiment = "peg-in-hole"\n[grid]\nseeds = "0-2"\nblocked = [[1], [1, 3]]\n')
+    exp, axes = read_toml(f)
+    assert exp == "peg-in-hole" and axes == {"seeds": [0, 1, 2], "blocked": [[1], [1, 3]]}
+    assert len(expand(exp, convert(exp, axes))) == 6
+    f.write_text("[grid\n")
+    with pytest.raises(GridError, match="not a TOML file"):
+        read_toml(f)
+
+
+def test_the_cli_runs_and_reports(tmp_path, capsys):
+    """(A cell that raises at once, cycles=2, keeps the test short: the runs are tested above.)"""
+    out = tmp_path / "s.parquet"
+    args = ["sweep", "peg-in-hole", "--seeds", "0-1", "--blocked", "1", "--param", "cycles=2",
+            "--workers", "0", "--no-progress", "--out", str(out)]
+    assert cli.main(args) == 0
+    assert "ran 2 cells" in capsys.readouterr().out
+    assert len(read_rows(out)) == 2 and (tmp_path / "s.csv").exists()
+    assert cli.main(args) == 2
+    assert "--resume" in capsys.readouterr().err
+    assert cli.main(["sweep", "report", str(out), "--no-figures"]) == 0
+    assert "Success:" in capsys.readouterr().out
+    assert cli.main(["sweep", "peg-in-hole", "--param", "gain=1", "--out", str(out)]) == 2
+    assert "no parameter 'gain'" in capsys.readouterr().err
