@@ -247,3 +247,78 @@ def test_the_cli_runs_and_reports(tmp_path, capsys):
     assert "Success:" in capsys.readouterr().out
     assert cli.main(["sweep", "peg-in-hole", "--param", "gain=1", "--out", str(out)]) == 2
     assert "no parameter 'gain'" in capsys.readouterr().err
+
+
+# ------------------------------------------------------------------ tuning with Optuna
+def _fake_cells(calls):
+    """Rows as a cell runner returns them, from the trial's parameters by a known rule (the
+    simulations are tested above; here the study's bookkeeping is)."""
+    def run(cells):
+        calls.append(len(cells))
+        rows = []
+        for c in cells:
+            p = c.kwargs()
+            rows.append({"cell_id": c.id, "success": p["alpha"] > 10.0 and p["seed"] == 0,
+                         "operator_time_s": p["threshold"], "locality_rms_mm": p["batch_size"] /
+                         1000.0})
+        return rows
+    return run
+
+
+def test_tune_writes_a_study_optuna_reloads_and_resumes(tmp_path):
+    import optuna
+    from optuna.trial import TrialState
+    from liveteach.sweeps.tune import OBJECTIVES, open_study, pareto_rows, tune, \
+        write_tuning_report
+
+    db = tmp_path / "study.db"
+    calls = []
+    axes = {"seed": [0, 1], "blocked": [[1]]}
+    tune("peg-in-hole", axes, storage=db, study_name="s", n_trials=3, run_cells=_fake_cells(calls),
+         progress=False)
+    assert calls == [2, 2, 2]
+    study = optuna.load_study(study_name="s", storage=f"sqlite:///{db}")   # Optuna's own reader
+    assert [d.name for d in study.directions] == ["MAXIMIZE", "MINIMIZE", "MINIMIZE"]
+    assert len(study.trials) == 3 and all(t.state == TrialState.COMPLETE for t in study.trials)
+    for t in study.trials:
+        rate = (t.params["alpha"] > 10.0) / 2
+        assert t.values == [rate, pytest.approx(t.params["threshold"]),
+                            pytest.approx(t.params["batch_size"] / 1000.0)]
+        assert 1.0 <= t.params["alpha"] <= 100.0 and t.params["batch_size"] % 500 == 0
+    # an interrupted trial (left running) is failed when the study is opened again; then resume
+    study.ask()
+    tune("peg-in-hole", axes, storage=db, study_name="s", n_trials=2, run_cells=_fake_cells(calls),
+         progress=False)
+    study = optuna.load_study(study_name="s", storage=f"sqlite:///{db}")
+    states = [t.state for t in study.trials]
+    assert states.count(TrialState.COMPLETE) == 5 and states.count(TrialState.FAIL) == 1
+    # the Pareto front: no trial of the front is dominated by another complete trial
+    front = pareto_rows(study)
+    done = [t for t in study.trials if t.state == TrialState.COMPLETE]
+    for f in front:
+        a = (-f["success_rate"], f["operator_time_s"], f["locality_rms_mm"])
+        for t in done:
+            b = (-t.values[0], t.values[1], t.values[2])
+            assert not (all(x <= y for x, y in zip(b, a)) and b != a)
+    rep = write_tuning_report(open_study(db, "s"), tmp_path / "rep")
+    assert rep["complete"] == 5 and set(rep["importances"]) <= set(OBJECTIVES)
+    assert rep["importances"]      # 5 trials: enough for PED-ANOVA on the varying objectives
+    for imp in rep["importances"].values():
+        assert set(imp) == {"alpha", "batch_size", "threshold", "n_components"}
+    assert (tmp_path / "rep" / "pareto.png").stat().st_size > 5_000
+    assert (tmp_path / "rep" / "importances.png").stat().st_size > 5_000
+
+
+def test_the_tune_command(tmp_path, capsys):
+    """Two trials of cells that raise at once (cycles=2), in-process: the command's wiring."""
+    import optuna
+    out = tmp_path / "t"
+    assert cli.main(["tune", "peg-in-hole", "--seeds", "0", "--blocked", "1", "--param",
+                     "cycles=2", "--trials", "2", "--workers", "0", "--no-progress",
+                     "--out", str(out)]) == 0
+    text = capsys.readouterr().out
+    assert "2 complete trials of 2" in text
+    study = optuna.load_study(study_name="peg-in-hole", storage=f"sqlite:///{out / 'study.db'}")
+    assert len(study.trials) == 2
+    assert len(read_rows(out / "cells.parquet")) == 2
+    assert cli.main(["tune", "peg-in-hole", "--trials", "0", "--out", str(out)]) == 2

@@ -59,6 +59,34 @@ def register(subparsers) -> None:
     q.set_defaults(func=report)
     p.set_defaults(func=lambda args: (p.print_help(), 2)[1])
 
+    p = subparsers.add_parser(
+        "tune", help="Optuna over the metaparameters of DAD and learning (multi-objective)",
+        description="Each trial runs peg-in-hole over --seeds x --blocked with metaparameters "
+                    "drawn by Optuna (alpha, batch size, threshold, components) and scores the "
+                    "success rate (maximised), the operator's time in control and the change "
+                    "outside the correction (minimised). The study is stored in --storage "
+                    "(SQLite by default; any RDB URL) and resumes where it stopped. Writes the "
+                    "Pareto front and the parameters' importances to --out.")
+    p.add_argument("experiment", choices=["peg-in-hole"], help="the experiment tuned")
+    p.add_argument("--seeds", default="0-4", help="seeds of every trial (default 0-4)")
+    p.add_argument("--blocked", action="append", default=None, metavar="HOLES",
+                   help="blocked-hole sets of every trial (repeatable; default 1 and 2,4)")
+    p.add_argument("--param", action="append", default=[], metavar="NAME=VALUE",
+                   help="a parameter held fixed in every trial, e.g. time_scale=0.5")
+    p.add_argument("--trials", type=int, default=20, help="trials to add to the study (20)")
+    p.add_argument("--out", required=True, help="folder of the cells' table and the report")
+    p.add_argument("--storage", default=None,
+                   help="Optuna storage: a file (SQLite) or an RDB URL such as "
+                        "postgresql://user@host/db (default OUT/study.db)")
+    p.add_argument("--study", default="peg-in-hole", help="study name (peg-in-hole)")
+    p.add_argument("--sampler-seed", type=int, default=0, help="seed of Optuna's sampler (0)")
+    p.add_argument("--scheduler", default=None, metavar="ADDRESS",
+                   help="an existing Dask scheduler, e.g. tcp://HOST:8786")
+    p.add_argument("--workers", type=int, default=None,
+                   help="processes of the local cluster (default one per core; 0: in-process)")
+    p.add_argument("--no-progress", action="store_true", help="no progress bars")
+    p.set_defaults(func=tune)
+
 
 def _axes(args) -> dict:
     from liveteach.sweeps.experiments import BLOCKED_SETS, convert, default_axes
@@ -113,4 +141,62 @@ def report(args) -> int:
 
     summary = write_report(args.table, args.out, figures=not args.no_figures)
     print(markdown(summary, args.table))
+    return 0
+
+
+def tune(args) -> int:
+    from pathlib import Path
+
+    from liveteach.sweeps.experiments import convert
+    from liveteach.sweeps.grid import GridError, parse_range
+    from liveteach.sweeps.run import local_cluster, run_sweep
+    from liveteach.sweeps.table import SweepTable
+    from liveteach.sweeps.tune import tune as run_tuning, write_tuning_report
+
+    if args.trials < 1:
+        raise GridError(f"--trials must be >= 1, got {args.trials}")
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    axes = {"seed": parse_range(args.seeds),
+            "blocked": [[int(h) for h in b.split(",")] for b in (args.blocked or ["1", "2,4"])]}
+    for item in args.param:
+        name, sep, value = item.partition("=")
+        if not sep:
+            raise GridError(f"--param {item!r}: give NAME=VALUE")
+        axes[name.strip().replace("-", "_")] = [value.strip()]
+    axes = convert(args.experiment, axes)
+    table = SweepTable(out / "cells.parquet")
+    client = cluster = None
+    if args.workers != 0:
+        from distributed import Client
+        if args.scheduler:
+            client = Client(args.scheduler)
+        else:
+            cluster = local_cluster(args.workers or None)
+            client = Client(cluster)
+
+    def run_cells(cells):
+        run_sweep(cells, table, runs_dir=out / "runs", scheduler=client or "in-process",
+                  resume=True, progress=False)
+        ids = {c.id for c in cells}
+        return [r for r in table.rows if r["cell_id"] in ids]
+
+    try:
+        study = run_tuning(args.experiment, axes, storage=args.storage or out / "study.db",
+                           study_name=args.study, n_trials=args.trials, run_cells=run_cells,
+                           seed=args.sampler_seed, progress=not args.no_progress)
+    finally:
+        if client is not None:
+            client.close()
+        if cluster is not None:
+            cluster.close()
+    report = write_tuning_report(study, out)
+    print(f"study {report['study']}: {report['complete']} complete trials of {report['trials']}; "
+          f"Pareto front ({len(report['pareto'])} trials):")
+    for r in report["pareto"]:
+        print(f"  trial {r['trial']}: success {100 * r['success_rate']:.0f} %, operator "
+              f"{r['operator_time_s']:.2f} s, locality {r['locality_rms_mm']:.2f} mm; " +
+              ", ".join(f"{k}={v:.4g}" for k, v in r.items() if k not in (
+                  "trial", "success_rate", "operator_time_s", "locality_rms_mm")))
+    print(f"wrote {out / 'pareto.json'}, pareto.png, importances.png; cells in {table.path}")
     return 0

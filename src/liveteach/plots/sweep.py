@@ -81,3 +81,43 @@ def plot_measures(rows: list[dict], measures: list[str], path, title: str = ""):
     fig.suptitle(f"{title}: distributions over {len(rows)} cells" if title else
                  f"distributions over {len(rows)} cells", fontsize=9)
     return save_figure(fig, path)
+
+
+def plot_pareto(values, front, names, path, title: str = ""):
+    """The trials of a tuning study: success rate against the operator's time, coloured by the
+    change outside the correction; the Pareto front ringed.
+
+    Parameters
+    ----------
+    values : (n_trials, 3) array of the objectives (success rate, operator time s, locality mm)
+    front : indices of the trials on the Pareto front
+    names : the objectives' names
+    """
+    v = np.asarray(values, dtype=float).reshape(-1, 3)
+    fig, ax = new_figure(width=6.5, height=4.5)
+    sc = ax.scatter(v[:, 1], v[:, 0], c=v[:, 2], cmap="viridis", s=28, zorder=2)
+    if len(front):
+        f = v[list(front)]
+        ax.scatter(f[:, 1], f[:, 0], s=110, facecolors="none", edgecolors="#d62728",
+                   linewidths=1.5, zorder=3, label="Pareto front")
+        ax.legend(fontsize=8, loc="lower right")
+    fig.colorbar(sc, ax=ax).set_label(names[2], fontsize=8)
+    ax.set_xlabel(names[1], fontsize=8)
+    ax.set_ylabel(names[0], fontsize=8)
+    ax.set_title(f"{title}: {len(v)} trials" if title else f"{len(v)} trials", fontsize=9)
+    return save_figure(fig, path)
+
+
+def plot_importances(importances: dict, path, title: str = ""):
+    """One bar chart per objective of the parameters' importances (each objective's sum is 1)."""
+    names = list(importances) or ["(too few trials)"]
+    fig, axes = new_figure(1, len(names), width=3.6 * len(names), height=3.2, squeeze=False)
+    for ax, name in zip(axes.flat, names):
+        imp = importances.get(name, {})
+        ax.barh(list(imp)[::-1], list(imp.values())[::-1], color="#1f77b4")
+        ax.set_title(name, fontsize=8)
+        ax.set_xlim(0, 1)
+        ax.tick_params(labelsize=7)
+    fig.suptitle(f"{title}: parameter importances (PED-ANOVA)" if title else
+                 "parameter importances (PED-ANOVA)", fontsize=9)
+    return save_figure(fig, path)
