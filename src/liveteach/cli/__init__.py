@@ -11,7 +11,7 @@ import importlib
 import sys
 
 # Modules in liveteach.cli that add subcommands, in the order they appear in --help.
-COMMAND_MODULES = ("models", "arm", "hmm", "teleop", "session")
+COMMAND_MODULES = ("models", "arm", "hmm", "teleop", "session", "study")
 
 
 def build_parser() -> argparse.ArgumentParser:

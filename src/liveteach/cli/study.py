@@ -1,0 +1,158 @@
+"""``liveteach study``: the workload study of the teleoperation paper's Fig. 5 with people (the
+order of the conditions, the NASA-TLX questionnaire in the terminal, the figure)."""
+from __future__ import annotations
+
+import argparse
+import sys
+
+
+def register(subparsers) -> None:
+    """Add ``study`` and its subcommands ``order``, ``answer``, ``status``, ``figure``."""
+    from liveteach.scenarios.study import CONDITIONS
+    p = subparsers.add_parser(
+        "study", help="the workload study with people: condition order, NASA-TLX, Fig. 5",
+        description="Every participant (a code such as P07, never a name) runs the three "
+                    "conditions of the paper's Fig. 5 in the order 'study order' gives, and "
+                    "answers the NASA-TLX after each ('study answer'); 'study figure' draws "
+                    "fig5.png from the answers.")
+    sub = p.add_subparsers(dest="study_command", metavar="SUBCOMMAND")
+    p.set_defaults(func=lambda args: (p.print_help(), 2)[1])
+
+    o = sub.add_parser("order", help="print a participant's order of the three conditions",
+                       description="The order of the three conditions for the participant: a "
+                                   "Williams design over participant numbers (every six "
+                                   "consecutive numbers get the six orders), shuffled by --seed. "
+                                   "With --folder the order is recorded there (once; a recorded "
+                                   "order is kept).")
+    _participant(o)
+    o.add_argument("--folder", default=None, help="session folder to record the order in")
+    o.add_argument("--seed", type=int, default=0, help="the study's seed (0)")
+    o.set_defaults(func=order)
+
+    a = sub.add_parser("answer", help="answer the NASA-TLX in the terminal for one condition",
+                       description="Asks the six NASA-TLX ratings (0-100 in steps of 5; a bad "
+                                   "answer is asked again) and, with --weighted, the 15 pairwise "
+                                   "comparisons, then stores the answer in FOLDER/study/"
+                                   "<participant>/ (never overwriting one).")
+    _participant(a)
+    a.add_argument("--condition", choices=CONDITIONS, default=None,
+                   help="the condition just run (default: the participant's next unanswered "
+                        "one in their order)")
+    a.add_argument("--folder", required=True, help="session folder the answers go with")
+    a.add_argument("--weighted", action="store_true",
+                   help="also ask the 15 pairwise comparisons (weighted TLX)")
+    a.add_argument("--again", action="store_true",
+                   help="store a new attempt for a condition already answered (the earlier one "
+                        "is kept)")
+    a.add_argument("--seed", type=int, default=0,
+                   help="the study's seed, for the order if none is recorded yet (0)")
+    a.set_defaults(func=answer)
+
+    s = sub.add_parser("status", help="which conditions each participant has answered",
+                       description="One line per participant in FOLDER/study: the order and "
+                                   "the attempts stored per condition.")
+    s.add_argument("folder", metavar="FOLDER", help="session folder")
+    s.set_defaults(func=status)
+
+    f = sub.add_parser("figure", help="draw fig5.png from the answers in FOLDER",
+                       description="Mean and min/max per condition per subscale of the "
+                                   "participants' latest answers, with every answer as a point; "
+                                   "beside them the physical measures of FOLDER/summary.json's "
+                                   "workload if it has them. Writes FOLDER/study/fig5.png "
+                                   "unless --out says otherwise.")
+    f.add_argument("folder", metavar="FOLDER", help="session folder holding study/")
+    f.add_argument("--out", default=None, help="PNG to write (default FOLDER/study/fig5.png)")
+    f.set_defaults(func=figure)
+
+
+def _participant(p) -> None:
+    p.add_argument("--participant", required=True,
+                   help="participant code: up to three letters and a number, e.g. P07 "
+                        "(never a name)")
+
+
+def _participant_code(value: str) -> str:
+    from liveteach.scenarios.study import check_participant
+    try:
+        return check_participant(value)
+    except ValueError as e:
+        raise ValueError(f"--participant: {e}") from None
+
+
+def order(args: argparse.Namespace) -> int:
+    """Print the order (recording it with --folder); returns 0."""
+    from liveteach.scenarios import study
+    pid = _participant_code(args.participant)
+    if args.folder is None:
+        seq, note = study.condition_order(pid, args.seed), ""
+    else:
+        seq, old = study.record_order(args.folder, pid, args.seed)
+        where = study.participant_dir(args.folder, pid) / "order.json"
+        note = f"  (recorded earlier in {where})" if old else f"  (recorded in {where})"
+    print(f"{pid}: " + " -> ".join(seq) + note)
+    for i, c in enumerate(seq, 1):
+        print(f"  {i}. {c}: {study.CONDITION_INFO[c]}")
+    return 0
+
+
+def answer(args: argparse.Namespace, inp=None, out=None) -> int:
+    """Ask the questionnaire on ``inp``/``out`` (stdin/stdout) and store it; returns 0 (130 if
+    interrupted, nothing stored)."""
+    from liveteach.scenarios import study
+    inp = sys.stdin if inp is None else inp
+    out = sys.stdout if out is None else out
+    pid = _participant_code(args.participant)
+    study.record_order(args.folder, pid, args.seed)  # checks the folder; fixes the order
+    cond = args.condition
+    if cond is None:
+        cond = study.next_condition(args.folder, pid, args.seed)
+        if cond is None:
+            raise ValueError(f"{pid} has answered all three conditions; to answer one again, "
+                             f"give --condition and --again")
+    done = study.answered(args.folder, pid)[cond]
+    if done and not args.again:  # refuse before asking, not after
+        raise study.AlreadyAnsweredError(
+            f"{pid} already answered {cond} (attempt {done[-1]}); pass --again to store a new "
+            f"attempt beside it (nothing is overwritten)")
+    seq = study.recorded_order(args.folder, pid)
+    out.write(f"Participant {pid}, condition {seq.index(cond) + 1} of {len(seq)}: {cond}\n"
+              f"({study.CONDITION_INFO[cond]})\n")
+    try:
+        answers = study.ask_questionnaire(inp, out, weighted=args.weighted,
+                                          pairs=study.pair_order(pid, cond))
+    except KeyboardInterrupt:
+        out.write("\ninterrupted: nothing was stored\n")
+        return 130
+    path = study.record_answer(args.folder, pid, cond, answers, source="terminal",
+                               again=args.again, seed=args.seed)
+    out.write(f"stored in {path}\n")
+    nxt = study.next_condition(args.folder, pid, args.seed)
+    out.write(f"next for {pid}: {nxt}\n" if nxt else f"{pid} has answered all three "
+                                                     f"conditions\n")
+    return 0
+
+
+def status(args: argparse.Namespace) -> int:
+    """Print the attempts per participant and condition; returns 0."""
+    from pathlib import Path
+
+    from liveteach.scenarios import study
+    root = Path(args.folder) / "study"
+    pids = sorted(p.name for p in root.iterdir() if p.is_dir()) if root.is_dir() else []
+    if not pids:
+        print(f"{root}: no participants yet")
+        return 0
+    for pid in pids:
+        seq = study.recorded_order(args.folder, pid) or study.condition_order(pid)
+        done = study.answered(args.folder, pid)
+        print(f"{pid}: " + ", ".join(f"{c} {'x' + str(len(done[c])) if done[c] else '-'}"
+                                     for c in seq))
+    return 0
+
+
+def figure(args: argparse.Namespace) -> int:
+    """Write the figure; returns 0."""
+    from liveteach.scenarios import study
+    path = study.write_figure(args.folder, args.out)
+    print(f"wrote {path}")
+    return 0
