@@ -118,6 +118,8 @@ def test_a_second_answer_is_refused_or_a_new_attempt_nothing_lost(tmp_path):
     recs = study.load_answers(tmp_path)
     assert [(r["attempt"], r["ratings"]["effort"], r["source"]) for r in recs] == [
         (1, 60, "terminal"), (2, 5, "browser")]
+    (first.parent / "notes-1.json").write_text("{}")  # not an answer's name: not read
+    assert len(study.load_answers(tmp_path)) == 2
     (latest,) = study.latest_answers(recs)
     assert latest["attempt"] == 2
     assert study.answered(tmp_path, "P01") == {C[0]: [1, 2], C[1]: [], C[2]: []}
@@ -202,6 +204,9 @@ def test_dialogue_asks_again_on_a_bad_answer():
     assert answers == {"ratings": RATINGS}
     text = out.getvalue()
     assert "physical (Physical demand) = 105 is out of range" in text
+    # a scripted input is echoed, so a transcript reads as a terminal session
+    assert ("    physical (0-100, steps of 5): 105\n    physical (Physical demand) = 105 is out "
+            "of range") in text
     assert "physical (Physical demand) is missing" in text
     assert "physical (Physical demand) = 23 is not on the scale's marks" in text
     assert "effort (Effort) = 'sixty' is not a number" in text

@@ -102,9 +102,15 @@ def test_without_comparisons_no_weighted_group(tmp_path, captured):
 
 def test_physical_measures_beside_the_answers(tmp_path, captured):
     ph = _physical()
+    for c in C:  # as run_workload gives it: the learning threshold beside the measures
+        ph[c]["time_in_control_threshold"] = {"mean": 0.7, "min": 0.7, "max": 0.7,
+                                              "values": [0.7] * 3}
     splots.fig5(tmp_path / "f.png", _scores(), n_participants=3, physical=ph)
     fig = captured[-1]
     assert len(fig.axes) == 1 + 4
+    assert [ax.get_title() for ax in fig.axes[1:]] == [
+        "positive work on the handle (J)", "time in control,\ndominance > 0.7 (s)",
+        "peak hand force (N)", "interventions"]
     bars = _bars(fig, "physical:")
     for c in C:
         for key, _ in splots.PHYSICAL:

@@ -20,8 +20,8 @@ def register(subparsers) -> None:
 
     o = sub.add_parser("order", help="print a participant's order of the three conditions",
                        description="The order of the three conditions for the participant: a "
-                                   "Williams design over participant numbers (every six "
-                                   "consecutive numbers get the six orders), shuffled by --seed. "
+                                   "Williams design over participant numbers (1-6, 7-12, ... "
+                                   "get the six orders), shuffled by --seed. "
                                    "With --folder the order is recorded there (once; a recorded "
                                    "order is kept).")
     _participant(o)

@@ -14,10 +14,9 @@ Order of the conditions (:func:`condition_order`)
     conditions, which are the two 3 x 3 Latin squares (the cyclic one and its mirror). The
     participants numbered 1-6 get the six orders, 7-12 again, and so on; within each block of six
     the first three numbers get one square's rows and the next three the other's, the square and
-    its rows shuffled with a seed (the study's seed, the id's letters, the block). So every three
-    consecutive numbers (1-3, 4-6, ...) see each condition once in each position, and every
-    six see each condition directly after each other one twice (first-order carry-over
-    balanced). The order is recorded (``order.json``) at its first use and the record wins
+    its rows shuffled with a seed (the study's seed, the id's letters, the block). So the
+    participants 1-3, 4-6, ... see each condition once in each position, and 1-6, 7-12, ... see
+    each condition directly after each other one twice (first-order carry-over balanced). The order is recorded (``order.json``) at its first use and the record wins
     afterwards.
 Records (in a session folder ``FOLDER``)
     ``FOLDER/study/<participant>/order.json`` and one file per answer,
@@ -318,7 +317,9 @@ def load_answers(folder) -> list[dict]:
     attempt."""
     root = Path(folder) / "study"
     out = []
-    for path in sorted(root.glob("*/*-*.json")):
+    paths = [p for c in CONDITIONS for p in root.glob(f"*/{c}-*.json")
+             if p.stem[len(c) + 1:].isdigit()]
+    for path in sorted(paths):
         d = _read_json(path, ANSWER_FORMAT)
         try:
             pid = check_participant(d.get("participant", ""))
@@ -392,6 +393,8 @@ def _ask(inp: TextIO, out: TextIO, prompt: str) -> str:
     if not line:
         raise StudyError("the input ended before the questionnaire was complete; nothing was "
                          "stored")
+    if not getattr(inp, "isatty", lambda: False)():  # a script: show what it answered
+        out.write(line if line.endswith("\n") else line + "\n")
     return line.strip()
 
 
