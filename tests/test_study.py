@@ -313,3 +313,44 @@ def test_cli_figure(tmp_path, capsys):
     empty.mkdir()
     assert main(["study", "figure", str(empty)]) == 2
     assert "holds no answers" in capsys.readouterr().err
+
+
+def test_the_readme_commands_run_as_written(tmp_path, monkeypatch, capsys):
+    """The commands of the README's "A workload study", on a folder of our own."""
+    import shlex
+    text = (Path(__file__).resolve().parents[1] / "README.md").read_text()
+    section = text.split("## A workload study", 1)[1].split("\n## ", 1)[0]
+    block = section.split("```sh\n", 1)[1].split("```", 1)[0]
+    lines = [shlex.split(line, comments=True) for line in block.splitlines() if line.strip()]
+    assert [a[:3] for a in lines] == [["liveteach", "study", w] for w in
+                                      ("order", "answer", "answer", "status", "figure")]
+    folder = tmp_path / "peg"
+    folder.mkdir()
+    for argv in lines:
+        argv = [str(folder) if a == "out/peg" else a for a in argv[1:]]
+        n = 6 + (15 if "--weighted" in argv else 0)
+        monkeypatch.setattr(sys, "stdin", io.StringIO("50\n" * 6 + "1\n" * (n - 6)))
+        assert main(argv) == 0, capsys.readouterr().err
+    order = study.condition_order("P07")
+    assert study.answered(folder, "P07") == {order[0]: [1], order[1]: [1], order[2]: []}
+    assert (folder / "study" / "fig5.png").exists()
+
+
+def test_cli_answer_interrupted_stores_nothing(tmp_path):
+    """Ctrl-C during the questionnaire: exit code 130, a line saying so, no answer file."""
+    import argparse
+
+    from liveteach.cli import study as cli_study
+
+    class Interrupting(io.StringIO):
+        def readline(self, *a):
+            if self.tell() >= 6:  # after two answers
+                raise KeyboardInterrupt
+            return super().readline(*a)
+
+    args = argparse.Namespace(participant="P03", condition=None, folder=str(tmp_path),
+                              weighted=False, again=False, seed=0)
+    out = io.StringIO()
+    assert cli_study.answer(args, Interrupting("50\n50\n50\n"), out) == 130
+    assert out.getvalue().endswith("interrupted: nothing was stored\n")
+    assert study.answered(tmp_path, "P03") == dict.fromkeys(C, [])
