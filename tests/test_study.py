@@ -177,6 +177,12 @@ def test_a_tampered_record_is_refused_naming_the_file(tmp_path):
     with pytest.raises(study.StudyError, match=r"shared_teleoperation-1.json: effort "
                                                r"\(Effort\) = 120 is out of range"):
         study.load_answers(tmp_path)
+    rec["ratings"]["effort"] = 60
+    rec["attempt"] = 2  # says attempt 2 in the file of attempt 1
+    path.write_text(json.dumps(rec))
+    with pytest.raises(study.StudyError, match="shared_teleoperation-1.json: holds P01's "
+                                               "shared_teleoperation attempt 2, not what"):
+        study.load_answers(tmp_path)
     path.write_text("{")
     with pytest.raises(study.StudyError, match="cannot read it as JSON"):
         study.load_answers(tmp_path)
@@ -309,6 +315,12 @@ def test_cli_figure(tmp_path, capsys):
     assert main(["study", "figure", str(tmp_path)]) == 0
     assert (tmp_path / "study" / "fig5.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
     assert f"wrote {tmp_path / 'study' / 'fig5.png'}" in capsys.readouterr().out
+    (tmp_path / "summary.json").write_text(json.dumps({"workload": {"x": {"m": 3}}}))
+    assert main(["study", "figure", str(tmp_path)]) == 2
+    assert "its 'workload' is not a peg-in-hole run's" in capsys.readouterr().err
+    (tmp_path / "summary.json").write_text(json.dumps({"workload": None}))  # --no-workload
+    assert main(["study", "figure", str(tmp_path)]) == 0
+    capsys.readouterr()
     empty = tmp_path / "empty"
     empty.mkdir()
     assert main(["study", "figure", str(empty)]) == 2

@@ -327,8 +327,11 @@ def load_answers(folder) -> list[dict]:
             answer = tlx.TLXAnswer.from_dict(d)
         except ValueError as e:
             raise StudyError(f"{path}: {e}") from None
-        if path.parent.name != pid or not path.stem.startswith(d["condition"] + "-"):
-            raise StudyError(f"{path}: holds {pid}'s {d['condition']}, not what its name says")
+        attempt = path.stem.rsplit("-", 1)[1]
+        if (path.parent.name != pid or path.stem != f"{d['condition']}-{attempt}"
+                or d.get("attempt") != int(attempt)):
+            raise StudyError(f"{path}: holds {pid}'s {d['condition']} attempt "
+                             f"{d.get('attempt')!r}, not what its name says")
         out.append({**d, **answer.to_dict(), "participant": pid, "path": str(path)})
     return sorted(out, key=lambda r: (r["participant"], CONDITIONS.index(r["condition"]),
                                       r["attempt"]))
@@ -361,6 +364,16 @@ def scores_by_condition(records: list[dict]) -> dict[str, dict[str, list[float]]
     return {c: out[c] for c in CONDITIONS if c in out}
 
 
+def _is_workload(w) -> bool:
+    """Whether ``w`` has the shape of a peg-in-hole run's ``workload``."""
+    def number(x):
+        return isinstance(x, (int, float)) and not isinstance(x, bool)
+    return isinstance(w, dict) and bool(w) and all(
+        isinstance(m, dict) and all(isinstance(v, dict) and all(number(v.get(k)) for k in
+                                                                 ("mean", "min", "max"))
+                                    for v in m.values()) for m in w.values())
+
+
 def write_figure(folder, out=None) -> Path:
     """Draw ``fig5.png`` from the answers in ``folder`` (default ``FOLDER/study/fig5.png``, next
     to them, so the simulated run's own ``FOLDER/fig5.png`` stays), beside the physical
@@ -379,6 +392,10 @@ def write_figure(folder, out=None) -> Path:
             physical = json.loads(summary.read_text(encoding="utf-8")).get("workload")
         except (OSError, UnicodeDecodeError, json.JSONDecodeError, AttributeError) as e:
             raise StudyError(f"{summary}: cannot read its workload ({e})") from None
+        if physical is not None and not _is_workload(physical):
+            raise StudyError(f"{summary}: its 'workload' is not a peg-in-hole run's (condition ->"
+                             f" measure -> mean, min, max); move the file aside to draw the "
+                             f"answers alone")
     n = len({r["participant"] for r in latest_answers(records)})
     path = Path(out) if out is not None else folder / "study" / "fig5.png"
     splots.fig5(path, scores_by_condition(records), n_participants=n, physical=physical)
