@@ -27,7 +27,7 @@ from dataclasses import dataclass
 from itertools import combinations
 from typing import Any, Mapping
 
-#: The six subscales in the order of the NASA form: key -> (name, question, low anchor, high anchor).
+#: The six subscales in the order of the NASA form: key -> (name, question, low, high anchor).
 SUBSCALE_INFO: dict[str, tuple[str, str, str, str]] = {
     "mental": ("Mental demand", "How mentally demanding was the task?", "very low", "very high"),
     "physical": ("Physical demand", "How physically demanding was the task?", "very low",

@@ -16,8 +16,8 @@ Order of the conditions (:func:`condition_order`)
     the first three numbers get one square's rows and the next three the other's, the square and
     its rows shuffled with a seed (the study's seed, the id's letters, the block). So the
     participants 1-3, 4-6, ... see each condition once in each position, and 1-6, 7-12, ... see
-    each condition directly after each other one twice (first-order carry-over balanced). The order is recorded (``order.json``) at its first use and the record wins
-    afterwards.
+    each condition directly after each other one twice (first-order carry-over balanced). The
+    order is recorded (``order.json``) at its first use and the record wins afterwards.
 Records (in a session folder ``FOLDER``)
     ``FOLDER/study/<participant>/order.json`` and one file per answer,
     ``FOLDER/study/<participant>/<condition>-<attempt>.json`` (:func:`record_answer`): the
