@@ -145,18 +145,12 @@ def report(args) -> int:
 
 
 def tune(args) -> int:
-    from pathlib import Path
-
     from liveteach.sweeps.experiments import convert
     from liveteach.sweeps.grid import GridError, parse_range
-    from liveteach.sweeps.run import local_cluster, run_sweep
-    from liveteach.sweeps.table import SweepTable
-    from liveteach.sweeps.tune import tune as run_tuning, write_tuning_report
+    from liveteach.sweeps.tune import tune_in_folder
 
     if args.trials < 1:
         raise GridError(f"--trials must be >= 1, got {args.trials}")
-    out = Path(args.out)
-    out.mkdir(parents=True, exist_ok=True)
     axes = {"seed": parse_range(args.seeds),
             "blocked": [[int(h) for h in b.split(",")] for b in (args.blocked or ["1", "2,4"])]}
     for item in args.param:
@@ -164,33 +158,11 @@ def tune(args) -> int:
         if not sep:
             raise GridError(f"--param {item!r}: give NAME=VALUE")
         axes[name.strip().replace("-", "_")] = [value.strip()]
-    axes = convert(args.experiment, axes)
-    table = SweepTable(out / "cells.parquet")
-    client = cluster = None
-    if args.workers != 0:
-        from distributed import Client
-        if args.scheduler:
-            client = Client(args.scheduler)
-        else:
-            cluster = local_cluster(args.workers or None)
-            client = Client(cluster)
-
-    def run_cells(cells):
-        run_sweep(cells, table, runs_dir=out / "runs", scheduler=client or "in-process",
-                  resume=True, progress=False)
-        ids = {c.id for c in cells}
-        return [r for r in table.rows if r["cell_id"] in ids]
-
-    try:
-        study = run_tuning(args.experiment, axes, storage=args.storage or out / "study.db",
-                           study_name=args.study, n_trials=args.trials, run_cells=run_cells,
-                           seed=args.sampler_seed, progress=not args.no_progress)
-    finally:
-        if client is not None:
-            client.close()
-        if cluster is not None:
-            cluster.close()
-    report = write_tuning_report(study, out)
+    report = tune_in_folder(args.experiment, convert(args.experiment, axes), args.out,
+                            storage=args.storage, study_name=args.study, n_trials=args.trials,
+                            scheduler="in-process" if args.workers == 0 else args.scheduler,
+                            n_workers=args.workers or None, seed=args.sampler_seed,
+                            progress=not args.no_progress)
     print(f"study {report['study']}: {report['complete']} complete trials of {report['trials']}; "
           f"Pareto front ({len(report['pareto'])} trials):")
     for r in report["pareto"]:
@@ -198,5 +170,6 @@ def tune(args) -> int:
               f"{r['operator_time_s']:.2f} s, locality {r['locality_rms_mm']:.2f} mm; " +
               ", ".join(f"{k}={v:.4g}" for k, v in r.items() if k not in (
                   "trial", "success_rate", "operator_time_s", "locality_rms_mm")))
-    print(f"wrote {out / 'pareto.json'}, pareto.png, importances.png; cells in {table.path}")
+    print(f"wrote {report['folder']}/pareto.json, pareto.png, importances.png; cells in "
+          f"{report['cells']}")
     return 0

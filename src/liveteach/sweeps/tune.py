@@ -178,3 +178,44 @@ def write_tuning_report(study, out_dir) -> dict:
                 OBJECTIVES, out / "pareto.png", title=study.study_name)
     plot_importances(imp, out / "importances.png", title=study.study_name)
     return report
+
+
+def tune_in_folder(experiment: str, base_axes: dict[str, list], out_dir, *, storage=None,
+                   study_name: str, n_trials: int, scheduler=None, n_workers: int | None = None,
+                   seed: int = 0, progress: bool = True) -> dict:
+    """:func:`tune` with its cells on a Dask cluster (a local one unless ``scheduler`` names one;
+    ``"in-process"`` for none) and every cell's row in ``out_dir/cells.parquet`` (a cell that an
+    earlier trial ran is not run again), then :func:`write_tuning_report` into ``out_dir``.
+    ``storage`` defaults to ``out_dir/study.db``. Returns the report with ``folder`` and
+    ``cells`` (the table's path)."""
+    from liveteach.sweeps.run import local_cluster, run_sweep
+    from liveteach.sweeps.table import SweepTable
+
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    table = SweepTable(out / "cells.parquet")
+    client = cluster = None
+    if scheduler != "in-process":
+        from distributed import Client
+        if scheduler is None:
+            cluster = local_cluster(n_workers)
+        client = Client(cluster if cluster is not None else scheduler)
+
+    def run_cells(cells):
+        run_sweep(cells, table, runs_dir=out / "runs", scheduler=client or "in-process",
+                  resume=True, progress=False)
+        ids = {c.id for c in cells}
+        return [r for r in table.rows if r["cell_id"] in ids]
+
+    try:
+        study = tune(experiment, base_axes, storage=storage or out / "study.db",
+                     study_name=study_name, n_trials=n_trials, run_cells=run_cells, seed=seed,
+                     progress=progress)
+    finally:
+        if client is not None:
+            client.close()
+        if cluster is not None:
+            cluster.close()
+    report = write_tuning_report(study, out)
+    report.update(folder=str(out), cells=str(table.path))
+    return report
