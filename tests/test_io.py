@@ -105,3 +105,73 @@ def test_malformed_time_base_is_a_model_file_error(tmp_path):
                 {**meta, "columns": ["t", "x"], "time_base": {"column": "t", "period": -1}})
     with pytest.raises(ModelFileError, match="period"):
         lt.GMM.load(tmp_path / "m.npz")
+
+
+DATA = __import__("pathlib").Path(__file__).parent / "data"
+
+
+def _old_encoder_arrays():
+    """The arrays of ``tests/data/old_encoder_arrays.npz``, made again from the same seed."""
+    rng = np.random.default_rng(0)
+    return {"f8": rng.random((100, 3)), "i8": np.arange(5), "empty": np.zeros((0, 3)),
+            "scalar": np.array(3.5), "fortran": rng.random((4, 3)).T,
+            "bool": np.array([1, 0], bool), "text": np.array(["ab", "c"]),
+            "big_endian": np.arange(6, dtype=">i4"),
+            "f4_3d": rng.random((2, 3, 4)).astype(np.float32)}
+
+
+def _old_encoder_gmm():
+    import liveteach as lt
+    return lt.GMM.from_params([0.25, 0.75], [[1.0, 0.5], [4.0, -0.25]],
+                              [np.array([[0.3, 0.1], [0.1, 0.2]]),
+                               np.array([[0.5, -0.2], [-0.2, 0.4]])], periodic={0: 2 * np.pi})
+
+
+def _assert_bit_identical(a, b, name):
+    assert a.dtype == b.dtype and a.shape == b.shape, name
+    assert a.tobytes() == b.tobytes(), name  # (C order, whatever the layout)
+
+
+def test_files_of_the_hand_written_encoder_still_load_bit_for_bit(tmp_path):
+    """``tests/data/old_encoder_*`` were written (commit 85efcff) by the hand-written ``.npz``
+    encoder that ``storage/files.py`` had before it used numpy's own writer: ``save_arrays``
+    (every dtype and shape of the round-trip test above), ``GMM.save`` and a ``SessionLog`` chunk
+    (20 rows of the Fig. 4 signals from ``default_rng(1)``, one event). They load bit for bit,
+    and a file written now holds the same ``.npy`` members."""
+    import zipfile
+
+    import liveteach as lt
+    from liveteach.storage.session import FIG4_SIGNALS, read_log
+
+    arrays = _old_encoder_arrays()
+    header, back = load_arrays(DATA / "old_encoder_arrays.npz", "Thing")
+    assert header == {"format": "liveteach-model", "format_version": 1, "class": "Thing",
+                      "note": "é", "n": [1, 2]}
+    assert sorted(back) == sorted(arrays)
+    for k, a in arrays.items():
+        _assert_bit_identical(back[k], a, k)
+    new = save_arrays(tmp_path / "new.npz", "Thing", arrays, meta={"note": "é", "n": [1, 2]})
+    with zipfile.ZipFile(DATA / "old_encoder_arrays.npz") as old_z, zipfile.ZipFile(new) as new_z:
+        assert old_z.namelist() == new_z.namelist()
+        for name in old_z.namelist():
+            assert old_z.read(name) == new_z.read(name), name
+
+    m = _old_encoder_gmm()
+    old = lt.GMM.load(DATA / "old_encoder_gmm.npz")
+    ref, _ = m.to_arrays()
+    got, _ = old.to_arrays()
+    assert sorted(got) == sorted(ref)
+    for k in ref:
+        _assert_bit_identical(got[k], np.asarray(ref[k]), k)
+    np.testing.assert_array_equal(old.predict(np.array([[0.5], [3.0]]), [0]),
+                                  m.predict(np.array([[0.5], [3.0]]), [0]))
+
+    log = read_log(DATA / "old_encoder_session")
+    assert log.rows == 20 and log.chunks == 1
+    rng = np.random.default_rng(1)
+    rows = [[rng.standard_normal(w) for w in FIG4_SIGNALS.values()] for _ in range(20)]
+    for j, (name, w) in enumerate(FIG4_SIGNALS.items()):
+        want = np.array([r[j] for r in rows]).reshape(20, w)
+        _assert_bit_identical(log[name], want[:, 0] if w == 1 else want, name)
+    assert [(e["kind"], e["t"], e["version"], e["axis"]) for e in log.events] == \
+        [("update", 0.5, 1, 0)]
