@@ -522,3 +522,30 @@ def test_demo_log_is_its_own_folder(tmp_path):
     np.testing.assert_array_equal(d["slave"][:, 2], 3 * np.arange(5.0))
     with pytest.raises(SessionError, match="no log folder"):
         read_log(tmp_path)
+
+
+def test_the_parts_are_importable_from_storage_session():
+    """The history, the log and the recorder have their own modules; every name they had in
+    ``storage.session`` is still there (the same object), and importing ``storage.session`` for
+    its folder functions loads neither the parts nor the writer process."""
+    import importlib
+
+    import liveteach.storage.session as S
+    parts = {"history": ["ModelHistory", "VersionRecord"],
+             "log": ["SessionLog", "LogData", "read_log", "FIG4_SIGNALS", "DEMO_SIGNALS"],
+             "recorder": ["SessionRecorder"]}
+    for module, names in parts.items():
+        m = importlib.import_module(f"liveteach.storage.{module}")
+        for name in names:
+            assert getattr(S, name) is getattr(m, name) and name in S.__all__, name
+    ns = {}
+    exec("from liveteach.storage.session import *", ns)
+    assert set(S.__all__) <= set(ns) and "SessionRecorder" in dir(S)
+    with pytest.raises(AttributeError, match="no attribute 'Nothing'"):
+        S.Nothing
+    code = ("import sys; from liveteach.storage.session import SessionError, write_config; "
+            "print(sorted(m for m in sys.modules if m.startswith('liveteach.storage')))")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True,
+                         env={**os.environ, "PYTHONPATH": str(Path(S.__file__).parents[2])})
+    assert out.stdout.split() == ["['liveteach.storage',", "'liveteach.storage.files',",
+                                  "'liveteach.storage.session']"]
