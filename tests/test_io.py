@@ -47,10 +47,11 @@ def test_model_file_checks(tmp_path):
         load_arrays(tmp_path / "v.npz")
 
 
-def test_hand_written_npz_reads_back_as_numpy_writes_it(tmp_path):
-    """save_arrays writes the zip itself (no zipfile per member, see io._npz_buffers): every
-    dtype and shape a model or a log chunk uses reads back exactly, through np.load and zipfile,
-    member for member identical to np.savez's .npy bytes."""
+def test_npz_reads_back_as_numpy_writes_it(tmp_path):
+    """save_arrays writes the .npz as np.savez does (zipfile, np.lib.format.write_array), one
+    member per step: every dtype and shape a model or a log chunk uses reads back exactly,
+    through np.load and zipfile, member for member identical to np.savez's .npy bytes; the same
+    arrays give the same file."""
     import io as stdio
     import zipfile
 
@@ -75,6 +76,15 @@ def test_hand_written_npz_reads_back_as_numpy_writes_it(tmp_path):
             # (a Fortran-ordered array is written in C order: same values, other bytes)
             np.lib.format.write_array(ref, a.copy(order="C"), allow_pickle=False)
             assert z.read(k + ".npy") == ref.getvalue(), k
+    # in steps: the check, then one member (the header, each array) per step, then the buffers
+    steps = list(lio.iter_encode_arrays("Thing", arrays, meta={"note": "é", "n": [1, 2]}))
+    assert steps[:-1] == [None] * (len(arrays) + 2)
+    assert b"".join(steps[-1]) == path.read_bytes()
+    again = lio.save_arrays(tmp_path / "y", "Thing", arrays, meta={"note": "é", "n": [1, 2]})
+    assert again.read_bytes() == path.read_bytes()
+    with np.load(path, allow_pickle=False) as z:
+        assert sorted(z.files) == sorted([*arrays, "header"])
+        np.testing.assert_array_equal(z["f8"], arrays["f8"])
 
 
 def test_text_file_named_npz_is_refused_without_pickle_advice(tmp_path):

@@ -18,9 +18,7 @@ import csv
 import io as _stdio
 import json
 import os
-import struct
 import zipfile
-import zlib
 from pathlib import Path
 from typing import Any, Mapping
 
@@ -131,7 +129,7 @@ def encode_arrays(cls: str, arrays: Mapping[str, np.ndarray],
     """The bytes :func:`save_arrays` writes, as a list of buffers (for
     :func:`atomic_write_buffers`); lets a caller encode in one thread and write in another.
 
-    The arrays' memory is referenced, not copied: do not modify them until written.
+    The arrays are copied into the buffer: they may change once this returns.
     """
     *_, buffers = iter_encode_arrays(cls, arrays, meta)
     return buffers
@@ -153,54 +151,31 @@ def iter_encode_arrays(cls: str, arrays: Mapping[str, np.ndarray],
     yield from _npz_steps(payload)
 
 
-def _npy_header(arr: np.ndarray) -> bytes:
-    """The ``.npy`` format 1.0 header of a C-contiguous array (numpy's layout: the dict literal
-    padded with spaces to a multiple of 64 bytes, ending in a newline)."""
-    d = "{'descr': %r, 'fortran_order': False, 'shape': %r, }" % (
-        np.lib.format.dtype_to_descr(arr.dtype), tuple(arr.shape))
-    n = 10 + len(d) + 1
-    d += " " * ((64 - n % 64) % 64) + "\n"
-    if len(d) > 65535:
-        raise ValueError("array header too long for the .npy 1.0 format")
-    return b"\x93NUMPY\x01\x00" + struct.pack("<H", len(d)) + d.encode("latin1")
+#: the zip members' time stamp: a fixed one, so that the same arrays give the same file
+_ZIP_DATE = (1980, 1, 1, 0, 0, 0)
 
 
 def _npz_steps(arrays: Mapping[str, np.ndarray]):
-    """An uncompressed ``.npz`` (a zip of ``.npy`` members, what ``numpy.savez`` writes) as a
-    list of byte buffers, the arrays' memory used in place; a generator that yields None after
-    each member, then the list.
+    """An uncompressed ``.npz``, as ``numpy.savez`` writes it (``zipfile``, each member by
+    ``np.lib.format.write_array``, zip64 forced as numpy does), one member per step: a generator
+    that yields None after each member, then the file as a list of one buffer.
 
-    Written by hand rather than with ``np.savez``: ``zipfile`` runs a lot of Python per member,
-    which on a writer thread beside a 1 kHz control loop cost the loop missed ticks
-    (``docs/decisions.md``, "io: the .npz written by hand"). Here the per-member work is two
-    small headers and ``zlib.crc32``, little enough for the loop's thread between ticks; the
-    buffers then go to the file in one ``os.writev`` (``liveteach.storage.writer_process``).
+    The steps keep each call short enough for the loop's thread between two ticks
+    (``docs/decisions.md``, "files: the .npz written by numpy and zipfile"). Arrays that are not
+    C-contiguous are written in C order (same values; the bytes of a C-ordered copy). The
+    members carry a fixed time stamp, so the same arrays always give the same bytes.
     """
-    bufs, central, offset = [], [], 0
-    for name, arr in arrays.items():
-        arr = np.asarray(arr)
-        if not arr.flags.c_contiguous:  # (np.ascontiguousarray would make 0-d arrays 1-d)
-            arr = arr.copy(order="C")
-        head = _npy_header(arr)
-        body = memoryview(arr.reshape(-1).view(np.uint8)) if arr.size else b""
-        crc = zlib.crc32(body, zlib.crc32(head))
-        size = len(head) + len(body)
-        if size >= 0xFFFFFFFF:
-            raise ValueError(f"array {name!r} too large for this writer (>= 4 GiB)")
-        fname = (name + ".npy").encode("utf-8")
-        # local file header: version 2.0, no flags, stored, DOS time/date 1980-01-01 00:00
-        local = struct.pack("<IHHHHHIIIHH", 0x04034B50, 20, 0, 0, 0, 0x21, crc, size, size,
-                            len(fname), 0) + fname
-        central.append(struct.pack("<IHHHHHHIIIHHHHHII", 0x02014B50, 20, 20, 0, 0, 0, 0x21,
-                                   crc, size, size, len(fname), 0, 0, 0, 0, 0o600 << 16,
-                                   offset) + fname)
-        bufs += [local, head, body]
-        offset += len(local) + size
-        yield None
-    cd = b"".join(central)
-    end = struct.pack("<IHHHHIIH", 0x06054B50, 0, 0, len(central), len(central), len(cd),
-                      offset, 0)
-    yield bufs + [cd, end]
+    out = _stdio.BytesIO()
+    with zipfile.ZipFile(out, mode="w", compression=zipfile.ZIP_STORED) as z:
+        for name, arr in arrays.items():
+            arr = np.asarray(arr)
+            if not arr.flags.c_contiguous:  # (np.ascontiguousarray would make 0-d arrays 1-d)
+                arr = arr.copy(order="C")
+            info = zipfile.ZipInfo(name + ".npy", date_time=_ZIP_DATE)
+            with z.open(info, "w", force_zip64=True) as member:
+                np.lib.format.write_array(member, arr, allow_pickle=False)
+            yield None
+    yield [out.getbuffer()]
 
 
 def load_arrays(path: str | os.PathLike, cls: str | None = None,

@@ -26,7 +26,7 @@ def save_model(model, path: str | os.PathLike) -> Path:
 
 def model_buffers(model) -> list:
     """The bytes :func:`save_model` writes, as a list of buffers (for a writer elsewhere: the
-    session's writer process). The model's arrays are referenced, not copied."""
+    session's writer process). The model's arrays are copied into them."""
     arrays, meta = model.to_arrays()
     return encode_arrays(_class_name(model), arrays, meta)
 
