@@ -6,10 +6,11 @@ import pytest
 
 from liveteach.cli import main
 from liveteach.models.hmm import HMM
-from liveteach.scenarios.goal_refinement import (GUIDANCE_FLOOR_MM, START_Q, ControlGains, Hand,
-                                                 Reference, execute, min_jerk_between,
-                                                 run_goal_refinement)
-from liveteach.sim.arm import LWR4Arm
+from liveteach.models.datasets import min_jerk_between
+from liveteach.runtime.arm import ControlGains, Reference
+from liveteach.scenarios.arm.goal_refinement import GUIDANCE_FLOOR_MM, run_goal_refinement
+from liveteach.scenarios.arm.teaching import START_Q, execute
+from liveteach.sim.arm import Hand, LWR4Arm
 
 # one xdist worker for the whole module: its module-scoped scenario runs are made once
 pytestmark = pytest.mark.xdist_group("test_goal_refinement")

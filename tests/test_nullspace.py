@@ -5,7 +5,7 @@ import numpy as np
 import pytest
 
 from liveteach.models.hmm import HMM
-from liveteach.scenarios.nullspace import run_nullspace
+from liveteach.scenarios.arm.nullspace import run_nullspace
 
 # one xdist worker for the whole module: its module-scoped scenario runs are made once
 pytestmark = pytest.mark.xdist_group("test_nullspace")

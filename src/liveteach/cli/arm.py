@@ -31,13 +31,13 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 
 def _goal_refinement(args) -> int:
-    from liveteach.scenarios.goal_refinement import run_goal_refinement
+    from liveteach.scenarios.arm.goal_refinement import run_goal_refinement
     run_goal_refinement(args.out, seed=args.seed, refinements=args.refinements,
                         progress=not args.quiet)
     return 0
 
 
 def _nullspace(args) -> int:
-    from liveteach.scenarios.nullspace import run_nullspace
+    from liveteach.scenarios.arm.nullspace import run_nullspace
     run_nullspace(args.out, seed=args.seed, progress=not args.quiet)
     return 0

@@ -50,8 +50,31 @@ def minimum_jerk(start, goal, duration: float, rate: float = 100.0) -> np.ndarra
         raise ValueError(f"start has {start.size} coordinates, goal has {goal.size}")
     duration, rate = _positive(duration, "duration"), _positive(rate, "rate")
     t = np.arange(int(round(duration * rate)) + 1) / rate
-    s = min_jerk(t / duration)[0]
-    return np.column_stack([t, start + (goal - start) * s[:, None]])
+    return np.column_stack([t, min_jerk_between(start, goal, t, 0.0, duration)])
+
+
+def min_jerk_between(x0, x1, t, t0: float, t1: float) -> np.ndarray:
+    """Minimum-jerk point-to-point interpolation, the one path of the law.
+
+    ``x(t) = x0 + (x1 - x0) s((t - t0) / (t1 - t0))`` with ``s`` the minimum-jerk time scaling
+    (:func:`liveteach.numerics.phase.min_jerk`), held at ``x0`` before ``t0`` and at ``x1``
+    after ``t1``: :func:`minimum_jerk` and the arm experiments' simulated person use it.
+
+    Parameters
+    ----------
+    x0, x1 : array-like, shape (D,)
+        Positions at ``t0`` and ``t1`` (m).
+    t : array-like, shape (N,)
+        Times, s.
+    t0, t1 : float
+        Start and end of the motion, s, ``t1 > t0``.
+
+    Returns
+    -------
+    array, shape (N, D)
+    """
+    s = min_jerk((np.asarray(t, dtype=float) - t0) / (t1 - t0))[0][:, None]
+    return np.asarray(x0) + (np.asarray(x1) - np.asarray(x0)) * s
 
 
 def kinesthetic_demos(n_demos: int = 5, start=DEFAULT_START, goal=DEFAULT_GOAL,

@@ -34,13 +34,22 @@ on the real robot in position mode.
 Links are capsules that do not collide with each other nor with obstacles: obstacles are
 geometry placed on request, and the scenarios measure the distance to them
 (:meth:`LWR4Arm.distance_to_obstacle`) rather than simulate impacts.
+
+:class:`LWR4Arm` is an :class:`liveteach.devices.ArmDevice` (what the arm loop reads and
+commands). What only the simulation has stays here, used by the scenarios and never by the loop:
+the pushes (:meth:`LWR4Arm.apply_force`), the simulated person's hand (:class:`Hand`) and the arm
+with that hand on it (:class:`ArmWithHand`, an ``ArmDevice`` whose step lets the hand push first
+and keeps the true force, the ground truth of the loop's estimate).
 """
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
+from typing import Callable
 
 import mujoco
 import numpy as np
+
+from liveteach.devices import ArmState
 
 N_DOF = 7
 LINK_NAMES = tuple(f"link{i}" for i in range(1, 8))
@@ -191,6 +200,10 @@ class LWR4Arm:
         Gain on the integrated velocity error (position), 1/s^2.
     """
 
+    n_dof = N_DOF
+    joint_limits = JOINT_LIMITS
+    velocity_limits = VELOCITY_LIMITS
+
     def __init__(self, obstacles=(), q0=None, kv: float = 60.0, kp: float = 900.0):
         obstacles = tuple(obstacles)
         names = [o.name for o in obstacles]
@@ -257,6 +270,11 @@ class LWR4Arm:
     def qvel(self) -> np.ndarray:
         """Joint velocities, rad/s, shape (7,) (a copy)."""
         return self.data.qvel.copy()
+
+    def read(self) -> ArmState:
+        """The joint state (copies): time, ``q``, ``qdot``, :attr:`last_tau`, :attr:`last_bias`."""
+        return ArmState(self.time, self.data.qpos.copy(), self.data.qvel.copy(),
+                        self.last_tau.copy(), self.last_bias.copy())
 
     def mass_matrix(self) -> np.ndarray:
         """Joint-space inertia ``M(q)`` (``mj_fullM``), kg m^2, shape (7, 7)."""
@@ -371,6 +389,8 @@ class LWR4Arm:
         """Set the joint-velocity reference of the inner loop, rad/s, shape (7,)."""
         self.qdot_ref = self._check_vec(qdot_ref, "qdot_ref")
 
+    command = command_velocity  # the ArmDevice protocol's name
+
     def step(self, n: int = 1) -> None:
         """Advance ``n`` ticks of 1 ms with the inner velocity loop.
 
@@ -393,3 +413,143 @@ class LWR4Arm:
             self.last_tau = d.qfrc_actuator.copy()
             mujoco.mj_step1(m, d)
             self.time += self.dt
+
+
+# ----------------------------------------------------------------------------- the person
+@dataclass
+class Hand:
+    """A simulated person's hand on one link: a delayed impedance toward what they intend.
+
+    ``F = sat(K (x_i + b - x_c(t - delay)) - D v_c(t - delay)) + noise``, with
+    ``b' = k_i (x_i - x_c(t - delay))`` while that error is below ``integral_zone`` (the person,
+    close to where they want the link, keeps pushing until it is there; ``|b| <= b_max``) and
+    ``|F| <= f_max``; ``x_i`` is the intended position of the contact point
+    (``intent(t, x_c_delayed)`` returns it, or None when the person does not touch the robot).
+
+    Parameters
+    ----------
+    link : str
+        Link held (the force acts at its end).
+    intent : callable (t, x_seen) -> array (3,) or None
+    stiffness, damping : float
+        N/m and N s/m.
+    f_max : float
+        Force limit, N.
+    delay : float
+        Reaction delay, s.
+    integral_gain : float
+        1/s.
+    b_max : float
+        m.
+    integral_zone : float
+        m.
+    noise : float
+        Standard deviation of the force noise, N (low-pass filtered at ~5 Hz).
+    seed : int
+    """
+    link: str
+    intent: Callable
+    stiffness: float = 500.0
+    damping: float = 30.0
+    f_max: float = 25.0
+    delay: float = 0.08
+    integral_gain: float = 3.0
+    b_max: float = 0.02
+    integral_zone: float = 0.02
+    noise: float = 0.2
+    seed: int = 0
+    _hist: list = field(default_factory=list, repr=False)
+
+    def __post_init__(self):
+        self._rng = np.random.default_rng(self.seed)
+        self._b = np.zeros(3)
+        self._n = np.zeros(3)
+        self._hist = []
+
+    def force(self, t: float, x_c, v_c, dt: float) -> np.ndarray:
+        """The force (N, world frame, shape (3,)) the hand applies at time ``t`` (s)."""
+        self._hist.append((np.array(x_c), np.array(v_c)))
+        lag = int(round(self.delay / dt))
+        if len(self._hist) > lag + 1:
+            self._hist.pop(0)
+        x_seen, v_seen = self._hist[0]
+        x_i = self.intent(t, x_seen)
+        self._n += (dt / 0.03) * (self._rng.normal(0.0, self.noise * np.sqrt(2 * 0.03 / dt), 3)
+                                  - self._n)
+        if x_i is None:
+            self._b[:] = 0.0
+            return np.zeros(3)
+        err = np.asarray(x_i) - x_seen
+        if np.linalg.norm(err) < self.integral_zone:
+            self._b = np.clip(self._b + dt * self.integral_gain * err, -self.b_max, self.b_max)
+        f = self.stiffness * (err + self._b) - self.damping * v_seen
+        n = np.linalg.norm(f)
+        if n > self.f_max:
+            f *= self.f_max / n
+        return f + self._n
+
+
+class ArmWithHand:
+    """The simulated arm with a person's hand on one link, as an
+    :class:`liveteach.devices.ArmDevice`: every :meth:`step` first lets the hand push the end of
+    its link (at time ``k dt`` of the k-th step, seeing that point's position and velocity), then
+    steps the arm. The forces it applied are the ground truth of the loop's estimate.
+
+    Parameters
+    ----------
+    arm : LWR4Arm
+        Already where the execution starts.
+    hand : Hand, optional
+        None: nobody touches the robot (the forces are zero).
+    """
+
+    def __init__(self, arm: LWR4Arm, hand: Hand | None = None):
+        if hand is not None:
+            arm.link_end(hand.link)  # a clear error for a link that does not exist
+        self.arm, self.hand = arm, hand
+        self.n_dof, self.joint_limits, self.velocity_limits = (arm.n_dof, arm.joint_limits,
+                                                               arm.velocity_limits)
+        self.dt = arm.dt
+        self._k = 0
+        self._forces = []
+
+    def read(self) -> ArmState:
+        return self.arm.read()
+
+    def mass_matrix(self) -> np.ndarray:
+        return self.arm.mass_matrix()
+
+    def jacobian(self, link: str) -> np.ndarray:
+        return self.arm.jacobian(link)
+
+    def link_end(self, link: str) -> np.ndarray:
+        return self.arm.link_end(link)
+
+    def ee_position(self) -> np.ndarray:
+        return self.arm.ee_position()
+
+    def ee_rotation(self) -> np.ndarray:
+        return self.arm.ee_rotation()
+
+    def ee_jacobian(self) -> np.ndarray:
+        return self.arm.ee_jacobian()
+
+    def command(self, qdot) -> None:
+        self.arm.command(qdot)
+
+    def step(self) -> None:
+        """The hand's push (if any) for this step, then one step of the arm."""
+        arm, hand = self.arm, self.hand
+        if hand is None:
+            f = np.zeros(3)
+        else:
+            f = hand.force(self._k * self.dt, arm.link_end(hand.link),
+                           arm.jacobian(hand.link) @ arm.qvel, self.dt)
+            arm.apply_force(hand.link, f)
+        self._forces.append(f)
+        self._k += 1
+        arm.step()
+
+    def true_forces(self) -> np.ndarray:
+        """The hand's force at every step so far, N, world frame, shape (steps, 3)."""
+        return np.asarray(self._forces).reshape(-1, 3)

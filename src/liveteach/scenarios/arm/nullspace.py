@@ -1,7 +1,8 @@
 """SAPHARI report section 5.2, second experiment: learn a null-space (elbow) motion.
 
 1. The end-effector primitive is taught kinesthetically exactly as in
-   :mod:`liveteach.scenarios.goal_refinement` (same demonstrations for the same seed).
+   :mod:`liveteach.scenarios.arm.goal_refinement` (same demonstrations for the same seed:
+   :func:`liveteach.scenarios.arm.teaching.kinesthetic_teaching`).
 2. A nominal execution (nobody touching the robot) gives the elbow path; an obstacle (a sphere,
    radius 5 cm) is placed where the elbow passes late in the motion, displaced by 3 cm along the
    elbow's self-motion direction, so that the elbow would run into it:
@@ -31,14 +32,15 @@ HMM has 8 left-right states like the end-effector one.
 from __future__ import annotations
 
 import time
-from pathlib import Path
 
 import numpy as np
 import scipy.linalg
 
+from liveteach.runtime.arm import ControlGains
+from liveteach.scenarios.arm.teaching import (N_DEMOS, N_STATES, SETTLE, START_Q, execute,
+                                              generated_reference, output_folder, teach_primitive)
+from liveteach.sim.arm import Hand, LWR4Arm, Obstacle
 from liveteach.storage.files import save_demo_csv, write_json
-from liveteach.scenarios.goal_refinement import DEMO_DURATION, GOAL, N_DEMOS, N_STATES, SETTLE, START_Q, ControlGains, Hand, Reference, execute, kinesthetic_teaching
-from liveteach.sim.arm import LWR4Arm, Obstacle
 
 N_PUSH_DEMOS = 3
 OBSTACLE_RADIUS = 0.05
@@ -85,26 +87,18 @@ def run_nullspace(out_dir, *, seed: int = 0, progress: bool = True) -> dict:
     -------
     dict: the summary (see the module docstring for the fields).
     """
-    from liveteach.models.datasets import kinesthetic_demos
     from liveteach.models.hmm import HMM
 
-    out = Path(out_dir)
-    (out / "demos").mkdir(parents=True, exist_ok=True)
-    (out / "models").mkdir(parents=True, exist_ok=True)
+    out = output_folder(out_dir)
     wall0 = time.perf_counter()
-    sim_time = 0.0
     arm = LWR4Arm(q0=START_Q)
-    start = arm.ee_position()
     if progress:
         print(f"null-space learning: kinesthetic teaching of {N_DEMOS} end-effector demonstrations",
               flush=True)
-    paths = kinesthetic_demos(N_DEMOS, start=start, goal=GOAL, duration=DEMO_DURATION, seed=seed)
-    demos = kinesthetic_teaching(arm, paths, seed=seed, progress=progress)
-    sim_time += sum(float(p[-1, 0]) + SETTLE for p in paths)
-    ee_model = HMM(N_STATES, topology="left-right", reg_covar=1e-5).fit(demos)
+    demos, ee_model, sim_time = teach_primitive(arm, seed=seed, progress=progress)
     ee_model.save(out / "models" / "ee_hmm.npz")
     gen = ee_model.generate()
-    ref = Reference(gen[:, 0] - gen[0, 0], gen[:, 1:])
+    ref = generated_reference(gen)
     T = ref.duration + SETTLE
 
     # Nominal execution and the obstacle on the elbow's way.
@@ -152,7 +146,7 @@ def run_nullspace(out_dir, *, seed: int = 0, progress: bool = True) -> dict:
     elbow_model = HMM(N_STATES, topology="left-right", reg_covar=1e-5).fit(elbow_demos)
     elbow_model.save(out / "models" / "elbow_hmm.npz")
     egen = elbow_model.generate()
-    elbow_ref = Reference(egen[:, 0] - egen[0, 0], egen[:, 1:])
+    elbow_ref = generated_reference(egen)
     arm.reset(START_Q)
     learned = execute(arm, T, ee_ref=ref, elbow_ref=elbow_ref, gains=NS_GAINS)
     sim_time += T
