@@ -105,3 +105,18 @@ def test_bad_input(tmp_path):
     with pytest.raises(ValueError, match="increasing"):
         Reference([0, 0], np.zeros((2, 3)))
     assert main(["goal-refinement", "--out", str(tmp_path), "--refinements", "0", "--quiet"]) == 2
+
+
+def test_min_jerk_between_is_the_closed_form_held_outside_its_interval():
+    """The guiding person's path: ``x0 + (x1 - x0)(10 u^3 - 15 u^4 + 6 u^5)``,
+    ``u = (t - t0) / (t1 - t0)``, held at x0 before t0 and at x1 after t1; the dataset's
+    minimum_jerk is the same path."""
+    from liveteach.models.datasets import minimum_jerk
+    x0, x1 = np.array([0.1, -0.2, 0.3]), np.array([0.4, 0.0, 0.25])
+    t = np.linspace(0.5, 2.5, 41)
+    u = (t - 1.0) / 1.2
+    s = np.where(u < 0, 0.0, np.where(u > 1, 1.0, 10 * u ** 3 - 15 * u ** 4 + 6 * u ** 5))
+    np.testing.assert_allclose(min_jerk_between(x0, x1, t, 1.0, 2.2), x0 + np.outer(s, x1 - x0),
+                               atol=1e-15)
+    X = minimum_jerk(x0, x1, 1.2, rate=50.0)
+    np.testing.assert_array_equal(X[:, 1:], min_jerk_between(x0, x1, X[:, 0], 0.0, 1.2))
