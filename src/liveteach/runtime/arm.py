@@ -215,7 +215,8 @@ class ArmLoop:
         self._max_ratio = 0.0
 
     def tick(self, k: int) -> None:
-        """Tick ``k`` (time ``k dt``): read, observe, blend the tasks, command, step."""
+        """Tick ``k`` (time ``k dt``): read, observe, blend the tasks, command, step (after
+        :meth:`start`; :meth:`run` calls both)."""
         d, g, dt = self.device, self.gains, self.dt
         t = k * dt
         s = d.read()
