@@ -322,3 +322,17 @@ def test_the_tune_command(tmp_path, capsys):
     assert len(study.trials) == 2
     assert len(read_rows(out / "cells.parquet")) == 2
     assert cli.main(["tune", "peg-in-hole", "--trials", "0", "--out", str(out)]) == 2
+
+
+def test_every_experiment_a_sweep_names_can_be_imported():
+    """The sweep finds each experiment's run function where the scenarios keep it."""
+    import importlib
+    import inspect
+    from liveteach.sweeps.experiments import EXPERIMENTS
+    for exp in EXPERIMENTS.values():
+        src = inspect.getsource(exp.run)
+        for line in src.splitlines():
+            line = line.strip()
+            if line.startswith("from liveteach.scenarios"):
+                mod, _, name = line[5:].partition(" import ")
+                assert hasattr(importlib.import_module(mod), name), line

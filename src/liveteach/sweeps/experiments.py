@@ -82,7 +82,7 @@ def _peg_in_hole(params: dict, folder: Path) -> dict:
 
 
 def _goal_refinement(params: dict, folder: Path) -> dict:
-    from liveteach.scenarios.goal_refinement import run_goal_refinement
+    from liveteach.scenarios.arm.goal_refinement import run_goal_refinement
 
     s = run_goal_refinement(folder, progress=False, **params)
     e = s["goal_error_mm"]
@@ -97,7 +97,7 @@ def _goal_refinement(params: dict, folder: Path) -> dict:
 
 
 def _nullspace(params: dict, folder: Path) -> dict:
-    from liveteach.scenarios.nullspace import run_nullspace
+    from liveteach.scenarios.arm.nullspace import run_nullspace
 
     s = run_nullspace(folder, progress=False, **params)
     c = s["obstacle_clearance_mm"]
