@@ -1,4 +1,6 @@
-"""Tests of liveteach.models.hmm: hmmlearn equivalence, generation, refinement, bad input, files."""
+"""Tests of liveteach.models.hmm: hmmlearn equivalence, generation, refinement, bad input, files.
+
+The forward-backward recursions themselves: tests/test_forward_backward.py."""
 import warnings
 
 import numpy as np
@@ -7,7 +9,6 @@ from hypothesis import example, given, settings, strategies as st
 
 from liveteach.models.datasets import DEFAULT_GOAL, DEFAULT_START, kinesthetic_demos
 from liveteach.models.hmm import HMM, topology_mask
-from liveteach.numerics.forward_backward import forward_backward, forward_backward_log
 from liveteach.storage.files import ModelFileError
 
 try:  # the peer of the equivalence tests; every other test here runs without it
@@ -178,48 +179,6 @@ def test_covariance_statistics_centred_on_old_means():
     expected = np.cov(X.T, bias=True) + np.outer(shift, shift)
     np.testing.assert_allclose(new.means[0, 0], X.mean(axis=0), rtol=1e-12)
     np.testing.assert_allclose(new.covariances[0, 0], expected, rtol=1e-10)
-
-
-@pytest.mark.parametrize("scale", [0.5, 4.0, 60.0, 400.0])
-def test_forward_backward_scaled_equals_log_domain(scale):
-    """Blocked, per-frame scaled and log-domain recursions agree (the last two are fallbacks)."""
-    from liveteach.numerics.forward_backward import _forward_backward_blocked, _forward_backward_scaled
-    rng = np.random.default_rng(0)
-    log_b = rng.normal(size=(300, 6)) * scale
-    A = rng.uniform(size=(6, 6)) * topology_mask(6, "cyclic")
-    A /= A.sum(axis=1, keepdims=True)
-    pi = np.full(6, 1 / 6)
-    ref = forward_backward_log(log_b, pi, A)
-    for fb in (forward_backward, _forward_backward_scaled, _forward_backward_blocked):
-        a = fb(log_b, pi, A)
-        if a is None:  # the fast path declined (possible at extreme scales): the others ran
-            continue
-        assert abs(a.log_likelihood - ref.log_likelihood) < 1e-9 * abs(ref.log_likelihood)
-        np.testing.assert_allclose(a.gamma, ref.gamma, atol=1e-9)
-        np.testing.assert_allclose(a.xi_sum, ref.xi_sum, rtol=1e-7, atol=1e-9)
-    # The only reachable state is 1000 nats a frame worse than an unreachable one: both scaled
-    # recursions underflow (exp(-1000) = 0) and the log domain gives the exact answer.
-    lb = np.column_stack([np.full(20, -1000.0), np.zeros(20)])
-    pi0, stay = np.array([1.0, 0.0]), np.eye(2)
-    assert _forward_backward_scaled(lb, pi0, stay) is None
-    assert _forward_backward_blocked(lb, pi0, stay) is None
-    out = forward_backward(lb, pi0, stay)
-    assert out.log_likelihood == pytest.approx(-20000.0, rel=1e-14)
-    np.testing.assert_array_equal(out.gamma, np.tile([1.0, 0.0], (20, 1)))
-
-
-def test_forward_backward_batch_equals_one_by_one():
-    from liveteach.numerics.forward_backward import forward_backward_batch
-    rng = np.random.default_rng(4)
-    A = rng.uniform(size=(5, 5)) * topology_mask(5, "left-right")
-    A /= A.sum(axis=1, keepdims=True)
-    pi = np.eye(5)[0]
-    log_bs = [rng.normal(size=(n, 5)) * 3 for n in (1, 17, 16, 33, 250)]
-    for lb, post in zip(log_bs, forward_backward_batch(log_bs, pi, A)):
-        ref = forward_backward_log(lb, pi, A)
-        assert post.log_likelihood == pytest.approx(ref.log_likelihood, rel=1e-11)
-        np.testing.assert_allclose(post.gamma, ref.gamma, atol=1e-10)
-        np.testing.assert_allclose(post.xi_sum, ref.xi_sum, rtol=1e-8, atol=1e-10)
 
 
 # ---------------------------------------------------------------- fit and generation

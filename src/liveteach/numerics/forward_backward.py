@@ -1,33 +1,34 @@
-"""Numerics of hidden Markov models with Gaussian-mixture emissions: emission log-densities,
-forward-backward, and the posterior statistics that Baum-Welch re-estimation needs.
+"""Forward-backward for hidden Markov models: state posteriors, expected transitions and the
+log-likelihood of observation sequences, from emission log-likelihoods.
 
-Everything here takes plain arrays; :mod:`liveteach.models.hmm` holds the model built on top of it.
+Everything here takes plain arrays and knows nothing of the emission model;
+:mod:`liveteach.models.hmm` computes the emissions and builds Baum-Welch on top of it.
 
 Notation (shapes)
 -----------------
-``S`` states, ``M`` mixture components per state, ``D`` observation dimensions, ``T`` frames.
+``S`` states, ``T`` frames; ``log_b`` (T, S) holds ``log b_i(o_t)``; ``startprob`` (S,),
+``transmat`` (S, S) with ``transmat[i, j] = P(q_{t+1} = j | q_t = i)`` (hmmlearn's convention).
 
-- ``startprob`` (S,), ``transmat`` (S, S) with ``transmat[i, j] = P(q_{t+1} = j | q_t = i)``;
-- ``weights`` (S, M), ``means`` (S, M, D), ``covariances`` (S, M, D, D), exactly hmmlearn's
-  ``GMMHMM`` with ``covariance_type="full"``.
+Two recursions
+--------------
+- :func:`forward_backward_log`, the **reference**: the recursion in the log domain (logsumexp
+  per frame), exact for any dynamic range, slow. Tested against the enumeration of every state
+  path and against hmmlearn (``tests/test_forward_backward.py``).
+- The **scaled** recursion (:func:`forward_backward_batch`, and :func:`forward_backward` for one
+  sequence), tested equal to the reference. It runs in probability space with two scalings:
 
-Forward-backward
-----------------
-The recursion runs in probability space with two scalings that keep every number in range:
+  1. per frame, the emission log-likelihoods are shifted by their maximum over states,
+     ``b_t(i) = exp(log B_t(i) - m_t)`` with ``m_t = max_i log B_t(i)``, so ``max_i b_t(i) = 1``
+     and (``A`` being stochastic) the forward vector never grows;
+  2. the forward vector is renormalised by its sum every ``block`` frames (Rabiner 1989 with
+     ``block = 1``), the backward vector by its maximum; the scalings cancel in ``gamma`` and
+     ``xi`` (each normalised per frame) and ``log p(O) = sum_blocks log c + log(sum alpha_T) +
+     sum_t m_t``.
 
-1. per frame, the emission log-likelihoods are shifted by their maximum over states,
-   ``b_t(i) = exp(log B_t(i) - m_t)`` with ``m_t = max_i log B_t(i)``, so that ``max_i b_t(i) = 1``;
-2. the classic per-frame normalisation (Rabiner 1989):
-   ``alpha_t = (alpha_{t-1} A) * b_t / c_t`` with ``c_t`` the sum of the unnormalised vector,
-   ``beta_t = A (b_{t+1} beta_{t+1}) / c_{t+1}``.
-
-Then ``log p(O) = sum_t (log c_t + m_t)``, ``gamma_t = alpha_t * beta_t`` and
-``sum_t xi_t = A * (alpha_{1..T-1}^T (b_{2..T} * beta_{2..T} / c_{2..T}))``. The default path
-renormalises only every 16 frames (the forward vector cannot grow, see
-``_forward_backward_blocked``), which halves the Python work per frame; if a block sum gets small
-enough to lose precision it falls back to per-frame scaling, and if some ``c_t`` is zero (every
-state the chain can reach at ``t`` has an emission more than ~700 nats below the best one) the
-sequence is redone in the log domain, which is exact but slower.
+  Renormalising every 16 frames instead of every frame halves the Python work per frame. A
+  block whose sum falls below 1e-250 may have lost precision: the sequences are then redone with
+  ``block = 1``, and if one frame's sum is that small (every state the chain can reach at ``t``
+  has an emission more than ~575 nats below the best one) in the log domain.
 """
 from __future__ import annotations
 
@@ -36,26 +37,6 @@ from typing import NamedTuple
 import numpy as np
 from scipy.special import logsumexp
 
-from liveteach.numerics.gaussian import cholesky_factors, differences, log_gaussian, precision_cholesky
-
-
-class Emissions(NamedTuple):
-    """Emission log-densities of one sequence.
-
-    Attributes
-    ----------
-    log_comp : array, shape (S, M, T)
-        ``log c_ik + log N(o_t; mu_ik, Sigma_ik)``.
-    log_state : array, shape (T, S)
-        ``log b_i(o_t) = logsumexp_k log_comp[i, k, t]``.
-    diff : array, shape (S*M, T, D)
-        ``o_t - mu_ik`` (components flattened state-major), reused by the covariance statistics.
-    """
-
-    log_comp: np.ndarray
-    log_state: np.ndarray
-    diff: np.ndarray
-
 
 class Posteriors(NamedTuple):
     """Forward-backward output of one sequence.
@@ -63,7 +44,7 @@ class Posteriors(NamedTuple):
     Attributes
     ----------
     log_likelihood : float
-        ``log p(O | lambda)``.
+        ``log p(O | lambda)``, nats.
     gamma : array, shape (T, S)
         ``gamma_i(t) = P(q_t = i | O)``; rows sum to one.
     xi_sum : array, shape (S, S)
@@ -75,59 +56,12 @@ class Posteriors(NamedTuple):
     xi_sum: np.ndarray
 
 
-def emission_factors(covariances: np.ndarray) -> np.ndarray:
-    """Precision Cholesky factors of all components, flattened state-major.
-
-    Parameters
-    ----------
-    covariances : array, shape (S, M, D, D)
-
-    Returns
-    -------
-    prec_chol : array, shape (S*M, D, D)
-        Upper factors with ``inv(Sigma) = P P^T`` (see :mod:`liveteach.numerics.gaussian`).
-
-    Raises
-    ------
-    NotPositiveDefiniteError
-        Naming the first flattened component (``state * M + mix``) that is not PD.
-    """
-    S, M, D, _ = covariances.shape
-    return precision_cholesky(cholesky_factors(covariances.reshape(S * M, D, D),
-                                               what="covariance (state*n_mix + mix)"))
-
-
-def emissions(X: np.ndarray, log_weights: np.ndarray, means: np.ndarray,
-              prec_chol: np.ndarray) -> Emissions:
-    """Emission log-densities of all frames under all states and mixture components at once.
-
-    One batched product over the ``S*M`` components (:func:`liveteach.numerics.gaussian.log_gaussian`).
-
-    Parameters
-    ----------
-    X : array, shape (T, D)
-    log_weights : array, shape (S, M)
-        ``log c_ik`` (``-inf`` allowed for a zero weight).
-    means : array, shape (S, M, D)
-    prec_chol : array, shape (S*M, D, D), from :func:`emission_factors`
-
-    Returns
-    -------
-    Emissions
-    """
-    S, M, D = means.shape
-    diff = differences(X, means.reshape(S * M, D), {})
-    with np.errstate(divide="ignore"):
-        log_comp = log_gaussian(diff, prec_chol).reshape(S, M, -1) + log_weights[:, :, None]
-    if M == 1:
-        log_state = log_comp[:, 0, :].T.copy()
-    else:
-        log_state = logsumexp(log_comp, axis=1).T
-    return Emissions(log_comp, log_state, diff)
+_BLOCK = 16          # frames between renormalisations of the scaled recursion
+_TINY = 1e-250       # a block sum below this may have lost precision: renormalise more often
 
 
 def forward_backward(log_b: np.ndarray, startprob: np.ndarray, transmat: np.ndarray) -> Posteriors:
-    """Posteriors of one sequence: scaled forward-backward, log domain if scaling underflows.
+    """Posteriors of one sequence (the scaled recursion; the log domain if scaling underflows).
 
     Parameters
     ----------
@@ -140,30 +74,11 @@ def forward_backward(log_b: np.ndarray, startprob: np.ndarray, transmat: np.ndar
     -------
     Posteriors
     """
-    out = _forward_backward_blocked(log_b, startprob, transmat)
-    if out is None:
-        out = _forward_backward_scaled(log_b, startprob, transmat)
-    if out is None:
-        out = forward_backward_log(log_b, startprob, transmat)
-    return out
-
-
-_BLOCK = 16          # frames between renormalisations in the blocked recursion
-_TINY = 1e-250       # a block sum below this may have lost precision: redo with per-frame scaling
-
-
-def _forward_backward_blocked(log_b, startprob, transmat):
-    """Scaled forward-backward renormalised every ``_BLOCK`` frames instead of every frame.
-
-    With max-shifted emissions (``max_i b_t(i) = 1``) and a stochastic ``A`` the forward vector
-    never grows, so it only needs rescaling when it could underflow; a block whose sum falls
-    below ``_TINY`` returns ``None`` (the caller then scales every frame). ``gamma`` is normalised
-    per frame and ``xi`` per frame with ``z_t = alpha_t . (A (b_{t+1} beta_{t+1}))``, so the
-    scaling of ``alpha`` and ``beta`` cancels. One sequence of
-    :func:`_forward_backward_blocked_batch`.
-    """
-    out = _forward_backward_blocked_batch([log_b], startprob, transmat)
-    return None if out is None else out[0]
+    for block in (_BLOCK, 1):
+        out = _scaled([log_b], startprob, transmat, block)
+        if out is not None:
+            return out[0]
+    return forward_backward_log(log_b, startprob, transmat)
 
 
 def forward_backward_batch(log_bs: list[np.ndarray], startprob: np.ndarray,
@@ -173,8 +88,8 @@ def forward_backward_batch(log_bs: list[np.ndarray], startprob: np.ndarray,
     The sequences are padded to the longest with ``log b = 0`` (``b = 1``): past its end a
     sequence's forward vector is ignored and its backward vector stays ``A 1 = 1`` (rows of ``A``
     sum to one), so padding changes nothing but rounding (relative 1e-16 per padded frame, which
-    cancels in the per-frame normalisation of ``gamma`` and ``xi``). Falls back to
-    :func:`forward_backward` per sequence if any block sum underflows.
+    cancels in the per-frame normalisation of ``gamma`` and ``xi``). If any block sum underflows,
+    every sequence goes through :func:`forward_backward` on its own.
 
     Parameters
     ----------
@@ -188,13 +103,44 @@ def forward_backward_batch(log_bs: list[np.ndarray], startprob: np.ndarray,
     """
     if len(log_bs) == 1:
         return [forward_backward(log_bs[0], startprob, transmat)]
-    out = _forward_backward_blocked_batch(log_bs, startprob, transmat)
+    out = _scaled(log_bs, startprob, transmat, _BLOCK)
     if out is None:
         out = [forward_backward(lb, startprob, transmat) for lb in log_bs]
     return out
 
 
-def _forward_backward_blocked_batch(log_bs, startprob, transmat):
+def forward_log_likelihood(log_b: np.ndarray, startprob: np.ndarray,
+                           transmat: np.ndarray) -> float:
+    """``log p(O | lambda)`` by the forward pass of the scaled recursion alone (the log domain if
+    it underflows).
+
+    Parameters
+    ----------
+    log_b : array, shape (T, S)
+    startprob : array, shape (S,)
+    transmat : array, shape (S, S)
+
+    Returns
+    -------
+    float, nats
+    """
+    for block in (_BLOCK, 1):
+        out = _scaled([log_b], startprob, transmat, block, posteriors=False)
+        if out is not None:
+            return out[0]
+    return forward_backward_log(log_b, startprob, transmat).log_likelihood
+
+
+def _scaled(log_bs, startprob, transmat, block, posteriors=True):
+    """The scaled recursion over a batch of sequences, renormalised every ``block`` frames.
+
+    Returns a list of :class:`Posteriors` (of floats, the log-likelihoods, when ``posteriors``
+    is False), or ``None`` if a renormalisation sum left ``(1e-250, inf)``, an emission row was
+    all ``-inf``, or a ``gamma``/``xi`` normaliser was not positive and finite: the caller then
+    renormalises more often or goes to the log domain. ``gamma`` is normalised per frame and
+    ``xi`` per frame with ``z_t = alpha_t . (A (b_{t+1} beta_{t+1}))``, so the scaling of
+    ``alpha`` and ``beta`` cancels. The hot loops use ndarray methods on (N, S) arrays.
+    """
     lengths = np.array([len(lb) for lb in log_bs])
     N, S, T = len(log_bs), transmat.shape[0], int(lengths.max())
     shifts = [lb.max(axis=1) for lb in log_bs]
@@ -211,8 +157,8 @@ def _forward_backward_blocked_batch(log_bs, startprob, transmat):
         a = startprob * rows[0]
         alphas[0] = a
         scales, ends = [], []
-        for start in range(1, T, _BLOCK):
-            stop = min(start + _BLOCK, T)
+        for start in range(1, T, block):
+            stop = min(start + block, T)
             for t in range(start, stop):
                 a = a.dot(transmat)
                 a *= rows[t]
@@ -233,13 +179,15 @@ def _forward_backward_blocked_batch(log_bs, startprob, transmat):
         finals = alpha[last, np.arange(N)].sum(axis=1)
         if not (np.all(finals > _TINY) and np.all(finals < np.inf)):
             return None
+        if not posteriors:
+            return [float(log_scale[d] + np.log(finals[d]) + shifts[d].sum()) for d in range(N)]
         betas = [None] * T
         nxt = np.ones((N, S))
         betas[T - 1] = nxt
         At = transmat.T
         scales = []
-        for stop in range(T - 2, -1, -_BLOCK):
-            for t in range(stop, max(stop - _BLOCK, -1), -1):
+        for stop in range(T - 2, -1, -block):
+            for t in range(stop, max(stop - block, -1), -1):
                 nxt = (rows[t + 1] * nxt).dot(At)
                 betas[t] = nxt
             sc = nxt.max(axis=1)
@@ -271,56 +219,14 @@ def _forward_backward_blocked_batch(log_bs, startprob, transmat):
     return results
 
 
-def _forward_backward_scaled(log_b, startprob, transmat):
-    T, S = log_b.shape
-    shift = log_b.max(axis=1)
-    if not np.all(np.isfinite(shift)):
-        return None
-    b = np.exp(log_b - shift[:, None])
-    ones = np.ones(S)
-    c = np.empty(T)
-    alphas = [None] * T
-    # Hot loops: ndarray methods on length-S vectors (the cost of a frame: docs/decisions.md);
-    # a zero or NaN scale is detected after the loop and sends the sequence to the log domain.
-    with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
-        a = startprob * b[0]
-        ct = a.dot(ones)
-        c[0] = ct
-        prev = a / ct
-        alphas[0] = prev
-        for t in range(1, T):
-            a = prev.dot(transmat)
-            a *= b[t]
-            ct = a.dot(ones)
-            c[t] = ct
-            prev = a / ct
-            alphas[t] = prev
-        if not (np.all(c > 0) and np.all(np.isfinite(c))):
-            return None
-        bb = b / c[:, None]  # b_t / c_t, shared by beta and xi
-        betas = [None] * T
-        nxt = ones
-        betas[T - 1] = nxt
-        for t in range(T - 2, -1, -1):
-            nxt = transmat.dot(bb[t + 1] * nxt)
-            betas[t] = nxt
-    alpha = np.array(alphas)
-    beta = np.array(betas)
-    if not np.all(np.isfinite(beta)):
-        return None
-    gamma = alpha * beta
-    gamma /= gamma.sum(axis=1, keepdims=True)
-    if T > 1:
-        xi_sum = transmat * (alpha[:-1].T @ (bb[1:] * beta[1:]))
-    else:
-        xi_sum = np.zeros((S, S))
-    log_lik = float(np.log(c).sum() + shift.sum())
-    return Posteriors(log_lik, gamma, xi_sum)
-
-
 def forward_backward_log(log_b: np.ndarray, startprob: np.ndarray,
                          transmat: np.ndarray) -> Posteriors:
-    """Log-domain forward-backward (exact for any dynamic range, slower than the scaled one).
+    """Log-domain forward-backward: the reference (exact for any dynamic range, slower).
+
+    ``log alpha_t(j) = logsumexp_i(log alpha_{t-1}(i) + log a_ij) + log b_j(o_t)``,
+    ``log beta_t(i) = logsumexp_j(log a_ij + log b_j(o_{t+1}) + log beta_{t+1}(j))``,
+    ``gamma_t = alpha_t beta_t / p(O)``, ``xi_t(i, j) = alpha_t(i) a_ij b_j(o_{t+1})
+    beta_{t+1}(j) / p(O)``.
 
     Parameters and return as :func:`forward_backward`.
     """
@@ -349,61 +255,5 @@ def forward_backward_log(log_b: np.ndarray, startprob: np.ndarray,
     return Posteriors(log_lik, gamma, xi_sum)
 
 
-def forward_log_likelihood(log_b: np.ndarray, startprob: np.ndarray,
-                           transmat: np.ndarray) -> float:
-    """``log p(O | lambda)`` by the forward pass only (scaled, log domain if it underflows).
-
-    Parameters
-    ----------
-    log_b : array, shape (T, S)
-    startprob : array, shape (S,)
-    transmat : array, shape (S, S)
-
-    Returns
-    -------
-    float
-    """
-    T, S = log_b.shape
-    shift = log_b.max(axis=1)
-    if np.all(np.isfinite(shift)):
-        b = np.exp(log_b - shift[:, None])
-        a = startprob * b[0]
-        total = 0.0
-        ok = True
-        log = np.log
-        for t in range(T):
-            if t:
-                a = np.dot(a, transmat)
-                a *= b[t]
-            ct = a.sum()
-            if not ct > 0:
-                ok = False
-                break
-            total += log(ct)
-            a /= ct
-        if ok:
-            return float(total + shift.sum())
-    with np.errstate(divide="ignore"):
-        log_A = np.log(transmat)
-        la = np.log(startprob) + log_b[0]
-    for t in range(1, T):
-        la = logsumexp(la[:, None] + log_A, axis=0) + log_b[t]
-    return float(logsumexp(la))
-
-
-def mixture_responsibilities(em: Emissions, gamma: np.ndarray) -> np.ndarray:
-    """``gamma_ik(t) = gamma_i(t) c_ik N_ik(o_t) / b_i(o_t)``.
-
-    Parameters
-    ----------
-    em : Emissions
-    gamma : array, shape (T, S)
-
-    Returns
-    -------
-    array, shape (S, M, T)
-    """
-    with np.errstate(invalid="ignore", under="ignore"):
-        r = np.exp(em.log_comp - em.log_state.T[:, None, :])
-    r = np.nan_to_num(r, nan=0.0)  # a component with weight 0 under an all -inf frame
-    return r * gamma.T[:, None, :]
+__all__ = ["Posteriors", "forward_backward", "forward_backward_batch", "forward_log_likelihood",
+           "forward_backward_log"]

@@ -1,29 +1,9 @@
-"""Hidden Markov model with Gaussian-mixture emissions: the SAPHARI report's motion primitive.
+"""The estimator :class:`HMM`: validation, the parameters as read-only arrays, the Baum-Welch loop,
+generation and refinement as thin calls, and the model as arrays for the files.
 
-A skill is encoded as an HMM ``lambda = (pi, A, c, mu, Sigma)`` with emissions
-``B_i(o) = sum_k c_ik N(o; mu_ik, Sigma_ik)`` (report, section 2), learned by Baum-Welch from
-several kinesthetic demonstrations, replayed by Gaussian regression over time, and refined from a
-new demonstration with a forgetting factor (report, section 3; DESIGN decisions 9 and 10).
-
-Observation space and time
---------------------------
-Every observation row is ``o_t`` of dimension D and, by default, **column** ``time_dim = 0`` **is
-time** in seconds (demonstrations recorded as ``t, x, y, z``), like the phase column of the GMM.
-With ``normalize_time=True`` (default) each sequence's time column is first mapped to its progress
-``tau = (t - t_0) / (t_end - t_0)`` in [0, 1], so demonstrations of different durations align
-start to start and end to end; the mean start time, end time and length of the demonstrations are
-kept (``time_span``, ``n_samples``) to play the motion back in seconds. The HMM then treats the
-time column as an ordinary observation dimension: each state's Gaussians learn where in the
-motion they live. ``score``, ``posteriors``, ``fit`` and ``weighted_em_step`` are therefore plain
-GMM-HMM computations on the (time-normalised) D columns; they match hmmlearn's ``GMMHMM`` with
-full covariances on the same data (``tests/test_hmm.py``). :meth:`HMM.generate` returns rows in
-the same space as a demonstration (time column in seconds), so :meth:`HMM.refine` feeds it
-straight back into a re-estimation. With ``time_dim=None`` the observations carry no time and
-nothing is converted; generation then propagates the state occupancy through ``A``.
-
-Parameters have exactly the shapes of hmmlearn's ``GMMHMM(covariance_type="full")``:
-``startprob (S,)``, ``transmat (S, S)``, ``weights (S, M)``, ``means (S, M, D)``,
-``covariances (S, M, D, D)``.
+What it computes lives in :mod:`liveteach.models.hmm.baum_welch` (E-step, M-step,
+initialisation) and :mod:`liveteach.models.hmm.generation` (regression, occupancy, refinement);
+the package docstring (:mod:`liveteach.models.hmm`) describes the model and its time column.
 """
 from __future__ import annotations
 
@@ -31,17 +11,15 @@ from typing import Sequence
 
 import numpy as np
 
-from scipy.special import logsumexp
-
+from liveteach.models.hmm import baum_welch, generation
+from liveteach.models.hmm.baum_welch import emission_factors, emissions
 from liveteach.numerics.convergence import ConvergenceMonitor
-from liveteach.numerics.gaussian import LOG_2PI, NotPositiveDefiniteError, check_finite_2d, symmetrize
-from liveteach.models.gmm import GMM
-from liveteach.numerics.forward_backward import emission_factors, emissions, forward_backward, forward_backward_batch, forward_log_likelihood, mixture_responsibilities
+from liveteach.numerics.forward_backward import forward_backward, forward_log_likelihood
+from liveteach.numerics.gaussian import NotPositiveDefiniteError, check_finite_2d
 from liveteach.numerics.validation import check_choice, check_int, check_real
 
 TOPOLOGIES = ("left-right", "cyclic", "ergodic")
 _SUM_TOL = 1e-6  # tolerance on "rows sum to one"
-_VISIT_FLOOR = 1e-10  # share of all weighted frames below which a state/component is unvisited
 
 
 def topology_mask(n_states: int, topology: str) -> np.ndarray:
@@ -413,66 +391,23 @@ class HMM:
                                 self.transmat).gamma
 
     # ------------------------------------------------------------------ Baum-Welch
-    def _time_emissions(self, X, em):
-        """Emissions of the time column alone (the time marginals of the components)."""
-        S, M, _ = self.means.shape
-        td = self.time_dim
-        var = self.covariances[:, :, td, td]
-        dt = X[None, None, :, td] - self.means[:, :, td, None]                # (S, M, T)
-        log_comp = (self._log_weights - 0.5 * (LOG_2PI + np.log(var)))[:, :, None] \
-            - 0.5 * dt ** 2 / var[:, :, None]
-        log_state = (log_comp[:, 0, :] if M == 1 else logsumexp(log_comp, axis=1)).T
-        return em._replace(log_comp=log_comp, log_state=np.ascontiguousarray(log_state))
-
     def _statistics(self, seqs: list[np.ndarray], w: np.ndarray, align: str = "joint"):
-        """Weighted E-step statistics over sequences; returns (stats dict, total log-lik)."""
-        S, M, D = self.means.shape
+        """Weighted E-step statistics over sequences (model space): (Statistics, total log-lik)."""
         if align not in ("joint", "time"):
             raise ValueError(f"align must be 'joint' or 'time', got {align!r}")
         if align == "time" and self.time_dim is None:
             raise ValueError("align='time' needs a time dimension; this HMM has time_dim=None")
-        st = dict(start=np.zeros(S), trans=np.zeros((S, S)), n=np.zeros(S * M),
-                  delta=np.zeros((S * M, D)), scatter=np.zeros((S * M, D, D)))
-        total = 0.0
         active = [(X, wd) for X, wd in zip(seqs, w) if wd != 0]
         ems = [self._emissions(X) for X, _ in active]
         if align == "time":
-            ems = [self._time_emissions(X, em) for (X, _), em in zip(active, ems)]
-        posts = forward_backward_batch([em.log_state for em in ems], self.startprob,
-                                       self.transmat)
-        for (X, wd), em, post in zip(active, ems, posts):
-            total += wd * post.log_likelihood
-            r = (wd * mixture_responsibilities(em, post.gamma)).reshape(S * M, -1)  # (SM, T)
-            st["start"] += wd * post.gamma[0]
-            st["trans"] += wd * post.xi_sum
-            st["n"] += r.sum(axis=1)
-            st["delta"] += np.einsum("kt,ktd->kd", r, em.diff)
-            st["scatter"] += np.matmul(np.swapaxes(em.diff * r[:, :, None], 1, 2), em.diff)
-        return st, total
+            ems = [baum_welch.time_emissions(X, em, self._log_weights, self.means,
+                                             self.covariances, self.time_dim)
+                   for (X, _), em in zip(active, ems)]
+        return baum_welch.e_step(ems, [wd for _, wd in active], self.startprob, self.transmat)
 
     def _m_step(self, st) -> tuple[np.ndarray, ...]:
-        """The SAPHARI re-estimation from weighted statistics (see :meth:`weighted_em_step`)."""
-        S, M, D = self.means.shape
-        pi_old, A_old, c_old, mu_old, cov_old = self._params
-        # Statistics below `floor` (relative to the total weighted frame count) count as "not
-        # visited": dividing by near-subnormal sums would return noise, not an estimate.
-        floor = _VISIT_FLOOR * st["n"].sum()
-        start = np.where(pi_old == 0, 0.0, st["start"])
-        pi = start / start.sum()
-        trans = np.where(A_old == 0, 0.0, st["trans"])
-        rows = trans.sum(axis=1, keepdims=True)
-        A = np.where(rows > floor, trans / np.where(rows > floor, rows, 1.0), A_old)
-        n = st["n"].reshape(S, M)
-        n_state = n.sum(axis=1, keepdims=True)
-        c = np.where(n_state > floor, n / np.where(n_state > floor, n_state, 1.0), c_old)
-        n_flat = st["n"]
-        seen = n_flat > floor
-        safe = np.where(seen, n_flat, 1.0)
-        mu = mu_old.reshape(S * M, D) + np.where(seen[:, None], st["delta"] / safe[:, None], 0.0)
-        cov = symmetrize(st["scatter"] / safe[:, None, None])
-        cov[:, np.arange(D), np.arange(D)] += self.reg_covar
-        cov = np.where(seen[:, None, None], cov, cov_old.reshape(S * M, D, D))
-        return pi, A, c, mu.reshape(S, M, D), cov.reshape(S, M, D, D)
+        """The SAPHARI re-estimation from weighted statistics (:func:`baum_welch.m_step`)."""
+        return baum_welch.m_step(st, *self._params, self.reg_covar)
 
     def _summary(self, seqs, w):
         """Weighted mean duration information of the sequences (time_span, n_samples)."""
@@ -500,10 +435,12 @@ class HMM:
             Sigma_ik' = sum_d w^d sum_t gamma_ik^d(t) (o^d(t) - mu_ik)(o^d(t) - mu_ik)^T / N_ik
                         + reg_covar I
 
-        The covariance statistics are centred on the **old** means ``mu_ik``, as the report writes
-        them (and as hmmlearn's GMMHMM accumulates them); this equals the ML scatter about the new
-        mean plus ``(mu_ik' - mu_ik)(mu_ik' - mu_ik)^T``, so a correction that moves a mean also
-        widens that Gaussian. The ``pi`` of the report is normalised by ``sum_d w^d`` so that any
+        (:func:`liveteach.models.hmm.baum_welch.e_step` and
+        :func:`~liveteach.models.hmm.baum_welch.m_step`.) The covariance statistics are centred
+        on the **old** means ``mu_ik``, as the report writes them (and as hmmlearn's GMMHMM
+        accumulates them); this equals the ML scatter about the new mean plus
+        ``(mu_ik' - mu_ik)(mu_ik' - mu_ik)^T``, so a correction that moves a mean also widens
+        that Gaussian. The ``pi`` of the report is normalised by ``sum_d w^d`` so that any
         positive weights give a distribution. Zeros of ``pi`` and ``A`` stay zero (topology). A
         state or component that the frames do not visit (statistics below 1e-10 of the total
         weighted frame count) keeps its old parameters.
@@ -540,17 +477,14 @@ class HMM:
     def fit(self, sequences: Sequence[np.ndarray], align: str = "joint") -> "HMM":
         """Baum-Welch over several demonstrations of possibly different lengths.
 
-        Initialisation (K-bins, deterministic): every demonstration is cut into ``n_states``
-        consecutive segments of (nearly) equal length, each segment into ``n_mix`` consecutive
-        sub-segments; component ``(i, k)`` starts from the mean and covariance (+ ``reg_covar I``)
-        of its sub-segments pooled over the demonstrations, ``c_ik`` from their share of the state's
-        frames, and ``A`` from the mean segment length ``d_i``: ``a_ii = 1 - 1/max(d_i, 2)``, the
-        rest to ``i+1`` (left-right, cyclic; ergodic: 90 % to ``i+1 mod S`` and 10 % spread over
-        the others). ``pi`` starts in state 0 (left-right: exactly; otherwise with one pseudo-count
-        spread over all states so that no start is a structural zero). K-bins reads every
-        demonstration as one pass through the states (for ``"cyclic"``: one cycle, so the
-        ``last -> first`` transition is learned only if the data show it). Then Baum-Welch (all
-        weights one) until the log-likelihood per frame improves by less than ``tol``.
+        Initialisation: K-bins (:func:`liveteach.models.hmm.baum_welch.k_bins`, deterministic):
+        every demonstration is cut into ``n_states`` consecutive segments of (nearly) equal
+        length, each into ``n_mix`` sub-segments, which give the first Gaussians; ``A`` starts
+        from the mean segment lengths and ``pi`` in state 0. K-bins reads every demonstration as
+        one pass through the states (for ``"cyclic"``: one cycle, so the ``last -> first``
+        transition is learned only if the data show it). Then Baum-Welch (all weights one) until
+        the log-likelihood per frame changes by less than ``tol``
+        (:class:`liveteach.numerics.convergence.ConvergenceMonitor`).
 
         ``align="joint"`` (default) is plain Baum-Welch: maximum likelihood of the full model.
         With few demonstrations that differ in path, maximum likelihood tends to give some states
@@ -575,7 +509,8 @@ class HMM:
         """
         raw = self._check_sequences(sequences, None, self.n_states)
         seqs = [self._model_space(X) for X in raw]
-        self._set_params(*self._k_bins(seqs))
+        self._set_params(*baum_welch.k_bins(seqs, self.n_states, self.n_mix, self.topology,
+                                            self.reg_covar))
         w = np.ones(len(seqs))
         n_frames = sum(len(X) for X in seqs)
         monitor = ConvergenceMonitor(self.tol, self.max_iter)
@@ -588,71 +523,14 @@ class HMM:
         self.time_span_, self.n_samples_ = self._summary(raw, w)
         return self
 
-    def _k_bins(self, seqs):
-        S, M, D = self.n_states, self.n_mix, seqs[0].shape[1]
-        chunks = [[[] for _ in range(M)] for _ in range(S)]
-        seg_len = np.zeros(S)
-        for X in seqs:
-            for i, seg in enumerate(np.array_split(np.arange(len(X)), S)):
-                seg_len[i] += len(seg) / len(seqs)
-                for k, sub in enumerate(np.array_split(seg, M)):
-                    if len(sub):
-                        chunks[i][k].append(X[sub])
-        weights = np.zeros((S, M))
-        means = np.zeros((S, M, D))
-        cov = np.zeros((S, M, D, D))
-        eye = np.eye(D)
-        for i in range(S):
-            state_pts = np.concatenate([c for ck in chunks[i] for c in ck])
-            for k in range(M):
-                pts = np.concatenate(chunks[i][k]) if chunks[i][k] else state_pts
-                weights[i, k] = len(pts) if chunks[i][k] else 1.0
-                means[i, k] = pts.mean(axis=0)
-                dev = pts - means[i, k]
-                cov[i, k] = symmetrize(dev.T @ dev / len(pts)) + self.reg_covar * eye
-        weights /= weights.sum(axis=1, keepdims=True)
-        stay = 1.0 - 1.0 / np.maximum(seg_len, 2.0)
-        A = np.diag(stay)
-        if self.topology == "left-right":
-            A[np.arange(S - 1), np.arange(1, S)] = 1.0 - stay[:-1]
-            A[S - 1, S - 1] = 1.0
-        elif self.topology == "cyclic":
-            if S > 1:
-                A[np.arange(S), (np.arange(S) + 1) % S] = 1.0 - stay
-            else:
-                A[0, 0] = 1.0
-        else:
-            if S == 1:
-                A[0, 0] = 1.0
-            elif S == 2:
-                A[[0, 1], [1, 0]] = 1.0 - stay
-            else:
-                for i in range(S):
-                    others = [j for j in range(S) if j != i]
-                    A[i, others] = 0.1 * (1.0 - stay[i]) / (S - 2)
-                    A[i, (i + 1) % S] = 0.9 * (1.0 - stay[i])
-        A /= A.sum(axis=1, keepdims=True)
-        pi = np.zeros(S)
-        pi[0] = 1.0
-        if self.topology != "left-right":
-            pi = (len(seqs) * pi + np.full(S, 1.0 / S)) / (len(seqs) + 1)
-        return pi, A, weights, means, cov
-
     # ------------------------------------------------------------------ generation
-    def _occupancy(self, n: int) -> np.ndarray:
-        """``p_t = pi A^t`` for ``t = 0..n-1``, shape (n, S)."""
-        p = np.empty((n, self.n_states))
-        p[0] = self.startprob
-        for t in range(1, n):
-            p[t] = p[t - 1] @ self.transmat
-        return p
-
     def state_weights(self, n_steps: int | None = None) -> np.ndarray:
         """Prior weight of each state in the regression: its expected share of the frames.
 
         ``w_i = (1/n) sum_{t=0}^{n-1} (pi A^t)_i`` with ``n`` the demonstrations' mean length
         ``n_samples`` (or ``n_steps`` if the model has no ``n_samples``): the expected fraction of
-        the motion spent in state ``i`` under the model's own Markov chain.
+        the motion spent in state ``i`` under the model's own Markov chain
+        (:func:`liveteach.models.hmm.generation.state_weights`).
 
         Parameters
         ----------
@@ -666,8 +544,7 @@ class HMM:
         n = int(round(self.n_samples_)) if self.n_samples_ else n_steps
         if not n or n < 1:
             raise ValueError("the model has no n_samples; pass n_steps")
-        w = self._occupancy(int(n)).mean(axis=0)
-        return w / w.sum()
+        return generation.state_weights(self.startprob, self.transmat, int(n))
 
     def generation_times(self, n_steps: int | None = None, duration: float | None = None,
                          rate: float | None = None) -> np.ndarray:
@@ -693,35 +570,12 @@ class HMM:
         self._require_fitted()
         if self.time_dim is None:
             raise ValueError("this HMM has no time dimension (time_dim=None): generate by n_steps")
-        if n_steps is not None and rate is not None:
-            raise ValueError("give n_steps or rate, not both")
         span = self.time_span_
         if span is None:
-            mu_t = self.means[:, :, self.time_dim]
-            half = np.sqrt(3.0 * self.covariances[:, :, self.time_dim, self.time_dim])
-            span = (float(np.min(mu_t - half)), float(np.max(mu_t + half)))
-        t0, full = span[0], span[1] - span[0]
-        if duration is None:
-            duration = full
-        duration = float(duration)
-        if not np.isfinite(duration) or duration <= 0:
-            raise ValueError(f"duration must be a finite number > 0 (seconds), got {duration!r}")
-        if n_steps is None:
-            if rate is None:
-                if not self.n_samples_:
-                    raise ValueError("the model has no sampling information; pass n_steps or "
-                                     "rate")
-                if self.n_samples_ < 2:
-                    raise ValueError("the model's demonstrations had a single frame; pass "
-                                     "n_steps or rate")
-                rate = (self.n_samples_ - 1.0) / full
-            rate = float(rate)
-            if not np.isfinite(rate) or rate <= 0:
-                raise ValueError(f"rate must be a finite number > 0 (Hz), got {rate!r}")
-            n_steps = int(round(duration * rate)) + 1
-        if isinstance(n_steps, bool) or int(n_steps) < 2:
-            raise ValueError(f"n_steps must be an integer >= 2, got {n_steps!r}")
-        return t0 + np.linspace(0.0, duration, int(n_steps))
+            td = self.time_dim
+            span = generation.span_from_time_marginals(self.means[:, :, td],
+                                                       self.covariances[:, :, td, td])
+        return generation.generation_times(span, self.n_samples_, n_steps, duration, rate)
 
     def generate(self, n_steps: int | None = None, duration: float | None = None,
                  rate: float | None = None, return_cov: bool = False):
@@ -737,19 +591,21 @@ class HMM:
             Cov(t)  = sum_ik h_ik(t) (Sigma_ik^xx - Sigma_ik^xt Sigma_ik^tx / s_ik^tt
                                       + m_ik m_ik^T) - x x^T
 
-        with ``w_i`` the state's expected share of the motion (:meth:`state_weights`). The
-        trajectory is infinitely differentiable (ratios of Gaussians in ``t``) and spans the
-        demonstrations' mean duration unless told otherwise. Where neighbouring states have narrow
-        time Gaussians the hand-over between their regression lines is quick: for five simulated
-        2 s, 0.36 m demonstrations and 10 states the largest finite-difference jerk is 35-93
-        m/s^3 (a minimum-jerk motion peaks near 3 m/s^3; a 1 mm step at 100 Hz gives ~3000).
+        with ``w_i`` the state's expected share of the motion (:meth:`state_weights`;
+        :func:`liveteach.models.hmm.generation.time_regression`). The trajectory is infinitely
+        differentiable (ratios of Gaussians in ``t``) and spans the demonstrations' mean duration
+        unless told otherwise. Where neighbouring states have narrow time Gaussians the hand-over
+        between their regression lines is quick: for five simulated 2 s, 0.36 m demonstrations
+        and 10 states the largest finite-difference jerk is 35-93 m/s^3 (a minimum-jerk motion
+        peaks near 3 m/s^3; a 1 mm step at 100 Hz gives ~3000).
         With ``normalize_time`` the regression input is the progress
         ``tau = linspace(0, 1, n_steps)`` and the returned time column is
         ``t_start + tau * duration`` (seconds), so the whole motion is played in ``duration``.
 
         Without a time column (``time_dim=None``) the state occupancy is propagated through the
         transition matrix, one step per frame, ``p_t = pi A^t``, and
-        ``x(t) = sum_ik p_t(i) c_ik mu_ik`` with the matching mixture covariance;
+        ``x(t) = sum_ik p_t(i) c_ik mu_ik`` with the matching mixture covariance
+        (:func:`liveteach.models.hmm.generation.occupancy_regression`);
         ``duration`` and ``rate`` do not apply and ``n_steps`` defaults to ``n_samples``. The
         geometric state durations spread ``p_t`` as ``t`` grows, so this mean is smoother and
         lags the demonstrations toward the end (and, for a cyclic model, fades to the stationary
@@ -778,34 +634,21 @@ class HMM:
                 int(round(self.n_samples_)) if self.n_samples_ else None)
             if n is None or isinstance(n, bool) or int(n) < 1:
                 raise ValueError(f"n_steps must be an integer >= 1, got {n_steps!r}")
-            p = self._occupancy(int(n))                                       # (n, S)
-            h = (p[:, :, None] * self.weights[None]).reshape(int(n), -1)      # (n, SM)
-            mu = self.means.reshape(-1, self.n_dims)
-            X = h @ mu
-            if not return_cov:
-                return X
-            second = np.einsum("nk,kde->nde", h, self.covariances.reshape(-1, self.n_dims,
-                                                                          self.n_dims)
-                               + mu[:, :, None] * mu[:, None, :])
-            return X, symmetrize(second - X[:, :, None] * X[:, None, :])
+            p = generation.occupancy(self.startprob, self.transmat, int(n))  # (n, S)
+            return generation.occupancy_regression(p, self.weights, self.means,
+                                                   self.covariances, return_cov)
         times = self.generation_times(n_steps, duration, rate)
         tau = np.linspace(0.0, 1.0, len(times)) if self.normalize_time else times
-        # GMR over time (GMM.predict) with each state's Gaussians weighted by the state's share
-        # of the frames times its mixture weights; states with no share drop out.
-        S, M, D = self.means.shape
-        priors = (self.state_weights(len(times))[:, None] * self.weights).reshape(-1)
-        keep = priors > 0
-        regressor = GMM.from_params(priors[keep] / priors[keep].sum(),
-                                    self.means.reshape(S * M, D)[keep],
-                                    self.covariances.reshape(S * M, D, D)[keep],
-                                    reg_covar=self.reg_covar)
-        out = [d for d in range(D) if d != self.time_dim]
-        X = np.empty((len(times), D))
+        out = [d for d in range(self.n_dims) if d != self.time_dim]
+        X = np.empty((len(times), self.n_dims))
         X[:, self.time_dim] = times
+        reg = generation.time_regression(tau, self.state_weights(len(times)), self.weights,
+                                         self.means, self.covariances, self.time_dim,
+                                         self.reg_covar, return_cov)
         if not return_cov:
-            X[:, out] = regressor.predict(tau, in_dims=(self.time_dim,))
+            X[:, out] = reg
             return X
-        X[:, out], cov = regressor.predict(tau, in_dims=(self.time_dim,), return_cov=True)
+        X[:, out], cov = reg
         return X, cov
 
     def refine(self, new_demo, forgetting: float = 0.5, align: str | None = None) -> "HMM":
@@ -813,8 +656,9 @@ class HMM:
 
         One :meth:`weighted_em_step` over two sequences: ``new_demo`` with weight ``eta =
         forgetting`` and the trajectory the current model generates (:meth:`generate` with its
-        defaults: the demonstrations' mean duration and rate) with weight ``1 - eta``. No old data
-        is kept; the generated trajectory stands for everything learned so far.
+        defaults: the demonstrations' mean duration and rate) with weight ``1 - eta``
+        (:func:`liveteach.models.hmm.generation.refine`). No old data is kept; the generated
+        trajectory stands for everything learned so far.
 
         Alignment (our choice where the report is silent): by default (``align=None``) a model
         with a time column aligns both sequences to the states by time (``align="time"`` of
@@ -851,8 +695,7 @@ class HMM:
                                          name="new_demo")[0]
         if align is None:
             align = "joint" if self.time_dim is None else "time"
-        generated = self.generate()
-        return self.weighted_em_step([new_demo, generated], [eta, 1.0 - eta], align=align)
+        return generation.refine(self, new_demo, eta, align)
 
     def sample(self, n_steps: int, random_state=None) -> tuple[np.ndarray, np.ndarray]:
         """Draw one sequence from the model (state path by the Markov chain, then emissions).
