@@ -104,6 +104,32 @@ def test_weighted_em_step_one_sequence_equals_hmmlearn(topology, S, M, reg):
 
 
 @needs_hmmlearn
+def test_step_functions_on_arrays_equal_hmmlearn_and_leave_their_input():
+    """baum_welch's pure functions, called on plain (read-only) arrays: one hmmlearn iteration."""
+    from liveteach.models.hmm import baum_welch as bw
+    rng = np.random.default_rng(21)
+    S, M = 4, 2
+    params = random_params(rng, S, M, 3, "ergodic")
+    X = HMM.from_params(*params, reg_covar=0.0, time_dim=None).sample(250, random_state=2)[0]
+    frozen = [np.array(a) for a in params]
+    for a in frozen:
+        a.flags.writeable = False  # a write into an input would raise
+    pi, A, w, mu, cov = frozen
+    em = bw.emissions(X, np.log(w), mu, bw.emission_factors(cov))
+    stats, log_lik = bw.e_step([em], [1.0], pi, A)
+    new = bw.m_step(stats, *frozen, 0.0)
+    ref = peer(params, S, M)
+    assert log_lik == pytest.approx(ref.score(X), rel=1e-10)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        ref.fit(X)
+    for a, b in zip(new, (ref.startprob_, ref.transmat_, ref.weights_, ref.means_, ref.covars_)):
+        np.testing.assert_allclose(a, b, rtol=1e-8, atol=1e-11)
+    for a, b in zip(frozen, params):
+        np.testing.assert_array_equal(a, b)
+
+
+@needs_hmmlearn
 def test_weighted_em_step_weights_equal_repeated_sequences():
     """Integer weights (2, 1) are the same as the first sequence given twice (hmmlearn)."""
     rng = np.random.default_rng(3)
