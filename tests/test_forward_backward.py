@@ -16,8 +16,8 @@ except ImportError:
     _hmmc = None
 
 
-def _chain(rng, S, topology):
-    """A random transition matrix with the topology's structural zeros, and a start vector."""
+def _mask(S, topology):
+    """Allowed transitions: left-right (i -> i, i+1), cyclic (and last -> first), ergodic."""
     mask = np.eye(S, dtype=bool)
     if topology == "ergodic":
         mask[:] = True
@@ -25,7 +25,12 @@ def _chain(rng, S, topology):
         mask[np.arange(S - 1), np.arange(1, S)] = True
         if topology == "cyclic":
             mask[S - 1, 0] = True
-    A = rng.uniform(0.1, 1.0, (S, S)) * mask
+    return mask
+
+
+def _chain(rng, S, topology):
+    """A random transition matrix with the topology's structural zeros, and a start vector."""
+    A = rng.uniform(0.1, 1.0, (S, S)) * _mask(S, topology)
     A /= A.sum(axis=1, keepdims=True)
     pi = rng.uniform(0.1, 1.0, S) if topology == "ergodic" else np.eye(S)[0]
     return pi / pi.sum(), A
@@ -106,7 +111,8 @@ def test_forward_backward_scaled_equals_log_domain(scale):
     (the reference and the last fallback)."""
     rng = np.random.default_rng(0)
     log_b = rng.normal(size=(300, 6)) * scale
-    pi, A = _chain(rng, 6, "cyclic")
+    A = rng.uniform(size=(6, 6)) * _mask(6, "cyclic")
+    A /= A.sum(axis=1, keepdims=True)
     pi = np.full(6, 1 / 6)
     ref = forward_backward_log(log_b, pi, A)
     candidates = [forward_backward(log_b, pi, A)]
@@ -150,7 +156,9 @@ def test_per_frame_renormalisation_rescues_a_block_that_underflows():
 
 def test_forward_backward_batch_equals_one_by_one():
     rng = np.random.default_rng(4)
-    pi, A = _chain(rng, 5, "left-right")
+    A = rng.uniform(size=(5, 5)) * _mask(5, "left-right")
+    A /= A.sum(axis=1, keepdims=True)
+    pi = np.eye(5)[0]
     log_bs = [rng.normal(size=(n, 5)) * 3 for n in (1, 17, 16, 33, 250)]
     for lb, post in zip(log_bs, forward_backward_batch(log_bs, pi, A)):
         ref = forward_backward_log(lb, pi, A)
