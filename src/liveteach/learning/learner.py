@@ -180,6 +180,17 @@ class OnlineLearner:
         Every version, originals first, in the order they were swapped in.
     rejected : int
         Samples not buffered because they were not finite.
+    rejections : list of Rejection
+        Batches the guard refused (the model in use stayed); see :attr:`refusals`.
+    prepared : dict axis -> object
+        What a ``prepare`` hook made for the newest model of an axis; empty here (the agent
+        tabulates a new model itself), filled by :class:`liveteach.learning.learner_thread.ThreadedLearner`.
+    workers : dict axis -> UpdateWorker
+        The update workers; none here (updates run in :meth:`submit`).
+
+    The interface a control loop uses, the same for both learners: :meth:`offer` every tick,
+    :meth:`poll` at a tick's start, :attr:`prepared`, :attr:`refusals`, :attr:`workers` and
+    :meth:`finish` at the end of a run.
     """
 
     def __init__(self, models, batch_size: int = 3000, alpha: float = 10.0,
@@ -213,6 +224,8 @@ class OnlineLearner:
         self.versions = [ModelVersion(0, a, m) for a, m in self.models.items()]
         self.rejections: list[Rejection] = []
         self.rejected = 0
+        self.prepared: dict = {}
+        self.workers: dict = {}
 
     def offer(self, t: float, s: float, x: Sequence[float], gamma: Sequence[float]) -> None:
         """Offer one control tick's sample.
@@ -320,6 +333,16 @@ class OnlineLearner:
             out.append(v)
         self._pending = []
         return out
+
+    @property
+    def refusals(self) -> list[Rejection]:
+        """Every batch that gave no new model, in the order it was refused (each with its
+        ``reason``): here the batches the guard refused."""
+        return list(self.rejections)
+
+    def finish(self) -> None:
+        """End of a run: every submitted batch learned, the workers stopped (nothing to do here:
+        updates run in :meth:`submit`)."""
 
     def updates(self, axis: int | None = None) -> list[ModelVersion]:
         """The versions produced by updates (not the originals), optionally of one axis."""

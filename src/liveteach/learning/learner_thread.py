@@ -20,7 +20,7 @@ from __future__ import annotations
 from typing import Callable
 
 from liveteach.learning.guard import guarded_update
-from liveteach.learning.learner import ModelVersion, OnlineLearner, contiguous_arcs, phase_arc
+from liveteach.learning.learner import ModelVersion, OnlineLearner, Rejection, contiguous_arcs, phase_arc
 from liveteach.learning.worker import UpdateWorker
 
 
@@ -106,6 +106,24 @@ class ThreadedLearner(OnlineLearner):
     def errors(self) -> list:
         """Failed updates of every axis, in the order they failed."""
         return [e for w in self.workers.values() for e in w.errors]
+
+    @property
+    def refusals(self) -> list[Rejection]:
+        """Every batch that gave no new model (:attr:`errors`: a refused batch or a failed
+        update), per axis in the order they failed, as :class:`Rejection` with the error as its
+        ``reason``."""
+        out = []
+        for axis, w in self.workers.items():
+            for e in w.errors:
+                info = e.info if isinstance(e.info, tuple) else (None, None, None, 0, ())
+                out.append(Rejection(axis, info[1], info[2], int(info[3]), e.error or ""))
+        return out
+
+    def finish(self, timeout: float = 10.0) -> None:
+        """End of a run: wait until every submitted batch has been learned, then stop the
+        workers."""
+        self.drain(timeout)
+        self.close()
 
     def drain(self, timeout: float = 10.0) -> None:
         """Wait until every submitted batch has been learned."""
