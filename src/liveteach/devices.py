@@ -2,6 +2,27 @@
 
 A simulation (``liveteach.sim``) and real devices implement these; the loops in
 ``liveteach.runtime`` call nothing else on them.
+
+The teleoperation seam (:class:`TeleopDevices`)
+-----------------------------------------------
+The loop runs on the slave's side. Per tick it calls, in this order:
+
+1. :meth:`TeleopDevices.read`: the state as the controller receives it (the master's sample may
+   come over a link: late, lost or corrupted, flagged in :class:`RigState`);
+2. :meth:`TeleopDevices.local`: the same tick as each device measures it itself, before any
+   link (the coupling's damping runs in the master's own haptic loop, on this velocity; the run
+   log records this state);
+3. :meth:`TeleopDevices.command`: the slave's velocity command and the master's display force;
+4. :meth:`TeleopDevices.step`: the end of the tick (a simulation advances its world by one
+   period; a real device sends the commands).
+
+The master side is small on purpose (a person's browser or a haptic device plugs in here):
+**hand force in** (``RigState.hand_force`` with the handle's position and velocity) and
+**display force out** (``command``'s ``f_master``). Nothing else about the person crosses it.
+
+What only a simulation has (caps on the holes, the simulated person's hand, fault episodes) is
+on :class:`SimulatedTeleop`, which the scenarios use around the loop (through its hooks), never
+the loop itself.
 """
 from __future__ import annotations
 
@@ -27,6 +48,13 @@ class RigState:
         Peg tip position (m) and velocity (m/s) in the world frame.
     contact_force : array
         Force of the environment on the peg, N.
+    master_valid : bool
+        A new, finite master sample arrived this tick (always, without a link).
+    master_age : float
+        Seconds since the last valid master sample was taken (0 without a link; ``inf``
+        before the first).
+    slave_valid : bool
+        The slave's sensor sample of this tick is new and finite.
     """
 
     t: float
@@ -36,16 +64,49 @@ class RigState:
     slave_pos: np.ndarray
     slave_vel: np.ndarray
     contact_force: np.ndarray
+    master_valid: bool = True
+    master_age: float = 0.0
+    slave_valid: bool = True
+
+    def master_samples(self):
+        """Every valid master sample that arrived this tick as ``(hand force (3,) N, handle
+        velocity (3,) m/s)`` pairs, oldest first: an energy monitor takes each one, so that it
+        counts per master sample. Without a link: this reading's one sample."""
+        return ((self.hand_force, self.master_vel),)
 
 
 class TeleopDevices(Protocol):
-    """The device interface the teleoperation loop needs (simulated or real)."""
+    """The device interface the teleoperation loop needs (simulated or real); see the module
+    docstring for the order of the calls in a tick."""
 
     def read(self) -> RigState:
-        """Current state of master and slave."""
+        """Current state of master and slave as the controller receives it."""
+
+    def local(self) -> RigState:
+        """This tick's state as each device measures it locally (after :meth:`read` of the same
+        tick); equal to :meth:`read` when there is no link between master and controller."""
 
     def command(self, v_slave: np.ndarray, f_master: np.ndarray) -> None:
         """Set the slave's velocity command (m/s, (3,)) and the master's display force (N, (3,))."""
 
     def step(self) -> None:
-        """Advance by one control period (1 ms)."""
+        """End the tick: advance by one control period (1 ms)."""
+
+
+class SimulatedTeleop(TeleopDevices, Protocol):
+    """What a simulated rig has beyond :class:`TeleopDevices`: used by a scenario around the
+    loop (the world's events, the simulated person), never by the loop.
+
+    Attributes
+    ----------
+    episodes : list of (kind, t_start, t_end)
+        Fault episodes injected so far (empty without fault injection).
+    """
+
+    episodes: list
+
+    def set_cap(self, hole: int, on: bool = True) -> None:
+        """Block (``on``) or open a hole (1-4) while the world runs."""
+
+    def apply_hand_force(self, f_hand: np.ndarray) -> None:
+        """The simulated person's hand force on the handle (N, (3,)), held until the next call."""

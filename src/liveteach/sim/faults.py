@@ -1,5 +1,7 @@
 """Fault injection for the teleoperation rig: a wrapper around any device behind the
-:class:`~liveteach.sim.rig.TeleopDevices` interface (``read()``, ``command()``, ``step()``).
+:class:`~liveteach.devices.SimulatedTeleop` interface (the loop's ``read()``, ``local()``,
+``command()``, ``step()``, and the simulation's ``set_cap``, ``apply_hand_force``, ``episodes``),
+itself one.
 
 What it simulates
 -----------------
@@ -33,8 +35,9 @@ No episode starts before ``start`` (default 0.5 s) so that a run settles first.
 Each :meth:`FaultyDevices.read` returns a :class:`FaultyState`: the :class:`RigState` fields as
 the controller receives them, plus ``master_valid``, ``master_age`` (seconds since the last valid
 master sample was *taken*, so a delayed link shows its delay; ``inf`` before the first one),
-``slave_valid`` and ``faults`` (names of the faults acting on this tick). :attr:`truth` is the
-unfaulted state of the same tick (what the person's hand feels).
+``slave_valid`` and ``faults`` (names of the faults acting on this tick). :attr:`truth` (also
+:meth:`FaultyDevices.local`) is the unfaulted state of the same tick (what the master's own
+haptic loop measures and the person's hand feels).
 
 Spec strings
 ------------
@@ -103,11 +106,17 @@ class FaultConfig:
         """The config as a spec string (``parse_faults`` reads it back)."""
         out = []
         for k in self.active:
-            s = f"{k}:{getattr(self, k):g}"
+            s = f"{k}:{_number(getattr(self, k))}"
             if k in EPISODIC:
-                s += f":{getattr(self, k + '_every'):g}"
+                s += f":{_number(getattr(self, k + '_every'))}"
             out.append(s)
         return ",".join(out)
+
+
+def _number(v: float) -> str:
+    """The shortest text that reads back as ``v`` exactly (``2`` for 2.0, as ``:g`` writes it)."""
+    r = repr(float(v))
+    return r[:-2] if r.endswith(".0") else r
 
 
 def parse_fault(spec: str) -> dict:
@@ -205,12 +214,7 @@ class FaultyState(RigState):
 
     Attributes
     ----------
-    master_valid : bool
-        A new, finite master sample arrived this tick.
-    master_age : float
-        Seconds since the last valid master sample was taken (``inf`` before the first).
-    slave_valid : bool
-        The slave's sensor sample of this tick is new and finite.
+    master_valid, master_age, slave_valid : as :class:`RigState` (over the faulty link)
     faults : frozenset of str
         Fault kinds acting on this tick (``"dropout"``, ``"nan"``, ``"stale"``, ``"delay"``,
         ``"spike"``, ``"letgo"``).
@@ -221,12 +225,13 @@ class FaultyState(RigState):
         counter advances per master sample, not per tick that happened to receive one.
     """
 
-    master_valid: bool = True
-    master_age: float = 0.0
-    slave_valid: bool = True
     faults: frozenset = field(default_factory=frozenset)
     master_hand_forces: np.ndarray = field(default_factory=lambda: np.empty((0, 3)))
     master_velocities: np.ndarray = field(default_factory=lambda: np.empty((0, 3)))
+
+    def master_samples(self):
+        """The master samples that arrived this tick (none, one or a burst), oldest first."""
+        return zip(self.master_hand_forces, self.master_velocities)
 
 
 @dataclass
@@ -251,10 +256,10 @@ class FaultyDevices:
 
     Parameters
     ----------
-    inner : object
-        The device: ``read() -> RigState``, ``command(v_slave, f_master)``, ``step()``; and
-        ``apply_hand_force(f)`` for the let-go fault (the simulated operator's hand). Every other
-        attribute is delegated to it (``set_cap``, ``time``, ...).
+    inner : SimulatedTeleop
+        The device (:class:`liveteach.sim.rig.SimulatedRig`): ``read``, ``command``, ``step``;
+        ``apply_hand_force(f)`` for the let-go fault (the simulated operator's hand) and
+        ``set_cap``, passed on. Every other attribute is delegated to it (``time``, ...).
     faults : FaultConfig, str or sequence of str
         What to inject (see :func:`parse_faults`).
     rng : numpy.random.Generator or int, optional
@@ -398,6 +403,13 @@ class FaultyDevices:
         self._cache_t, self._cache = t, out
         return out
 
+    def local(self) -> RigState:
+        """This tick's state as the devices measure it before the link (:attr:`truth`: the
+        inner device's reading, the hand force zero while the person has let go)."""
+        if self.truth is None:  # before the first read
+            self.read()
+        return self.truth
+
     def command(self, v_slave, f_master) -> None:
         """Slave velocity command (m/s, (3,)) and master display force (N, (3,)), passed on."""
         self.inner.command(v_slave, f_master)
@@ -408,6 +420,10 @@ class FaultyDevices:
                                                           self.episodes, "letgo"):
             f_hand = np.zeros(3)
         self.inner.apply_hand_force(f_hand)
+
+    def set_cap(self, hole: int, on: bool = True) -> None:
+        """Block or open a hole of the inner device (no fault acts on the world's events)."""
+        self.inner.set_cap(hole, on)
 
     def step(self) -> None:
         """Advance the inner device by one control period."""

@@ -32,8 +32,10 @@ Devices (built in Python as MJCF, 1 ms step, ``implicitfast`` integration)
 
 Device interface
 ----------------
-Anything with ``read() -> RigState``, ``command(v_slave, f_master)`` and ``step()`` can drive the
-teleoperation loop (:class:`TeleopDevices`), so real devices can replace this simulation.
+:class:`SimulatedRig` implements :class:`liveteach.devices.SimulatedTeleop`: the loop's
+:class:`~liveteach.devices.TeleopDevices` (``read``, ``local``, ``command``, ``step``), so real
+devices can replace this simulation, and what only a simulation has (``set_cap``,
+``apply_hand_force``, ``episodes``), which the scenarios use around the loop.
 """
 from __future__ import annotations
 
@@ -41,7 +43,7 @@ from __future__ import annotations
 import mujoco
 import numpy as np
 
-from liveteach.devices import RigState, TeleopDevices  # noqa: F401  (the seam, re-exported)
+from liveteach.devices import RigState, SimulatedTeleop, TeleopDevices  # noqa: F401  (the seam, re-exported)
 
 HOLE_X = 0.030  #: half spacing of the holes along x (m)
 HOLE_Z = 0.025  #: half spacing of the holes along z (m)
@@ -186,6 +188,8 @@ class SimulatedRig:
         self._hand = np.zeros(3)
         self._f6 = np.zeros(6)
         self.blocked: set[int] = set()
+        self.episodes: list = []  # no fault injection here (liveteach.sim.faults adds it)
+        self._last: RigState | None = None
         self.reset(slave_start, master_start)
 
     def reset(self, slave_start=None, master_start=None) -> None:
@@ -227,8 +231,16 @@ class SimulatedRig:
     def read(self) -> RigState:
         """State of both devices; see :class:`RigState`."""
         d = self.data
-        return RigState(float(d.time), d.qpos[3:6].copy(), d.qvel[3:6].copy(), self._hand.copy(),
-                        d.qpos[0:3].copy(), d.qvel[0:3].copy(), self.contact_force())
+        self._last = RigState(float(d.time), d.qpos[3:6].copy(), d.qvel[3:6].copy(),
+                              self._hand.copy(), d.qpos[0:3].copy(), d.qvel[0:3].copy(),
+                              self.contact_force())
+        return self._last
+
+    def local(self) -> RigState:
+        """This tick's state (no link here: the last :meth:`read`, the same object)."""
+        if self._last is None or self._last.t != float(self.data.time):
+            return self.read()
+        return self._last
 
     def contact_force(self) -> np.ndarray:
         """Force of the environment on the peg (N, world frame, shape (3,)), from the contacts."""
