@@ -7,7 +7,7 @@
 One line per run: the largest change of the y reference outside the modified arcs widened by
 each margin (mm), the RMS outside the arcs, the blocked holes' last-cycle depth, the last
 cycle's dominance, the slave's largest excursion below the reference while the agent leads, and
-the criteria the run fails (liveteach.scenarios.criteria.judge). Each run is a full supervised
+the criteria the run fails (liveteach.scenarios.peg_in_hole.criteria.judge). Each run is a full supervised
 execution (3 cycles, ~5 s of CPU).
 """
 from __future__ import annotations
@@ -20,7 +20,7 @@ from liveteach.control.agent import GMRAgent
 
 from liveteach.learning.learner import in_arcs
 from liveteach.scenarios import peg_in_hole as P
-from liveteach.scenarios.criteria import judge
+from liveteach.scenarios.peg_in_hole.criteria import judge
 from liveteach.sim.operator import TaskPlan
 
 MARGINS = (0.0, 0.1, 0.2, 0.3, 0.4, 0.5)

@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 from liveteach import cli
-from liveteach.scenarios.faults import cell_outcome, outcome
+from liveteach.scenarios.peg_in_hole.faults import cell_outcome, outcome
 from liveteach.scenarios.peg_in_hole import run_peg_in_hole
 from liveteach.storage.session import ModelHistory, read_log
 from liveteach.sim.rig import SLAVE_WORKSPACE, SLAVE_Y_RANGE

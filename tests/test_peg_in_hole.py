@@ -11,9 +11,9 @@ from liveteach import cli
 from liveteach.control.agent import GMRAgent
 from liveteach.storage.session import read_log
 from liveteach.sim.rig import HOLE_CENTERS
-from liveteach.scenarios import criteria as C
+from liveteach.scenarios.peg_in_hole import criteria as C
 from liveteach.scenarios import peg_in_hole as P
-from liveteach.scenarios.criteria import describe, judge
+from liveteach.scenarios.peg_in_hole.criteria import describe, judge
 from liveteach.sim.operator import TaskPlan
 
 # one xdist worker for the whole module: its module-scoped scenario runs are made once
@@ -361,7 +361,7 @@ def test_cli_reports_bad_input(tmp_path, capsys):
 
 
 def test_fault_cells_are_measured(tmp_path):
-    from liveteach.scenarios.faults import run_fault_table
+    from liveteach.scenarios.peg_in_hole.faults import run_fault_table
     rows = run_fault_table(tmp_path, grid=(("dropout", ("dropout:0.05",)),
                                            ("stale", ("stale:0.2",))), progress=False)
     assert [r["spec"] for r in rows] == ["dropout:0.05", "stale:0.2"]

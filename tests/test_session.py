@@ -475,7 +475,7 @@ def test_a_folder_holding_a_session_is_refused_or_moved_aside(tmp_path):
 
 
 def test_cli_faults_refuses_earlier_runs_and_moves_them_aside(tmp_path, capsys, monkeypatch):
-    import liveteach.scenarios.faults as F
+    import liveteach.scenarios.peg_in_hole.faults as F
     out = tmp_path / "table"
     write_config(out / "runs" / "dropout_0.01", {"scenario": "peg-in-hole"})
     assert main(["faults", "--out", str(out)]) == 2

@@ -12,7 +12,7 @@ import pytest
 
 from liveteach import cli
 from liveteach.scenarios.peg_in_hole import run_peg_in_hole
-from liveteach.scenarios.resume import resume_session
+from liveteach.scenarios.peg_in_hole.resume import resume_session
 from liveteach.storage.session import ModelHistory, SessionError, read_config, read_log
 
 

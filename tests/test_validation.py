@@ -41,7 +41,7 @@ def lt_run_peg(*args, **kw):
 
 
 def _resume(cycles):
-    from liveteach.scenarios.resume import resume_session
+    from liveteach.scenarios.peg_in_hole.resume import resume_session
     return resume_session("/nonexistent/liveteach-session", cycles=cycles)
 
 

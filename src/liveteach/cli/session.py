@@ -84,7 +84,7 @@ def resume(args: argparse.Namespace) -> int:
     import json
     import sys
 
-    from liveteach.scenarios.resume import resume_session
+    from liveteach.scenarios.peg_in_hole.resume import resume_session
     s = resume_session(args.session, cycles=args.cycles, progress=not args.no_progress,
                        realtime=args.realtime)
     print(json.dumps({k: s[k] for k in ("resume", "started_from", "new_versions", "current",

@@ -93,7 +93,7 @@ def format_realtime(r: dict) -> str:
 
 def run_faults(args: argparse.Namespace) -> int:
     """Run the fault table; prints where it is; returns 0."""
-    from liveteach.scenarios.faults import run_fault_table
+    from liveteach.scenarios.peg_in_hole.faults import run_fault_table
     rows = run_fault_table(args.out, seed=args.seed, force=args.force)
     ok = sum(r["outcome"] == "ok" for r in rows)
     stops = sum(r["outcome"].startswith("stopped safely") for r in rows)

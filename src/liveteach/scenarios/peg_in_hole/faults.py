@@ -8,8 +8,8 @@ from pathlib import Path
 
 from liveteach.storage import files as lio
 from liveteach.storage.session import SessionExistsError, move_aside, session_markers
-from liveteach.scenarios.criteria import describe, judge
-from liveteach.scenarios.peg_in_hole import run_peg_in_hole
+from liveteach.scenarios.peg_in_hole.criteria import describe, judge
+from liveteach.scenarios.peg_in_hole.experiment import run_peg_in_hole
 
 #: (fault kind, intensities as fault specs); see liveteach.sim.faults for the spec syntax
 DEFAULT_GRID = (
@@ -25,14 +25,14 @@ DEFAULT_GRID = (
 
 def outcome(summary: dict, threshold: float = 0.7) -> list[str]:
     """The experiment's criteria that a run fails (empty: the run meets all of them): exactly
-    :func:`liveteach.scenarios.criteria.judge`, the criteria of the experiment's tests."""
+    :func:`liveteach.scenarios.peg_in_hole.criteria.judge`, the criteria of the experiment's tests."""
     return judge(summary, threshold)
 
 
 def cell_outcome(summary: dict, threshold: float = 0.7) -> str:
     """One cell of the fault table: ``"ok"``, the failed criteria of :func:`outcome` joined by
     ``"; "``, or ``"stopped safely at T s: REASON; model left: ..."`` with the state the run
-    left its final model in (see :func:`liveteach.scenarios.criteria.describe`)."""
+    left its final model in (see :func:`liveteach.scenarios.peg_in_hole.criteria.describe`)."""
     return describe(summary, threshold)
 
 
@@ -116,7 +116,7 @@ def run_fault_table(out_dir, grid=DEFAULT_GRID, seed: int = 0, progress: bool = 
             "into each hole (negative: above the plate). Locality RMS: RMS change of the final "
             "models' y reference outside the modified phase arcs; largest change: its largest "
             f"change outside those arcs widened by {margin} rad. Outcome: the criteria of "
-            "liveteach.scenarios.criteria that the run fails. \"Stopped safely\": the link "
+            "liveteach.scenarios.peg_in_hole.criteria that the run fails. \"Stopped safely\": the link "
             "monitor (liveteach.control.safety.LinkMonitor) halted the slave; \"model left\": the "
             "criteria the final model then fails.\n\n")
     lio.atomic_write_text(out / "faults.md", head + "\n".join(lines) + "\n")

@@ -44,15 +44,15 @@ from pathlib import Path
 
 import numpy as np
 
-from liveteach.storage import files as lio
 from liveteach.control.agent import GMRAgent
-from liveteach.runtime.loop import RealClock
-from liveteach.storage.session import ModelHistory, SessionError, SessionRecorder, read_config, read_log, write_config
-from liveteach.sim.operator import TaskPlan
-from liveteach.sim.rig import TIMESTEP
 from liveteach.numerics.validation import check_int
-from liveteach.scenarios.peg_in_hole import AXES, DAD_AXIS, N_COMPONENTS, Progress, cap_time_after_last_insertion, fit_models, measure_run, supervise
-
+from liveteach.runtime.loop import RealClock
+from liveteach.scenarios.peg_in_hole.config import AXES, DAD_AXIS, SCENARIO, PegInHoleConfig, session_config
+from liveteach.scenarios.peg_in_hole.experiment import cap_time_after_last_insertion, fit_models, progress_bar, supervise
+from liveteach.scenarios.peg_in_hole.measures import measure_run
+from liveteach.sim.rig import TIMESTEP
+from liveteach.storage import files as lio
+from liveteach.storage.session import ModelHistory, SessionError, SessionRecorder, read_config, read_log, write_config
 
 def recorded_demonstration(folder):
     """The demonstration recorded in ``folder/demo``, if it is complete.
@@ -139,12 +139,17 @@ def resume_session(session_dir, cycles: int | None = None, progress: bool = True
     """
     cycles = check_int("cycles", cycles, min=1, allow_none=True)
     folder = Path(session_dir)
-    cfg = read_config(folder)
-    if cfg.get("scenario") != "peg-in-hole":
+    settings = read_config(folder)
+    if settings.get("scenario") != SCENARIO:
         raise SessionError(f"{folder}: not a peg-in-hole session (scenario "
-                           f"{cfg.get('scenario')!r})")
-    plan = TaskPlan().scaled(float(cfg.get("time_scale", 1.0)))
-    blocked = tuple(cfg["blocked"])
+                           f"{settings.get('scenario')!r})")
+    try:
+        cfg = PegInHoleConfig.from_session(settings)
+    except (TypeError, ValueError) as e:
+        raise SessionError(f"{folder / 'session.json'}: bad settings ({e})") from None
+    plan = cfg.plan
+    blocked = cfg.blocked
+    n_resumes = int(settings.get("resumes", 0))
     history = ModelHistory(folder) if (folder / "history.json").exists() else None
     # no supervised execution yet: no history, or only some of the originals (killed while they
     # were written)
@@ -163,26 +168,27 @@ def resume_session(session_dir, cycles: int | None = None, progress: bool = True
                                f"resume from; start again with 'liveteach peg-in-hole --out "
                                f"{folder} --force'")
         t_demo, X_demo, period = demo
-        models, _ = fit_models(t_demo, X_demo, period, int(cfg.get("n_components", N_COMPONENTS)))
+        models, _ = fit_models(t_demo, X_demo, period, cfg.n_components)
         cap_t = cap_time_after_last_insertion(GMRAgent(models), period, plan)
-        cfg = {**cfg, "period_s": period, "cap_time_s": cap_t, "stage": "supervised execution"}
-        write_config(folder, cfg)
-        cycles = int(cfg["cycles"]) if cycles is None else cycles
-        start_ids, person, seed, cap_time = None, None, int(cfg["seed"]), cap_t
+        state = {"period_s": period, "cap_time_s": cap_t, "stage": "supervised execution"}
+        write_config(folder, session_config(cfg, resumes=n_resumes, **state))
+        cycles = cfg.cycles if cycles is None else cycles
+        start_ids, person, seed, cap_time = None, None, cfg.seed, cap_t
     else:
         missing = [AXES[a] for a in range(3) if a not in history.current_ids]
         if missing:
             raise SessionError(f"{folder}: no current model of axis {', '.join(missing)}")
         start_ids = {AXES[a]: history.current_ids[a] for a in range(3)}
         models = [history.current_model(a) for a in range(3)]
-        period = float(cfg["period_s"])
+        period = float(settings["period_s"])
+        state = {k: settings.get(k) for k in ("period_s", "cap_time_s", "stage")}
         cycles = 2 if cycles is None else cycles
         person = _person(folder, history)
         cap_time = None
-    n_resume = int(cfg.get("resumes", 0)) + 1
+    n_resume = n_resumes + 1
     if not fitted:
-        seed = int(cfg["seed"]) * 1000 + 500 + n_resume
-    bar = Progress(int(round(cycles * period / TIMESTEP)), enabled=progress)
+        seed = cfg.seed * 1000 + 500 + n_resume
+    bar = progress_bar(int(round(cycles * period / TIMESTEP)), enabled=progress)
     wall0 = time.perf_counter()
     n_before = len(history.versions()) if history is not None else 0
     del history  # the recorder reopens it: one writer
@@ -199,17 +205,16 @@ def resume_session(session_dir, cycles: int | None = None, progress: bool = True
                        fitted_from_demonstration=fitted, person=person)
         log = supervise(models, period, cycles=cycles, blocked=blocked,
                         cap_time=0.0 if cap_time is None else cap_time,
-                        coupling=bool(cfg["coupling"]), learning=True,
-                        batch_size=int(cfg["batch_size"]), alpha=float(cfg["alpha"]),
-                        threshold=float(cfg["threshold"]), seed=seed, plan=plan, progress=bar,
-                        label=f"resume {n_resume}",
+                        coupling=cfg.coupling, learning=True, batch_size=cfg.batch_size,
+                        alpha=cfg.alpha, threshold=cfg.threshold, seed=seed, plan=plan,
+                        progress=bar, label=f"resume {n_resume}",
                         clock=RealClock(TIMESTEP) if realtime else None, threaded=realtime,
-                        faults=cfg.get("faults") or None, recorder=recorder, person=person)
+                        faults=cfg.faults, recorder=recorder, person=person)
     finally:
         recorder.close()
         bar.close()
-    write_config(folder, {**cfg, "resumes": n_resume})
-    threshold = float(cfg["threshold"])
+    write_config(folder, session_config(cfg, resumes=n_resume, **state))
+    threshold = cfg.threshold
     meas = measure_run(log, GMRAgent(models), blocked, threshold)  # against its start models
     versions = recorder.history.versions()
     ups = log.learner.updates(DAD_AXIS)

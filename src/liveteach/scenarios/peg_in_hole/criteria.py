@@ -1,5 +1,5 @@
 """The peg-in-hole experiment's criteria: one function that judges a run, used by the
-experiment's tests, the fault table (:mod:`liveteach.scenarios.faults`) and the sweeps.
+experiment's tests, the fault table (:mod:`liveteach.scenarios.peg_in_hole.faults`) and the sweeps.
 
 A run meets the experiment when
 
@@ -118,7 +118,7 @@ def judge_model(summary: dict) -> list[str]:
     ----------
     summary : dict
         A peg-in-hole summary (``summary.json``) or the dict of
-        :func:`liveteach.scenarios.peg_in_hole.measure_run`.
+        :func:`liveteach.scenarios.peg_in_hole.measures.measure_run`.
 
     Returns
     -------
@@ -145,7 +145,7 @@ def judge(summary: dict, threshold: float = DOMINANCE_THRESHOLD) -> list[str]:
     ----------
     summary : dict
         A peg-in-hole summary (``summary.json``) or the dict of
-        :func:`~liveteach.scenarios.peg_in_hole.measure_run` (``dominance_max`` then the list
+        :func:`~liveteach.scenarios.peg_in_hole.measures.measure_run` (``dominance_max`` then the list
         per cycle).
     threshold : float
         Dominance threshold of the run.
