@@ -74,6 +74,13 @@ def test_guard_rejects_a_batch_with_no_phase_extent_and_keeps_the_model():
             reasons = [r.reason for r in learner.rejections]
         assert learner.models[1] is model and not learner.updates()
         assert len(reasons) == 1 and "phase" in reasons[0]
+        # one interface for both learners: the refusals with their reasons and the batch
+        (r,) = learner.refusals
+        assert r.axis == 1 and r.n_points == 100 and r.t_closed == 0.099 and "phase" in r.reason
+        assert r.reason.endswith(reasons[0].removeprefix("BatchRejected: "))
+        learner.finish()  # idempotent at the end of a run
+        assert learner.prepared == {} or cls is ThreadedLearner
+        assert (learner.workers == {}) == (cls is OnlineLearner)
 
 
 def test_both_learners_update_with_the_seeds_formula_by_default():

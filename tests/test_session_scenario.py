@@ -345,3 +345,53 @@ def test_resume_restores_what_the_person_knows_and_draws_its_figures(session, tm
     assert s2["person"]["expects_learned"] == []
     assert s2["updates_per_cycle"][0] >= 1
     assert [iv[2:] for iv in s2["interventions"]][0] == [1, "anticipated"]
+
+
+#: session.json as the code before PegInHoleConfig wrote it (the default run's, read back from a
+#: real run): the options it held, and the run's state
+OLD_SESSION_CONFIG = {"scenario": "peg-in-hole", "blocked": [1], "cycles": 3, "batch_size": 3000,
+                      "alpha": 10.0, "threshold": 0.7, "coupling": True, "seed": 0,
+                      "n_components": 20, "time_scale": 1.0, "period_s": 18.629330245020096,
+                      "cap_time_s": 17.464937225460627, "faults": None, "resumes": 0,
+                      "stage": "supervised execution"}
+
+
+def test_the_configuration_is_written_to_the_session_and_read_back_as_the_dataclass(session):
+    from liveteach.scenarios.peg_in_hole import PegInHoleConfig
+    folder, s = session
+    settings = read_config(folder)
+    cfg = PegInHoleConfig.from_session(settings)
+    assert cfg == PegInHoleConfig(workload=False, figures=False, progress=False)
+    assert {k: settings[k] for k in ("period_s", "cap_time_s", "resumes", "stage")} == {
+        "period_s": s["config"]["period_s"], "cap_time_s": s["config"]["cap_time_s"],
+        "resumes": 0, "stage": "supervised execution"}
+    old = PegInHoleConfig.from_session(OLD_SESSION_CONFIG)  # options it lacks: the defaults
+    assert old == PegInHoleConfig() and old.blocked == (1,) and old.faults is None
+    assert PegInHoleConfig.from_session({**OLD_SESSION_CONFIG, "faults": "dropout:0.05",
+                                         "blocked": [2, 1]}).faults == "dropout:0.05"
+    with pytest.raises(ValueError, match="cycles must be an integer >= 3"):
+        PegInHoleConfig.from_session({**OLD_SESSION_CONFIG, "cycles": 2})
+    with pytest.raises(ValueError, match="time_scale must be a finite number > 0"):
+        PegInHoleConfig(time_scale=0)
+
+
+def test_a_session_json_of_the_earlier_format_resumes(session, tmp_path):
+    """A session whose session.json the code before PegInHoleConfig wrote resumes as a new one
+    does (the same person, nothing relearned: as in the test above), and its settings come back
+    with every option."""
+    import shutil
+
+    from liveteach.scenarios.peg_in_hole import PegInHoleConfig
+    from liveteach.storage.session import write_config
+    folder = tmp_path / "old"
+    shutil.copytree(session[0], folder)
+    new = read_config(folder)
+    write_config(folder, {**OLD_SESSION_CONFIG, "period_s": new["period_s"],
+                          "cap_time_s": new["cap_time_s"]})
+    s = resume_session(folder, cycles=1, progress=False, figures=False)
+    assert s["resume"] == 1 and s["person"] == {"known_blocked": [1], "expects_learned": [1]}
+    assert s["updates_per_cycle"] == [0] and s["interventions"] == [] and not s["new_versions"]
+    assert s["holes"][0]["depth_first_cycle_mm"] < -15 and s["locality_rms_mm"] == 0.0
+    back = read_config(folder)
+    assert back["resumes"] == 1 and back["period_s"] == new["period_s"]
+    assert PegInHoleConfig.from_session(back) == PegInHoleConfig()
