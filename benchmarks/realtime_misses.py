@@ -28,10 +28,11 @@ from liveteach.storage import session as S  # noqa: E402
 from liveteach.control.agent import GMRAgent  # noqa: E402
 from liveteach.runtime.loop import RealClock  # noqa: E402
 from liveteach.scenarios import peg_in_hole as pih  # noqa: E402
+from liveteach.sim.operator import TaskPlan  # noqa: E402
 
 
 def main(cycles: int = 1, record: bool = True) -> int:
-    plan = pih.TaskPlan()
+    plan = TaskPlan()
     t, X, period = pih.record_demonstration(0, plan)
     models, _ = pih.fit_models(t, X, period)
     cap_t = pih.cap_time_after_last_insertion(GMRAgent(models), period, plan)
