@@ -142,7 +142,8 @@ def test_the_loop_calls_only_the_device_protocol_in_order():
     assert hooks.started == list(log.t)
     assert learner.offers == list(log.t) and learner.finished
     assert rec.ticks == 300
-    assert [e for e in rec.events if e[0] == "rejection"] == [("rejection", 0.2, {"reason": "too short"})]
+    rejections = [e for e in rec.events if e[0] == "rejection"]
+    assert rejections == [("rejection", 0.2, {"reason": "too short"})]
     assert hooks.reports == [0.0, 0.1, 0.2, pytest.approx(0.299)]
 
 

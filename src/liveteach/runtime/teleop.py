@@ -9,8 +9,9 @@
 3. the phase ``s = 2 pi t / T mod 2 pi``; the authority (DAD's energy monitor) takes every master
    sample that arrived; the agent's velocity from its model at ``s`` and the held slave position;
 4. the safety layer: the slave command ``V_sd`` (blend of operator and agent by the dominance
-   under the watchdog's ceiling, limits, workspace clamp; :class:`~liveteach.control.safety.SafeCommand`),
-   the link monitor (a safe stop when the master link is unusable);
+   under the watchdog's ceiling, limits, workspace clamp;
+   :class:`~liveteach.control.safety.SafeCommand`), the link monitor (a safe stop when the
+   master link is unusable);
 5. the kinesthetic coupling's display force (on the master's local velocity, limited), then
    ``command(V_sd, F_m)``; the hooks' :meth:`TeleopHooks.actuated` (a simulated person's hand
    reacting to the display force); ``step()``;
