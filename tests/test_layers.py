@@ -112,21 +112,30 @@ def test_layers_import_only_layers_below(path):
                      f"imports only {LAYERS[:rank + 1]} and {sorted(THIRD_PARTY[layer])}")
 
 
-@pytest.mark.xfail(strict=True, reason="issue 15 item 3: the arm experiments' shared parts and the "
-                   "peg-in-hole run that faults and resume reuse move below the scenarios")
+def _scenario_unit(path: Path) -> str:
+    """The experiment a module of ``scenarios/`` belongs to: its file's stem, or its package."""
+    return path.relative_to(SRC / "scenarios").parts[0].removesuffix(".py")
+
+
 def test_no_scenario_imports_another():
-    """What two experiments share lives below them (runtime, sim), not in one of them."""
+    """What two experiments share lives below them (runtime, sim) or inside one experiment's
+    package (peg-in-hole's faults and resume; the arm experiments' shared teaching), never in
+    another experiment."""
     scenarios = SRC / "scenarios"
-    for path in scenarios.glob("*.py"):
-        others = {f"liveteach.scenarios.{p.stem}" for p in scenarios.glob("*.py")
-                  if p.stem not in (path.stem, "__init__", "criteria")}
+    units = {_scenario_unit(p) for p in scenarios.rglob("*.py")} - {"__init__"}
+    assert {"peg_in_hole", "arm"} <= units
+    for path in scenarios.rglob("*.py"):
+        own = _scenario_unit(path)
+        others = {f"liveteach.scenarios.{u}" for u in units if u != own}
         bad = sorted(n for n in _imports(path) if any(n == o or n.startswith(o + ".")
                                                        for o in others))
-        assert not bad, f"scenarios/{path.name} imports {bad}"
+        assert not bad, f"{path.relative_to(SRC)} imports {bad}"
 
 
 #: modules held to a closer list than their layer's (what they import from the package)
 EXACT_IMPORTS = {"learning/guard.py": ("liveteach.models.partial", "liveteach.numerics.phase"),
+                 # pure data: the standard library only
+                 "models/tlx.py": (),
                  "control/safety.py": ("liveteach.control.authority",),
                  # numerics every layer may use: the standard library and numpy only
                  "numerics/convergence.py": (),

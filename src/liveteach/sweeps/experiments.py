@@ -58,7 +58,7 @@ def _bool(v) -> bool:
 
 
 def _peg_in_hole(params: dict, folder: Path) -> dict:
-    from liveteach.scenarios.criteria import judge
+    from liveteach.scenarios.peg_in_hole.criteria import judge
     from liveteach.scenarios.peg_in_hole import run_peg_in_hole
 
     p = dict(params)
@@ -133,7 +133,7 @@ def default_axes(name: str) -> dict[str, list]:
     """The axes a sweep of ``name`` varies when the command line gives none."""
     axes = dict(EXPERIMENTS[name].default_axes)
     if name == "faults":
-        from liveteach.scenarios.faults import DEFAULT_GRID
+        from liveteach.scenarios.peg_in_hole.faults import DEFAULT_GRID
         axes["faults"] = [spec for _, specs in DEFAULT_GRID for spec in specs]
     return axes
 
