@@ -68,11 +68,14 @@ def main(rev: str = "HEAD", dims=(2, 4)) -> int:
                 cases.append((f"D={D} {label}", models, batch))
 
         def timed(lt, model, batch, n=10):
+            # models with nothing computed on them yet, as the learner's (from_params: in every
+            # revision)
+            fresh = [lt.GMM.from_params(model.priors, model.means, model.covariances,
+                                        periodic=model.periodic) for _ in range(n)]
             t0 = time.perf_counter()
-            for _ in range(n):
-                model._gmr_cache.clear()
+            for m in fresh:
                 # the learner's update, the seed's formula ("update": its name in every revision)
-                lt.partial_update(model, batch, alpha=10.0, input_marginal="update")
+                lt.partial_update(m, batch, alpha=10.0, input_marginal="update")
             return (time.perf_counter() - t0) / n * 1e3
 
         res: dict = {}

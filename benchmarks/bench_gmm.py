@@ -72,6 +72,12 @@ def partial_update_work(N: int, K: int, D: int) -> tuple[float, float]:
     return float(flops), float(2 * K * N)
 
 
+def fresh_models(model, n: int):
+    """An iterator over n copies of ``model`` with nothing computed on them yet (made here,
+    outside the timed calls)."""
+    return iter([model.updated(model.means, model.covariances) for _ in range(n)])
+
+
 def sklearn_em_step(model, batch):
     """scikit-learn's EM step on ``batch`` from ``model``'s parameters, two ways to time it.
 
@@ -111,7 +117,6 @@ def sklearn_em_step(model, batch):
 def partial_rows(repeats: int) -> list[dict]:
     import liveteach as lt
     from liveteach.models import partial_estep
-    from liveteach.models.partial_estep import _pruned_e_moments
     from liveteach.numerics.quadratic import Design
     rows = []
     gemm_rate, exp_rate = machine_rates()
@@ -128,16 +133,16 @@ def partial_rows(repeats: int) -> list[dict]:
             s = np.sort(rng.uniform(lo, hi, 3000)) % TWO_PI
             batch = np.c_[s, model.predict(s) + 0.01]
 
+            # as in the learner: every update starts from the model the last one made, with
+            # nothing computed on it yet (its per-model terms are part of the update)
+            fresh = fresh_models(model, 3 * (1 + repeats * 5))
+
             def ours():
-                # as in the learner: every update starts from the model the last one made, with
-                # nothing cached on it (its per-model E-step terms are part of the update)
-                model._gmr_cache.clear()
-                lt.partial_update(model, batch, alpha=10.0, input_marginal="seed")
+                lt.partial_update(next(fresh), batch, alpha=10.0, input_marginal="seed")
             t_ours = median_spread(ours, repeats, 5)
 
             def ours_default():  # the library's default, input_marginal="local" (numpy path)
-                model._gmr_cache.clear()
-                lt.partial_update(model, batch, alpha=10.0)
+                lt.partial_update(next(fresh), batch, alpha=10.0)
             t_local = median_spread(ours_default, repeats, 5)
             t_numpy = None
             if kernels is not None:  # the same update without them, for who has no compiler
@@ -146,9 +151,9 @@ def partial_rows(repeats: int) -> list[dict]:
                     t_numpy = median_spread(ours, repeats, 5)
                 finally:
                     partial_estep._kernels = kernels
-            keep = _pruned_e_moments(model, Design(batch, model.periodic, centre_arc=True), 0,
-                                     10.0)[0]
-            kept = 15 if keep is None else len(keep)
+            res = partial_estep.pruned_moments(
+                model, Design(batch, model.periodic, centre_arc=True), 0, 10.0)
+            kept = 15 if res is None or res.keep is None else len(res.keep)
             peer, peer_fit = sklearn_em_step(model, batch)
             floors = []
             for K in (15, kept):

@@ -270,3 +270,65 @@ def test_two_periodic_dimensions_em_step_against_brute_force():
             mu[dim] %= P
         np.testing.assert_allclose(new.means[k], mu, rtol=1e-9, atol=1e-10)
         np.testing.assert_allclose(new.covariances[k], c, rtol=1e-9, atol=1e-11)
+
+
+def test_factor_interface_against_closed_forms_and_gmr():
+    """GMM.factors and GMM.regression against np.linalg and gmr's MVN.condition, per
+    component; both are the model's own (read-only, the same object on a second call)."""
+    from gmr import MVN
+    from scipy.stats import multivariate_normal
+    m = _random_model(5, K=4, D=4)
+    f = m.factors()
+    np.testing.assert_allclose(f.precisions, np.linalg.inv(m.covariances), rtol=1e-10)
+    x = np.array([0.3, -1.0, 0.5, 2.0])
+    for k in range(4):
+        ref = np.log(m.priors[k]) + multivariate_normal(m.means[k], m.covariances[k]).logpdf(x)
+        d = x - m.means[k]
+        assert f.log_norm[k] - 0.5 * d @ f.precisions[k] @ d == pytest.approx(ref, rel=1e-12)
+    r = m.regression((1, 3))
+    assert r.in_dims == (1, 3) and r.out_dims == (0, 2) and m.regression([1, 3]) is r
+    x_in = np.array([0.2, -0.4])
+    for k in range(4):
+        cond = MVN(mean=m.means[k], covariance=m.covariances[k]).condition([1, 3], x_in)
+        np.testing.assert_allclose(r.mu_out[k] + r.slope[k] @ (x_in - r.mu_in[k]), cond.mean,
+                                   rtol=1e-10)
+        np.testing.assert_allclose(r.cond_cov[k], cond.covariance, rtol=1e-10, atol=1e-14)
+        S_ii = m.covariances[k][np.ix_([1, 3], [1, 3])]
+        np.testing.assert_allclose(r.precision_in[k], np.linalg.inv(S_ii), rtol=1e-10)
+        ref = np.log(m.priors[k]) + multivariate_normal(m.means[k, [1, 3]], S_ii).logpdf(x_in)
+        d = x_in - r.mu_in[k]
+        assert r.log_norm_in[k] - 0.5 * d @ r.precision_in[k] @ d == pytest.approx(ref,
+                                                                                  rel=1e-12)
+    for a in (f.precisions, f.log_norm, r.slope, r.cond_cov, r.precision_in):
+        assert not a.flags.writeable
+    with pytest.raises(ValueError, match="leave at least one output"):
+        m.regression((0, 1, 2, 3))
+
+
+def test_updated_is_a_new_checked_value():
+    m = _random_model(6)
+    means, cov = m.means + 0.1, m.covariances * 1.5
+    new = m.updated(means, cov)
+    np.testing.assert_array_equal(new.means, means)
+    assert new.priors is m.priors and new is not m and not new.means.flags.writeable
+    means[0, 0] = 99.0  # the caller's arrays are not the model's
+    assert new.means[0, 0] != 99.0
+    np.testing.assert_allclose(new.factors().precisions, np.linalg.inv(cov), rtol=1e-10)
+    with pytest.raises(ValueError, match="shapes"):
+        m.updated(means[:2], cov)
+    bad = cov.copy()
+    bad[1, 0, 1] += 1.0
+    with pytest.raises(ValueError, match="component 1 is not symmetric"):
+        m.updated(m.means, bad)
+
+
+def test_partial_update_reads_only_the_public_interface():
+    """partial.py and partial_estep.py read no private attribute of anything (of GMM in
+    particular: its factors come from GMM.factors and GMM.regression)."""
+    import re
+    from pathlib import Path
+    import liveteach.models.partial as partial
+    for name in ("partial.py", "partial_estep.py"):
+        src = (Path(partial.__file__).parent / name).read_text()
+        code = re.sub(r'"""[\s\S]*?"""|#.*', "", src)  # docstrings and comments aside
+        assert not re.findall(r"\w\._[a-z]\w*", code), name

@@ -102,9 +102,9 @@ def assert_same_model(a, b, tol):
     assert np.max(np.abs(a.means - b.means) / sd) < tol
     assert np.max(np.abs(a.covariances - b.covariances) / units) < tol
     cond = np.linalg.cond(b.covariances / units)
-    assert np.all(np.max(np.abs(a._precisions - b._precisions) * units, axis=(1, 2))
+    assert np.all(np.max(np.abs(a.factors().precisions - b.factors().precisions) * units, axis=(1, 2))
                   < 10 * tol * cond)
-    assert np.all(np.abs(a._log_const - b._log_const) < 10 * tol * cond)
+    assert np.all(np.abs(a.factors().log_norm - b.factors().log_norm) < 10 * tol * cond)
 
 
 BATCHES = {"a fifth": (0.5, 0.5 + TWO_PI / 5), "across phase 0": (-0.6, 0.6),
@@ -164,7 +164,7 @@ def test_compiled_update_matches_numpy_on_any_arc(models, monkeypatch, D, lo, wi
     X = _batch(model, lo, lo + width, n=n, offset=offset, seed=seed)
     fast = lt.partial_update(model, X, alpha=alpha, input_marginal="seed")
     ref = _numpy_update(model, X, monkeypatch, alpha=alpha)
-    assert np.all(np.isfinite(fast.covariances)) and np.all(np.isfinite(fast._precisions))
+    assert np.all(np.isfinite(fast.covariances)) and np.all(np.isfinite(fast.factors().precisions))
     assert np.all(np.linalg.eigvalsh(fast.covariances) > 0)
     # at the seed's alpha and above, 1e-10; at small alpha the update follows a few points alone
     # and the scatter about the frame's centre loses about eps (|zbar - centre| / sd')^2 on
@@ -182,9 +182,9 @@ def test_compiled_model_is_a_frozen_value(models):
     assert not new.covariances.flags.writeable
     assert np.all((new.means[:, 0] >= 0) & (new.means[:, 0] < TWO_PI))
     eye = np.broadcast_to(np.eye(2), new.covariances.shape)
-    np.testing.assert_allclose(new._precisions @ new.covariances, eye, atol=1e-9)
+    np.testing.assert_allclose(new.factors().precisions @ new.covariances, eye, atol=1e-9)
     # the priors and their logs are the old model's, as on the numpy path
-    assert new.priors is model.priors and new._log_priors is model._log_priors
+    assert new.priors is model.priors and new.factors().log_priors is model.factors().log_priors
 
 
 @needs_kernels

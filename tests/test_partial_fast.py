@@ -8,7 +8,7 @@ from hypothesis import given, settings, strategies as st, HealthCheck
 
 import liveteach as lt
 from liveteach.numerics.gaussian import NotPositiveDefiniteError
-from liveteach.models.partial import _modified_e_step
+from liveteach.models.partial_estep import responsibilities
 from liveteach.numerics.quadratic import Design
 
 from conftest import TWO_PI, rhythmic_demo
@@ -107,13 +107,13 @@ def test_row_order_does_not_matter(model, name):
 @pytest.mark.parametrize("name", list(BATCHES))
 @pytest.mark.parametrize("alpha", [10.0, 0.0])
 def test_fast_path_equals_general_path(model, name, alpha):
-    """The fast E-step's frame moments against the general E-step (_modified_e_step) on the
-    P/2-centred design, through the same blend: the same model to 1e-12."""
+    """The update against the reference E-step (partial_estep.responsibilities) on the
+    P/2-centred design, through the blend written out: the same model to 1e-12."""
     lo, hi, off = BATCHES[name]
     X = _batch(model, lo, hi, offset=off)
     fast = lt.partial_update(model, X, alpha=alpha, input_marginal="seed")
     design = Design(X, model.periodic)
-    h, m, masks = _modified_e_step(model, design, (0,))
+    h, m, masks = responsibilities(model, design, (0,))
     S0, T1, T2 = design.frame_moments(h @ design.Phi.T, design.run_sums(h, masks))
     # the blend written out from the general path's moments
     denom = S0 + alpha
@@ -174,15 +174,15 @@ def test_updated_model_is_frozen_and_input_untouched(model):
     assert new.periodic == model.periodic and new.periodic is not model.periodic
 
 
-def test_trusted_new_still_checks_definiteness_and_finiteness(model):
+def test_updated_checks_definiteness_and_finiteness(model):
     cov = model.covariances.copy()
     cov[2] = np.array([[1.0, 2.0], [2.0, 1.0]])
     with pytest.raises(NotPositiveDefiniteError, match="component 2"):
-        model._new(model.priors, model.means.copy(), cov, trusted=True)
+        model.updated(model.means.copy(), cov)
     means = model.means.copy()
     means[1, 1] = np.nan
     with pytest.raises(ValueError, match="component 1"):
-        model._new(model.priors, means, model.covariances.copy(), trusted=True)
+        model.updated(means, model.covariances.copy())
 
 
 @settings(max_examples=25, suppress_health_check=[HealthCheck.function_scoped_fixture])

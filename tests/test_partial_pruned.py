@@ -33,8 +33,10 @@ def _unpruned(model, X, alpha, monkeypatch):
 
 
 def _kept(model, X, alpha=10.0):
+    """The components the fast path keeps (None: all, or the reference is used)."""
     design = Design(X, model.periodic, centre_arc=True)
-    return partial_estep._pruned_e_moments(model, design, 0, alpha)[0]
+    res = partial_estep.pruned_moments(model, design, 0, alpha)
+    return None if res is None else res.keep
 
 
 BATCHES = {"a fifth": (0.5, 0.5 + TWO_PI / 5), "across phase 0": (-0.6, 0.6),
@@ -71,13 +73,13 @@ def test_a_wrong_estimate_is_caught_by_the_check(model, monkeypatch):
     the exact smallest log Z catches it and the update takes the unpruned path."""
     X = _batch(model, 0.5, 0.5 + TWO_PI / 5)
     calls = []
-    full_path = partial_estep._modified_e_moments
+    full_path = partial_estep.reference_moments
 
     def spy(*args):
         calls.append(1)
         return full_path(*args)
 
-    monkeypatch.setattr(partial_estep, "_modified_e_moments", spy)
+    monkeypatch.setattr(partial_estep, "reference_moments", spy)
     monkeypatch.setattr(partial_estep, "_PRUNE_MARGIN", -200.0)
     new = lt.partial_update(model, X, alpha=10.0, input_marginal="seed")
     assert calls, "the check did not send the update to the unpruned path"
@@ -138,8 +140,9 @@ def test_closed_form_factorisation_matches_lapack(model):
     new = lt.partial_update(model, _batch(model, 1.0, 2.0), alpha=10.0, input_marginal="seed")
     ref = lt.GMM.from_params(new.priors, new.means, new.covariances, periodic=new.periodic,
                              reg_covar=new.reg_covar)
-    np.testing.assert_allclose(new._precisions, ref._precisions, rtol=1e-12)
-    np.testing.assert_allclose(new._log_const, ref._log_const, rtol=1e-13, atol=1e-13)
+    np.testing.assert_allclose(new.factors().precisions, ref.factors().precisions, rtol=1e-12)
+    np.testing.assert_allclose(new.factors().log_norm, ref.factors().log_norm, rtol=1e-13,
+                               atol=1e-13)
     s = np.linspace(0, TWO_PI, 50)
     np.testing.assert_allclose(new.predict(s), ref.predict(s), rtol=1e-12, atol=1e-15)
     X = _batch(model, 0.0, TWO_PI, n=200)
@@ -150,7 +153,7 @@ def test_closed_form_refuses_what_is_not_positive_definite(model):
     cov = model.covariances.copy()
     cov[4] = [[1e-4, 2e-4], [2e-4, 1e-4]]  # det < 0
     with pytest.raises(NotPositiveDefiniteError, match="component 4"):
-        model._new(model.priors, model.means.copy(), cov, trusted=True)
+        model.updated(model.means.copy(), cov)
 
 
 @settings(max_examples=30, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
@@ -197,4 +200,32 @@ def test_covariance_singular_to_lu_but_not_to_cholesky_is_accepted():
                   [1.515160366902642, 0.016873847192047733],
                   [1.8327178493802307, 0.01831451423754641]])
     new = lt.partial_update(model, X, alpha=0.0, reg_covar=0.0, input_marginal="seed")
-    assert np.all(np.isfinite(new._precisions)) and np.all(np.isfinite(new._log_const))
+    f = new.factors()
+    assert np.all(np.isfinite(f.precisions)) and np.all(np.isfinite(f.log_norm))
+
+
+@settings(max_examples=40, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
+@given(start=st.floats(0.0, TWO_PI), width=st.floats(0.01, TWO_PI),
+       offset=st.sampled_from([0.0, 0.01, -0.03, 0.5, 30.0]),
+       alpha=st.sampled_from([1e-3, 0.5, 10.0, 1e4]), n=st.integers(1, 600),
+       wide=st.booleans())
+def test_fast_path_moments_equal_the_reference(model, wide_model, start, width, offset, alpha,
+                                               n, wide):
+    """The one fast path of the E-step (pruned_moments) against the reference
+    (reference_moments, from eq. (3)'s responsibilities) on the same batch: the kept components'
+    sums to rounding, and every component left out below the pruning's bound."""
+    from hypothesis import assume
+    m = wide_model if wide else model
+    X = _batch(m, start, start + width, n=n, offset=offset, seed=n)
+    design = Design(X, m.periodic, centre_arc=True, quadratic=False)
+    fast = partial_estep.pruned_moments(m, design, 0, alpha)
+    assume(fast is not None)  # (the check failed: the update uses the reference itself)
+    ref = partial_estep.reference_moments(m, design, (0,))
+    keep = np.arange(m.n_components) if fast.keep is None else fast.keep
+    ext = np.abs(design.Z).max()
+    np.testing.assert_array_equal(fast.m, ref.m[keep])
+    np.testing.assert_allclose(fast.S0, ref.S0[keep], rtol=1e-11, atol=1e-13 * n)
+    np.testing.assert_allclose(fast.T1, ref.T1[keep], rtol=1e-11, atol=1e-13 * n * ext)
+    np.testing.assert_allclose(fast.T2, ref.T2[keep], rtol=1e-11, atol=1e-13 * n * ext ** 2)
+    left = np.setdiff1d(np.arange(m.n_components), keep)
+    assert np.all(ref.S0[left] / (ref.S0[left] + alpha) < partial_estep.PRUNE_EPS)

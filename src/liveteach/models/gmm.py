@@ -7,13 +7,17 @@ The model follows the teleoperation paper, section II: full covariances, standar
 GMR term, and periodic means are wrapped into ``[0, P)`` after every M-step (DESIGN decision 1).
 
 A fitted model is a value: its arrays are read-only, ``em_step`` and the partial update return new
-models, and the per-component terms that GMR needs are computed once and cached.
+models (:meth:`GMM.updated`), and the terms computed from the parameters are the model's own:
+:meth:`GMM.factors` (precisions and log-normalisers of the joint Gaussians, made with the
+parameters) and :meth:`GMM.regression` (each component conditioned on the inputs, for GMR and the
+partial update's input marginals; made when first asked for, then kept). Code outside reads those,
+never the model's private attributes.
 """
 from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from typing import Any, Mapping, Sequence
+from typing import Any, Mapping, NamedTuple, Sequence
 
 import numpy as np
 
@@ -146,6 +150,66 @@ class DataInfo:
         return cls(tuple(cols), float(tb["period"]), float(tb.get("t0", 0.0)))
 
 
+class Factors(NamedTuple):
+    """A GMM's factorised joint Gaussians (:meth:`GMM.factors`): for component k,
+    ``log pi_k N(x; mu_k, S_k) = log_norm[k] - 0.5 d^T precisions[k] d`` with ``d = x - mu_k``.
+    """
+
+    precisions: np.ndarray  #: (K, D, D), ``inv(S_k)``
+    log_norm: np.ndarray  #: (K,), ``log pi_k - 0.5 log det(2 pi S_k)``
+    log_priors: np.ndarray  #: (K,), ``log pi_k``
+
+
+class Regression(NamedTuple):
+    """Each component of a GMM split into inputs I and outputs O (:meth:`GMM.regression`),
+    gmr's ``MVN.regression_coefficients`` and ``MVN.condition`` per component:
+    ``x^O | x^I ~ N(mu_out + slope (x^I - mu_in), cond_cov)`` and the input marginal
+    ``log pi_k N(x^I; mu_in, S^II) = log_norm_in - 0.5 d^T precision_in d``."""
+
+    in_dims: tuple  #: the I input dimensions
+    out_dims: tuple  #: the O other dimensions, in increasing order
+    mu_in: np.ndarray  #: (K, I)
+    mu_out: np.ndarray  #: (K, O)
+    slope: np.ndarray  #: (K, O, I), ``S^OI (S^II)^-1``
+    cond_cov: np.ndarray  #: (K, O, O), ``S^OO - S^OI (S^II)^-1 S^IO``
+    prec_chol_in: np.ndarray  #: (K, I, I), upper ``P`` with ``P P^T = (S^II)^-1``
+    precision_in: np.ndarray  #: (K, I, I), ``(S^II)^-1``
+    log_norm_in: np.ndarray  #: (K,), ``log pi_k - 0.5 log det(2 pi S^II)``
+    periodic_in: dict  #: {position in in_dims: period}
+    periodic_out: dict  #: {position in out_dims: period}
+
+
+def regression_coefficients(covariances: np.ndarray, in_dims: Sequence[int]):
+    """Gaussian conditioning of each covariance on the dimensions ``in_dims`` (the algebra of
+    gmr's ``MVN.regression_coefficients``/``condition``; the one home of GMR's terms and of the
+    partial update's kept input marginals).
+
+    Parameters
+    ----------
+    covariances : array, shape (K, D, D)
+    in_dims : sequence of I ints; the outputs are the other D - I dimensions, increasing
+
+    Returns
+    -------
+    slope : array (K, O, I), ``S^OI (S^II)^-1``
+    cond_cov : array (K, O, O), ``S^OO - slope S^IO``, exactly symmetric
+    prec_chol_in : array (K, I, I), upper triangular, ``P P^T = (S^II)^-1``
+
+    Raises ``NotPositiveDefiniteError`` naming a component whose input covariance is not
+    positive definite.
+    """
+    D = covariances.shape[-1]
+    i = np.array(in_dims)
+    o = np.array([d for d in range(D) if d not in set(in_dims)])
+    S_ii = covariances[:, i[:, None], i[None, :]]
+    S_oi = covariances[:, o[:, None], i[None, :]]
+    S_oo = covariances[:, o[:, None], o[None, :]]
+    prec_ii = precision_cholesky(cholesky_factors(S_ii, "input covariance"))
+    slope = np.matmul(np.matmul(S_oi, prec_ii), np.swapaxes(prec_ii, 1, 2))  # S_oi P P^T
+    cond_cov = symmetrize(S_oo - np.matmul(slope, np.swapaxes(S_oi, 1, 2)))
+    return slope, cond_cov, prec_ii
+
+
 def _check_in_dims(in_dims: tuple[int, ...], D: int) -> None:
     """Raise ``ValueError`` unless ``in_dims`` are distinct dimensions of D leaving an output."""
     for d in in_dims:
@@ -195,6 +259,10 @@ class GMM:
     converged_ : bool
     n_samples_ : int
         Number of samples the model was fitted to (used by the direct-update baseline).
+
+    Parameters are set in one place: ``fit``, :meth:`from_params` (and :meth:`from_arrays`,
+    which storage uses) and :meth:`updated` (an update's new model) all check, freeze and
+    factorise them the same way.
     """
 
     def __init__(self, n_components: int, periodic: Mapping[int, float] | None = None,
@@ -256,56 +324,60 @@ class GMM:
             raise ValueError(f"covariances must have shape ({K}, {D}, {D}), got "
                              f"{covariances.shape}")
         model = cls(K, periodic=periodic, reg_covar=reg_covar, **kwargs)
+        model.periodic = check_periodic(model.periodic, D)
         model._set_params(priors, means, covariances)
         return model
 
-    def _new(self, priors, means, covariances, trusted: bool = False) -> "GMM":
-        """A model with the same settings and new parameters.
+    def updated(self, means, covariances, priors=None) -> "GMM":
+        """A new model with this model's settings and new parameters: an update's result (this
+        model is unchanged; models are values).
 
-        ``trusted=True`` is for parameters computed here (an M-step): fresh float arrays that
-        the new model takes over (wrapped and frozen in place), covariances symmetric by
-        construction, finite priors summing to one. It skips those checks but still checks the
-        means are finite and factorises every covariance, so a matrix that is not positive
-        definite still raises.
+        Parameters
+        ----------
+        means : array, shape (K, D); periodic dimensions are wrapped into ``[0, P)``
+        covariances : array, shape (K, D, D), symmetric (to 1e-8, then made exactly so)
+            positive definite
+        priors : array, shape (K,), optional
+            Default: this model's own (the partial update keeps them).
+
+        Returns
+        -------
+        GMM, with this model's ``periodic``, ``reg_covar``, ``tol``, ``max_iter``, ``init``,
+        ``random_state``, ``data_info`` and ``n_samples_``; ``n_iter_ = 0``.
+
+        Raises
+        ------
+        ValueError
+            A mean that is not finite, priors that are not positive or do not sum to one, or
+            (``NotPositiveDefiniteError``) a covariance that is not symmetric positive definite,
+            naming the component.
         """
-        m = self._empty_like()
-        same_priors = trusted and self._params is not None and priors is self._params[0]
-        m._set_params(priors, means, covariances, trusted=trusted,
-                      log_priors=self._log_priors if same_priors else None)
-        return m
-
-    def _new_factored(self, means, covariances, precisions, log_const) -> "GMM":
-        """A model with this model's settings and priors and new, already factorised, parameters.
-
-        For the compiled update (``partial._compiled_blend``), which has checked the means are
-        finite and factorised every covariance: fresh arrays, taken over as ``_new`` does
-        (periodic means wrapped, frozen), with ``precisions = inv(covariances)`` (K, D, D) and
-        ``log_const = log pi_k + log det(2 pi S_k)^(-1/2)`` (K,).
-        """
-        m = self._empty_like()
-        m._take_over(self._params[0], means, covariances)
-        m._precisions = precisions
-        m._log_priors = self._log_priors
-        m._log_const = log_const
-        m._gmr_cache = {}
-        return m
-
-    def _empty_like(self) -> "GMM":
+        self._require_fitted()
+        means = np.array(means, dtype=float)
+        covariances = np.array(covariances, dtype=float)
+        K, D = self.n_components, self.n_dims
+        if means.shape != (K, D) or covariances.shape != (K, D, D):
+            raise ValueError(f"means and covariances must have shapes ({K}, {D}) and ({K}, {D}, "
+                             f"{D}), got {means.shape} and {covariances.shape}")
         m = GMM.__new__(GMM)
-        m.__dict__.update(n_components=self.n_components, periodic=dict(self.periodic),
-                          reg_covar=self.reg_covar, tol=self.tol, max_iter=self.max_iter,
-                          init=self.init, init_dim=self.init_dim, random_state=self.random_state,
+        m.__dict__.update(n_components=K, periodic=dict(self.periodic), reg_covar=self.reg_covar,
+                          tol=self.tol, max_iter=self.max_iter, init=self.init,
+                          init_dim=self.init_dim, random_state=self.random_state,
                           data_info=self.data_info, n_iter_=0, converged_=False,
                           n_samples_=self.n_samples_, _params=None)
+        if priors is None:
+            m._set_params(self.priors, means, covariances, log_priors=self._factors.log_priors)
+        else:
+            m._set_params(priors, means, covariances)
         return m
 
-    def _set_params(self, priors, means, covariances, trusted: bool = False,
-                    log_priors=None) -> None:
-        if trusted and log_priors is not None:
-            return self._set_trusted(priors, means, covariances, log_priors)
-        means = np.asarray(means, dtype=float)
-        covariances = np.asarray(covariances, dtype=float)
-        K, D = means.shape
+    def _set_params(self, priors, means, covariances, log_priors=None) -> None:
+        """Check, freeze and factorise new parameters: the one place a model's parameters are
+        set (``fit``, ``from_params``, ``updated``). ``log_priors`` given: ``priors`` are a
+        model's own, already checked, with these logs."""
+        means = np.array(means, dtype=float)  # (a copy: the model's own, frozen below)
+        covariances = np.array(covariances, dtype=float)
+        D = means.shape[1]
         if log_priors is None:
             priors = np.asarray(priors, dtype=float)
             if not np.all(np.isfinite(priors)) or np.any(priors <= 0):
@@ -313,94 +385,29 @@ class GMM:
             if abs(priors.sum() - 1.0) > 1e-6:
                 raise ValueError(f"priors must sum to 1, they sum to {priors.sum():.9g}")
             priors = _readonly(priors if abs(priors.sum() - 1.0) < 1e-12 else priors / priors.sum())
+            log_priors = _readonly(np.log(priors))
         if not np.all(np.isfinite(means)):
             k = int(np.argwhere(~np.isfinite(means))[0][0])
             raise ValueError(f"means of component {k} are not finite")
-        if not trusted and not np.allclose(covariances, np.swapaxes(covariances, 1, 2),
-                                           rtol=1e-8, atol=1e-12):
-            k = int(np.argmax(np.abs(covariances - np.swapaxes(covariances, 1, 2)).max(axis=(1, 2))))
-            raise NotPositiveDefiniteError(f"covariance of component {k} is not symmetric")
-        if not trusted:
-            self.periodic = check_periodic(self.periodic, D)
-            # symmetric to 1e-8 (checked above): made exactly symmetric, as updates keep it
+        transposed = np.swapaxes(covariances, 1, 2)
+        if not np.array_equal(covariances, transposed):  # (an update's are exactly symmetric)
+            if not np.allclose(covariances, transposed, rtol=1e-8, atol=1e-12):
+                k = int(np.argmax(np.abs(covariances - transposed).max(axis=(1, 2))))
+                raise NotPositiveDefiniteError(f"covariance of component {k} is not symmetric")
             covariances = symmetrize(covariances)
-        chol = cholesky_factors(covariances)
-        if trusted:  # fresh arrays computed for this model: wrapped and frozen in place
-            self._take_over(priors, means, covariances)
-        else:
-            self._params = (priors, _readonly(wrap_values(means, self.periodic)),
-                            _readonly(covariances))
-        prec_chol = precision_cholesky(chol)
-        self._precisions = np.matmul(prec_chol, np.swapaxes(prec_chol, 1, 2))
-        self._log_priors = np.log(priors) if log_priors is None else log_priors
-        log_det_half = np.log(np.diagonal(prec_chol, axis1=1, axis2=2)).sum(axis=1)
-        self._log_const = self._log_priors + log_det_half - 0.5 * D * LOG_2PI
-        self._gmr_cache: dict = {}
-
-    def _set_trusted(self, priors, means, covariances, log_priors) -> None:
-        """``_set_params`` for an update's fresh arrays and the old model's priors.
-
-        The same checks as the general path, with fewer passes: the finiteness of the means is
-        checked through their sum, and a covariance that is not positive definite or finite is
-        found through its Cholesky factor, then named by ``cholesky_factors``. The precisions
-        are ``inv(S)`` in one batched call (the general path forms them from the factor; the two
-        agree to rounding) and ``log det(S)^(-1/2)`` is ``-sum log diag(L)``; for D = 2 both
-        come in closed form from the determinant, and a matrix is positive definite iff its
-        first entry and its determinant are positive.
-        """
-        if not math.isfinite(float(np.add.reduce(means, axis=None))):
-            bad = np.argwhere(~np.isfinite(means))
-            if len(bad):  # (else a sum that overflowed)
-                raise ValueError(f"means of component {int(bad[0][0])} are not finite")
-        D = means.shape[1]
-        prec = None
-        if D == 2:
-            # closed form: S = [[a, b], [b, c]] is positive definite iff a > 0 and det > 0;
-            # inv(S) = [[c, -b], [-b, a]] / det (fewer calls than the LAPACK factorisation)
-            a, b, c = covariances[:, 0, 0], covariances[:, 0, 1], covariances[:, 1, 1]
-            det = a * c
-            det -= b * b
-            if (float(np.minimum.reduce(a)) > 0.0 and float(np.minimum.reduce(det)) > 0.0
-                    and math.isfinite(float(np.add.reduce(det)))):
-                log_det_half = np.log(det)
-                log_det_half *= -0.5
-                prec = np.empty_like(covariances)
-                inv_det = 1.0 / det
-                np.multiply(c, inv_det, out=prec[:, 0, 0])
-                np.multiply(a, inv_det, out=prec[:, 1, 1])
-                np.multiply(b, -inv_det, out=prec[:, 0, 1])
-                prec[:, 1, 0] = prec[:, 0, 1]
-        if prec is None:
-            try:
-                chol = np.linalg.cholesky(covariances)
-            except np.linalg.LinAlgError:
-                chol = None
-            if chol is None or not math.isfinite(float(chol.sum())):
-                chol = cholesky_factors(covariances)  # raises, naming the component
-            log_det_half = -np.log(np.diagonal(chol, axis1=1, axis2=2)).sum(axis=1)
-            try:
-                prec = np.linalg.inv(covariances)
-            except np.linalg.LinAlgError:  # singular to LU, not to Cholesky: from the factor
-                prec_chol = precision_cholesky(chol)
-                prec = np.matmul(prec_chol, np.swapaxes(prec_chol, 1, 2))
-        self._take_over(priors, means, covariances)
-        self._precisions = prec
-        self._log_priors = log_priors
-        log_det_half += log_priors
-        log_det_half -= 0.5 * D * LOG_2PI
-        self._log_const = log_det_half
-        self._gmr_cache = {}
-
-    def _take_over(self, priors, means, covariances) -> None:
-        """Keep fresh parameter arrays computed for this model: periodic means wrapped into
-        ``[0, P)`` in place, every array frozen."""
-        for dim, P in self.periodic.items():
+        prec_chol = precision_cholesky(cholesky_factors(covariances))
+        for dim, P in self.periodic.items():  # periodic means into [0, P)
             col = means[:, dim]
             np.mod(col, P, out=col)
             col[col >= P] -= P
         means.flags.writeable = False
         covariances.flags.writeable = False
         self._params = (priors, means, covariances)
+        log_norm = (log_priors + np.log(np.diagonal(prec_chol, axis1=1, axis2=2)).sum(axis=1)
+                    - 0.5 * D * LOG_2PI)
+        self._factors = Factors(_readonly(np.matmul(prec_chol, np.swapaxes(prec_chol, 1, 2))),
+                                _readonly(log_norm), log_priors)
+        self._cache: dict = {}  # per-model terms (GMR's), made when first asked for
 
     def _require_fitted(self):
         if self._params is None:
@@ -438,7 +445,8 @@ class GMM:
         """log(pi_k N(x_i; mu_k, S_k)), shape (K, N), with the local means and shift masks."""
         m = design.local_means(self.means)
         masks = design.shift_masks(m)
-        return design.log_densities(m, self._precisions, self._log_const, masks=masks), m, masks
+        f = self._factors
+        return design.log_densities(m, f.precisions, f.log_norm, masks=masks), m, masks
 
     def _e_step(self, design: Design):
         log_w, m, masks = self._log_weighted(design)
@@ -459,7 +467,8 @@ class GMM:
         self._require_fitted()
         design = Design(self._check_X(X), self.periodic)
         resp, _, m, masks = self._e_step(design)
-        return self._new(*m_step(design, resp, m, masks, self.reg_covar), trusted=True)
+        priors, means, covariances = m_step(design, resp, m, masks, self.reg_covar)
+        return self.updated(means, covariances, priors)
 
     def fit(self, X) -> "GMM":
         """Fit by EM until the mean log-likelihood changes by less than ``tol``.
@@ -488,7 +497,7 @@ class GMM:
             resp, ll, m, masks = self._e_step(design)
             if monitor.report(ll):
                 break
-            self._set_params(*m_step(design, resp, m, masks, self.reg_covar), trusted=True)
+            self._set_params(*m_step(design, resp, m, masks, self.reg_covar))
         self.n_iter_, self.converged_ = monitor.iter, monitor.converged
         self.n_samples_ = N
         return self
@@ -564,42 +573,59 @@ class GMM:
         return wrap_values(X[rng.permutation(len(X))], self.periodic)
 
     # ------------------------------------------------------------------ GMR
-    def _gmr_terms(self, in_dims: tuple[int, ...]):
-        terms = self._gmr_cache.get(in_dims)
+    def factors(self) -> "Factors":
+        """The factorised joint Gaussians: ``log pi_k N(x; mu_k, S_k) = log_norm_k -
+        0.5 d^T precisions_k d`` with ``d = x - mu_k`` (wrapped on periodic dimensions).
+
+        Made once when the parameters are set (a model is a value); read-only arrays.
+        """
+        self._require_fitted()
+        return self._factors
+
+    def regression(self, in_dims: Sequence[int] = (0,)) -> "Regression":
+        """Each component split into inputs ``in_dims`` and the other dimensions (outputs): the
+        terms of GMR (:meth:`predict`) and of the partial update's input marginals.
+
+        As gmr's ``MVN.regression_coefficients`` and ``MVN.condition``, per component (see
+        :func:`regression_coefficients`). Computed when first asked for and kept by the model
+        (read-only arrays). Raises ``ValueError`` for input dimensions that do not exist, repeat
+        or leave no output.
+        """
+        self._require_fitted()
+        in_dims = tuple(int(d) for d in in_dims)
+        terms = self._cache.get(in_dims)
         if terms is not None:
             return terms
         D = self.n_dims
         _check_in_dims(in_dims, D)
         out_dims = tuple(d for d in range(D) if d not in in_dims)
-        i, o = np.array(in_dims), np.array(out_dims)
-        S = self.covariances
-        S_ii = S[:, i[:, None], i[None, :]]
-        S_oi = S[:, o[:, None], i[None, :]]
-        S_oo = S[:, o[:, None], o[None, :]]
-        chol_ii = cholesky_factors(S_ii, "input covariance")
-        prec_ii = precision_cholesky(chol_ii)
-        # slope_k = S_oi S_ii^-1 = S_oi P P^T
-        slope = np.matmul(np.matmul(S_oi, prec_ii), np.swapaxes(prec_ii, 1, 2))
-        cond_cov = symmetrize(S_oo - np.matmul(slope, np.swapaxes(S_oi, 1, 2)))
-        log_norm = (self._log_priors + np.log(np.diagonal(prec_ii, axis1=1, axis2=2)).sum(1)
+        slope, cond_cov, prec_ii = regression_coefficients(self.covariances, in_dims)
+        log_norm = (self._factors.log_priors
+                    + np.log(np.diagonal(prec_ii, axis1=1, axis2=2)).sum(1)
                     - 0.5 * len(in_dims) * LOG_2PI)
-        mu_i = np.ascontiguousarray(self.means[:, i])
-        mu_o = np.ascontiguousarray(self.means[:, o])
-        periodic_in = {j: self.periodic[d] for j, d in enumerate(in_dims) if d in self.periodic}
-        periodic_out = {j: self.periodic[d] for j, d in enumerate(out_dims) if d in self.periodic}
-        scalar = None
-        if len(in_dims) == 1:
-            # Fast path for one scalar input: 1-D arrays, precision as a plain vector.
-            prec = prec_ii[:, 0, 0] ** 2
-            period = periodic_in.get(0)
-            scalar = (mu_i[:, 0].copy(), -0.5 * prec, log_norm.copy(), mu_o, slope[:, :, 0].copy(),
-                      period)
-        terms = dict(in_dims=in_dims, out_dims=out_dims, mu_i=mu_i, mu_o=mu_o, slope=slope,
-                     cond_cov=cond_cov, prec_ii=prec_ii, log_norm=log_norm,
-                     prec_in=np.matmul(prec_ii, np.swapaxes(prec_ii, 1, 2)),
-                     periodic_in=periodic_in, periodic_out=periodic_out, scalar=scalar)
-        self._gmr_cache[in_dims] = terms
+        i, o = list(in_dims), list(out_dims)
+        terms = Regression(
+            in_dims=in_dims, out_dims=out_dims, mu_in=_readonly(self.means[:, i]),
+            mu_out=_readonly(self.means[:, o]), slope=_readonly(slope),
+            cond_cov=_readonly(cond_cov), prec_chol_in=_readonly(prec_ii),
+            precision_in=_readonly(np.matmul(prec_ii, np.swapaxes(prec_ii, 1, 2))),
+            log_norm_in=_readonly(log_norm),
+            periodic_in={j: self.periodic[d] for j, d in enumerate(in_dims) if d in self.periodic},
+            periodic_out={j: self.periodic[d] for j, d in enumerate(out_dims)
+                          if d in self.periodic})
+        self._cache[in_dims] = terms
         return terms
+
+    def _scalar_terms(self, t: "Regression"):
+        """``predict``'s terms for one scalar input as 1-D arrays (kept with the model)."""
+        key = ("scalar", t.in_dims)
+        scalar = self._cache.get(key)
+        if scalar is None:
+            scalar = (t.mu_in[:, 0].copy(), -0.5 * t.prec_chol_in[:, 0, 0] ** 2,
+                      t.log_norm_in.copy(), t.mu_out, t.slope[:, :, 0].copy(),
+                      t.periodic_in.get(0))
+            self._cache[key] = scalar
+        return scalar
 
     def predict(self, x_in, in_dims: Sequence[int] = (0,), return_cov: bool = False):
         """Gaussian mixture regression: E[x_out | x_in] and optionally Cov[x_out | x_in].
@@ -623,27 +649,27 @@ class GMM:
         cov : array, shape (D_out, D_out) or (N, D_out, D_out), if ``return_cov``
         """
         self._require_fitted()
-        t = self._gmr_terms(tuple(int(d) for d in in_dims))
-        if not return_cov and t["scalar"] is not None and isinstance(x_in, (float, int,
-                                                                          np.floating)):
-            return self._predict_scalar(float(x_in), t["scalar"], t["periodic_out"])
+        t = self.regression(in_dims)
+        if not return_cov and len(t.in_dims) == 1 and isinstance(x_in, (float, int,
+                                                                      np.floating)):
+            return self._predict_scalar(float(x_in), self._scalar_terms(t), t.periodic_out)
         scalar_input = np.ndim(x_in) == 0
         x = np.asarray(x_in, dtype=float)
-        n_in = len(t["in_dims"])
+        n_in = len(t.in_dims)
         x = x.reshape(-1, n_in) if (x.ndim <= 1) else x
         x = check_finite_2d(x, "x_in", n_cols=n_in)
-        diff = differences(x, t["mu_i"], t["periodic_in"])  # (K, N, I)
-        log_w = t["log_norm"][:, None] - 0.5 * np.einsum(
-            "kni,kni->kn", *(2 * [np.matmul(diff, t["prec_ii"])]))
+        diff = differences(x, t.mu_in, t.periodic_in)  # (K, N, I)
+        log_w = t.log_norm_in[:, None] - 0.5 * np.einsum(
+            "kni,kni->kn", *(2 * [np.matmul(diff, t.prec_chol_in)]))
         h, _ = normalize_log_weights(log_w, axis=0)  # (K, N)
-        m = t["mu_o"][:, None, :] + np.matmul(diff, np.swapaxes(t["slope"], 1, 2))  # (K, N, O)
+        m = t.mu_out[:, None, :] + np.matmul(diff, np.swapaxes(t.slope, 1, 2))  # (K, N, O)
         mean = np.einsum("kn,kno->no", h, m)
         if return_cov:
-            cov = np.einsum("kn,koq->noq", h, t["cond_cov"]) + np.einsum("kn,kno,knq->noq", h, m, m)
+            cov = np.einsum("kn,koq->noq", h, t.cond_cov) + np.einsum("kn,kno,knq->noq", h, m, m)
             cov -= mean[:, :, None] * mean[:, None, :]
             cov = symmetrize(cov)
-        if t["periodic_out"]:
-            mean = wrap_values(mean, t["periodic_out"])
+        if t.periodic_out:
+            mean = wrap_values(mean, t.periodic_out)
         if scalar_input:
             return (mean[0], cov[0]) if return_cov else mean[0]
         return (mean, cov) if return_cov else mean

@@ -3,15 +3,15 @@ baselines a user would compare it with.
 
 ``partial_update`` is the seed's method (section III.C), one iteration per mini batch:
 
-E-step, eq. (3), evaluated in the log domain (DESIGN decision 3)::
+E-step, eq. (3) (``partial_estep.py``: the responsibilities and the batch's weighted moments)::
 
-    log h_ik = log pi_k + logaddexp(log N(x_i; mu_k, S_k), log N(x_i^I; mu_k^I, S_k^II)) - log Z_i
+    h_ik = pi_k (N(x_i; mu_k, S_k) + N(x_i^I; mu_k^I, S_k^II)) / sum_l (...)
 
 with the two pdfs of different dimension added exactly as written. The second term, the pdf of the
 input (phase) alone, keeps a point that is far from every component in the output assigned to the
 components nearest in phase, instead of letting all pdfs underflow.
 
-M-step (DESIGN decision 4), means and covariances only, priors unchanged::
+M-step (DESIGN decision 4; ``_blend``), means and covariances only, priors unchanged::
 
     mu_k'  = (sum_i h_ik x_i + alpha mu_k) / (sum_i h_ik + alpha)
     S_k'   = (sum_i h_ik (x_i - mu_k')(x_i - mu_k')^T + alpha S_k) / (sum_i h_ik + alpha) + eps I
@@ -30,27 +30,18 @@ batch against the component's own data outside the batch's input range (see ``_l
 the component's line is fitted to the new data where there is new data and to its old line
 elsewhere. ``tests/test_partial_locality.py`` measures the three (the numbers are in the README).
 Under every variant a component the batch does not reach (no responsibility, left out by the
-pruning below, or an update from the data below ``PRUNE_EPS``) keeps its mean exactly; under
+E-step's pruning, or an update from the data below ``PRUNE_EPS``) keeps its mean exactly; under
 ``"seed"`` its covariance gets the M-step's ``eps I``, under ``"local"`` and ``"keep"`` it comes
 out exactly as it was.
 
-Computation (``partial_estep.py``, for models whose periodic dimension is the input): the batch is
-framed on the middle of the phase arc it covers, both sets of log-densities come from one product
-of cached coefficients with the quadratic features, components the batch cannot reach are left out
-under a bound checked after the E-step, the points a component sees shifted by a period are
-corrected run by run, the exponentials are taken without a per-sample max when the column sums
-allow it, and the blend is computed from each component's weighted batch mean and covariance, a
-sum of positive semi-definite terms (no cancellation for batches far from the model) that is
-exactly symmetric. Where the compiled kernels are built (``_kernels.c``, optional), the E-step
-after the choice of components and the blend with the new model's factorisation run there, in
-two calls, to rounding the same numbers as the numpy path (``tests/test_kernels.py``) in less
-time (the figures: ``benchmarks/results.md``). Against an exact log-domain computation with
-explicit wrapped differences (``tests/test_partial_fast.py``, ``tests/test_partial_pruned.py``;
-how the bound was found: ``docs/decisions.md``, "partial: accuracy"): 4e-11 or better in each
-component's own units at the seed's alpha = 10, far batches included. The scatter is formed about
-the batch frame's centre and loses about eps (|zbar - centre| / sd')^2, so at small alpha, where
-the update follows the batch alone, the covariance error grows: 4e-10 at alpha = 0.5, 3e-9 at
-alpha = 1e-6.
+The blend is computed from each component's weighted batch mean and covariance, a sum of positive
+semi-definite terms (no cancellation for batches far from the model) that is exactly symmetric.
+Against an exact log-domain computation with explicit wrapped differences
+(``tests/test_partial_fast.py``, ``tests/test_partial_pruned.py``; how the bound was found:
+``docs/decisions.md``, "partial: accuracy"): 4e-11 or better in each component's own units at the
+seed's alpha = 10, far batches included. The scatter is formed about the batch frame's centre and
+loses about eps (|zbar - centre| / sd')^2, so at small alpha, where the update follows the batch
+alone, the covariance error grows: 4e-10 at alpha = 0.5, 3e-9 at alpha = 1e-6.
 
 Baselines: ``refit_update`` (a new fit to samples of the old model plus the new data) and
 ``direct_update`` (Calinon & Billard 2007, the "direct update" with accumulated responsibilities).
@@ -64,15 +55,14 @@ import numpy as np
 from scipy.special import ndtr
 
 from liveteach.models import partial_estep
+from liveteach.models.gmm import GMM, regression_coefficients
 from liveteach.numerics.convergence import ConvergenceMonitor
-from liveteach.numerics.gaussian import LOG_2PI, cached_constant, check_finite_2d, symmetrize, wrap_values
-from liveteach.models.gmm import GMM, _check_in_dims
-from liveteach.models.partial_estep import _modified_e_moments, _modified_e_step
+from liveteach.numerics.gaussian import (cached_constant, check_finite_2d, normalize_log_weights,
+                                        symmetrize)
 from liveteach.numerics.quadratic import Design
 from liveteach.numerics.validation import check_int, check_real
 
 COVARIANCE_BLENDS = ("seed", "shifted")
-_KERNEL_MAX_DIMS = 15  # as _kernels.c checks
 #: the names of ``partial_update``'s ``input_marginal``; ``"update"`` (the seed's formula's name
 #: before the default became ``"keep"``) is still accepted as an alias of ``"seed"``
 INPUT_MARGINALS = ("local", "keep", "seed")
@@ -105,8 +95,10 @@ def modified_responsibilities(model: GMM, X_batch, in_dims: Sequence[int] = (0,)
     h : array, shape (N, K), rows summing to one.
     """
     X = _check_batch(model, X_batch)
+    in_dims = tuple(int(d) for d in in_dims)
+    model.regression(in_dims)  # (checks in_dims)
     design = Design(X, model.periodic)
-    return design.unsort(_modified_e_step(model, design, tuple(int(d) for d in in_dims))[0]).T
+    return design.unsort(partial_estep.responsibilities(model, design, in_dims)[0]).T
 
 
 def partial_update(model: GMM, X_batch, alpha: float = 10.0, in_dims: Sequence[int] = (0,),
@@ -172,34 +164,16 @@ def partial_update(model: GMM, X_batch, alpha: float = 10.0, in_dims: Sequence[i
                          f"{tuple(in_dims)}: use input_marginal='keep' for several inputs")
     X = _check_batch(model, X_batch)
     in_dims = tuple(int(d) for d in in_dims)
-    _check_in_dims(in_dims, model.n_dims)
-    keep = None
-    if len(in_dims) == 1 and set(model.periodic) <= set(in_dims):
-        # (the kernels' small arrays are on the stack: up to 15 dimensions)
-        kernels = partial_estep._kernels if model.n_dims <= _KERNEL_MAX_DIMS else None
-        design = Design(X, model.periodic, centre_arc=True, quadratic=kernels is None)
-        res = partial_estep._pruned_e_features(model, design, in_dims[0], alpha, kernels)
-        if res is None:  # the unpruned path (see partial_estep)
-            S0, T1, T2, m = partial_estep._modified_e_moments(model, design, in_dims, alpha)
-        elif kernels is not None and not local:
-            return _compiled_blend(model, *res, alpha, eps, covariance == "shifted", kernels)
-        else:
-            keep, G, m = res
-            S0, T1, T2 = design.frame_moments(G, ())
-    elif len(model.periodic) <= 1 and set(model.periodic) <= set(in_dims):
-        design = Design(X, model.periodic, centre_arc=True)
-        S0, T1, T2, m = _modified_e_moments(model, design, in_dims, alpha)
-    else:
-        design = Design(X, model.periodic)
-        h, m, masks = _modified_e_step(model, design, in_dims)
-        S0, T1, T2 = design.frame_moments(h @ design.Phi.T, design.run_sums(h, masks))
+    model.regression(in_dims)  # (checks in_dims)
+    # E-step, eq. (3): the batch's weighted moments, for the components it can reach
+    mom = partial_estep.e_step_moments(model, X, in_dims, alpha)
+    # M-step: the seed's blend, or the local variant's
     if input_marginal == "local":
-        means, cov, moved = _local_blend(model, keep, S0, T1, T2, m, X, in_dims[0], alpha, eps,
-                                         covariance)
+        means, cov, moved = _local_blend(model, *mom, X, in_dims[0], alpha, eps, covariance)
     else:
-        means, cov, moved = _blend(model, keep, S0, T1, T2, m, alpha, eps, covariance, local)
+        means, cov, moved = _blend(model, *mom, alpha, eps, covariance, local)
     if local:
-        _, mu_old, S_old = model._params
+        mu_old, S_old = model.means, model.covariances
         if np.all(moved):
             means, cov = _keep_input_marginal(mu_old, S_old, means, cov, in_dims)
         else:  # the unreached components come out as they were
@@ -207,8 +181,7 @@ def partial_update(model: GMM, X_batch, alpha: float = 10.0, in_dims: Sequence[i
                                                   cov[moved], in_dims)
             means, cov = mu_old.copy(), S_old.copy()
             means[moved], cov[moved] = means_m, cov_m
-    # trusted: cov is symmetric (see _blend) and the priors are the model's own (still factorised)
-    return model._new(model._params[0], means, cov, trusted=True)
+    return model.updated(means, cov)
 
 
 def _blend(model: GMM, keep, S0, T1, T2, m, alpha: float, eps: float, covariance: str,
@@ -258,7 +231,8 @@ def _blend(model: GMM, keep, S0, T1, T2, m, alpha: float, eps: float, covariance
     if find_moved:
         # w_k (D + tr(S_k^-1 C_k) + d_k^T S_k^-1 d_k) bounds the change of the mean (in
         # standard deviations) and of the covariance (whitened) that the data make
-        P = model._precisions if keep is None else model._precisions[keep]
+        P = model.factors().precisions
+        P = P if keep is None else P[keep]
         effect = np.einsum("kab,kab->k", P, C)
         effect += np.einsum("ka,kab,kb->k", d, P, d)
         effect += D
@@ -277,7 +251,7 @@ def _blend(model: GMM, keep, S0, T1, T2, m, alpha: float, eps: float, covariance
     d *= (np.sqrt(w * r * (r + w)) if covariance == "shifted" else r * np.sqrt(w))[:, None]
     C += d[:, :, None] * d[:, None, :]
     eps_eye = eps * _eye(D)
-    _, mu, old = model._params
+    mu, old = model.means, model.covariances
     if keep is None:
         C += r[:, None, None] * old
         C += eps_eye
@@ -320,7 +294,7 @@ def _local_blend(model: GMM, keep, S0, T1, T2, m, X, q: int, alpha: float, eps: 
     symmetric) and the mask (K,) of the components the batch reaches.
     """
     K, D = model.n_components, model.n_dims
-    _, mu_all, S_all = model._params
+    mu_all, S_all = model.means, model.covariances
     rows = np.arange(K) if keep is None else np.asarray(keep)
     mu, S = mu_all[rows], S_all[rows]
     # (a NaN, from a batch that overflows, counts as reached: the result then fails the model's
@@ -346,7 +320,7 @@ def _local_blend(model: GMM, keep, S0, T1, T2, m, X, q: int, alpha: float, eps: 
     # a component whose own update from the batch is below PRUNE_EPS in its own units (the bound
     # of ``_blend``, with the seed's weight, larger than this one's) is not moved: it comes out
     # exactly as it was, as under "keep"
-    Pk = model._precisions[rows]
+    Pk = model.factors().precisions[rows]
     w_seed = np.where(reached, S0 / (S0 + alpha), 0.0)
     effect = np.einsum("kab,kab->k", Pk, C) + np.einsum("ka,kab,kb->k", dz, Pk, dz) + D
     reached &= ~(w_seed * effect < partial_estep.PRUNE_EPS)
@@ -360,9 +334,9 @@ def _local_blend(model: GMM, keep, S0, T1, T2, m, X, q: int, alpha: float, eps: 
     E1, E2 = e1 / mass, e2 / mass  # per unit outside mass
     # each component's regression on the input, as GMR has it: slopes (K', O), conditional
     # covariances (K', O, O)
-    t = model._gmr_terms((q,))
-    o = np.array(t["out_dims"])
-    A, Cc = t["slope"][rows, :, 0], t["cond_cov"][rows]
+    t = model.regression((q,))
+    o = np.array(t.out_dims)
+    A, Cc = t.slope[rows, :, 0], t.cond_cov[rows]
     mo = np.zeros((len(rows), D))
     mo[:, q] = E1
     mo[:, o] = A * E1[:, None]
@@ -395,46 +369,22 @@ def _local_blend(model: GMM, keep, S0, T1, T2, m, X, q: int, alpha: float, eps: 
 _SQRT_2PI = math.sqrt(2.0 * math.pi)
 
 
-def _compiled_blend(model: GMM, keep, G, m, alpha: float, eps: float, shifted: bool,
-                    kernels) -> GMM:
-    """``_blend`` and the new model's factorisation in one call of ``kernels.blend``.
-
-    Parameters as ``_blend``, with the feature sums G (K', F) of ``_pruned_e_features`` in place
-    of the frame moments. A mean that is not finite or a covariance that is not positive
-    definite goes through ``GMM._new``, which names it in its error.
-    """
-    K, D = model.n_components, model.n_dims
-    _, mu, old = model._params
-    mu, old = np.ascontiguousarray(mu), np.ascontiguousarray(old)  # (a model's own: views too)
-    if keep is None:
-        keep = partial_estep._arange(K)
-    elif keep.dtype != np.int64:
-        keep = keep.astype(np.int64)
-    means, cov, prec = np.empty((K, D)), np.empty((K, D, D)), np.empty((K, D, D))
-    log_const = np.empty(K)
-    bad = kernels.blend(G, m, keep, len(keep), mu, old, K, D, alpha, eps, shifted, means, cov,
-                        prec, log_const)
-    if bad >= 0:
-        return model._new(model._params[0], means, cov, trusted=True)
-    log_const += model._log_priors
-    log_const -= 0.5 * D * LOG_2PI
-    return model._new_factored(means, cov, prec, log_const)
-
-
 def _eye(D: int) -> np.ndarray:
     return cached_constant(("eye", D), lambda: np.eye(D))
 
 
 def _keep_input_marginal(mu_old, S_old, mu_new, S_new, in_dims):
-    """Components with the old input marginals and the new conditional regressions."""
+    """Components with the old input marginals and the new conditional regressions.
+
+    With ``A' = S'^OI (S'^II)^-1`` and ``C' = S'^OO - A' S'^IO`` of the new component
+    (:func:`~liveteach.models.gmm.regression_coefficients`, GMR's conditioning) and the old
+    input marginal ``(mu^I, S^II)``: ``mu^O = mu'^O + A' (mu^I - mu'^I)``, ``S^OI = A' S^II``,
+    ``S^OO = C' + A' S^II A'^T`` (positive definite by construction). Arrays (K, D), (K, D, D).
+    """
     D = mu_old.shape[1]
     i = np.array(in_dims)
     o = np.array([d for d in range(D) if d not in in_dims])
-    Sii_new = S_new[:, i[:, None], i[None, :]]
-    Soi_new = S_new[:, o[:, None], i[None, :]]
-    Soo_new = S_new[:, o[:, None], o[None, :]]
-    A = np.swapaxes(np.linalg.solve(Sii_new, np.swapaxes(Soi_new, 1, 2)), 1, 2)  # (K, O, I)
-    C = Soo_new - A @ Sii_new @ np.swapaxes(A, 1, 2)
+    A, C, _ = regression_coefficients(S_new, in_dims)  # (K, O, I), (K, O, O)
     Sii = S_old[:, i[:, None], i[None, :]]
     mu = mu_new.copy()
     # periodic inputs: the old minus the new input mean is a small (unwrapped) difference
@@ -445,7 +395,7 @@ def _keep_input_marginal(mu_old, S_old, mu_new, S_new, in_dims):
     Soi = A @ Sii
     S[:, o[:, None], i[None, :]] = Soi
     S[:, i[:, None], o[None, :]] = np.swapaxes(Soi, 1, 2)
-    S[:, o[:, None], o[None, :]] = symmetrize(C) + A @ Sii @ np.swapaxes(A, 1, 2)
+    S[:, o[:, None], o[None, :]] = C + A @ Sii @ np.swapaxes(A, 1, 2)
     return mu, symmetrize(S)
 
 
@@ -521,8 +471,13 @@ def direct_update(model: GMM, X_batch, n_old: int | None = None, tol: float | No
     cur = model
     monitor = ConvergenceMonitor(tol, max_iter)
     while monitor.running:
-        resp, ll, _, _ = cur._e_step(design)
-        if monitor.report(ll):
+        # the standard E-step on the new data, from the current model's factors
+        f = cur.factors()
+        m_cur = design.local_means(cur.means)
+        log_w = design.log_densities(m_cur, f.precisions, f.log_norm,
+                                     masks=design.shift_masks(m_cur))
+        resp, log_z = normalize_log_weights(log_w, axis=0)
+        if monitor.report(float(np.mean(log_z))):
             break
         # Statistics relative to the old means (wrapped), so periodic data pool correctly.
         S0, S1, S2 = design.moments(resp, m_old, masks_old)
@@ -534,7 +489,7 @@ def direct_update(model: GMM, X_batch, n_old: int | None = None, tol: float | No
         cov = symmetrize((scatter + old_part) / E_new[:, None, None])
         cov[:, np.arange(D), np.arange(D)] += model.reg_covar
         priors = E_new / E_new.sum()
-        cur = model._new(priors, mu_old + shift, cov, trusted=True)
+        cur = model.updated(mu_old + shift, cov, priors)
     cur.n_samples_ = n_old + len(X)
     cur.n_iter_ = monitor.iter
     return cur
