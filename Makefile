@@ -8,7 +8,7 @@ OUT ?= results
 
 .PHONY: demo test bench install clean
 
-$(STAMP): pyproject.toml setup.py src/liveteach/models/_kernels.c src/liveteach/models/_kernels_impl.h
+$(STAMP): pyproject.toml
 	test -x $(PY) || $(PYTHON) -m venv $(VENV)
 	$(PY) -m pip install --quiet --upgrade pip
 	$(PY) -m pip install --quiet -e '.[test]'

@@ -2,10 +2,10 @@
 
 Usage: ``.venv/bin/python benchmarks/ab_partial.py [REV] [2,4]`` (default ``HEAD``, D = 2 and 4).
 The revision's ``src/liveteach`` is unpacked under a temporary folder and imported as
-``liveteach_old``, without compiled kernels (its numpy path) unless ``AB_KERNELS=build`` builds
-the revision's own or ``AB_KERNELS=copy`` copies the working tree's into it; both versions fit
-the same demonstrations (``bench_gmm.demonstration``) and update the same batches (the rows of
-``make bench``), every call on a model with nothing cached, in alternating order for ``ROUNDS`` rounds (environment, default 40). This VM's speed drifts by
+``liveteach_old`` (a revision that had the compiled kernels runs without them, its numpy path);
+both versions fit the same demonstrations (``bench_gmm.demonstration``) and update the same
+batches (the rows of ``make bench``), every call on a model with nothing computed on it yet, in
+alternating order for ``ROUNDS`` rounds (environment, default 40). This VM's speed drifts by
 10-20 % within minutes, so compare the ratio printed, not the times across runs.
 """
 from __future__ import annotations
@@ -41,16 +41,7 @@ def main(rev: str = "HEAD", dims=(2, 4)) -> int:
     tmp = Path(tempfile.mkdtemp(prefix="ab_partial_"))
     try:
         subprocess.run(f"git -C {ROOT} archive {rev} | tar -x -C {tmp}", shell=True, check=True)
-        if os.environ.get("AB_KERNELS") == "build" and (tmp / "setup.py").exists():
-            # the revision's own compiled kernels, built in its tree
-            subprocess.run([sys.executable, "setup.py", "-q", "build_ext", "--inplace"], cwd=tmp,
-                           check=True, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
         (tmp / "src" / "liveteach").rename(tmp / "liveteach_old")
-        if os.environ.get("AB_KERNELS") == "copy":
-            # the working tree's compiled kernels in the old tree too (they must take the same
-            # arguments there): an A/B of the Python around them
-            for so in (ROOT / "src" / "liveteach").glob("_kernels*.so"):
-                shutil.copy(so, tmp / "liveteach_old" / so.name)
         old = _load("liveteach_old", tmp / "liveteach_old")
         sys.path.insert(0, str(ROOT / "src"))
         sys.path.insert(0, str(HERE))

@@ -2,8 +2,8 @@
 
 Rows: the mini-batch partial update (N=3000, K=15, D=2 and D=4; a batch over a fifth of the cycle,
 as an operator's correction is, and a batch over the whole cycle; each call on a model with nothing
-cached, as the learner's are) against scikit-learn's E-step + M-step from the same parameters
-(``_e_step`` + ``_m_step`` themselves, as bench_hmm times hmmlearn's; its ``fit(max_iter=1)``,
+computed on it yet, as the learner's are) against scikit-learn's E-step + M-step from the same
+parameters (``_e_step`` + ``_m_step`` themselves, as bench_hmm times hmmlearn's; its ``fit(max_iter=1)``,
 which adds input checks and a second E-step, is given in the note); the full fit of a 30 s
 demonstration at 1 kHz (K=15) against scikit-learn ``GaussianMixture`` and gmr ``from_samples``,
 with iterations and scores; one scalar GMR query against gmr's ``predict``.
@@ -120,9 +120,6 @@ def partial_rows(repeats: int) -> list[dict]:
     from liveteach.numerics.quadratic import Design
     rows = []
     gemm_rate, exp_rate = machine_rates()
-    kernels = partial_estep._kernels
-    path = (f"compiled kernels, {kernels.info()[1]}" if kernels is not None
-            else "numpy path (liveteach.models._kernels not built)")
     for D in (2, 4):
         X = demonstration(10.0, D=D)
         model = lt.GMM(15, periodic={0: TWO_PI}).fit(X)
@@ -135,22 +132,15 @@ def partial_rows(repeats: int) -> list[dict]:
 
             # as in the learner: every update starts from the model the last one made, with
             # nothing computed on it yet (its per-model terms are part of the update)
-            fresh = fresh_models(model, 3 * (1 + repeats * 5))
+            fresh = fresh_models(model, 2 * (1 + repeats * 5))
 
             def ours():
                 lt.partial_update(next(fresh), batch, alpha=10.0, input_marginal="seed")
             t_ours = median_spread(ours, repeats, 5)
 
-            def ours_default():  # the library's default, input_marginal="local" (numpy path)
+            def ours_default():  # the library's default, input_marginal="local"
                 lt.partial_update(next(fresh), batch, alpha=10.0)
             t_local = median_spread(ours_default, repeats, 5)
-            t_numpy = None
-            if kernels is not None:  # the same update without them, for who has no compiler
-                partial_estep._kernels = None
-                try:
-                    t_numpy = median_spread(ours, repeats, 5)
-                finally:
-                    partial_estep._kernels = kernels
             res = partial_estep.pruned_moments(
                 model, Design(batch, model.periodic, centre_arc=True), 0, 10.0)
             kept = 15 if res is None or res.keep is None else len(res.keep)
@@ -160,15 +150,14 @@ def partial_rows(repeats: int) -> list[dict]:
                 flops, exps = partial_update_work(3000, K, D)
                 floors.append((flops, exps, (flops / gemm_rate + exps / exp_rate) * 1e3))
             (flops, exps, floor_ms), (_, _, floor_kept) = floors
-            numpy_note = f" (numpy path {t_numpy[0]:.3f} ms)" if t_numpy else ""
-            numpy_note += (f"; the library's default input_marginal='local' "
-                           f"{t_local[0]:.3f} ms")
             t_peer = median_spread(peer, repeats)
             t_peer_fit = median_spread(peer_fit, repeats)
             rows.append(_row(f"partial_update N=3000 K=15 D={D}, batch over {label}", t_ours,
                              "sklearn GaussianMixture _e_step + _m_step from the same "
                              "parameters", t_peer,
-                             note=f"{path}{numpy_note}; sklearn fit(max_iter=1) "
+                             note=f"input_marginal='seed' (the learner's); the library's "
+                                  f"default input_marginal='local' {t_local[0]:.3f} ms; "
+                                  f"sklearn fit(max_iter=1) "
                                   f"{t_peer_fit[0]:.3f} ms (input checks and a second E-step "
                                   f"added); {kept} of 15 components reach the "
                                   f"batch; floor {floor_ms:.3f} ms "

@@ -204,7 +204,8 @@ def test_covariance_singular_to_lu_but_not_to_cholesky_is_accepted():
     assert np.all(np.isfinite(f.precisions)) and np.all(np.isfinite(f.log_norm))
 
 
-@settings(max_examples=40, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
+@settings(max_examples=40, deadline=None,
+          suppress_health_check=[HealthCheck.function_scoped_fixture])
 @given(start=st.floats(0.0, TWO_PI), width=st.floats(0.01, TWO_PI),
        offset=st.sampled_from([0.0, 0.01, -0.03, 0.5, 30.0]),
        alpha=st.sampled_from([1e-3, 0.5, 10.0, 1e4]), n=st.integers(1, 600),
@@ -217,7 +218,7 @@ def test_fast_path_moments_equal_the_reference(model, wide_model, start, width, 
     from hypothesis import assume
     m = wide_model if wide else model
     X = _batch(m, start, start + width, n=n, offset=offset, seed=n)
-    design = Design(X, m.periodic, centre_arc=True, quadratic=False)
+    design = Design(X, m.periodic, centre_arc=True)
     fast = partial_estep.pruned_moments(m, design, 0, alpha)
     assume(fast is not None)  # (the check failed: the update uses the reference itself)
     ref = partial_estep.reference_moments(m, design, (0,))

@@ -1,9 +1,10 @@
 """A component the batch does not reach, under every variant of ``partial_update`` (issue 14).
 
 The local variant ``input_marginal="keep"`` divided 0 by 0 in ``_blend`` when a component's
-responsibility underflowed to exactly 0 (the compiled E-step leaves such a component out of every
-point): ``means of component 0 are not finite`` on handwritten point-to-point demonstrations. The
-case's model and batch are ``tests/data/keep_unreached_*`` (copied from the case folder).
+responsibility underflowed to exactly 0 (the compiled E-step, since removed, left such a component
+out of every point): ``means of component 0 are not finite`` on handwritten point-to-point
+demonstrations. The case's model and batch are ``tests/data/keep_unreached_*`` (copied from the
+case folder).
 """
 from pathlib import Path
 
@@ -14,7 +15,7 @@ from scipy.special import logsumexp
 from scipy.stats import multivariate_normal, norm
 
 import liveteach as lt
-from liveteach.models import partial, partial_estep
+from liveteach.models import partial
 
 DATA = Path(__file__).parent / "data"
 TWO_PI = 2 * np.pi
@@ -35,14 +36,9 @@ def _assert_sound(new):
     np.linalg.cholesky(new.covariances)
 
 
-@pytest.mark.parametrize("compiled", [True, False])
 @pytest.mark.parametrize("variant", VARIANTS)
-def test_the_case_component_no_point_reaches(case, variant, compiled, monkeypatch):
+def test_the_case_component_no_point_reaches(case, variant):
     model, batch = case
-    if compiled and partial_estep._kernels is None:
-        pytest.skip("liveteach.models._kernels is not built")
-    if not compiled:
-        monkeypatch.setattr(partial_estep, "_kernels", None)
     assert model.n_components == 10 and batch.shape == (996, 3)
     # component 0 sits about 11 sd before the batch: its responsibilities underflow to 0
     sd0 = np.sqrt(model.covariances[0, 0, 0])
@@ -172,7 +168,7 @@ def _model_and_batch(kind, n_out, n_base, far_in, far_out, far_sd, n, offset):
        far_sd=st.floats(1e-3, 0.1), n=st.integers(20, 1000), offset=st.floats(-0.02, 0.02),
        alpha=st.one_of(st.just(0.0), st.floats(-3.0, 5.0).map(lambda e: 10.0 ** e)),
        variant=st.sampled_from(VARIANTS))
-# two where the compiled E-step leaves the far component out of every point (N_k = 0 exactly:
+# two where the compiled E-step (since removed) left the far component out of every point (N_k = 0:
 # the 0 / 0 of the case; found by a scan of 1500 random draws, 17 hits)
 @example(kind="time", n_out=2, n_base=3, far_in=11.18, far_out=0.0, far_sd=0.008617, n=192,
          offset=0.005, alpha=10.0, variant="keep")

@@ -203,8 +203,8 @@ def _blend(model: GMM, keep, S0, T1, T2, m, alpha: float, eps: float, covariance
     if S0.min() > 0:
         S0s = S0
     else:
-        # A component with N_k = 0 (its responsibilities underflow to exactly 0, or the kernel
-        # left it out of every point) divides by 1: T1 = T2 = 0 give zbar = 0 and C = 0, and
+        # A component with N_k = 0 (its responsibilities underflow to exactly 0) divides by 1:
+        # T1 = T2 = 0 give zbar = 0 and C = 0, and
         # with w_k = 0, r_k = 1 the blend below is exactly mu_k and S_k + eps I, the M-step at
         # N_k = 0 (0 / 0 here was the NaN of issue 14).
         none = S0 <= 0

@@ -56,12 +56,6 @@ from liveteach.models.gmm import GMM
 from liveteach.numerics.gaussian import cached_constant
 from liveteach.numerics.quadratic import Design
 
-try:  # the compiled kernels (setup.py); without them, numpy does the same work
-    from liveteach.models import _kernels
-except ImportError:
-    _kernels = None
-_KERNEL_MAX_DIMS = 15  # as _kernels.c checks
-
 PRUNE_EPS = 1e-14
 # Margin (in log units) between the estimate of the smallest log Z_i used to choose the
 # components and the exact value used to check the choice.
@@ -128,7 +122,7 @@ def e_step_moments(model: GMM, X: np.ndarray, in_dims: tuple[int, ...],
     fast path (:func:`pruned_moments`) where it applies and its check passes, else the
     reference.
     """
-    design = Design(X, model.periodic, centre_arc=True, quadratic=False)
+    design = Design(X, model.periodic, centre_arc=True)
     if len(in_dims) == 1 and set(model.periodic) <= set(in_dims):
         res = pruned_moments(model, design, in_dims[0], alpha)
         if res is not None:
@@ -153,7 +147,8 @@ def pruned_moments(model: GMM, design: Design, q: int, alpha: float) -> Moments 
     # cpk_k = log N(x^O = its mean | x^I) at its peak = log_norm_k - log_norm_in_k
     lift = np.logaddexp(0.0, f.log_norm - log_norm)
     m = design.local_means(model.means)
-    Phi1 = design.linear_features  # [1, z] (1 + D, N)
+    Phi = design.Phi
+    Phi1 = Phi[:1 + D]  # [1, z] (1 + D, N)
     z = Phi1[1 + q]
     P = design.periodic.get(q)
     sorted_q = design.sorted_dim == q
@@ -209,14 +204,6 @@ def pruned_moments(model: GMM, design: Design, q: int, alpha: float) -> Moments 
     Kk = len(mk)
     if Kk == 0:  # (Z = 0: the check fails)
         return None
-    if _kernels is not None and D <= _KERNEL_MAX_DIMS:
-        G = _kernel_features(model, design, q, m, keep, runs, prec_in, log_norm, lift, log_tau)
-        if G is None:
-            return None
-        G, z_min = G
-        if u_left >= math.log(z_min) + log_tau:
-            return None
-        return Moments(keep, *design.frame_moments(G, ()), mk)
     # the 2K' log-terms: rows k the joint Gaussians, rows K' + k the input marginals (their
     # precision embedded in D x D), as coefficients of the quadratic features
     P2 = np.zeros((2 * Kk, D, D))
@@ -224,7 +211,6 @@ def pruned_moments(model: GMM, design: Design, q: int, alpha: float) -> Moments 
     P2[Kk:, q, q] = prec_in[rows]
     mk2 = np.concatenate([mk, mk])
     W = design.coefficients(mk2, P2, np.concatenate([f.log_norm[rows], log_norm[rows]]))
-    Phi = design.Phi
     masks = []
     if runs:
         s2 = np.zeros(2 * Kk)
@@ -262,33 +248,6 @@ def pruned_moments(model: GMM, design: Design, q: int, alpha: float) -> Moments 
         Phi_z = Phi * (1.0 / Z)
     G = c @ Phi_z.T
     return Moments(keep, *design.frame_moments(G, design.run_sums(c, masks, phi=Phi_z)), mk)
-
-
-def _kernel_features(model: GMM, design: Design, q: int, m, keep, runs, prec_in, log_norm,
-                     lift, log_tau: float):
-    """The feature sums ``G = (c / Z) @ Phi^T`` (K', F) of the kept components in one call of
-    ``_kernels.moments`` (which forms the coefficients, the quadratic features and the runs'
-    corrections itself, see ``_kernels.c``) and the smallest ``Z``; None when ``Z`` is out of
-    range."""
-    K = model.n_components
-    keep = np.arange(K, dtype=np.int64) if keep is None else keep.astype(np.int64)
-    Kk = len(keep)
-    lohi = np.zeros((Kk, 2), dtype=np.int64)
-    shift = np.zeros(Kk)
-    for k, sh, sl in runs:
-        lohi[k] = sl.start, sl.stop
-        shift[k] = sh
-    G = np.empty((Kk, design.n_features))
-    f = model.factors()
-    c = np.ascontiguousarray
-    z_min, z_max = _kernels.moments(c(f.precisions), c(f.log_norm), c(log_norm), c(prec_in), m,
-                                    keep, design.linear_features, K, design.d, q, design.n,
-                                    lohi, shift, c(lift), math.exp(log_tau), G)
-    # (a point with every kept component left out by the kernel, possible only for a huge
-    # alpha, has Z = 0: this check sends it to the reference too)
-    if not (z_min > 1e-20 and z_max < 1e200):
-        return None
-    return G, z_min
 
 
 def _shifted_runs(mq, z, P, cand):
