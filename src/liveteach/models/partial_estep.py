@@ -26,11 +26,11 @@ point of the batch has
 (``c_ik`` the numerator of eq. (3); ``cpk_k`` the log peak of the component's conditional
 density, the most the joint term can add to the input term). Components with ``U_k`` below the
 smallest ``log Z_i`` of the batch by more than ``-log tau`` are left out of the E-step
-(``Moments.keep`` lists the others) and the M-step keeps their parameters. The same bound lets a
-component skip the correction of the points it sees shifted by a period when they are that far
-from it. The components are chosen against an estimate of the smallest ``log Z_i`` (the largest
-input term less ``_PRUNE_MARGIN``); the choice is checked after the E-step against the exact
-value, and if the check fails the reference is used. With
+(``Moments.keep`` lists the others) and the M-step keeps their means (``partial.py``). The same
+bound lets a component skip the correction of the points it sees shifted by a period when they
+are that far from it. The components are chosen against an estimate of the smallest
+``log Z_i`` (the largest input term less ``_PRUNE_MARGIN``); the choice is checked after the
+E-step against the exact value, and if the check fails the reference is used. With
 
     tau = PRUNE_EPS * alpha / (N (1 + R^2)),
 
