@@ -146,7 +146,7 @@ def test_data_info_survives_every_derived_model(tour, tmp_path):
     assert info == lt.models.gmm.DataInfo(("t", "x"), 10.0, 0.0)
     phased = np.c_[lt.RhythmicPhase(PERIOD)(batch[:, 0]), batch[:, 1]]
     derived = [m.em_step(phased), lt.partial_update(m, phased, input_marginal="keep"),
-               lt.partial_update(m, phased, input_marginal="update"),  # (the compiled path)
+               lt.partial_update(m, phased, input_marginal="update"),
                lt.partial_update(m, phased, covariance="shifted")]
     assert all(g.data_info is info for g in derived)
     derived[1].save(tmp_path / "d.npz")

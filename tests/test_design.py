@@ -20,14 +20,13 @@ def _reference(X, c):
 
 @settings(max_examples=150, deadline=None)
 @given(start=st.floats(0.0, TWO_PI), width=st.floats(0.0, TWO_PI * 0.999),
-       n=st.integers(1, 300), roll=st.integers(0, 299), seed=st.integers(0, 5),
-       quadratic=st.booleans())
-def test_recorded_batch_is_framed_and_sorted(start, width, n, roll, seed, quadratic):
+       n=st.integers(1, 300), roll=st.integers(0, 299), seed=st.integers(0, 5))
+def test_recorded_batch_is_framed_and_sorted(start, width, n, roll, seed):
     rng = np.random.default_rng(seed)
     s = np.sort(rng.uniform(start, start + width, n)) % TWO_PI  # a recording, across 0 or not
     s = np.roll(s, roll % n)  # one that starts anywhere in the arc
     X = np.c_[s, rng.standard_normal(n)]
-    d = Design(X, {0: TWO_PI}, centre_arc=True, quadratic=quadratic)
+    d = Design(X, {0: TWO_PI}, centre_arc=True)
     c = d.centre[0]
     z, order = _reference(X, c)
     assert d.sorted_dim == 0
@@ -36,9 +35,9 @@ def test_recorded_batch_is_framed_and_sorted(start, width, n, roll, seed, quadra
     np.testing.assert_array_equal(d.unsort(d.Z.T), np.c_[z, X[:, 1] - d.centre[1]].T)
     # centred on the shortest arc: no wider than the arc the phases came from
     assert float(z.max() - z.min()) <= width + 1e-9
-    # the quadratic rows, formed now or when first read, are the products of the linear ones
+    # the quadratic rows are the products of the linear ones
     np.testing.assert_array_equal(d.Phi[1 + 2], d.Z[:, 0] * d.Z[:, 0])
-    np.testing.assert_array_equal(d.linear_features, d.Phi[:3])
+    np.testing.assert_array_equal(d.Phi[0], 1.0)
 
 
 def test_unsorted_batch_falls_back_to_a_sort():

@@ -737,7 +737,7 @@ class GMM:
 
     def file_buffers(self) -> list:
         """The bytes :meth:`save` writes, as a list of buffers (for a writer elsewhere:
-        ``liveteach.storage.writer_process``); the model's arrays are referenced, not copied."""
+        ``liveteach.storage.writer_process``); the arrays are copied into them."""
         from liveteach.storage.models import model_buffers
         return model_buffers(self)
 

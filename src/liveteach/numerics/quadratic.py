@@ -133,9 +133,6 @@ class Design:
         With one periodic dimension: centre it on the middle of the shortest arc holding the
         data (instead of P/2), so that a batch covering part of the period sits in the middle of
         the frame and few components see some of its points shifted by +-P.
-    quadratic : bool
-        False leaves the quadratic rows of ``Phi`` to be formed when ``Phi`` is first read (the
-        compiled E-step forms them itself, see ``linear_features``).
 
     Attributes
     ----------
@@ -152,8 +149,7 @@ class Design:
         The permutation of the rows of X into the columns of ``Phi`` (None: the identity).
     """
 
-    def __init__(self, X: np.ndarray, periodic: Mapping[int, float], centre_arc: bool = False,
-                 quadratic: bool = True):
+    def __init__(self, X: np.ndarray, periodic: Mapping[int, float], centre_arc: bool = False):
         X = np.asarray(X, dtype=float)
         N, D = X.shape
         self.periodic = dict(periodic)
@@ -213,30 +209,12 @@ class Design:
                 self.order = np.argsort(col, kind="stable")
                 ZT[...] = ZT[:, self.order]
         Phi[0] = 1.0
-        self._Phi = Phi
-        self._quadratic = False
-        if quadratic:
-            self._fill_quadratic()
-        self.Z = Phi[1:1 + D].T  # (N, D) view
-
-    @property
-    def Phi(self) -> np.ndarray:
-        if not self._quadratic:
-            self._fill_quadratic()
-        return self._Phi
-
-    @property
-    def linear_features(self) -> np.ndarray:
-        """Rows ``[1, z]`` of ``Phi``, shape (1 + D, N), without forming the quadratic rows."""
-        return self._Phi[:1 + self.d]
-
-    def _fill_quadratic(self) -> None:
         # quadratic rows (i, j >= i) in the order of ``pairs``, one product of two rows each
         # (faster than broadcasting a block of rows)
-        Phi, D = self._Phi, self.d
         for r, (i, j) in enumerate(self.pairs):
             np.multiply(Phi[1 + i], Phi[1 + j], out=Phi[1 + D + r])
-        self._quadratic = True
+        self.Phi = Phi
+        self.Z = Phi[1:1 + D].T  # (N, D) view
 
     def local_means(self, means: np.ndarray) -> np.ndarray:
         """Means in the centred frame, periodic ones in ``[-P/2, P/2)``; shape (K, D)."""
