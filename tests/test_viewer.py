@@ -1,0 +1,355 @@
+"""The viewer seam with the real parts: MuJoCo Studio's web viewer in a real headless Chromium
+(Debian's, driven by Selenium through Debian's chromedriver), and the desktop passive viewer under
+Xvfb. A browser that cannot start FAILS these tests (``make browser`` installs what they need).
+
+One module-scoped web viewer on the peg-in-hole rig's model and one browser serve all the web
+tests; a thread plays the 1 kHz control loop (steps the rig, publishes its state, reads the
+person's pull on the master handle), as ``liveteach teach`` will."""
+import io
+import json
+import os
+import shutil
+import subprocess
+import sys
+import textwrap
+import threading
+import time
+import urllib.error
+import urllib.request
+
+import numpy as np
+import pytest
+
+from liveteach.sim.rig import SimulatedRig
+from liveteach.sim.viewer import (STATE_SIG, ViewerError, ViewerOptionError, WebViewer,
+                                  new_token, open_viewer)
+
+pytestmark = pytest.mark.xdist_group("viewer")
+
+CHROMIUM = "/usr/bin/chromium"
+CHROMEDRIVER = "/usr/bin/chromedriver"
+#: flags known to render MuJoCo Studio's page headless here (software WebGL)
+CHROMIUM_FLAGS = ("--headless=new", "--no-sandbox", "--enable-unsafe-swiftshader",
+                  "--use-angle=swiftshader", "--window-size=640,480", "--disable-dev-shm-usage")
+CTRL = 2  # CDP modifier bit of the Control key
+LATENCY_S = 0.050
+
+
+def _fail_without(path, what):
+    if not os.access(path, os.X_OK):
+        pytest.fail(f"{what} not found at {path}: run `make browser` (apt-get install chromium "
+                    "chromium-driver xvfb)", pytrace=False)
+
+
+@pytest.fixture(scope="module")
+def browser():
+    _fail_without(CHROMIUM, "Chromium")
+    _fail_without(CHROMEDRIVER, "chromedriver")
+    try:
+        from selenium import webdriver
+        from selenium.webdriver.chrome.service import Service
+    except ImportError as e:
+        pytest.fail(f"selenium is not installed ({e}): pip install -e '.[test]'", pytrace=False)
+    opts = webdriver.ChromeOptions()
+    opts.binary_location = CHROMIUM
+    for flag in CHROMIUM_FLAGS:
+        opts.add_argument(flag)
+    try:
+        driver = webdriver.Chrome(service=Service(CHROMEDRIVER), options=opts)
+    except Exception as e:  # noqa: BLE001 - any failure to start is the reason to report
+        pytest.fail(f"headless Chromium did not start: {type(e).__name__}: {e}", pytrace=False)
+    driver.set_page_load_timeout(30)
+    yield driver
+    driver.quit()
+
+
+def test_options_are_checked():
+    rig = SimulatedRig()
+    with pytest.raises(ViewerOptionError, match="'0.0.0.0'.*token"):
+        WebViewer(rig.model, host="0.0.0.0")
+    with pytest.raises(ViewerOptionError, match="token"):
+        WebViewer(rig.model, token="short")
+    with pytest.raises(ViewerOptionError, match="'nope'"):
+        open_viewer("nope", rig.model)
+    with pytest.raises(ViewerOptionError, match="rate_hz"):
+        WebViewer(rig.model, rate_hz=0)
+
+
+def test_web_viewer_binds_the_asked_address_with_a_token():
+    rig = SimulatedRig()
+    token = new_token()
+    with WebViewer(rig.model, host="0.0.0.0", token=token, quiet=True) as v:
+        assert v._web.host == "0.0.0.0" and v.url.endswith(f"/?token={token}")
+        with pytest.raises(urllib.error.HTTPError, match="403"):
+            urllib.request.urlopen(f"http://127.0.0.1:{v.port}/", timeout=10)
+        with urllib.request.urlopen(f"http://127.0.0.1:{v.port}/?token={token}", timeout=10) as r:
+            assert r.status == 200
+    with WebViewer(rig.model, quiet=True) as v:  # the default: this machine only, no token
+        assert v._web.host == "127.0.0.1" and v.token is None
+        with pytest.raises(ViewerError, match="already running"):  # Studio's UI is one per process
+            WebViewer(rig.model, quiet=True)
+
+
+class Loop:
+    """The control loop's side of the seam, at ~1 kHz on a thread: step, publish, read."""
+
+    def __init__(self, viewer, rig, body="master"):
+        self.viewer, self.rig, self.body = viewer, rig, body
+        self.onsets: list[float] = []   # time.monotonic() when the pull on body became nonzero
+        self.releases: list[float] = []
+        self.last = np.zeros(6)
+        self._stop = threading.Event()
+        self._thread = threading.Thread(target=self._run, daemon=True)
+        self._thread.start()
+
+    def _run(self):
+        on = False
+        while not self._stop.is_set():
+            self.rig.step()
+            self.viewer.publish(self.rig.data)
+            w = self.viewer.wrench(self.body)
+            now = time.monotonic()
+            pulling = bool(np.abs(w).sum() > 0)
+            if pulling:
+                self.last = w
+            if pulling != on:
+                (self.onsets if pulling else self.releases).append(now)
+                on = pulling
+            time.sleep(0.0008)
+
+    def stop(self):
+        self._stop.set()
+        self._thread.join(timeout=5)
+
+
+@pytest.fixture(scope="module")
+def web(browser):
+    rig = SimulatedRig()
+    token = new_token()
+    viewer = WebViewer(rig.model, token=token, quiet=True)
+    viewer.select("master")
+    viewer.look_at("master", 0.25)
+    loop = Loop(viewer, rig)
+    browser.get(viewer.url)
+    yield viewer, loop, browser
+    loop.stop()
+    viewer.close()
+
+
+def _screenshot(driver) -> np.ndarray:
+    from PIL import Image
+    return np.asarray(Image.open(io.BytesIO(driver.get_screenshot_as_png())).convert("RGB"),
+                      dtype=float)
+
+
+def _scene(img):
+    """The middle of the page (inside the toolbar and the status bar): where the scene is."""
+    h, w, _ = img.shape
+    return img[int(0.2 * h):int(0.8 * h), int(0.15 * w):int(0.85 * w)]
+
+
+def _yellow(img) -> int:
+    """Pixels of the master handle's colour (rgba 0.9 0.9 0.2, lit)."""
+    r, g, b = img[..., 0], img[..., 1], img[..., 2]
+    return int(np.sum((r > 120) & (g > 120) & (b < 0.6 * r)))
+
+
+def _wait_packets(viewer, n, timeout=5.0):
+    """Wait until the server has received ``n`` more input packets from the page."""
+    start = len(viewer.input_times) and viewer.input_times[-1]
+    until = time.monotonic() + timeout
+    while time.monotonic() < until:
+        if sum(1 for t in list(viewer.input_times) if t > start) >= n:
+            return
+        time.sleep(0.005)
+
+
+def test_page_renders_the_rig(web):
+    viewer, loop, driver = web
+    deadline = time.monotonic() + 25
+    while True:
+        scene = _scene(_screenshot(driver))
+        if scene.std() > 8.0 and _yellow(scene) > 100:
+            break
+        if time.monotonic() > deadline:
+            pytest.fail(f"the page shows no scene after 25 s: pixel std {scene.std():.1f}, "
+                        f"{_yellow(scene)} handle-coloured pixels; refused: {viewer.refused}")
+        time.sleep(0.5)
+    # the real page went through the token: the URL's token became the cookie that let the
+    # model, the scripts and both WebSockets through
+    assert "token /state" not in viewer.refused and "token /ui" not in viewer.refused
+
+
+def test_ctrl_drag_reaches_the_named_body_within_50_ms(web):
+    """A Ctrl + right drag of the real mouse (CDP input events) pulls the preselected master
+    handle; the pull reaches the control loop as a nonzero force on ``master`` within 50 ms of
+    the page sending the drag to the server, and falls to zero when the mouse lets go."""
+    viewer, loop, driver = web
+    test_page_renders_the_rig(web)
+    cdp = driver.execute_cdp_cmd
+    # page-side clock of the mouse events the page handled (epoch ms)
+    driver.execute_script("""window.__lt = [];
+        window.addEventListener('mousemove', e => { if (e.ctrlKey && e.buttons)
+            window.__lt.push(performance.timeOrigin + performance.now()); }, true);""")
+    w, h = driver.execute_script("return [window.innerWidth, window.innerHeight]")
+    x, y = w // 2, h // 2
+    cdp("Input.dispatchKeyEvent", {"type": "rawKeyDown", "key": "Control", "code": "ControlLeft",
+                                   "windowsVirtualKeyCode": 17, "modifiers": CTRL})
+    cdp("Input.dispatchMouseEvent", {"type": "mousePressed", "x": x, "y": y, "button": "right",
+                                     "buttons": 2, "clickCount": 1, "modifiers": CTRL})
+    # the viewer runs a UI frame per input packet of the page, and ImGui takes one input event
+    # per frame (its trickled event queue): let the key and the press land before moving
+    _wait_packets(viewer, 2)
+    n0 = len(loop.onsets)
+    moved = []  # (monotonic when the page had handled the move, the move's index)
+    offset = time.time() - time.monotonic()
+    for k in range(1, 9):
+        cdp("Input.dispatchMouseEvent", {"type": "mouseMoved", "x": x + 12 * k, "y": y - 6 * k,
+                                         "button": "right", "buttons": 2, "modifiers": CTRL})
+        handled = driver.execute_script("return window.__lt")
+        moved.append(handled[-1] / 1e3 - offset if handled else time.monotonic())
+        until = time.monotonic() + 1.5
+        while len(loop.onsets) == n0 and time.monotonic() < until:
+            time.sleep(0.002)
+        if len(loop.onsets) > n0:
+            break
+    assert len(loop.onsets) > n0, "no force reached the master handle after 8 Ctrl+drag moves"
+    onset = loop.onsets[n0]
+    force = loop.last.copy()
+    pert = viewer.perturbation()
+    # the pull is on the named body, and on no other body
+    assert pert.body == "master"
+    assert np.linalg.norm(force[:3]) > 1e-3
+    others = np.delete(viewer.mirror.xfrc_applied, viewer.body_id("master"), axis=0)
+    assert not others.any()
+
+    # which move did it: the last one the page handled before the force appeared; the first
+    # input packet the server received after it carried the drag
+    cause = max(t for t in moved if t <= onset)
+    packets = np.array(viewer.input_times)
+    sent = packets[(packets >= cause) & (packets <= onset)]
+    assert sent.size, "no input packet arrived between the drag and the force"
+    # the packet whose UI frame computed the pull: the last one before the force appeared
+    seam = onset - sent[-1]
+    end_to_end = onset - cause
+    print(f"\ndrag -> force: {1e3 * seam:.1f} ms from the page's input packet to the loop; "
+          f"{1e3 * end_to_end:.1f} ms from the page's mouse event ({sent.size} packets, page "
+          f"frames {1e3 * np.median(np.diff(packets[-20:])):.0f} ms apart); force {force[:3]} N")
+    assert seam < LATENCY_S, f"the drag took {1e3 * seam:.1f} ms from the server to the loop"
+
+    # letting go: a mouse that lets go pulls nothing
+    n1 = len(loop.releases)
+    cdp("Input.dispatchMouseEvent", {"type": "mouseReleased", "x": x + 12 * k, "y": y - 6 * k,
+                                     "button": "right", "buttons": 0, "modifiers": CTRL})
+    cdp("Input.dispatchKeyEvent", {"type": "keyUp", "key": "Control", "code": "ControlLeft",
+                                   "windowsVirtualKeyCode": 17, "modifiers": 0})
+    until = time.monotonic() + 5
+    while len(loop.releases) == n1 and time.monotonic() < until:
+        time.sleep(0.005)
+    assert len(loop.releases) > n1 and not viewer.wrench("master").any()
+
+
+def test_second_browser_refused_and_token_checked(web):
+    viewer, loop, driver = web
+    test_page_renders_the_rig(web)
+    from websockets.exceptions import InvalidStatus
+    from websockets.sync.client import connect
+    base = f"127.0.0.1:{viewer.port}"
+    cookie = {"Cookie": f"liveteach_token={viewer.token}"}
+    # a second page (another session id), with the right token, while the first is connected
+    for path in ("/state", "/ui"):
+        with pytest.raises(InvalidStatus, match="409"):
+            with connect(f"ws://{base}{path}?sid=second-browser", additional_headers=cookie):
+                pass
+    # no token, a wrong token: nothing is served, not even the page
+    for url in (f"http://{base}/", f"http://{base}/model", f"http://{base}/?token={'x' * 32}"):
+        with pytest.raises(urllib.error.HTTPError, match="403"):
+            urllib.request.urlopen(url, timeout=10)
+    with pytest.raises(InvalidStatus, match="403"):
+        with connect(f"ws://{base}/state?sid=no-token"):
+            pass
+    # the token in the URL opens the page and sets the cookie
+    with urllib.request.urlopen(f"http://{base}/?token={viewer.token}", timeout=10) as r:
+        assert r.status == 200
+        assert r.headers["Set-Cookie"].startswith(f"liveteach_token={viewer.token};")
+        assert "HttpOnly" in r.headers["Set-Cookie"]
+    # the first page still drives the view (its pulls still arrive)
+    assert viewer.is_running()
+    assert "second browser /state" in viewer.refused and "second browser /ui" in viewer.refused
+
+
+def test_publish_is_a_copy_and_sync_is_off_the_loop(web):
+    viewer, loop, driver = web
+    rig = SimulatedRig()
+    n = 5000
+    t0 = time.perf_counter()
+    for _ in range(n):
+        viewer.publish(rig.data)
+        viewer.wrench("master")
+    per_tick = (time.perf_counter() - t0) / n
+    syncs = np.array(viewer.sync_seconds)
+    print(f"\npublish + wrench {1e6 * per_tick:.1f} us per tick; viewer sync median "
+          f"{1e3 * np.median(syncs):.2f} ms, p99 {1e3 * np.percentile(syncs, 99):.2f} ms "
+          f"({syncs.size} syncs)")
+    assert per_tick < 200e-6
+    assert syncs.size > 10
+    # what publish copies is the state the mirror gets: qpos, qvel, mocap, time, ctrl
+    import mujoco
+    assert STATE_SIG & int(mujoco.mjtState.mjSTATE_QPOS)
+    assert not STATE_SIG & int(mujoco.mjtState.mjSTATE_XFRC_APPLIED)
+
+
+DESKTOP_CHECK = textwrap.dedent("""
+    import json, time
+    import mujoco, numpy as np
+    from liveteach.sim.rig import SimulatedRig
+    from liveteach.sim.viewer import open_viewer
+    rig = SimulatedRig()
+    v = open_viewer("desktop", rig.model, select="master")
+    for _ in range(50):
+        rig.step(); v.publish(rig.data); time.sleep(0.001)
+    time.sleep(0.2)
+    m, p = rig.model, v.perturb
+    # what a Ctrl + right drag does in the window: start a translation at the selected body
+    # (mjv_initPerturb) and move its reference point (here 20 mm along x, 10 mm along z)
+    scn, cam, opt = mujoco.MjvScene(m, 100), mujoco.MjvCamera(), mujoco.MjvOption()
+    with v._handle.lock():
+        mujoco.mjv_updateScene(m, v.mirror, opt, None, cam, mujoco.mjtCatBit.mjCAT_ALL, scn)
+        mujoco.mjv_initPerturb(m, v.mirror, scn, p)
+        p.active = int(mujoco.mjtPertBit.mjPERT_TRANSLATE)
+        p.refselpos[:] = p.refselpos + [0.02, 0.0, 0.01]
+        t0 = time.monotonic()
+    while not v.wrench("master").any() and time.monotonic() - t0 < 2:
+        rig.step(); v.publish(rig.data); time.sleep(0.001)
+    latency = time.monotonic() - t0
+    force = v.wrench("master").tolist()
+    body = v.perturbation().body
+    with v._handle.lock():
+        p.active = 0
+    time.sleep(0.3)
+    released = v.wrench("master").tolist()
+    v.close()
+    print(json.dumps(dict(force=force, body=body, latency=latency, released=released,
+                          mass=float(m.body_subtreemass[v.body_id("master")]))))
+""")
+
+
+def test_desktop_viewer_under_xvfb():
+    """launch_passive in a window on Xvfb (its own process, as GLFW wants): a perturbation of
+    the preselected master handle comes back as the spring force MuJoCo computes for it."""
+    xvfb_run = shutil.which("xvfb-run")
+    if xvfb_run is None:
+        pytest.fail("xvfb-run not found: run `make browser` (apt-get install xvfb)",
+                    pytrace=False)
+    env = dict(os.environ, PYTHONPATH=os.pathsep.join(sys.path))
+    env.pop("DISPLAY", None)
+    out = subprocess.run([xvfb_run, "-a", "-s", "-screen 0 800x600x24", sys.executable, "-c",
+                          DESKTOP_CHECK], capture_output=True, text=True, timeout=60, env=env)
+    assert out.returncode == 0, f"the desktop viewer failed under Xvfb:\n{out.stderr[-2000:]}"
+    r = json.loads(out.stdout.strip().splitlines()[-1])
+    assert r["body"] == "master"
+    # mjv_applyPerturbForce's translation spring: f = 100 * mass * (reference - point)
+    np.testing.assert_allclose(r["force"][:3], 100 * r["mass"] * np.array([0.02, 0.0, 0.01]),
+                               rtol=1e-6)
+    assert r["latency"] < LATENCY_S
+    assert not any(r["released"])
