@@ -164,28 +164,39 @@ def _wait_packets(viewer, n, timeout=5.0):
         time.sleep(0.005)
 
 
-def test_page_renders_the_rig(web):
+def _wait_rendered(web):
+    """Wait until the page shows the scene: the middle of the page varies and shows the master
+    handle (the camera looks at it)."""
     viewer, loop, driver = web
     deadline = time.monotonic() + 25
     while True:
         scene = _scene(_screenshot(driver))
         if scene.std() > 8.0 and _yellow(scene) > 100:
-            break
+            return scene
         if time.monotonic() > deadline:
             pytest.fail(f"the page shows no scene after 25 s: pixel std {scene.std():.1f}, "
                         f"{_yellow(scene)} handle-coloured pixels; refused: {viewer.refused}")
         time.sleep(0.5)
+
+
+def test_page_renders_the_rig(web):
+    viewer, loop, driver = web
+    scene = _wait_rendered(web)
+    print(f"\nscene: pixel std {scene.std():.1f}, {_yellow(scene)} handle-coloured pixels")
     # the real page went through the token: the URL's token became the cookie that let the
     # model, the scripts and both WebSockets through
-    assert "token /state" not in viewer.refused and "token /ui" not in viewer.refused
+    assert not viewer.refused
 
 
-def test_ctrl_drag_reaches_the_named_body_within_50_ms(web):
-    """A Ctrl + right drag of the real mouse (CDP input events) pulls the preselected master
-    handle; the pull reaches the control loop as a nonzero force on ``master`` within 50 ms of
-    the page sending the drag to the server, and falls to zero when the mouse lets go."""
-    viewer, loop, driver = web
-    test_page_renders_the_rig(web)
+def _key(driver, down):
+    driver.execute_cdp_cmd("Input.dispatchKeyEvent", {
+        "type": "rawKeyDown" if down else "keyUp", "key": "Control", "code": "ControlLeft",
+        "windowsVirtualKeyCode": 17, "modifiers": CTRL if down else 0})
+
+
+def _drag(driver, viewer, loop):
+    """Ctrl + right drag from the middle of the page (real mouse events, through CDP) until the
+    loop sees a pull; returns (onset, the times the page handled each move, last x, last y)."""
     cdp = driver.execute_cdp_cmd
     # page-side clock of the mouse events the page handled (epoch ms)
     driver.execute_script("""window.__lt = [];
@@ -193,18 +204,18 @@ def test_ctrl_drag_reaches_the_named_body_within_50_ms(web):
             window.__lt.push(performance.timeOrigin + performance.now()); }, true);""")
     w, h = driver.execute_script("return [window.innerWidth, window.innerHeight]")
     x, y = w // 2, h // 2
-    cdp("Input.dispatchKeyEvent", {"type": "rawKeyDown", "key": "Control", "code": "ControlLeft",
-                                   "windowsVirtualKeyCode": 17, "modifiers": CTRL})
+    _key(driver, True)
     cdp("Input.dispatchMouseEvent", {"type": "mousePressed", "x": x, "y": y, "button": "right",
                                      "buttons": 2, "clickCount": 1, "modifiers": CTRL})
-    # the viewer runs a UI frame per input packet of the page, and ImGui takes one input event
-    # per frame (its trickled event queue): let the key and the press land before moving
+    # the page sends its input with its frames, and ImGui takes one input event per UI frame
+    # (its trickled event queue): let the key and the press land before moving
     _wait_packets(viewer, 2)
     n0 = len(loop.onsets)
-    moved = []  # (monotonic when the page had handled the move, the move's index)
+    moved = []  # time.monotonic() at which the page had handled each move
     offset = time.time() - time.monotonic()
     for k in range(1, 9):
-        cdp("Input.dispatchMouseEvent", {"type": "mouseMoved", "x": x + 12 * k, "y": y - 6 * k,
+        x, y = x + 12, y - 6
+        cdp("Input.dispatchMouseEvent", {"type": "mouseMoved", "x": x, "y": y,
                                          "button": "right", "buttons": 2, "modifiers": CTRL})
         handled = driver.execute_script("return window.__lt")
         moved.append(handled[-1] / 1e3 - offset if handled else time.monotonic())
@@ -212,19 +223,32 @@ def test_ctrl_drag_reaches_the_named_body_within_50_ms(web):
         while len(loop.onsets) == n0 and time.monotonic() < until:
             time.sleep(0.002)
         if len(loop.onsets) > n0:
-            break
-    assert len(loop.onsets) > n0, "no force reached the master handle after 8 Ctrl+drag moves"
-    onset = loop.onsets[n0]
+            return loop.onsets[n0], moved, x, y
+    pytest.fail("no force reached the master handle after 8 Ctrl+drag moves")
+
+
+def _until_released(loop, n, timeout):
+    until = time.monotonic() + timeout
+    while len(loop.releases) == n and time.monotonic() < until:
+        time.sleep(0.005)
+    return len(loop.releases) > n
+
+
+def test_ctrl_drag_reaches_the_named_body_within_50_ms(web):
+    """A Ctrl + right drag of the real mouse pulls the preselected master handle; the pull
+    reaches the control loop as a nonzero force on ``master`` within 50 ms of the page sending
+    the drag to the server, and falls to zero when the mouse lets go."""
+    viewer, loop, driver = web
+    _wait_rendered(web)
+    onset, moved, x, y = _drag(driver, viewer, loop)
     force = loop.last.copy()
-    pert = viewer.perturbation()
     # the pull is on the named body, and on no other body
-    assert pert.body == "master"
+    assert viewer.perturbation().body == "master"
     assert np.linalg.norm(force[:3]) > 1e-3
     others = np.delete(viewer.mirror.xfrc_applied, viewer.body_id("master"), axis=0)
     assert not others.any()
 
-    # which move did it: the last one the page handled before the force appeared; the first
-    # input packet the server received after it carried the drag
+    # which move did it: the last one the page handled before the force appeared
     cause = max(t for t in moved if t <= onset)
     packets = np.array(viewer.input_times)
     sent = packets[(packets >= cause) & (packets <= onset)]
@@ -239,19 +263,16 @@ def test_ctrl_drag_reaches_the_named_body_within_50_ms(web):
 
     # letting go: a mouse that lets go pulls nothing
     n1 = len(loop.releases)
-    cdp("Input.dispatchMouseEvent", {"type": "mouseReleased", "x": x + 12 * k, "y": y - 6 * k,
-                                     "button": "right", "buttons": 0, "modifiers": CTRL})
-    cdp("Input.dispatchKeyEvent", {"type": "keyUp", "key": "Control", "code": "ControlLeft",
-                                   "windowsVirtualKeyCode": 17, "modifiers": 0})
-    until = time.monotonic() + 5
-    while len(loop.releases) == n1 and time.monotonic() < until:
-        time.sleep(0.005)
-    assert len(loop.releases) > n1 and not viewer.wrench("master").any()
+    driver.execute_cdp_cmd("Input.dispatchMouseEvent", {
+        "type": "mouseReleased", "x": x, "y": y, "button": "right", "buttons": 0,
+        "modifiers": CTRL})
+    _key(driver, False)
+    assert _until_released(loop, n1, 5.0) and not viewer.wrench("master").any()
 
 
 def test_second_browser_refused_and_token_checked(web):
     viewer, loop, driver = web
-    test_page_renders_the_rig(web)
+    _wait_rendered(web)
     from websockets.exceptions import InvalidStatus
     from websockets.sync.client import connect
     base = f"127.0.0.1:{viewer.port}"
@@ -297,6 +318,21 @@ def test_publish_is_a_copy_and_sync_is_off_the_loop(web):
     import mujoco
     assert STATE_SIG & int(mujoco.mjtState.mjSTATE_QPOS)
     assert not STATE_SIG & int(mujoco.mjtState.mjSTATE_XFRC_APPLIED)
+
+
+def test_tab_closed_mid_drag_lets_go(web):
+    """The page goes away in the middle of a drag (no mouse-up ever comes): the pull falls to
+    zero within 2 s of leaving the page (no UI frame refreshes it; ``WebViewer.stale_s``)."""
+    viewer, loop, driver = web
+    _wait_rendered(web)
+    _drag(driver, viewer, loop)
+    n = len(loop.releases)
+    closed = time.monotonic()
+    driver.get("about:blank")
+    assert _until_released(loop, n, 2.0), "the pull outlived the page by 2 s"
+    print(f"\npage closed mid-drag: the pull fell to zero after "
+          f"{1e3 * (loop.releases[n] - closed):.0f} ms")
+    _key(driver, False)
 
 
 DESKTOP_CHECK = textwrap.dedent("""

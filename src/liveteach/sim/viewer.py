@@ -191,11 +191,7 @@ class Viewer:
             while not self._stop.is_set():
                 self._wake.clear()  # before the sync: a pull that lands during it wakes the next
                 t0 = time.perf_counter()
-                with self._lock:
-                    fresh, self._fresh = self._fresh, False
-                    if fresh:
-                        mujoco.mj_setState(self.model, self.mirror, self._in, STATE_SIG)
-                if not self._sync(fresh):
+                if not self._sync():
                     break
                 with self._lock:
                     np.copyto(self._xfrc, self.mirror.xfrc_applied)
@@ -217,10 +213,19 @@ class Viewer:
             self._stop.set()
             self._shut()
 
+    def _take_state(self) -> None:
+        """Copy the last published state into the mirror (on the viewer thread, in ``_sync``)."""
+        with self._lock:
+            fresh, self._fresh = self._fresh, False
+            if fresh:
+                mujoco.mj_setState(self.model, self.mirror, self._in, STATE_SIG)
+
     def _open(self) -> None:
         raise NotImplementedError
 
-    def _sync(self, fresh: bool) -> bool:
+    def _sync(self) -> bool:
+        """Refresh the view from the mirror and the mirror's ``xfrc_applied`` from the view;
+        False once the viewer has gone."""
         raise NotImplementedError
 
     def _shut(self) -> None:
@@ -315,8 +320,9 @@ class _Guard:
         return False, False
 
     def _wrap_request(self, orig):
-        from websockets.datastructures import Headers
-        from websockets.http11 import Response
+        from mujoco.studio.web import web_server
+        # websockets' response types, as Studio's server imports them (MuJoCo's dependency)
+        Headers, Response = web_server.Headers, web_server.Response
 
         def process_request(connection, request):
             path, query = self._split(request)
@@ -413,7 +419,7 @@ class WebViewer(Viewer):
         self._last_perturb = 0.0
         #: ``time.monotonic()`` of the last input packets the page sent (for latency measurements)
         self.input_times: collections.deque = collections.deque(maxlen=4096)
-        self.stale_s = 0.2  #: a pull older than this (s, no page frame since) counts as let go
+        self.stale_s = 0.3  #: a pull older than this (s, no page frame since) counts as let go
         self._start()
         if not quiet:
             print(f"liveteach viewer: open {self.url}", flush=True)
@@ -572,9 +578,10 @@ class WebViewer(Viewer):
                                           forward_error_fn=forward_error,
                                           sim_plugins=sim_plugins)
 
-    def _sync(self, fresh: bool) -> bool:
+    def _sync(self) -> bool:
         if not self._handle.is_running():
             return False
+        self._take_state()
         self._handle.sync()
         if time.monotonic() - self._last_perturb > self.stale_s:
             # no page drives the view (tab closed or hidden): its last pull no longer holds
@@ -633,7 +640,7 @@ class DesktopViewer(Viewer):
             raise ViewerError("the desktop viewer window did not open (no OpenGL on DISPLAY?)")
         self.url = ""
 
-    def _sync(self, fresh: bool) -> bool:
+    def _sync(self) -> bool:
         h = self._handle
         if not h.is_running():
             return False
@@ -643,7 +650,8 @@ class DesktopViewer(Viewer):
                 p.select, p.flexselect, p.skinselect = i, -1, -1
                 p.localpos[:] = d.xmat[i].reshape(3, 3).T @ (d.xipos[i] - d.xpos[i])
             self._select = None
-        with h.lock():
+        with h.lock():  # the window's thread reads the mirror too
+            self._take_state()
             # kinematics for the spring (mjv_applyPerturbForce reads xpos, xipos)
             mujoco.mj_forward(self.model, self.mirror)
         self.mirror.xfrc_applied[:] = 0.0
