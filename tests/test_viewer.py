@@ -164,14 +164,20 @@ def _wait_packets(viewer, n, timeout=5.0):
         time.sleep(0.005)
 
 
+_RENDERED: list = []  # the first screenshot that showed the scene (the page stays open)
+
+
 def _wait_rendered(web):
     """Wait until the page shows the scene: the middle of the page varies and shows the master
     handle (the camera looks at it)."""
     viewer, loop, driver = web
+    if _RENDERED and driver.current_url == viewer.url:
+        return _RENDERED[0]
     deadline = time.monotonic() + 25
     while True:
         scene = _scene(_screenshot(driver))
         if scene.std() > 8.0 and _yellow(scene) > 100:
+            _RENDERED[:] = [scene]
             return scene
         if time.monotonic() > deadline:
             pytest.fail(f"the page shows no scene after 25 s: pixel std {scene.std():.1f}, "
@@ -322,16 +328,22 @@ def test_publish_is_a_copy_and_sync_is_off_the_loop(web):
 
 def test_tab_closed_mid_drag_lets_go(web):
     """The page goes away in the middle of a drag (no mouse-up ever comes): the pull falls to
-    zero within 2 s of leaving the page (no UI frame refreshes it; ``WebViewer.stale_s``)."""
+    zero soon after leaving the page (no UI frame refreshes it; ``WebViewer.stale_s``)."""
     viewer, loop, driver = web
     _wait_rendered(web)
     _drag(driver, viewer, loop)
     n = len(loop.releases)
     closed = time.monotonic()
     driver.get("about:blank")
-    assert _until_released(loop, n, 2.0), "the pull outlived the page by 2 s"
-    print(f"\npage closed mid-drag: the pull fell to zero after "
-          f"{1e3 * (loop.releases[n] - closed):.0f} ms")
+    assert _until_released(loop, n, 5.0), "the pull outlived the page by 5 s"
+    gone = [t for t, what, path, _ in viewer.sockets if what == "close" and path == "/ui"
+            and t >= closed]
+    assert gone, "the page's /ui socket did not close"
+    print(f"\npage closed mid-drag: its /ui socket closed {1e3 * (gone[0] - closed):.0f} ms "
+          f"after leaving the page, the pull fell to zero {1e3 * (loop.releases[n] - gone[0]):.0f}"
+          " ms later")
+    # once the page is gone, the pull lasts at most stale_s and one refresh
+    assert loop.releases[n] - gone[0] < viewer.stale_s + 0.2
     _key(driver, False)
 
 

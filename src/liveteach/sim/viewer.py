@@ -266,6 +266,8 @@ class _Guard:
         self.live: dict[str, int] = {}
         self.served = threading.Event()    # the server did go through the guard
         self.refused: list[str] = []       # why requests were refused, for the tests and the log
+        #: (time.monotonic(), 'open' | 'close', path, session id) of each WebSocket
+        self.sockets: collections.deque = collections.deque(maxlen=256)
 
     @classmethod
     def install(cls) -> None:
@@ -349,13 +351,16 @@ class _Guard:
         async def guarded(ws):
             query = self._split(ws.request)[1] if ws.request is not None else ""
             sid = urllib.parse.parse_qs(query).get("sid", [""])[0] or f"anon-{id(ws)}"
+            path = self._split(ws.request)[0] if ws.request is not None else ""
             if self.owner is None or self.live.get(self.owner, 0) == 0:
                 self.owner = sid
             self.live[sid] = self.live.get(sid, 0) + 1
+            self.sockets.append((time.monotonic(), "open", path, sid))
             try:
                 await handler(ws)
             finally:
                 self.live[sid] -= 1
+                self.sockets.append((time.monotonic(), "close", path, sid))
         return guarded
 
 
@@ -423,6 +428,11 @@ class WebViewer(Viewer):
         self._start()
         if not quiet:
             print(f"liveteach viewer: open {self.url}", flush=True)
+
+    @property
+    def sockets(self) -> list:
+        """(time.monotonic(), 'open' | 'close', path, session id) of the pages' WebSockets."""
+        return list(self._guard.sockets) if self._guard is not None else []
 
     @property
     def refused(self) -> list[str]:
