@@ -269,11 +269,13 @@ def test_ctrl_drag_reaches_the_named_body_within_50_ms(web):
 
     # letting go: a mouse that lets go pulls nothing
     n1 = len(loop.releases)
+    let_go = time.monotonic()
     driver.execute_cdp_cmd("Input.dispatchMouseEvent", {
         "type": "mouseReleased", "x": x, "y": y, "button": "right", "buttons": 0,
         "modifiers": CTRL})
     _key(driver, False)
     assert _until_released(loop, n1, 5.0) and not viewer.wrench("master").any()
+    print(f"let go -> zero force in the loop after {1e3 * (loop.releases[n1] - let_go):.0f} ms")
 
 
 def test_second_browser_refused_and_token_checked(web):
@@ -399,5 +401,6 @@ def test_desktop_viewer_under_xvfb():
     # mjv_applyPerturbForce's translation spring: f = 100 * mass * (reference - point)
     np.testing.assert_allclose(r["force"][:3], 100 * r["mass"] * np.array([0.02, 0.0, 0.01]),
                                rtol=1e-6)
+    print(f"\ndesktop: perturbation -> force in the loop after {1e3 * r['latency']:.1f} ms")
     assert r["latency"] < LATENCY_S
     assert not any(r["released"])
