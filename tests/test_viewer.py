@@ -22,7 +22,7 @@ import pytest
 
 from liveteach.sim.rig import SimulatedRig
 from liveteach.sim.viewer import (STATE_SIG, ViewerError, ViewerOptionError, WebViewer,
-                                  new_token, open_viewer)
+                                  _Guard, new_token, open_viewer)
 
 pytestmark = pytest.mark.xdist_group("viewer")
 
@@ -86,6 +86,19 @@ def test_web_viewer_binds_the_asked_address_with_a_token():
             assert r.status == 200
     with WebViewer(rig.model, quiet=True) as v:  # the default: this machine only, no token
         assert v._web.host == "127.0.0.1" and v.token is None
+        # one page at a time, without a token too; the session passes on when the page leaves
+        from websockets.exceptions import InvalidStatus
+        from websockets.sync.client import connect
+        state = f"ws://127.0.0.1:{v.port}/state?sid="
+        with connect(state + "first"):
+            with pytest.raises(InvalidStatus, match="409"):
+                with connect(state + "second"):
+                    pass
+        time.sleep(_Guard.HOLD_S)
+        with connect(state + "second"):
+            with pytest.raises(InvalidStatus, match="409"):
+                with connect(state + "first"):
+                    pass
         with pytest.raises(ViewerError, match="already running"):  # Studio's UI is one per process
             WebViewer(rig.model, quiet=True)
 
@@ -356,6 +369,7 @@ DESKTOP_CHECK = textwrap.dedent("""
     from liveteach.sim.viewer import open_viewer
     rig = SimulatedRig()
     v = open_viewer("desktop", rig.model, select="master")
+    v.look_at("master", 0.25)
     for _ in range(50):
         rig.step(); v.publish(rig.data); time.sleep(0.001)
     time.sleep(0.2)

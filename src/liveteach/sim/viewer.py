@@ -142,6 +142,10 @@ class Viewer:
         """Preselect ``body`` for Ctrl + drag, as a double-click on it would."""
         raise NotImplementedError
 
+    def look_at(self, body: str, distance: float = 0.3) -> None:
+        """Point the view's camera at ``body`` from ``distance`` (m)."""
+        raise NotImplementedError
+
     def is_running(self) -> bool:
         """False once the viewer has stopped (window closed, server down, an error)."""
         return self._thread is not None and self._thread.is_alive() and not self._stop.is_set()
@@ -255,6 +259,8 @@ class _Guard:
     Per listening socket: ``token`` (or None) and the session id (``?sid=`` of the page's
     WebSockets) of the one page allowed while it has a socket open."""
 
+    #: a page's claim holds this long (s) even before its first socket is open
+    HOLD_S = 2.0
     _installed = False
     _by_sock: dict[int, "_Guard"] = {}
     _install_lock = threading.Lock()
@@ -263,6 +269,7 @@ class _Guard:
         self.sock_id = id(sock)
         self.token = token
         self.owner: str | None = None
+        self.claimed = 0.0  # time.monotonic() of the owner's claim
         self.live: dict[str, int] = {}
         self.served = threading.Event()    # the server did go through the guard
         self.refused: list[str] = []       # why requests were refused, for the tests and the log
@@ -335,11 +342,15 @@ class _Guard:
                                 b"liveteach viewer: open the URL with its ?token=...\n")
             if path in ("/ui", "/state", "/drop"):
                 sid = urllib.parse.parse_qs(query).get("sid", [""])[0]
-                if self.owner is not None and self.live.get(self.owner, 0) > 0 \
-                        and sid != self.owner:
+                now = time.monotonic()
+                held = self.owner is not None and (self.live.get(self.owner, 0) > 0
+                                                   or now - self.claimed < self.HOLD_S)
+                if held and sid != self.owner:
                     self.refused.append(f"second browser {path}")
                     return Response(409, "Conflict", Headers(),
                                     b"liveteach viewer: another browser holds this session\n")
+                if not held:  # claimed at the upgrade, so two pages at once cannot both pass
+                    self.owner, self.claimed = sid, now
             response = orig(connection, request) if orig is not None else None
             if in_url and response is not None:
                 response.headers["Set-Cookie"] = (f"{TOKEN_COOKIE}={self.token}; Path=/; "
@@ -352,8 +363,6 @@ class _Guard:
             query = self._split(ws.request)[1] if ws.request is not None else ""
             sid = urllib.parse.parse_qs(query).get("sid", [""])[0] or f"anon-{id(ws)}"
             path = self._split(ws.request)[0] if ws.request is not None else ""
-            if self.owner is None or self.live.get(self.owner, 0) == 0:
-                self.owner = sid
             self.live[sid] = self.live.get(sid, 0) + 1
             self.sockets.append((time.monotonic(), "open", path, sid))
             try:
@@ -623,10 +632,15 @@ class DesktopViewer(Viewer):
         super().__init__(model, rate_hz)
         self._handle = None
         self._select: int | None = None
+        self._look: tuple[int, float] | None = None
         self._start()
 
     def select(self, body: str) -> None:
         self._select = self.body_id(body)
+
+    def look_at(self, body: str, distance: float = 0.3) -> None:
+        """Point the window's camera at ``body`` from ``distance`` (m)."""
+        self._look = (self.body_id(body), float(distance))
 
     @property
     def perturb(self):
@@ -660,6 +674,12 @@ class DesktopViewer(Viewer):
                 p.select, p.flexselect, p.skinselect = i, -1, -1
                 p.localpos[:] = d.xmat[i].reshape(3, 3).T @ (d.xipos[i] - d.xpos[i])
             self._select = None
+        if self._look is not None:
+            (i, dist), self._look = self._look, None
+            with h.lock():
+                h.cam.type = int(mujoco.mjtCamera.mjCAMERA_FREE)
+                h.cam.lookat[:] = self.mirror.xpos[i]
+                h.cam.distance = dist
         with h.lock():  # the window's thread reads the mirror too
             self._take_state()
             # kinematics for the spring (mjv_applyPerturbForce reads xpos, xipos)
