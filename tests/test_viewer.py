@@ -24,7 +24,10 @@ from liveteach.sim.rig import SimulatedRig
 from liveteach.sim.viewer import (STATE_SIG, ViewerError, ViewerOptionError, WebViewer,
                                   _Guard, new_token, open_viewer)
 
-pytestmark = pytest.mark.xdist_group("viewer")
+# One xdist group, and the one the other wall-clock tests share (real-time pacing, kill timing):
+# these measure latencies and keep a software-rendering browser busy, so they run neither beside
+# each other nor beside those.
+pytestmark = pytest.mark.xdist_group("wall_clock_timing")
 
 CHROMIUM = "/usr/bin/chromium"
 CHROMEDRIVER = "/usr/bin/chromedriver"
