@@ -700,7 +700,8 @@ def open_viewer(kind: str, model: mujoco.MjModel, *, host: str = "127.0.0.1", po
                 token: str | None = None, rate_hz: float = 60.0, select: str | None = None,
                 quiet: bool = False) -> Viewer:
     """A running viewer of ``kind`` ('web' or 'desktop') on ``model``; ``select`` preselects a body
-    for Ctrl + drag (e.g. the master handle). ``host``/``port``/``token`` apply to the web viewer."""
+    for Ctrl + drag (e.g. the master handle). ``host``, ``port`` and ``token`` apply to the web
+    viewer (see :class:`WebViewer`)."""
     if kind == "web":
         v: Viewer = WebViewer(model, host=host, port=port, token=token, rate_hz=rate_hz,
                               quiet=quiet)
