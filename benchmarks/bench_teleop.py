@@ -75,7 +75,8 @@ def tick_rows(repeats: int) -> list[dict]:
         learner.offer(t, s, x, gamma)
         return v_cmd, f_m
 
-    from liveteach.control.safety import HoldLast, LinkMonitor, MasterWatchdog, SafeCommand, limit_force
+    from liveteach.control.safety import (HoldLast, LinkMonitor, MasterWatchdog, SafeCommand,
+                                          limit_force)
     safe = SafeCommand(np.array([-0.0975, -0.035, -0.1875]), np.array([0.0975, 0.235, 0.1875]),
                        MasterWatchdog(timeout=0.05))
     monitor, hold_x, hold_f = LinkMonitor(), HoldLast(x), HoldLast(f_c)

@@ -7,7 +7,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from liveteach.control.authority import (STEP, DynamicAuthority, blend, counter_step, dominance,
-                                 energy_increment)
+                                         energy_increment)
 
 
 def test_dominance_closed_form_and_bounds():

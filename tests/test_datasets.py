@@ -3,7 +3,7 @@ import numpy as np
 import pytest
 
 from liveteach.models.datasets import (COLUMNS, DEFAULT_GOAL, DEFAULT_START, kinesthetic_demos,
-                                minimum_jerk)
+                                       minimum_jerk)
 from liveteach.numerics.phase import min_jerk
 
 

@@ -8,7 +8,7 @@ from hypothesis import given, settings, strategies as st
 from scipy.special import logsumexp
 
 from liveteach.numerics.forward_backward import (_scaled, forward_backward, forward_backward_batch,
-                                                  forward_backward_log, forward_log_likelihood)
+                                                 forward_backward_log, forward_log_likelihood)
 
 try:
     from hmmlearn import _hmmc

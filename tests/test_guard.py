@@ -8,7 +8,7 @@ from hypothesis import strategies as st
 from hypothesis.extra import numpy as hnp
 
 import liveteach as lt
-from liveteach.learning.guard import (MIN_PHASE_RANGE, guarded_update, model_problem, phase_extent)
+from liveteach.learning.guard import MIN_PHASE_RANGE, guarded_update, model_problem, phase_extent
 from liveteach.models.partial import partial_update
 
 TWO_PI = 2 * np.pi

@@ -1,7 +1,8 @@
 import numpy as np
 import pytest
 
-from liveteach.storage.files import load_demo, save_demo_csv, save_arrays, load_arrays, ModelFileError
+from liveteach.storage.files import (load_demo, save_demo_csv, save_arrays, load_arrays,
+                                     ModelFileError)
 
 
 def test_csv_round_trip(tmp_path):

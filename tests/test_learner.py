@@ -7,7 +7,7 @@ from hypothesis import strategies as st
 from liveteach.models.gmm import GMM
 from liveteach.control.agent import GMRAgent
 from liveteach.learning.learner import (OnlineLearner, check_learning_params, contiguous_arcs,
-                               in_arcs, phase_arc)
+                                        in_arcs, phase_arc)
 from liveteach.models.partial import partial_update
 
 TWO_PI = 2 * np.pi

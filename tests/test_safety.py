@@ -7,9 +7,9 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from liveteach.control.authority import blend
-from liveteach.control.safety import (OMNI_MAX_FORCE, PREMIUM_MAX_VELOCITY, HoldLast, MasterWatchdog,
-                              SafeCommand, limit_force, limit_norm, limit_velocity,
-                              workspace_clamp)
+from liveteach.control.safety import (OMNI_MAX_FORCE, PREMIUM_MAX_VELOCITY, HoldLast,
+                                      MasterWatchdog, SafeCommand, limit_force, limit_norm,
+                                      limit_velocity, workspace_clamp)
 
 DT = 1e-3
 LO, HI = np.array([-0.1, -0.035, -0.19]), np.array([0.1, 0.235, 0.19])

@@ -15,7 +15,7 @@ from liveteach.cli import main
 from liveteach.storage.files import ModelFileError
 from liveteach.models.partial import partial_update
 from liveteach.storage.session import (FIG4_SIGNALS, ModelHistory, SessionError, SessionLog,
-                               SessionRecorder, read_config, read_log, write_config)
+                                       SessionRecorder, read_config, read_log, write_config)
 
 TWO_PI = 2 * np.pi
 
@@ -447,7 +447,7 @@ def test_cli_history_and_revert(tmp_path, model, capsys):
 # ---------------------------------------------------------------- output folders (issue 14, item 4)
 def test_a_folder_holding_a_session_is_refused_or_moved_aside(tmp_path):
     from liveteach.storage.session import (SessionExistsError, move_aside, prepare_output_folder,
-                                   session_markers)
+                                           session_markers)
     assert prepare_output_folder(tmp_path / "new") is None and (tmp_path / "new").is_dir()
     other = tmp_path / "other"  # a folder with files that are not a session is used as it is
     other.mkdir()

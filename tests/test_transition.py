@@ -5,7 +5,7 @@ import scipy.linalg
 from hypothesis import assume, given, settings, strategies as st
 
 from liveteach.control.transition import (Task, TaskTransitionController, critically_damped_step,
-                                  damped_pinv, prioritized_solution)
+                                          damped_pinv, prioritized_solution)
 
 
 @settings(max_examples=40, deadline=None)

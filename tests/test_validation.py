@@ -12,7 +12,7 @@ from liveteach.control.authority import DynamicAuthority
 from liveteach.learning.learner import OnlineLearner, check_learning_params
 from liveteach.models.partial import direct_update
 from liveteach.storage.session import SessionError
-from liveteach.numerics.validation import (InvalidParameterError, check_choice, check_int, check_real)
+from liveteach.numerics.validation import InvalidParameterError, check_choice, check_int, check_real
 
 from conftest import TWO_PI, rhythmic_demo
 

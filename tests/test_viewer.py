@@ -21,8 +21,8 @@ import numpy as np
 import pytest
 
 from liveteach.sim.rig import SimulatedRig
-from liveteach.sim.viewer import (STATE_SIG, ViewerError, ViewerOptionError, WebViewer,
-                                  _Guard, new_token, open_viewer)
+from liveteach.sim.viewer import (STATE_SIG, ViewerError, ViewerOptionError, WebViewer, _Guard,
+                                  new_token, open_viewer)
 
 # One xdist group, and the one the other wall-clock tests share (real-time pacing, kill timing):
 # these measure latencies and keep a software-rendering browser busy, so they run neither beside

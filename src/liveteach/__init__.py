@@ -9,7 +9,8 @@ from liveteach.models.hmm import HMM
 from liveteach.control.observer import MomentumObserver, contact_wrench
 from liveteach.models.partial import direct_update, partial_update, refit_update
 from liveteach.numerics.phase import DiscretePhase, RhythmicPhase, wrap, wrap_centered
-from liveteach.control.transition import Task, TaskTransitionController, damped_pinv, prioritized_solution
+from liveteach.control.transition import (Task, TaskTransitionController, damped_pinv,
+                                          prioritized_solution)
 
 # Worlds and scenarios (liveteach.sim, liveteach.scenarios) import MuJoCo and are not imported here.
 

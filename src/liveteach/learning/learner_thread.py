@@ -20,7 +20,8 @@ from __future__ import annotations
 from typing import Callable
 
 from liveteach.learning.guard import guarded_update
-from liveteach.learning.learner import ModelVersion, OnlineLearner, Rejection, contiguous_arcs, phase_arc
+from liveteach.learning.learner import (ModelVersion, OnlineLearner, Rejection, contiguous_arcs,
+                                        phase_arc)
 from liveteach.learning.worker import UpdateWorker
 
 

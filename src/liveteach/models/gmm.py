@@ -21,8 +21,12 @@ from typing import Any, Mapping, NamedTuple, Sequence
 
 import numpy as np
 
+from liveteach.models.fitted import fitted_parameter
 from liveteach.numerics.convergence import ConvergenceMonitor
-from liveteach.numerics.gaussian import LOG_2PI, NotPositiveDefiniteError, check_finite_2d, check_periodic, cholesky_factors, differences, normalize_log_weights, precision_cholesky, symmetrize, wrap_values
+from liveteach.numerics.gaussian import (LOG_2PI, NotPositiveDefiniteError, check_finite_2d,
+                                         check_periodic, cholesky_factors, differences,
+                                         normalize_log_weights, precision_cholesky, symmetrize,
+                                         wrap_values)
 from liveteach.numerics.phase import RhythmicPhase
 from liveteach.numerics.quadratic import Design
 from liveteach.numerics.validation import check_choice, check_int, check_real
@@ -413,23 +417,11 @@ class GMM:
         if self._params is None:
             raise ValueError("this GMM has no parameters yet: call fit(X) or use GMM.from_params")
 
-    @property
-    def priors(self) -> np.ndarray:
-        """Mixing weights, shape (K,)."""
-        self._require_fitted()
-        return self._params[0]
+    priors = fitted_parameter(0, "Mixing weights, shape (K,).")
 
-    @property
-    def means(self) -> np.ndarray:
-        """Component means, shape (K, D)."""
-        self._require_fitted()
-        return self._params[1]
+    means = fitted_parameter(1, "Component means, shape (K, D).")
 
-    @property
-    def covariances(self) -> np.ndarray:
-        """Component covariances, shape (K, D, D)."""
-        self._require_fitted()
-        return self._params[2]
+    covariances = fitted_parameter(2, "Component covariances, shape (K, D, D).")
 
     @property
     def n_dims(self) -> int:

@@ -58,7 +58,7 @@ from liveteach.models import partial_estep
 from liveteach.models.gmm import GMM, regression_coefficients
 from liveteach.numerics.convergence import ConvergenceMonitor
 from liveteach.numerics.gaussian import (cached_constant, check_finite_2d, normalize_log_weights,
-                                        symmetrize)
+                                         symmetrize)
 from liveteach.numerics.quadratic import Design
 from liveteach.numerics.validation import check_int, check_real
 

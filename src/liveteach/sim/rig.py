@@ -43,7 +43,8 @@ from __future__ import annotations
 import mujoco
 import numpy as np
 
-from liveteach.devices import RigState, SimulatedTeleop, TeleopDevices  # noqa: F401  (the seam, re-exported)
+# the seam, re-exported for scripts that imported it from here
+from liveteach.devices import RigState, SimulatedTeleop, TeleopDevices  # noqa: F401
 
 HOLE_X = 0.030  #: half spacing of the holes along x (m)
 HOLE_Z = 0.025  #: half spacing of the holes along z (m)

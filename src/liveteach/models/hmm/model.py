@@ -11,6 +11,7 @@ from typing import Sequence
 
 import numpy as np
 
+from liveteach.models.fitted import fitted_parameter
 from liveteach.models.hmm import baum_welch, generation
 from liveteach.models.hmm.baum_welch import emission_factors, emissions
 from liveteach.numerics.convergence import ConvergenceMonitor
@@ -252,35 +253,16 @@ class HMM:
             raise ValueError("this HMM has no parameters yet: call fit(sequences) or use "
                              "HMM.from_params")
 
-    @property
-    def startprob(self) -> np.ndarray:
-        """Initial state distribution, shape (S,)."""
-        self._require_fitted()
-        return self._params[0]
+    startprob = fitted_parameter(0, "Initial state distribution, shape (S,).")
 
-    @property
-    def transmat(self) -> np.ndarray:
-        """Transition matrix, ``transmat[i, j] = P(q_{t+1}=j | q_t=i)``, shape (S, S)."""
-        self._require_fitted()
-        return self._params[1]
+    transmat = fitted_parameter(
+        1, "Transition matrix, ``transmat[i, j] = P(q_{t+1}=j | q_t=i)``, shape (S, S).")
 
-    @property
-    def weights(self) -> np.ndarray:
-        """Mixture weights ``c_ik``, shape (S, M)."""
-        self._require_fitted()
-        return self._params[2]
+    weights = fitted_parameter(2, "Mixture weights ``c_ik``, shape (S, M).")
 
-    @property
-    def means(self) -> np.ndarray:
-        """Component means ``mu_ik``, shape (S, M, D)."""
-        self._require_fitted()
-        return self._params[3]
+    means = fitted_parameter(3, "Component means ``mu_ik``, shape (S, M, D).")
 
-    @property
-    def covariances(self) -> np.ndarray:
-        """Component covariances ``Sigma_ik``, shape (S, M, D, D)."""
-        self._require_fitted()
-        return self._params[4]
+    covariances = fitted_parameter(4, "Component covariances ``Sigma_ik``, shape (S, M, D, D).")
 
     @property
     def n_dims(self) -> int:

@@ -52,8 +52,8 @@ from tqdm import tqdm
 from liveteach.control.agent import GMRAgent
 from liveteach.control.authority import DynamicAuthority
 from liveteach.control.coupling import KinestheticCoupling
-from liveteach.control.safety import (
-    DEFAULT_TIMEOUT, HoldLast, LinkMonitor, MasterWatchdog, SafeCommand)
+from liveteach.control.safety import (DEFAULT_TIMEOUT, HoldLast, LinkMonitor, MasterWatchdog,
+                                      SafeCommand)
 from liveteach.devices import RigState, SimulatedTeleop
 from liveteach.learning.learner import OnlineLearner
 from liveteach.learning.learner_thread import ThreadedLearner
@@ -61,17 +61,18 @@ from liveteach.models.gmm import GMM
 from liveteach.runtime.loop import RealClock, SimClock
 from liveteach.runtime.teleop import TeleopHooks, TeleopLoop, TeleopSafety
 from liveteach.scenarios.peg_in_hole import report
-from liveteach.scenarios.peg_in_hole.config import (
-    AXES, CONDITIONS, DAD_AXIS, FIT_TOL, FLUSH_ON_RELEASE, N_COMPONENTS, N_MAX, OUTFLOW_DEADBAND,
-    POWER_DEADBAND, SETTLE_TICKS, PegInHoleConfig, session_config)
-from liveteach.scenarios.peg_in_hole.measures import (
-    RunLog, _stats, measure_latency, measure_run, workload_measures)
+from liveteach.scenarios.peg_in_hole.config import (AXES, CONDITIONS, DAD_AXIS, FIT_TOL,
+                                                    FLUSH_ON_RELEASE, N_COMPONENTS, N_MAX,
+                                                    OUTFLOW_DEADBAND, POWER_DEADBAND, SETTLE_TICKS,
+                                                    PegInHoleConfig, session_config)
+from liveteach.scenarios.peg_in_hole.measures import (RunLog, _stats, measure_latency, measure_run,
+                                                      workload_measures)
 from liveteach.sim.faults import FaultyDevices, parse_faults
 from liveteach.sim.operator import OperatorParams, SimulatedOperator, TaskPlan, demonstrate
-from liveteach.sim.rig import (
-    MASTER_MAX_FORCE, SLAVE_WORKSPACE, SLAVE_Y_RANGE, TIMESTEP, SimulatedRig)
-from liveteach.storage.session import (
-    DEMO_SIGNALS, SessionLog, SessionRecorder, prepare_output_folder, write_config)
+from liveteach.sim.rig import (MASTER_MAX_FORCE, SLAVE_WORKSPACE, SLAVE_Y_RANGE, TIMESTEP,
+                               SimulatedRig)
+from liveteach.storage.session import (DEMO_SIGNALS, SessionLog, SessionRecorder,
+                                       prepare_output_folder, write_config)
 
 
 def progress_bar(total: int, enabled: bool = True) -> tqdm:

@@ -8,8 +8,9 @@ from pathlib import Path
 import numpy as np
 
 from liveteach.control.agent import GMRAgent
-from liveteach.scenarios.peg_in_hole.config import (
-    AXES, DAD_AXIS, FLUSH_ON_RELEASE, OUTFLOW_DEADBAND, POWER_DEADBAND, PegInHoleConfig)
+from liveteach.scenarios.peg_in_hole.config import (AXES, DAD_AXIS, FLUSH_ON_RELEASE,
+                                                    OUTFLOW_DEADBAND, POWER_DEADBAND,
+                                                    PegInHoleConfig)
 from liveteach.storage import files as lio
 
 

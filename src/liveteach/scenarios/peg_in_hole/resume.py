@@ -47,15 +47,15 @@ import numpy as np
 from liveteach.control.agent import GMRAgent
 from liveteach.numerics.validation import check_int
 from liveteach.runtime.loop import RealClock
-from liveteach.scenarios.peg_in_hole.config import (
-    AXES, DAD_AXIS, SCENARIO, PegInHoleConfig, session_config)
-from liveteach.scenarios.peg_in_hole.experiment import (
-    cap_time_after_last_insertion, fit_models, progress_bar, supervise)
+from liveteach.scenarios.peg_in_hole.config import (AXES, DAD_AXIS, SCENARIO, PegInHoleConfig,
+                                                    session_config)
+from liveteach.scenarios.peg_in_hole.experiment import (cap_time_after_last_insertion, fit_models,
+                                                        progress_bar, supervise)
 from liveteach.scenarios.peg_in_hole.measures import measure_run
 from liveteach.sim.rig import TIMESTEP
 from liveteach.storage import files as lio
-from liveteach.storage.session import (
-    ModelHistory, SessionError, SessionRecorder, read_config, read_log, write_config)
+from liveteach.storage.session import (ModelHistory, SessionError, SessionRecorder, read_config,
+                                       read_log, write_config)
 
 
 def recorded_demonstration(folder):
