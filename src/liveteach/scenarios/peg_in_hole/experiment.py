@@ -345,27 +345,11 @@ def run_peg_in_hole(out_dir, *, blocked=(1,), cycles: int = 3, batch_size: int =
         recorded as it is taken, flushed every second), ``history.json``, ``models/v*.npz``,
         ``log/``. A folder that already holds a session is refused
         (:class:`liveteach.storage.session.SessionExistsError`) unless ``force``.
-    blocked : int, str or sequence of int
-        Holes blocked near the end of cycle 1 (1-4, visiting order).
-    cycles : int
-        Supervised cycles, >= 3 (original, correction, learned).
-    batch_size, alpha, threshold :
-        Learner settings (3000, 10, 0.7 in the seed).
-    coupling : bool
-        Kinesthetic coupling in the main run.
-    seed : int
-    workload : bool
-        Run the three-condition workload comparison (fig5.png, ``workload`` in the summary).
-    progress : bool
-        Progress bar on stderr.
-    workload_operators, workload_cycles : int
-        Simulated persons per condition and cycles per workload run.
-    time_scale : float
-        Multiplies the task's durations (1 = the default 20.8 s cycle); shorter runs for tests.
-    figures : bool
-        Write the PNG figures.
-    n_components : int
-        Components of each axis's GMM.
+    blocked, cycles, batch_size, alpha, threshold, coupling, seed, workload, progress,
+    workload_operators, workload_cycles, time_scale, figures, n_components :
+        As the fields of :class:`~liveteach.scenarios.peg_in_hole.config.PegInHoleConfig` (which
+        checks them; ``workload`` adds fig5.png and ``workload`` to the summary; ``time_scale``
+        shortens runs for tests).
     faults : str, list of str or FaultConfig, optional
         Faults injected into the supervised execution (see :func:`supervise`); the
         demonstration and the workload runs stay fault-free.
