@@ -615,7 +615,7 @@ class GMM:
         if scalar is None:
             scalar = (t.mu_in[:, 0].copy(), -0.5 * t.prec_chol_in[:, 0, 0] ** 2,
                       t.log_norm_in.copy(), t.mu_out, t.slope[:, :, 0].copy(),
-                      t.periodic_in.get(0))
+                      t.periodic_in.get(0), t.periodic_out)
             self._cache[key] = scalar
         return scalar
 
@@ -640,6 +640,11 @@ class GMM:
         mean : array, shape (D_out,) for a scalar ``x_in``, else (N, D_out)
         cov : array, shape (D_out, D_out) or (N, D_out, D_out), if ``return_cov``
         """
+        if not return_cov and isinstance(x_in, (float, int, np.floating)):
+            # the tick's case: one scalar query with terms the model keeps (no lookups beyond one)
+            scalar = self._cache.get(("scalar", in_dims)) if type(in_dims) is tuple else None
+            if scalar is not None:
+                return self._predict_scalar(float(x_in), scalar, scalar[-1])
         self._require_fitted()
         t = self.regression(in_dims)
         if not return_cov and len(t.in_dims) == 1 and isinstance(x_in, (float, int,
@@ -668,7 +673,7 @@ class GMM:
 
     @staticmethod
     def _predict_scalar(s: float, terms, periodic_out) -> np.ndarray:
-        mu_i, neg_half_prec, log_norm, mu_o, slope, period = terms
+        mu_i, neg_half_prec, log_norm, mu_o, slope, period, _ = terms
         if not math.isfinite(s):
             raise ValueError(f"x_in must be finite, got {s}")
         d = s - mu_i
