@@ -32,7 +32,7 @@ def register(subparsers) -> None:
         q.add_argument("--param", action="append", default=[], metavar="NAME=V1,V2",
                        help="a metaparameter axis, e.g. alpha=5,10,20 or batch_size=1000,3000 "
                             "(repeatable; peg-in-hole takes alpha, batch_size, threshold, "
-                            "n_components, coupling, cycles, time_scale)")
+                            "n_components, coupling, cycles, time_scale, input_marginal)")
         q.add_argument("--config", default=None,
                        help="a TOML grid file ([grid] table of axes); the options above add to "
                             "or override its axes")

@@ -23,6 +23,9 @@ def register(subparsers) -> None:
     p.add_argument("--alpha", type=float, default=10.0, help="weight of the old model (10)")
     p.add_argument("--threshold", type=float, default=0.7,
                    help="dominance above which samples are recorded, in (0.1, 0.9) (0.7)")
+    p.add_argument("--input-marginal", choices=("seed", "keep", "local"), default="seed",
+                   help="the learner's partial update: seed (the paper's M-step, default), keep "
+                        "or local (the library's local correction; see liveteach update)")
     p.add_argument("--no-coupling", action="store_true",
                    help="switch the kinesthetic coupling off in the main run")
     p.add_argument("--no-workload", action="store_true",
@@ -69,7 +72,8 @@ def run(args: argparse.Namespace) -> int:
                         workload=not args.no_workload, progress=not args.no_progress,
                         workload_operators=args.workload_operators,
                         workload_cycles=args.workload_cycles, realtime=args.realtime,
-                        faults=args.fault, force=args.force)
+                        faults=args.fault, force=args.force,
+                        input_marginal=args.input_marginal)
     brief = {k: s[k] for k in ("holes", "locality_rms_mm", "updates", "update_ms",
                                "dominance_max", "timing", "stopped")}
     print(json.dumps(brief, indent=1))

@@ -117,7 +117,7 @@ def _nullspace(params: dict, folder: Path) -> dict:
 
 _PEG = {"seed": int, "blocked": _blocked, "faults": _faults, "alpha": float,
         "batch_size": int, "threshold": float, "n_components": int, "coupling": _bool,
-        "cycles": int, "time_scale": float}
+        "cycles": int, "time_scale": float, "input_marginal": str}
 
 EXPERIMENTS = {
     "peg-in-hole": Experiment("peg-in-hole", _peg_in_hole, _PEG,

@@ -16,7 +16,7 @@ from typing import Any, Mapping
 import numpy as np
 
 from liveteach.learning.learner import check_learning_params
-from liveteach.numerics.validation import check_int, check_real
+from liveteach.numerics.validation import check_choice, check_int, check_real
 from liveteach.sim.faults import parse_faults
 from liveteach.sim.operator import TaskPlan
 from liveteach.sim.rig import check_hole
@@ -114,6 +114,10 @@ class PegInHoleConfig:
         Components of each axis's GMM.
     realtime : bool
         Pace the supervised execution on the wall clock.
+    input_marginal : str
+        The learner's variant of the partial update (:func:`liveteach.models.partial.partial_update`):
+        ``"seed"`` (the default: the paper's M-step, the experiment as published), ``"keep"`` or
+        ``"local"`` (the library's local correction).
     faults : str or None
         Faults injected into the supervised execution, as a spec string
         (:meth:`liveteach.sim.faults.FaultConfig.describe`; given as anything
@@ -144,6 +148,7 @@ class PegInHoleConfig:
     realtime: bool = False
     faults: Any = None
     force: bool = False
+    input_marginal: str = "seed"
 
     def __post_init__(self):
         put = lambda name, v: object.__setattr__(self, name, v)  # noqa: E731 (frozen)
@@ -162,6 +167,8 @@ class PegInHoleConfig:
         put("time_scale", check_real("time_scale", self.time_scale, min=0,
                                      include=(False, True)))
         put("seed", check_int("seed", self.seed, min=0))
+        put("input_marginal", check_choice("input_marginal", self.input_marginal,
+                                           ("seed", "keep", "local")))
         for name in ("coupling", "workload", "progress", "figures", "realtime", "force"):
             put(name, bool(getattr(self, name)))
 

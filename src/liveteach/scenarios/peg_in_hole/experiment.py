@@ -42,6 +42,7 @@ the outputs in :mod:`~liveteach.scenarios.peg_in_hole.report`, the options and c
 """
 from __future__ import annotations
 
+import functools
 import sys
 import time
 from pathlib import Path
@@ -58,6 +59,7 @@ from liveteach.devices import RigState, SimulatedTeleop
 from liveteach.learning.learner import OnlineLearner
 from liveteach.learning.learner_thread import ThreadedLearner
 from liveteach.models.gmm import GMM
+from liveteach.models.partial import partial_update
 from liveteach.runtime.loop import RealClock, SimClock
 from liveteach.runtime.teleop import TeleopHooks, TeleopLoop, TeleopSafety
 from liveteach.scenarios.peg_in_hole import report
@@ -195,7 +197,8 @@ def supervise(models, period: float, *, cycles: int, blocked=(), cap_time: float
               alpha: float = 10.0, threshold: float = 0.7, op_params: OperatorParams | None = None,
               seed: int = 0, plan: TaskPlan | None = None, progress: tqdm | None = None,
               label: str = "", flush_on_release: bool | None = None, clock=None,
-              threaded: bool = False, faults=None, recorder=None, person=None) -> RunLog:
+              threaded: bool = False, faults=None, recorder=None, person=None,
+              input_marginal: str = "seed") -> RunLog:
     """Supervised execution on the rig: agent, DAD, coupling, simulated operator, learner, run by
     a :class:`~liveteach.runtime.teleop.TeleopLoop` with :class:`PegInHoleWorld` as its hooks.
 
@@ -228,6 +231,9 @@ def supervise(models, period: float, *, cycles: int, blocked=(), cap_time: float
         Fault injection (:mod:`liveteach.sim.faults`, e.g. ``"dropout:0.05"``): the controller
         then reads the devices through :class:`FaultyDevices`.
 
+    input_marginal : str
+        The learner's variant of the partial update: ``"seed"`` (the paper's M-step, the
+        default), ``"keep"`` or ``"local"``.
     recorder : liveteach.storage.session.SessionRecorder, optional
         Records the run while it goes: every tick's Fig. 4 signals, every swapped-in model as a
         version of the history, fault episodes, refused batches and a safe stop as events, and
@@ -282,13 +288,15 @@ def supervise(models, period: float, *, cycles: int, blocked=(), cap_time: float
     if flush_on_release is None:
         flush_on_release = FLUSH_ON_RELEASE
     learner = None
+    update = None if input_marginal == "seed" else functools.partial(
+        partial_update, input_marginal=input_marginal)
     if learning and threaded:
         learner = ThreadedLearner({DAD_AXIS: models[DAD_AXIS]}, batch_size, alpha, threshold,
                                   dt=TIMESTEP, prepare=lambda axis, m: agent.tabulate(m),
-                                  flush_on_release=flush_on_release)
+                                  flush_on_release=flush_on_release, update=update)
     elif learning:
         learner = OnlineLearner({DAD_AXIS: models[DAD_AXIS]}, batch_size, alpha, threshold,
-                                flush_on_release=flush_on_release)
+                                flush_on_release=flush_on_release, update=update)
     world = PegInHoleWorld(dev, op, blocked, cap_time, op_params.cap_reaction)
     loop = TeleopLoop(dev, agent, auth, coup, safety, learner, recorder, period=period,
                       n_ticks=int(round(cycles * period / TIMESTEP)), dt=TIMESTEP,
@@ -305,7 +313,7 @@ def supervise(models, period: float, *, cycles: int, blocked=(), cap_time: float
 
 
 def run_workload(models, period, blocked, *, operators: int, cycles: int, batch_size, alpha,
-                 threshold, seed, plan, progress=None) -> dict:
+                 threshold, seed, plan, progress=None, input_marginal: str = "seed") -> dict:
     """The three conditions x ``operators`` seeded persons; mean, min, max of each measure."""
     out = {}
     for cond in CONDITIONS:
@@ -317,7 +325,7 @@ def run_workload(models, period, blocked, *, operators: int, cycles: int, batch_
                             learning=cond != "shared_teleoperation", batch_size=batch_size,
                             alpha=alpha, threshold=threshold, op_params=params,
                             seed=seed * 1000 + 100 + j, plan=plan, progress=progress,
-                            label=f"workload {cond} #{j + 1}")
+                            label=f"workload {cond} #{j + 1}", input_marginal=input_marginal)
             m = workload_measures(log, blocked, threshold)
             m["updates"] = len(log.learner.updates()) if log.learner else 0
             per.append(m)
@@ -333,7 +341,7 @@ def run_peg_in_hole(out_dir, *, blocked=(1,), cycles: int = 3, batch_size: int =
                     workload_operators: int = 3, workload_cycles: int = 3,
                     time_scale: float = 1.0, figures: bool = True,
                     n_components: int = N_COMPONENTS, realtime: bool = False,
-                    faults=None, force: bool = False) -> dict:
+                    faults=None, force: bool = False, input_marginal: str = "seed") -> dict:
     """Run the experiment and write its outputs; returns the summary (also ``summary.json``).
 
     Parameters
@@ -346,7 +354,7 @@ def run_peg_in_hole(out_dir, *, blocked=(1,), cycles: int = 3, batch_size: int =
         ``log/``. A folder that already holds a session is refused
         (:class:`liveteach.storage.session.SessionExistsError`) unless ``force``.
     blocked, cycles, batch_size, alpha, threshold, coupling, seed, workload, progress,
-    workload_operators, workload_cycles, time_scale, figures, n_components :
+    workload_operators, workload_cycles, time_scale, figures, n_components, input_marginal :
         As the fields of :class:`~liveteach.scenarios.peg_in_hole.config.PegInHoleConfig` (which
         checks them; ``workload`` adds fig5.png and ``workload`` to the summary; ``time_scale``
         shortens runs for tests).
@@ -376,7 +384,7 @@ def run_peg_in_hole(out_dir, *, blocked=(1,), cycles: int = 3, batch_size: int =
                           progress=progress, workload_operators=workload_operators,
                           workload_cycles=workload_cycles, time_scale=time_scale,
                           figures=figures, n_components=n_components, realtime=realtime,
-                          faults=faults, force=force)
+                          faults=faults, force=force, input_marginal=input_marginal)
     return run_config(out_dir, cfg)
 
 
@@ -426,7 +434,8 @@ def run_config(out_dir, cfg: PegInHoleConfig) -> dict:
                             if cfg.realtime else "supervised execution",
                             clock=RealClock(TIMESTEP) if cfg.realtime else None,
                             threaded=cfg.realtime,
-                            faults=fault_cfg if fault_cfg.active else None, recorder=recorder)
+                            faults=fault_cfg if fault_cfg.active else None, recorder=recorder,
+                            input_marginal=cfg.input_marginal)
         finally:
             recorder.close()
 
@@ -437,7 +446,7 @@ def run_config(out_dir, cfg: PegInHoleConfig) -> dict:
             wl = run_workload(models, period, blocked, operators=cfg.workload_operators,
                               cycles=cfg.workload_cycles, batch_size=cfg.batch_size,
                               alpha=cfg.alpha, threshold=cfg.threshold, seed=cfg.seed, plan=plan,
-                              progress=bar)
+                              progress=bar, input_marginal=cfg.input_marginal)
         stage(bar, "done")
         bar.update(bar.total - bar.n)
     finally:

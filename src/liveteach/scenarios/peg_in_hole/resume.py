@@ -212,6 +212,7 @@ def resume_session(session_dir, cycles: int | None = None, progress: bool = True
                         coupling=cfg.coupling, learning=True, batch_size=cfg.batch_size,
                         alpha=cfg.alpha, threshold=cfg.threshold, seed=seed, plan=plan,
                         progress=bar, label=f"resume {n_resume}",
+                        input_marginal=cfg.input_marginal,
                         clock=RealClock(TIMESTEP) if realtime else None, threaded=realtime,
                         faults=cfg.faults, recorder=recorder, person=person)
     finally:
