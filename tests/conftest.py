@@ -61,3 +61,18 @@ def demo():
 def rhythmic_model(demo):
     import liveteach as lt
     return lt.GMM(12, periodic={0: TWO_PI}).fit(demo)
+
+
+def capture_figures(monkeypatch, *modules) -> list:
+    """The figures the plot ``modules`` save through ``liveteach.plots.style.save_figure``, in
+    order (each still written to its file)."""
+    from liveteach.plots import style
+    figs = []
+
+    def keep(fig, path, *a, **k):
+        figs.append(fig)
+        return style.save_figure(fig, path, *a, **k)
+
+    for mod in modules:
+        monkeypatch.setattr(mod, "save_figure", keep)
+    return figs

@@ -71,8 +71,7 @@ def _imports(path: Path) -> set[str]:
 
 #: The one kind of call upward: a model's ``save``/``load`` are thin calls into storage, imported
 #: inside the method (so a model module never loads storage, and ``import liveteach`` does not).
-LAZY_UPWARD = {"models/gmm.py": {"liveteach.storage.models"},
-               "models/hmm/model.py": {"liveteach.storage.models"}}
+LAZY_UPWARD = {"models/fitted.py": {"liveteach.storage.models"}}
 
 
 def test_every_module_lives_in_a_layer():

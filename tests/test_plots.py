@@ -13,7 +13,7 @@ import liveteach.plots.arm as arm_plots
 import liveteach.plots.gmm as gmm_plots
 import liveteach.plots.teleop as tplots
 from liveteach.models.gmm import GMM
-from liveteach.plots import style
+from conftest import capture_figures
 from liveteach.scenarios import peg_in_hole as P
 
 TWO_PI = 2 * np.pi
@@ -22,15 +22,7 @@ TWO_PI = 2 * np.pi
 @pytest.fixture
 def captured(monkeypatch):
     """Figures saved through ``style.save_figure`` by the plot modules, in order."""
-    figs = []
-
-    def keep(fig, path, *a, **k):
-        figs.append(fig)
-        return style.save_figure(fig, path, *a, **k)
-
-    for mod in (tplots, arm_plots, gmm_plots):
-        monkeypatch.setattr(mod, "save_figure", keep)
-    return figs
+    return capture_figures(monkeypatch, tplots, arm_plots, gmm_plots)
 
 
 def renderer(fig):

@@ -7,21 +7,14 @@ from matplotlib.legend import Legend
 
 import liveteach.plots.study as splots
 from liveteach.models import tlx
-from liveteach.plots import style
+from conftest import capture_figures
 
 C = ("shared_teleoperation", "incremental_no_coupling", "incremental_coupling")
 
 
 @pytest.fixture
 def captured(monkeypatch):
-    figs = []
-
-    def keep(fig, path, *a, **k):
-        figs.append(fig)
-        return style.save_figure(fig, path, *a, **k)
-
-    monkeypatch.setattr(splots, "save_figure", keep)
-    return figs
+    return capture_figures(monkeypatch, splots)
 
 
 def _scores(weighted=True):

@@ -21,7 +21,7 @@ from typing import Any, Mapping, NamedTuple, Sequence
 
 import numpy as np
 
-from liveteach.models.fitted import fitted_parameter
+from liveteach.models.fitted import StoredModel, fitted_parameter
 from liveteach.numerics.convergence import ConvergenceMonitor
 from liveteach.numerics.gaussian import (LOG_2PI, NotPositiveDefiniteError, check_finite_2d,
                                          check_periodic, cholesky_factors, differences,
@@ -224,7 +224,7 @@ def _check_in_dims(in_dims: tuple[int, ...], D: int) -> None:
                          f"got {in_dims} for D={D}")
 
 
-class GMM:
+class GMM(StoredModel):
     """Gaussian mixture model with full covariances and optional periodic dimensions.
 
     Parameters
@@ -717,38 +717,6 @@ class GMM:
                                 data_info=DataInfo.from_header(meta))
         model.n_samples_ = int(meta.get("n_samples", 0))
         return model
-
-    def save(self, path):
-        """Save as ``.npz`` with a JSON header (:func:`liveteach.storage.models.save_model`).
-
-        Parameters
-        ----------
-        path : path; ``.npz`` appended if it has no suffix.
-
-        Returns
-        -------
-        pathlib.Path written (with the suffix).
-        """
-        from liveteach.storage.models import save_model  # storage is the layer above the models
-        return save_model(self, path)
-
-    def file_buffers(self) -> list:
-        """The bytes :meth:`save` writes, as a list of buffers (for a writer elsewhere:
-        ``liveteach.storage.writer_process``); the arrays are copied into them."""
-        from liveteach.storage.models import model_buffers
-        return model_buffers(self)
-
-    @classmethod
-    def load(cls, path) -> "GMM":
-        """Load a model saved by :meth:`save`; refuses corrupt, foreign or pickle-bearing files
-        (:func:`liveteach.storage.models.load_model`).
-
-        Returns
-        -------
-        GMM, predicting bit-for-bit as the saved one.
-        """
-        from liveteach.storage.models import load_model
-        return load_model(cls, path)
 
     def __repr__(self) -> str:
         state = f"D={self.n_dims}" if self._params is not None else "unfitted"

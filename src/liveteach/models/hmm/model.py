@@ -11,7 +11,7 @@ from typing import Sequence
 
 import numpy as np
 
-from liveteach.models.fitted import fitted_parameter
+from liveteach.models.fitted import StoredModel, fitted_parameter
 from liveteach.models.hmm import baum_welch, generation
 from liveteach.models.hmm.baum_welch import emission_factors, emissions
 from liveteach.numerics.convergence import ConvergenceMonitor
@@ -58,7 +58,7 @@ def _readonly(a) -> np.ndarray:
     return a
 
 
-class HMM:
+class HMM(StoredModel):
     """HMM with Gaussian-mixture emissions (full covariances), Baum-Welch, regression, refinement.
 
     Parameters
@@ -747,31 +747,6 @@ class HMM:
         model.n_iter_ = int(meta.get("n_iter", 0))
         model.converged_ = bool(meta.get("converged", False))
         return model
-
-    def save(self, path):
-        """Save as ``.npz`` with a JSON header (:func:`liveteach.storage.models.save_model`).
-
-        Parameters
-        ----------
-        path : path; ``.npz`` appended if it has no suffix.
-
-        Returns
-        -------
-        pathlib.Path written (with the suffix).
-        """
-        from liveteach.storage.models import save_model  # storage is the layer above the models
-        return save_model(self, path)
-
-    @classmethod
-    def load(cls, path) -> "HMM":
-        """Load a model saved by :meth:`save`; refuses corrupt, foreign or pickle-bearing files.
-
-        Returns
-        -------
-        HMM with bit-identical parameters.
-        """
-        from liveteach.storage.models import load_model
-        return load_model(cls, path)
 
     def __repr__(self) -> str:
         dims = f"D={self.n_dims}" if self._params is not None else "unfitted"
