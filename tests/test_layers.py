@@ -11,7 +11,8 @@ import pytest
 SRC = Path(__file__).resolve().parents[1] / "src" / "liveteach"
 
 #: The layers from the bottom up. A module may import its own layer and the layers before it.
-#: ``devices`` is one module (the hardware seam: state types and protocols, no MuJoCo).
+#: ``devices`` is the hardware seam (state types and protocols, no MuJoCo) and the person's input
+#: devices (``devices/hands.py``).
 LAYERS = ("numerics", "models", "control", "learning", "storage", "devices", "runtime", "sim",
           "plots", "scenarios", "sweeps", "cli")
 
@@ -19,7 +20,8 @@ LAYERS = ("numerics", "models", "control", "learning", "storage", "devices", "ru
 #: MuJoCo only in the worlds and what drives them; matplotlib only where figures are drawn.
 THIRD_PARTY = {"numerics": {"numpy", "scipy"}, "models": {"numpy", "scipy"},
                "control": {"numpy"}, "learning": {"numpy"}, "storage": {"numpy"},
-               "devices": {"numpy"}, "runtime": {"numpy"},
+               # the hardware drivers only inside the adapters (optional extras)
+               "devices": {"numpy", "pyspacemouse", "pyOpenHaptics"}, "runtime": {"numpy"},
                "sim": {"numpy", "mujoco"}, "plots": {"numpy", "matplotlib"},
                "scenarios": {"numpy", "scipy", "mujoco", "matplotlib", "tqdm"},
                "sweeps": {"numpy", "pyarrow", "distributed", "dask", "optuna", "tqdm", "tomli"},
@@ -80,11 +82,10 @@ def test_every_module_lives_in_a_layer():
 
 
 def test_the_tree_is_the_layers():
-    """Every layer is a folder (``devices`` a module), and every folder of the package is a layer
-    (``data`` holds the bundled demonstrations)."""
+    """Every layer is a folder, and every folder of the package is a layer (``data`` holds the
+    bundled demonstrations)."""
     folders = {p.name for p in SRC.iterdir() if p.is_dir() and not p.name.startswith("__")}
-    assert folders - {"data"} == set(LAYERS) - {"devices"}
-    assert (SRC / "devices.py").is_file()
+    assert folders - {"data"} == set(LAYERS)
 
 
 @pytest.mark.parametrize("path", _modules(), ids=lambda p: str(p.relative_to(SRC)))
