@@ -37,7 +37,8 @@ def _wait(pred, timeout=5.0):
 # ----------------------------------------------------------------------------- the seam
 def test_devices_is_a_package_with_the_seam_unchanged():
     import liveteach.devices as d
-    from liveteach.devices import ArmDevice, RigState, SimulatedTeleop, TeleopDevices  # noqa
+    assert all(hasattr(d, n) for n in ("RigState", "TeleopDevices", "SimulatedTeleop",
+                                       "ArmState", "ArmDevice"))
     assert Path(d.__file__).name == "__init__.py" and Path(d.__file__).parent.name == "devices"
 
 
@@ -122,6 +123,29 @@ def test_keyboard_ramp_numbers():
     assert not kb.key("x", True)  # moves nothing
 
 
+def test_keyboard_presses_without_releases_hold_for_a_while():
+    """MuJoCo's desktop viewer gives presses and autorepeats, no releases: a press holds its key
+    0.65 s (longer than the autorepeat delay, so a key held down gives a steady force)."""
+    kb = KeyboardHand(force=2.0, ramp=0.25, hold=0.65)
+    kb.open()
+    assert kb.press("Right") and not kb.press("x")
+    np.testing.assert_allclose(kb.hand_force(0.0, Z3, Z3), Z3)
+    np.testing.assert_allclose(kb.hand_force(0.1, Z3, Z3), [0.8, 0, 0])
+    np.testing.assert_allclose(kb.hand_force(0.6, Z3, Z3), [2.0, 0, 0])
+    np.testing.assert_allclose(kb.hand_force(0.66, Z3, Z3), [1.52, 0, 0])  # held until 0.65
+    kb.close()
+    kb.open()
+    kb.press("w")                      # held down: the first press, then autorepeat from 0.5 s
+    forces = []
+    for i in range(41):
+        t = 0.05 * i
+        if 0.5 <= t <= 1.0:
+            kb.press("w")
+        forces.append(kb.hand_force(t, Z3, Z3)[2])
+    np.testing.assert_allclose(forces[5:33], -2.0)   # steady from 0.25 s to 1.6 s
+    assert forces[40] == 0.0                         # let go at 1.0 s: zero by 1.9 s
+
+
 def test_keyboard_axis_map():
     """Browser and GLFW names; Up/w away (-z), PageUp/r lift (+y), opposite keys cancel."""
     assert key_name("ArrowUp") == "up" and key_name("page_down") == "pagedown"
@@ -142,15 +166,19 @@ def test_keyboard_axis_map():
 
 
 @settings(max_examples=60)
-@given(st.lists(st.tuples(st.sampled_from(sorted(KEY_AXES) + ["x"]), st.booleans(),
-                          st.floats(0.0, 0.5)), max_size=40),
+@given(st.lists(st.tuples(st.sampled_from(sorted(KEY_AXES) + ["x"]),
+                          st.sampled_from(["down", "up", "press"]), st.floats(0.0, 0.5)),
+                max_size=40),
        st.floats(0.1, 6.0), st.floats(0.01, 1.0))
 def test_keyboard_force_is_bounded_and_ramped(events, force, ramp):
     kb = KeyboardHand(force=force, ramp=ramp)
     kb.open()
     t, f = 0.0, kb.hand_force(0.0, Z3, Z3)
-    for key, down, dt in events:
-        kb.key(key, down)
+    for key, action, dt in events:
+        if action == "press":
+            kb.press(key)
+        else:
+            kb.key(key, action == "down")
         t += dt
         g = kb.hand_force(t, Z3, Z3)
         assert np.all(np.abs(g) <= force + 1e-12)
@@ -158,7 +186,8 @@ def test_keyboard_force_is_bounded_and_ramped(events, force, ramp):
         f = g
     for key in KEY_AXES:
         kb.key(key, False)
-    np.testing.assert_array_equal(kb.hand_force(t + ramp + 1e-9, Z3, Z3), Z3)  # at rest: zero
+    kb.hand_force(t + kb.hold, Z3, Z3)
+    np.testing.assert_array_equal(kb.hand_force(t + kb.hold + ramp + 1e-9, Z3, Z3), Z3)  # rest
 
 
 # ----------------------------------------------------------------------------- SpaceMouse
@@ -184,6 +213,19 @@ def test_spacemouse_force_is_bounded_and_zero_in_the_deadband(u, gain, width):
     assert np.all(np.sign(f) * np.sign(src) >= 0)  # never against the push
     small = np.clip(u, -width, width)
     np.testing.assert_array_equal(spacemouse_force(*small, gain=gain, width=width), Z3)
+
+
+class _no_deprecation:
+    """The adapter opts into an axis convention, so pyspacemouse's LEGACY warning never shows."""
+
+    def __enter__(self):
+        import warnings
+        self._w = warnings.catch_warnings()
+        self._w.__enter__()
+        warnings.simplefilter("error", DeprecationWarning)
+
+    def __exit__(self, *exc):
+        self._w.__exit__(*exc)
 
 
 @pytest.fixture
@@ -212,19 +254,6 @@ def test_spacemouse_through_the_fake(spacemouse):
     hand.display(np.ones(3))  # no motors: ignored
     hand.close()
     assert hand.status == "closed"
-
-
-class _no_deprecation:
-    """The adapter opts into an axis convention, so pyspacemouse's LEGACY warning never shows."""
-
-    def __enter__(self):
-        import warnings
-        self._w = warnings.catch_warnings()
-        self._w.__enter__()
-        warnings.simplefilter("error", DeprecationWarning)
-
-    def __exit__(self, *exc):
-        self._w.__exit__(*exc)
 
 
 def test_spacemouse_unplugged_is_device_lost(spacemouse):
@@ -369,8 +398,10 @@ def test_omni_display_is_not_rendered_twice(omni):
     hand = make()
     hand.hand_force(0.0, Z3, Z3)
     hw.servo(1)
-    hand.display([1.0, -2.0, 0.5])
+    hand.display([1.0, -2.0, 0.5])  # the loop puts it on the simulated handle, not here
+    f = hand.hand_force(0.001, Z3, Z3)
     hw.servo(5)
+    np.testing.assert_allclose(hw.forces[-1], -f)
     np.testing.assert_allclose(hw.forces[-1], Z3)
     np.testing.assert_allclose(hand.last_display, [1.0, -2.0, 0.5])
 

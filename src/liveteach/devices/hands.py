@@ -20,8 +20,15 @@ The hardware libraries are imported inside the adapters' ``open`` (this module i
 standard library and numpy, as the devices layer must); a missing one is a :class:`DeviceError`
 that names the extra to install. A device that is gone mid-run (unplugged, its driver stopped)
 makes :meth:`HandInput.hand_force` raise :class:`DeviceLost` with one line naming the device and
-what to do; the loop treats it as a safe stop (zero hand force, the session saved).
+what to do; the loop treats it as a safe stop (zero hand force, then the session ends).
 ``docs/decisions.md`` ("Teaching with a device") says why pyspacemouse and not hidapi.
+
+One tick of the loop with a device (``hand`` from :func:`open_hand`; None for the mouse)::
+
+    st = rig.local()
+    rig.apply_hand_force(hand.hand_force(st.t, st.master_pos, st.master_vel))  # DeviceLost: stop
+    ...                                    # the teleoperation tick computes f_master
+    hand.display(f_master)
 """
 from __future__ import annotations
 
@@ -113,7 +120,7 @@ class _Status:
         self.close()
 
 
-def _missing_driver(device: str, extra: str, err: BaseException) -> DeviceError:
+def _missing_driver(extra: str, err: BaseException) -> DeviceError:
     return DeviceError(f"--device {extra} needs the {EXTRAS[extra]} package ({err}): "
                        f"pip install 'liveteach[{extra}]', or use --device keyboard")
 
@@ -139,11 +146,14 @@ def key_name(name: str) -> str:
 class KeyboardHand(_Status):
     """Keys held down push the handle with a constant force per axis, ramped.
 
-    The viewer or the terminal feeds key events to :meth:`key`; each axis's force moves toward
-    ``force`` N times the keys held on it (+1, -1, or 0 when none or both directions are held)
-    at ``force / ramp`` N/s, so a press reaches the full force after ``ramp`` s and a release
-    falls back to zero as fast: a step of force would jolt the handle (80 g) and the energy
-    monitor would read the jolt as a push. ``|f_i| <= force`` on every axis at every time.
+    A source with key-down and key-up events (a browser page) feeds them to :meth:`key`; one
+    that gives presses only (MuJoCo's desktop viewer calls its key callback on a press and on
+    the autorepeat, never on a release; a terminal in raw mode) calls :meth:`press`, which holds
+    the key for ``hold`` s of loop time, renewed by the autorepeat. Each axis's force moves
+    toward ``force`` N times the keys held on it (+1, -1, or 0 when none or both directions are
+    held) at ``force / ramp`` N/s, so a press reaches the full force after ``ramp`` s and a
+    release falls back to zero as fast: a step of force would jolt the handle (80 g) and the
+    energy monitor would read the jolt as a push. ``|f_i| <= force`` on every axis at all times.
 
     Parameters
     ----------
@@ -152,16 +162,23 @@ class KeyboardHand(_Status):
         simulated person pushes with at most (``sim.operator``'s 6 N force limit).
     ramp : float
         Time from zero to ``force`` (and back), s.
+    hold : float
+        How long one :meth:`press` holds its key, s: longer than the usual autorepeat delay
+        (0.25-0.6 s), so that holding a key down holds the force without a dip.
     """
 
     name = "keyboard"
 
-    def __init__(self, force: float = 2.0, ramp: float = 0.25):
-        if not force > 0 or not ramp > 0:
-            raise ValueError(f"keyboard force and ramp must be > 0, got {force!r}, {ramp!r}")
+    def __init__(self, force: float = 2.0, ramp: float = 0.25, hold: float = 0.65):
+        if not force > 0 or not ramp > 0 or not hold > 0:
+            raise ValueError(f"keyboard force, ramp and hold must be > 0, got {force!r}, "
+                             f"{ramp!r}, {hold!r}")
         self.force = float(force)
         self.ramp = float(ramp)
+        self.hold = float(hold)
         self._held: dict[str, bool] = {}
+        self._pressed: set[str] = set()       # presses since the last tick
+        self._until: dict[str, float] = {}    # key -> loop time its last press holds it until
         self._f = np.zeros(3)
         self._t: float | None = None
 
@@ -176,18 +193,32 @@ class KeyboardHand(_Status):
         self._held[n] = bool(down)
         return True
 
-    def target(self) -> np.ndarray:
-        """The force the held keys ask for, N, (3,) (before the ramp)."""
+    def press(self, name: str) -> bool:
+        """A key was pressed (or autorepeated) by a source without key-up events: it counts as
+        held for ``hold`` s from the next tick; False if the key moves nothing (ignored)."""
+        n = key_name(name)
+        if n not in KEY_AXES:
+            return False
+        self._pressed.add(n)
+        return True
+
+    def target(self, t: float | None = None) -> np.ndarray:
+        """The force the held keys ask for at loop time ``t`` (None: the last tick's), N, (3,)
+        (before the ramp)."""
+        t = self._t if t is None else t
         want = np.zeros(3)
-        for n, down in list(self._held.items()):
-            if down:
+        for n in KEY_AXES:
+            if self._held.get(n, False) or (t is not None and t < self._until.get(n, -np.inf)):
                 axis, sign = KEY_AXES[n]
                 want[axis] += sign
         return self.force * np.clip(want, -1.0, 1.0)
 
     def hand_force(self, t, handle_pos=None, handle_vel=None) -> np.ndarray:
-        dt = 0.0 if self._t is None else max(0.0, float(t) - self._t)
-        self._t = float(t)
+        t = float(t)
+        dt = 0.0 if self._t is None else max(0.0, t - self._t)
+        self._t = t
+        while self._pressed:
+            self._until[self._pressed.pop()] = t + self.hold
         step = self.force / self.ramp * dt
         self._f = self._f + np.clip(self.target() - self._f, -step, step)
         return self._f.copy()
@@ -197,6 +228,8 @@ class KeyboardHand(_Status):
 
     def close(self) -> None:
         self._held.clear()
+        self._pressed.clear()
+        self._until.clear()
         self._f = np.zeros(3)
         self._open = False
 
@@ -265,7 +298,7 @@ class SpaceMouseHand(_Status):
         try:
             import pyspacemouse
         except ImportError as e:
-            raise _missing_driver(self.name, "spacemouse", e) from e
+            raise _missing_driver("spacemouse", e) from e
         try:
             self._dev = pyspacemouse.open(nonblocking=True, device=self.device,
                                           axis_convention=pyspacemouse.AxisConvention.HID_Z_UP)
@@ -450,7 +483,7 @@ class OmniHand(_Status):
             from pyOpenHaptics.hd_callback import hd_callback
             from pyOpenHaptics.hd_device import HapticDevice
         except ImportError as e:
-            raise _missing_driver(self.name, "omni", e) from e
+            raise _missing_driver("omni", e) from e
         except OSError as e:  # CDLL("libHD.so") at import: OpenHaptics is not installed
             raise DeviceError(f"PHANToM Omni: the OpenHaptics library is missing ({e}): install "
                               "3D Systems' OpenHaptics and the Touch driver (README), or use "
