@@ -483,3 +483,34 @@ def test_omni_on_its_servo_thread(monkeypatch):
 def test_clip_norm():
     np.testing.assert_allclose(clip_norm([3.0, 4.0, 0.0], 2.5), [1.5, 2.0, 0.0])
     np.testing.assert_allclose(clip_norm([0.3, 0.4, 0.0], 2.5), [0.3, 0.4, 0.0])
+
+
+def test_omni_on_the_rig_follows_and_renders_the_display_force_once(omni):
+    """The coupling on the MuJoCo rig (1 kHz, the servo ticking with the loop): the handle
+    settles on a 20 mm step of the stylus, and with a display force of 1 N on the handle the
+    stylus renders 1 N at rest, through the spring alone (``docs/decisions.md``)."""
+    from liveteach.sim.rig import SimulatedRig
+    hw, clock, make = omni
+    rig = SimulatedRig()
+    hand = make()
+
+    def run(n, f_master):
+        xs = []
+        for _ in range(n):
+            st = rig.local()
+            rig.apply_hand_force(hand.hand_force(st.t, st.master_pos, st.master_vel))
+            rig.command(Z3, f_master)
+            hand.display(f_master)
+            rig.step()
+            hw.servo(1)
+            xs.append(st.master_pos.copy())
+        return np.array(xs)
+
+    run(10, Z3)
+    hw.position_mm = [20.0, 10.0, 0.0]
+    xs = run(1000, Z3)
+    np.testing.assert_allclose(xs[-1], [0.020, 0.010, 0.0], atol=2e-5)
+    assert xs[:, 0].max() < 0.030                       # overshoot under 50 %
+    assert max(np.linalg.norm(f) for f in hw.forces) <= OMNI_MAX_FORCE + 1e-12
+    run(1500, np.array([1.0, 0.0, 0.0]))
+    np.testing.assert_allclose(hw.forces[-1], [1.0, 0.0, 0.0], atol=2e-3)
