@@ -269,7 +269,7 @@ class SpaceMouseHand(_Status):
     Parameters
     ----------
     gain : float
-        Force at full deflection, N per axis. 4 N: at the cap's stiffness a firm push, under the
+        Force at full deflection (a firm push on the cap), N per axis: 4 N, two thirds of the
         simulated person's 6 N limit.
     width : float
         Deadband, in deflection units (0.05: the cap's rest noise is a few counts of 350).
