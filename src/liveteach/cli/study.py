@@ -1,5 +1,6 @@
 """``liveteach study``: the workload study of the teleoperation paper's Fig. 5 with people (the
-order of the conditions, the NASA-TLX questionnaire in the terminal, the figure)."""
+order of the conditions, the NASA-TLX questionnaire in the terminal or the browser, the
+figure)."""
 from __future__ import annotations
 
 import argparse
@@ -29,16 +30,20 @@ def register(subparsers) -> None:
     o.add_argument("--seed", type=int, default=0, help="the study's seed (0)")
     o.set_defaults(func=order)
 
-    a = sub.add_parser("answer", help="answer the NASA-TLX in the terminal for one condition",
+    a = sub.add_parser("answer", help="answer the NASA-TLX in the terminal or the browser",
                        description="Asks the six NASA-TLX ratings (0-100 in steps of 5; a bad "
                                    "answer is asked again) and, with --weighted, the 15 pairwise "
                                    "comparisons, then stores the answer in FOLDER/study/"
-                                   "<participant>/ (never overwriting one).")
+                                   "<participant>/ (never overwriting one). With --browser the "
+                                   "questionnaire is a web page instead: the command prints its "
+                                   "URL and exits once the answer is stored.")
+    a.add_argument("folder_arg", nargs="?", metavar="FOLDER", default=None,
+                   help="session folder the answers go with (or --folder)")
     _participant(a)
     a.add_argument("--condition", choices=CONDITIONS, default=None,
                    help="the condition just run (default: the participant's next unanswered "
                         "one in their order)")
-    a.add_argument("--folder", required=True, help="session folder the answers go with")
+    a.add_argument("--folder", default=None, help="session folder the answers go with")
     a.add_argument("--weighted", action="store_true",
                    help="also ask the 15 pairwise comparisons (weighted TLX)")
     a.add_argument("--again", action="store_true",
@@ -46,6 +51,20 @@ def register(subparsers) -> None:
                         "is kept)")
     a.add_argument("--seed", type=int, default=0,
                    help="the study's seed, for the order if none is recorded yet (0)")
+    w = a.add_argument_group("in the browser")
+    w.add_argument("--browser", action="store_true",
+                   help="serve the questionnaire as a web page (print its URL) instead of "
+                        "asking in the terminal")
+    w.add_argument("--all", action="store_true", dest="all_conditions",
+                   help="after each answer serve the participant's next unanswered condition, "
+                        "until all three are answered")
+    w.add_argument("--host", default="127.0.0.1",
+                   help="address to listen on (127.0.0.1: this machine only; any other needs a "
+                        "token)")
+    w.add_argument("--port", type=int, default=0, help="port to listen on (0: a free one)")
+    w.add_argument("--token", default=None,
+                   help="require this token (16+ URL-safe characters) on every request; default"
+                        ": none on 127.0.0.1, a fresh random one on any other --host")
     a.set_defaults(func=answer)
 
     s = sub.add_parser("status", help="which conditions each participant has answered",
@@ -101,6 +120,13 @@ def answer(args: argparse.Namespace, inp=None, out=None) -> int:
     from liveteach.scenarios import study
     inp = sys.stdin if inp is None else inp
     out = sys.stdout if out is None else out
+    _answer_folder(args)
+    if getattr(args, "browser", False):
+        return answer_browser(args, out)
+    for opt, dest, default in (("--all", "all_conditions", False), ("--host", "host", "127.0.0.1"),
+                               ("--port", "port", 0), ("--token", "token", None)):
+        if getattr(args, dest, default) != default:
+            raise ValueError(f"{opt} is an option of the browser questionnaire: add --browser")
     pid = _participant_code(args.participant)
     study.record_order(args.folder, pid, args.seed)  # checks the folder; fixes the order
     cond = args.condition
@@ -126,6 +152,51 @@ def answer(args: argparse.Namespace, inp=None, out=None) -> int:
     path = study.record_answer(args.folder, pid, cond, answers, source="terminal",
                                again=args.again, seed=args.seed)
     out.write(f"stored in {path}\n")
+    nxt = study.next_condition(args.folder, pid, args.seed)
+    out.write(f"next for {pid}: {nxt}\n" if nxt else f"{pid} has answered all three "
+                                                     f"conditions\n")
+    return 0
+
+
+def _answer_folder(args: argparse.Namespace) -> None:
+    """args.folder from FOLDER or --folder (one of them, or both the same)."""
+    pos = getattr(args, "folder_arg", None)
+    if pos is not None and args.folder is not None and pos != args.folder:
+        raise ValueError(f"FOLDER {pos} and --folder {args.folder} differ: give one of them")
+    args.folder = args.folder if args.folder is not None else pos
+    if args.folder is None:
+        raise ValueError("give the session folder the answers go with: FOLDER or --folder")
+
+
+def answer_browser(args: argparse.Namespace, out) -> int:
+    """Serve the questionnaire as a web page until it is answered (all three conditions with
+    --all); returns 0 (130 if interrupted: what was not submitted is not stored)."""
+    from liveteach.scenarios import study, study_web
+    from liveteach.sim.viewer import LOOPBACK, new_token
+    pid = _participant_code(args.participant)
+    token = args.token
+    if token is None and args.host not in LOOPBACK:
+        token = new_token()
+    server = study_web.QuestionnaireServer(
+        args.folder, pid, condition=args.condition, weighted=args.weighted,
+        all_conditions=args.all_conditions, again=args.again, seed=args.seed, host=args.host,
+        port=args.port, token=token,
+        on_stored=lambda path: (out.write(f"stored in {path}\n"), out.flush()))
+    cond = server.condition
+    out.write(f"Participant {pid}, condition {server.order.index(cond) + 1} of "
+              f"{len(server.order)}: {cond}\n"
+              f"NASA-TLX in the browser: open {server.url}\n"
+              f"(Ctrl+C stops; an answer is stored only when the page is submitted)\n")
+    out.flush()
+    try:
+        with server:
+            server.wait()
+    except KeyboardInterrupt:
+        out.write("\ninterrupted: " + (f"the {len(server.stored)} answer(s) above are stored;"
+                                        f" the open page was not submitted, nothing more was "
+                                        f"stored\n" if server.stored else
+                                        "nothing was stored\n"))
+        return 130
     nxt = study.next_condition(args.folder, pid, args.seed)
     out.write(f"next for {pid}: {nxt}\n" if nxt else f"{pid} has answered all three "
                                                      f"conditions\n")
