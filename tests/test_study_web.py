@@ -372,3 +372,25 @@ def test_cli_non_loopback_gets_a_token_and_ctrl_c_stores_nothing(tmp_path):
     assert proc.returncode == 130, err
     assert out.endswith("interrupted: nothing was stored\n") and "Traceback" not in err
     assert _answer_files(tmp_path, "P06") == []
+
+
+def test_all_conditions_in_turn_then_done(tmp_path):
+    """--all: after each stored answer the page serves the next unanswered condition in the
+    participant's order; the server is done after the third."""
+    order = study.condition_order("P03")
+    stored = []
+    with QuestionnaireServer(tmp_path, "P03", all_conditions=True, weighted=True,
+                             on_stored=stored.append) as srv:
+        base = f"http://127.0.0.1:{srv.port}/"
+        choices = {tlx.pair_key(a, b): b for a, b in tlx.PAIRS}
+        for i, cond in enumerate(order):
+            assert not srv.done.is_set()
+            status, page, _ = _request(base)
+            assert status == 200 and f"condition {i + 1} of 3: <b id=condition>{cond}" in page
+            status, page, _ = _request(base, _form(_nonce(page), cond, RATINGS, choices))
+            assert status == 200 and "Stored, thank you" in page
+        assert "P03 has answered all three conditions" in page and srv.wait(timeout=5)
+    assert stored == [tmp_path / "study" / "P03" / f"{c}-1.json" for c in order]
+    recs = [json.loads(p.read_text()) for p in stored]
+    assert [r["position"] for r in recs] == [1, 2, 3]
+    assert all(r["weights"] == dict(zip(tlx.SUBSCALES, range(6))) for r in recs)
