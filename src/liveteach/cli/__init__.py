@@ -11,7 +11,7 @@ import importlib
 import sys
 
 # Modules in liveteach.cli that add subcommands, in the order they appear in --help.
-COMMAND_MODULES = ("models", "arm", "hmm", "teleop", "session", "sweep", "study")
+COMMAND_MODULES = ("models", "arm", "hmm", "teleop", "teach", "session", "sweep", "study")
 
 
 def build_parser() -> argparse.ArgumentParser:

@@ -334,6 +334,17 @@ class OnlineLearner:
         self._pending = []
         return out
 
+    def reset(self, axis: int, model) -> None:
+        """Undo: ``model`` (an earlier version) is the one in use on ``axis`` and the one the next
+        batch is learned on; the points buffered so far and updates not yet swapped in are
+        dropped (they belong to the correction being undone). Call at a tick boundary."""
+        if axis not in self.models:
+            raise ValueError(f"reset: axis {axis!r} does not learn (axes {sorted(self.models)})")
+        self.models[axis] = model
+        self._fill[axis] = 0
+        self._pending = [v for v in self._pending if v.axis != axis]
+        self.prepared.pop(axis, None)
+
     @property
     def refusals(self) -> list[Rejection]:
         """Every batch that gave no new model, in the order it was refused (each with its

@@ -103,6 +103,11 @@ class ThreadedLearner(OnlineLearner):
             out.append(v)
         return out
 
+    def reset(self, axis: int, model) -> None:
+        """As :meth:`OnlineLearner.reset`; the axis's worker drops the batches in flight."""
+        super().reset(axis, model)
+        self.workers[axis].reset(model)
+
     @property
     def errors(self) -> list:
         """Failed updates of every axis, in the order they failed."""

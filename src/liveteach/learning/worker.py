@@ -98,6 +98,8 @@ class UpdateWorker:
         self._jobs: queue.Queue = queue.Queue()
         self._thread = None
         self._tick = 0
+        self._epoch = 0  # raised by reset: results of batches submitted before it are dropped
+        self.dropped: list[UpdateRecord] = []  #: results a reset made obsolete
         if self.threaded:
             self._thread = threading.Thread(target=self._run, name="liveteach-learner",
                                             daemon=True)
@@ -115,7 +117,7 @@ class UpdateWorker:
         if self.stats is not None:
             self.stats.mark("handoff", tick)
         if self.threaded:
-            self._jobs.put((bid, batch, tick, info))
+            self._jobs.put((bid, batch, tick, info, self._epoch))
         else:
             rec = self._learn(bid, batch, tick, info)
             rec.ready_tick = tick + self.latency_ticks
@@ -148,6 +150,20 @@ class UpdateWorker:
         if self.on_swap is not None:
             self.on_swap(rec)
         return rec
+
+    def reset(self, model) -> None:
+        """Make ``model`` the one in use and the one the next batch is learned on (an undo: the
+        session's revert), at a tick boundary. Batches submitted before and not yet swapped in
+        are dropped (they were learned on the model being undone); see :attr:`dropped`."""
+        with self._slot_lock:
+            self._epoch += 1
+            if self._slot is not None:
+                self.dropped.append(self._slot)
+                self._slot = None
+            self.dropped.extend(self._pending)
+            self._pending = []
+            self.model = model
+            self._latest = model
 
     def drain(self, timeout: float = 10.0) -> None:
         """Wait until every submitted batch has been learned (threaded mode)."""
@@ -199,13 +215,18 @@ class UpdateWorker:
             if job is None:
                 self._jobs.task_done()
                 return
-            rec = self._learn(*job)
+            *args, epoch = job
+            rec = self._learn(*args)
             rec.ready_tick = self._tick
             if rec.model is None:
                 self.errors.append(rec)
             else:
                 with self._slot_lock:
-                    # A result not yet swapped in is superseded: the new one was learned on top
-                    # of it, so its batch is kept.
-                    self._slot = rec
+                    if epoch != self._epoch:  # learned on a model a reset undid
+                        self.dropped.append(rec)
+                        self._latest = self.model
+                    else:
+                        # A result not yet swapped in is superseded: the new one was learned on
+                        # top of it, so its batch is kept.
+                        self._slot = rec
             self._jobs.task_done()

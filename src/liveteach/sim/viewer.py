@@ -105,6 +105,10 @@ class Viewer:
         self._error: BaseException | None = None
         self.sync_seconds: list[float] = []   #: the last syncs' durations (s), for measurement
         self.url = ""
+        # the page's overlay (set by show, drawn by the viewer thread) and the person's commands
+        self._overlay: tuple = ((), "", ())
+        self._overlay_new = False
+        self._commands: list[str] = []
 
     # ------------------------------------------------------------------ the loop's side
     def publish(self, data: mujoco.MjData) -> None:
@@ -137,6 +141,50 @@ class Viewer:
         i = int(rows[0])
         return Perturbation(mujoco.mj_id2name(self.model, mujoco.mjtObj.mjOBJ_BODY, i) or str(i),
                             xfrc[i], received)
+
+    # ------------------------------------------------------------------ overlay and controls
+    def show(self, lines=(), text: str = "", buttons=()) -> None:
+        """What the view draws over the scene until the next call (any thread; a few times a
+        second is plenty: the loop's tick never calls it).
+
+        Parameters
+        ----------
+        lines : sequence of dict
+            Polylines, each ``{"points": (n, 3) m, world frame, "rgba": 4 floats in [0, 1],
+            "width": m}`` (e.g. the agent's reference and its ghost). Drawn as capsules between
+            successive points; at most :data:`MAX_OVERLAY_GEOMS` segments in all (the rest are
+            dropped, the last lines first).
+        text : str
+            Status lines (the authority per axis, the last update): the web page's panel, the
+            desktop window's corner.
+        buttons : sequence of (command, label)
+            The panel's buttons (web); a press queues ``command`` for :meth:`commands`.
+        """
+        geoms = _overlay_geoms(lines)
+        buttons = tuple((str(c), str(lab)) for c, lab in buttons)
+        with self._lock:
+            self._overlay = (geoms, str(text), buttons)
+            self._overlay_new = True
+
+    def commands(self) -> list[str]:
+        """The commands the person gave since the last call (buttons, keys), oldest first."""
+        with self._lock:
+            out, self._commands = self._commands, []
+        return out
+
+    def press(self, command: str) -> None:
+        """Queue ``command`` as if the person had pressed its button or key (the viewer's own
+        threads call this; a script may too)."""
+        with self._lock:
+            self._commands.append(str(command))
+
+    def _take_overlay(self):
+        """The overlay if it changed since the last call, else None (viewer thread)."""
+        with self._lock:
+            if not self._overlay_new:
+                return None
+            self._overlay_new = False
+            return self._overlay
 
     def select(self, body: str) -> None:
         """Preselect ``body`` for Ctrl + drag, as a double-click on it would."""
@@ -234,6 +282,38 @@ class Viewer:
 
     def _shut(self) -> None:
         raise NotImplementedError
+
+
+# ====================================================================== overlay
+#: segments the overlay may hold (MuJoCo Studio streams at most 1024 extra geoms per state)
+MAX_OVERLAY_GEOMS = 1000
+
+
+def _overlay_geoms(lines) -> tuple:
+    """``MjvGeom`` capsules for :meth:`Viewer.show`'s polylines; ``ViewerOptionError`` names a
+    malformed line."""
+    out = []
+    for i, line in enumerate(lines):
+        try:
+            pts = np.asarray(line["points"], dtype=float)
+            rgba = np.asarray(line.get("rgba", (1, 1, 1, 1)), dtype=np.float32)
+            width = float(line.get("width", 0.001))
+        except (KeyError, TypeError, ValueError) as e:
+            raise ViewerOptionError(f"viewer overlay line {i}: give a dict with 'points' (n, 3) "
+                                    f"and optional 'rgba' (4,) and 'width' (m): {e}") from None
+        if pts.ndim != 2 or pts.shape[1] != 3 or rgba.shape != (4,) or not width > 0 \
+                or not np.isfinite(pts).all():
+            raise ViewerOptionError(f"viewer overlay line {i}: points must be finite (n, 3), "
+                                    f"rgba 4 floats, width > 0 m")
+        for a, b in zip(pts[:-1], pts[1:]):
+            if len(out) >= MAX_OVERLAY_GEOMS:
+                return tuple(out)
+            g = mujoco.MjvGeom()
+            mujoco.mjv_initGeom(g, int(mujoco.mjtGeom.mjGEOM_CAPSULE), np.zeros(3), np.zeros(3),
+                                np.eye(3).ravel(), rgba)
+            mujoco.mjv_connector(g, int(mujoco.mjtGeom.mjGEOM_CAPSULE), width, a, b)
+            out.append(g)
+    return tuple(out)
 
 
 # ====================================================================== web
@@ -498,6 +578,48 @@ class WebViewer(Viewer):
                         p.select, p.flexselect, p.skinselect = arg, -1, -1
                         p.localpos[:] = d.xmat[arg].reshape(3, 3).T @ (d.xipos[arg] - d.xpos[arg])
 
+        from mujoco.studio import sim as studio_sim
+        from mujoco.studio.dear_imgui import dear_imgui as imgui
+
+        class _Panel(plugin.ViewerPlugin):
+            """The overlay (extra geoms), the status text and the buttons: liveteach's panel."""
+
+            state = {"text": "", "buttons": ()}
+
+            @messages.handler
+            def on_update(self, _: messages.UpdateEvent) -> None:
+                new = outer._take_overlay()
+                if new is not None:
+                    geoms, text, buttons = new
+                    self.viewer.extra_geoms[:] = list(geoms)
+                    self.state = {"text": text, "buttons": buttons}
+                if not self.state["text"] and not self.state["buttons"]:
+                    return
+                imgui.SetNextWindowPos(imgui.Vec2(10, 40), int(imgui.Cond.FirstUseEver))
+                imgui.Begin("liveteach")
+                for line in self.state["text"].splitlines():
+                    imgui.TextUnformatted(line)
+                for j, (cmd, label) in enumerate(self.state["buttons"]):
+                    if j % 4:
+                        imgui.SameLine()
+                    if imgui.Button(label):
+                        outer.press(cmd)
+                imgui.End()
+
+        class _NoPause(plugin.ViewerPlugin):
+            """After Studio's UI (priority 0 runs last): Studio's own pause (Space) would turn a
+            drag into a pose edit without force; it is undone here and becomes the
+            ``"pause"`` command."""
+
+            @messages.handler(priority=0)
+            def on_update(self, _: messages.UpdateEvent) -> None:
+                sc = app.step_control_state
+                if sc.get_pause_state() != studio_sim.PauseState.UNPAUSED:
+                    sc.set_pause_state(studio_sim.PauseState.UNPAUSED)
+                    outer.press("pause")
+
+        app = studio_app.App(studio_app.Config(show_toolbar=False, show_options=False,
+                                               show_inspector=False))
         bind_host = "127.0.0.1" if self.host in ("127.0.0.1", "localhost") else self.host
         config = viewer_protocol.ViewerConfig(gfx="web", title=self.title, http_port=self.port,
                                               private=True)
@@ -507,9 +629,7 @@ class WebViewer(Viewer):
             try:
                 with contextlib.redirect_stdout(banner):  # Studio's banner names no token
                     v = _Guarded(config, endpoint,
-                                 plugins=[studio_app.App(studio_app.Config(
-                                     show_toolbar=True, show_options=False, show_inspector=False)),
-                                          _Commands()])
+                                 plugins=[app, _Commands(), _Panel(), _NoPause()])
             except BaseException as e:  # noqa: BLE001
                 box["error"] = e
                 made.set()
@@ -620,6 +740,11 @@ class WebViewer(Viewer):
 
 
 # ====================================================================== desktop
+#: the desktop window's keys (it has no buttons): command -> what the corner text says
+DESKTOP_KEYS = {**{f"cap {h}": f"{h}: cap {h}" for h in range(1, 5)}, "pause": "P: pause",
+                "undo": "Backspace: undo", "save": "Q: save and quit"}
+
+
 class DesktopViewer(Viewer):
     """MuJoCo's desktop passive viewer (``mujoco.viewer.launch_passive``) on the mirror.
 
@@ -656,7 +781,14 @@ class DesktopViewer(Viewer):
                               "xvfb-run) or use the web viewer")
         mujoco.mj_forward(self.model, self.mirror)
         before = set(threading.enumerate())
-        self._handle = mujoco.viewer.launch_passive(self.model, self.mirror,
+        keys = {ord(str(h)): f"cap {h}" for h in range(1, 5)}
+        keys.update({ord("P"): "pause", 259: "undo", ord("Q"): "save"})  # 259: GLFW Backspace
+
+        def key(code: int) -> None:
+            if code in keys:
+                self.press(keys[code])
+
+        self._handle = mujoco.viewer.launch_passive(self.model, self.mirror, key_callback=key,
                                                     show_left_ui=False, show_right_ui=False)
         # the window's own thread, joined on close (a window torn down at exit crashes)
         self._window_threads = [t for t in threading.enumerate() if t not in before]
@@ -680,6 +812,19 @@ class DesktopViewer(Viewer):
                 h.cam.type = int(mujoco.mjtCamera.mjCAMERA_FREE)
                 h.cam.lookat[:] = self.mirror.xpos[i]
                 h.cam.distance = dist
+        overlay = self._take_overlay()
+        if overlay is not None:
+            geoms, text, buttons = overlay
+            with h.lock():
+                scn = h.user_scn
+                n = min(len(geoms), scn.maxgeom)
+                for j in range(n):
+                    mujoco.mjv_initGeom(scn.geoms[j], geoms[j].type, geoms[j].size,
+                                        geoms[j].pos, geoms[j].mat.ravel(), geoms[j].rgba)
+                scn.ngeom = n
+            keys = "   ".join(DESKTOP_KEYS[c] for c, _ in buttons if c in DESKTOP_KEYS)
+            h.set_texts([(None, None, text, ""), (None, int(mujoco.mjtGridPos.mjGRID_BOTTOMLEFT),
+                                                  keys, "")])
         with h.lock():  # the window's thread reads the mirror too
             self._take_state()
             # kinematics for the spring (mjv_applyPerturbForce reads xpos, xipos)

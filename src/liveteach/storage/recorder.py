@@ -88,6 +88,25 @@ class SessionRecorder:
         else:
             self._add(*item)
 
+    def undo(self, axis: int, t: float | None = None):
+        """Revert ``axis`` to the parent of its current version (the person's undo, while the
+        loop runs): the versions still queued are added first, the history records the revert
+        (nothing is deleted) and the log an ``"undo"`` event.
+
+        Returns
+        -------
+        VersionRecord now current, or None when the current version is an original (nothing
+        to undo).
+        """
+        while self._versions_pending:
+            self._add(*self._versions_pending.popleft())
+        cur = self.history.current(axis)
+        if cur.parent is None:
+            return None
+        rec = self.history.revert(cur.parent)
+        self.log.event("undo", t, axis=int(axis), version=rec.id, undone=cur.id)
+        return rec
+
     def tick(self, *values) -> None:
         """One tick's signals, in the order of the log's signals."""
         self.log.append(*values)

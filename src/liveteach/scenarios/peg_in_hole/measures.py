@@ -118,7 +118,8 @@ def measure_run(log: RunLog, agent0: GMRAgent, blocked, threshold: float) -> dic
         return float(change[out].max()) if out.any() else None
 
     pushing = np.zeros(len(log.t), dtype=bool)
-    for t0, t1, *_ in log.operator.log.interventions:
+    # a person at the viewer (no simulated operator) has no recorded interventions
+    for t0, t1, *_ in (log.operator.log.interventions if log.operator is not None else ()):
         pushing |= (log.t >= t0) & (log.t <= (log.t[-1] if t1 is None else t1))
     person = contiguous_arcs(log.phase[pushing], log.t[pushing], gap=MERGE_GAP_S)
     return {"holes": holes, "modified_phase_ranges": arcs, "locality_rms_mm": rms_outside(arcs),

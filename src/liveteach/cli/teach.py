@@ -1,0 +1,92 @@
+"""``liveteach teach``: a person teaches the running robot in a viewer (parses and calls the
+scenario)."""
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+
+
+def register(subparsers) -> None:
+    """Add the ``teach`` subcommand."""
+    p = subparsers.add_parser(
+        "teach", help="a person corrects the running skill in a browser or a desktop window",
+        description="Runs the learned peg-in-hole skill on the simulated rig at 1 kHz in real "
+                    "time. Open the printed URL (web viewer) and correct the agent by dragging "
+                    "the yellow master handle (Ctrl + right drag): the robot learns the corrected "
+                    "part on the fly. The panel's buttons place or remove caps, pause, undo the "
+                    "last correction and save. The session (history, log, summary.json, "
+                    "fig3.png, fig4.png) is written to --out like an experiment's.")
+    p.add_argument("task", choices=("peg-in-hole",),
+                   help="what to teach (peg-in-hole: teleoperation with DAD and coupling)")
+    p.add_argument("--out", required=True, help="session folder")
+    p.add_argument("--force", action="store_true",
+                   help="if --out holds a session, move it aside (nothing is deleted)")
+    p.add_argument("--viewer", choices=("web", "desktop", "none"), default="web",
+                   help="web: a page served on --host (default); desktop: a window (needs a "
+                        "display); none: no viewer (an input device or a script teaches)")
+    p.add_argument("--host", default="127.0.0.1",
+                   help="address the web viewer binds (127.0.0.1: this machine only); any other "
+                        "needs --token")
+    p.add_argument("--port", type=int, default=0, help="web viewer port (0: first free from 8080)")
+    p.add_argument("--token", default=None,
+                   help="the web page's access token (16+ URL-safe characters; required for a "
+                        "--host other than 127.0.0.1; 'new' makes one)")
+    p.add_argument("--device", default="mouse",
+                   help="input device added to the mouse: mouse (none), keyboard, spacemouse, "
+                        "omni (see the README's 'Teaching with a device')")
+    p.add_argument("--blocked", default="",
+                   help="holes capped from the start, comma separated (default none; the page's "
+                        "buttons add caps while it runs)")
+    p.add_argument("--cycles", type=int, default=20,
+                   help="cycles at most (default 20; 'save and quit' ends earlier)")
+    p.add_argument("--gain", type=float, default=None,
+                   help="hand force per newton of the viewer's drag spring (default 5)")
+    p.add_argument("--input-marginal", choices=("seed", "keep", "local"), default="local",
+                   help="the learner's partial update: local (default: the rest of the skill "
+                        "stays), seed (the paper's M-step) or keep")
+    p.add_argument("--no-coupling", action="store_true", help="no kinesthetic coupling")
+    p.add_argument("--seed", type=int, default=0, help="seed of the demonstration (0)")
+    p.add_argument("--time-scale", type=float, default=1.0,
+                   help="scale the task's durations (default 1)")
+    p.set_defaults(func=run)
+
+
+def run(args: argparse.Namespace) -> int:
+    from liveteach.scenarios.peg_in_hole.teach import DRAG_GAIN, TeachOptions, run_teach
+    from liveteach.sim.rig_view import RigView
+    from liveteach.sim.viewer import new_token, open_viewer
+
+    opt = TeachOptions(seed=args.seed, cycles=args.cycles, time_scale=args.time_scale,
+                       blocked=args.blocked, gain=DRAG_GAIN if args.gain is None else args.gain,
+                       coupling=not args.no_coupling, input_marginal=args.input_marginal)
+    hand = None
+    if args.device != "mouse":
+        from liveteach.devices.hands import open_hand
+        hand = open_hand(args.device)
+    token = new_token() if args.token == "new" else args.token
+    viewer = None
+    if args.viewer != "none":
+        model = RigView().model
+        viewer = open_viewer(args.viewer, model, host=args.host, port=args.port, token=token,
+                             select="master")
+        viewer.look_at("plate0", 0.4)
+        if args.viewer == "web":
+            print(f"liveteach teach: open {viewer.url} and drag the yellow handle with Ctrl + "
+                  "right mouse button", file=sys.stderr, flush=True)
+    try:
+        result = run_teach(args.out, opt, viewer=viewer, hand=hand, force=args.force)
+    except KeyboardInterrupt:
+        print("liveteach teach: interrupted; the session so far is in " + args.out,
+              file=sys.stderr)
+        return 130
+    finally:
+        if viewer is not None:
+            viewer.close()
+    s = result.summary
+    print(json.dumps({"out": args.out, "updates": s.get("updates"),
+                      "updates_kept": s.get("updates_kept"),
+                      "undos": len(s["person"]["undos"]), "cycles_run": s.get("cycles_run"),
+                      "locality_rms_mm": s.get("locality_rms_mm"),
+                      "stopped": s.get("stopped")}, indent=1))
+    return 3 if s.get("stopped") else 0

@@ -1,0 +1,575 @@
+"""``liveteach teach peg-in-hole``: a person corrects the rhythmic skill while the rig runs.
+
+The same stages and loop as the experiment (:mod:`~liveteach.scenarios.peg_in_hole.experiment`),
+with a person instead of the simulated operator in the supervised execution:
+
+1. **Demonstration and fit** as in the experiment (the simulated operator demonstrates the
+   original task once; one GMM per axis), so the person starts from the skill the experiment
+   starts from.
+2. **Teaching, at 1 kHz on the wall clock.** The rig runs the learned skill through the
+   experiment's :class:`~liveteach.runtime.teleop.TeleopLoop` (DAD on y, kinesthetic coupling,
+   the mini-batch learner on a worker thread, the safety layer). The person watches in a
+   viewer (:mod:`liveteach.sim.viewer`: a browser page or a desktop window) and corrects by
+   dragging the master handle with the mouse (Ctrl + right drag): the viewer's spring pull on
+   the handle, times ``gain``, *is* the hand force the energy monitor reads, and the coupling's
+   display force acts on the same simulated handle, so the person sees the agent's intention as
+   a handle that lags the mouse. DAD hands the authority back when the person lets go
+   (``release_force``: the mouse's pull is exactly zero once the button is up; see
+   :class:`~liveteach.control.authority.DynamicAuthority`). An input device
+   (:mod:`liveteach.devices.hands`, optional) adds its force to the mouse's.
+3. **The person's commands** (the page's buttons, the desktop window's keys, or
+   :meth:`Teaching.command` from a script): ``cap N`` places or removes the cap on hole N,
+   ``pause`` holds the world (the loop waits inside one tick; the tick statistics count it as
+   one late tick, and the log has ``pause``/``resume`` events), ``undo`` reverts the last
+   correction (the session history's revert: the agent and the learner go back to the version
+   before it, a batch still being learned is dropped), ``save`` ends the session.
+4. **What the view shows** (refreshed by a presenter thread at ``overlay_hz``, never by the
+   tick): the agent's reference path (green), the path before the last update (the ghost, grey),
+   a bar at the peg tip as long as the operator's authority on y, and a panel with the authority
+   per axis, the updates and undos so far and the last update's phase range.
+5. **The session** is recorded exactly like the experiment's (``session.json``, ``demo/``,
+   ``history.json``, ``models/``, ``log/``, ``summary.json``, ``fig3.png``, ``fig4.png``), so
+   ``liveteach history``/``revert`` and the figures work on it.
+
+The loop never waits for the viewer: per tick it calls the viewer's ``wrench`` (a copy), every
+``publish_every`` ticks its ``publish`` (one ``mj_getState``), and handles queued commands at the
+tick's start.
+"""
+from __future__ import annotations
+
+import collections
+import sys
+import threading
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from liveteach.control.agent import GMRAgent
+from liveteach.control.authority import DynamicAuthority
+from liveteach.control.coupling import KinestheticCoupling
+from liveteach.control.safety import (DEFAULT_TIMEOUT, HoldLast, LinkMonitor, MasterWatchdog,
+                                      SafeCommand)
+from liveteach.learning.learner import check_learning_params
+from liveteach.learning.learner_thread import ThreadedLearner
+from liveteach.runtime.loop import RealClock, SimClock, format_tick_summary
+from liveteach.runtime.teleop import TeleopHooks, TeleopLoop, TeleopSafety
+from liveteach.scenarios.peg_in_hole.config import (AXES, DAD_AXIS, FLUSH_ON_RELEASE, N_COMPONENTS,
+                                                    N_MAX, OUTFLOW_DEADBAND, POWER_DEADBAND,
+                                                    SETTLE_TICKS, parse_blocked)
+from liveteach.scenarios.peg_in_hole.experiment import fit_models, record_demonstration
+from liveteach.scenarios.peg_in_hole.measures import RunLog, measure_run
+from liveteach.sim.operator import TaskPlan
+from liveteach.sim.rig_view import RigView
+from liveteach.sim.rig import (MASTER_MAX_FORCE, SLAVE_WORKSPACE, SLAVE_Y_RANGE, TIMESTEP,
+                               SimulatedRig)
+from liveteach.storage.session import (DEMO_SIGNALS, SessionLog, SessionRecorder,
+                                       prepare_output_folder, write_config)
+
+#: the session's scenario name in ``session.json``
+SCENARIO = "teach peg-in-hole"
+
+#: the viewer's spring pull (``100 * mass * stretch``: 0.8 N for 10 cm on the 80 g handle) times
+#: this is the hand force: a 10 cm drag then gives 4 N, a little above the master's 3.3 N
+DRAG_GAIN = 5.0
+
+#: hand force (N) at or below which the person counts as having let go (DAD's ``release_force``)
+RELEASE_FORCE = 0.05
+
+#: the page's buttons: (command, label)
+BUTTONS = tuple([(f"cap {h}", f"cap {h}") for h in range(1, 5)]
+                + [("pause", "pause"), ("undo", "undo last correction"),
+                   ("save", "save and quit")])
+
+#: colours of the overlay (RGBA)
+REFERENCE_RGBA = (0.1, 0.8, 0.2, 0.9)
+GHOST_RGBA = (0.6, 0.6, 0.6, 0.6)
+AUTHORITY_RGBA = (0.9, 0.2, 0.1, 0.9)
+
+
+class TeachError(ValueError):
+    """A bad option of a teaching session (named, with what to give)."""
+
+
+@dataclass
+class TeachOptions:
+    """The options of ``liveteach teach peg-in-hole`` (checked on construction).
+
+    Attributes
+    ----------
+    seed : int
+        Seed of the demonstration (the simulated operator's one cycle).
+    cycles : int
+        Cycles the session runs at most (``save`` ends it earlier); the log is allocated for them.
+    time_scale : float
+        Scales the task's durations (a shorter cycle for tests), > 0.
+    blocked : tuple of int
+        Holes capped from the start (the person adds or removes caps while it runs).
+    gain : float
+        Hand force per newton of the viewer's spring pull (see :data:`DRAG_GAIN`).
+    batch_size, alpha, threshold : learning settings, as the experiment's.
+    coupling : bool
+        Kinesthetic coupling on the master.
+    release_force : float
+        DAD's release force, N (:data:`RELEASE_FORCE`).
+    n_components : int
+    input_marginal : str
+        The learner's variant of the partial update: ``"local"`` (default here: a person expects
+        the rest of the skill to stay; the experiment keeps the paper's ``"seed"``; see
+        ``docs/reliability.md``), ``"seed"`` or ``"keep"``.
+    realtime : bool
+        Pace on the wall clock (a person is watching); False runs in simulated time (scripts).
+    publish_every : int
+        Ticks between two copies of the world into the viewer (16: about 60 Hz).
+    overlay_hz : float
+        How often the presenter thread redraws the overlay and the panel.
+    """
+
+    seed: int = 0
+    cycles: int = 20
+    time_scale: float = 1.0
+    blocked: tuple = ()
+    gain: float = DRAG_GAIN
+    batch_size: int = 3000
+    alpha: float = 10.0
+    threshold: float = 0.7
+    coupling: bool = True
+    release_force: float = RELEASE_FORCE
+    n_components: int = N_COMPONENTS
+    input_marginal: str = "local"
+    realtime: bool = True
+    publish_every: int = 16
+    overlay_hz: float = 5.0
+
+    def __post_init__(self):
+        def bad(name, value, what):
+            raise TeachError(f"teach: {name} {value!r}: {what}")
+
+        if isinstance(self.cycles, bool) or not isinstance(self.cycles, (int, np.integer)) \
+                or not 1 <= self.cycles <= 1000:
+            bad("cycles", self.cycles, "give a whole number of cycles from 1 to 1000")
+        for name in ("time_scale", "gain", "overlay_hz"):
+            v = getattr(self, name)
+            if not (isinstance(v, (int, float)) and np.isfinite(v) and v > 0):
+                bad(name, v, "give a finite number > 0")
+        if not (np.isfinite(self.release_force) and self.release_force >= 0):
+            bad("release_force", self.release_force, "give a force >= 0 N")
+        if not isinstance(self.publish_every, int) or not 1 <= self.publish_every <= 1000:
+            bad("publish_every", self.publish_every, "give 1 to 1000 ticks")
+        if self.input_marginal not in ("seed", "keep", "local"):
+            bad("input_marginal", self.input_marginal, "give seed, keep or local")
+        try:
+            self.blocked = parse_blocked(self.blocked) if self.blocked else ()
+            check_learning_params(self.batch_size, self.alpha, self.threshold, self.n_components)
+        except ValueError as e:
+            raise TeachError(f"teach: {e}") from None
+
+    @property
+    def plan(self) -> TaskPlan:
+        return TaskPlan().scaled(self.time_scale)
+
+    def settings(self) -> dict:
+        """The options as ``session.json`` stores them."""
+        return {"seed": int(self.seed), "cycles": int(self.cycles),
+                "time_scale": float(self.time_scale), "blocked": list(self.blocked),
+                "gain": float(self.gain), "batch_size": int(self.batch_size),
+                "alpha": float(self.alpha), "threshold": float(self.threshold),
+                "coupling": bool(self.coupling), "release_force": float(self.release_force),
+                "n_components": int(self.n_components), "input_marginal": self.input_marginal,
+                "realtime": bool(self.realtime)}
+
+
+@dataclass
+class _Shown:
+    """What the tick hands the presenter (plain floats and references; no arrays copied)."""
+
+    gamma: tuple = (0.0, 0.0, 0.0)
+    slave: tuple = (0.0, 0.0, 0.0)
+    t: float = 0.0
+    paused: bool = False
+    caps: tuple = ()
+    updates: int = 0
+    undos: int = 0
+    last_range: tuple | None = None
+    message: str = ""
+
+
+class Teaching(TeleopHooks):
+    """The world around the loop when a person teaches (its hooks): the viewer's pull as the hand
+    force, the person's commands, the viewer's copy of the world, and the presenter thread that
+    draws the overlay. See the module docstring.
+
+    Parameters
+    ----------
+    rig : SimulatedRig
+    viewer : liveteach.sim.viewer.Viewer or None
+        None: no viewer (commands only from :meth:`command`; hand force from ``hand`` or none).
+    agent : GMRAgent
+    learner : ThreadedLearner
+    recorder : SessionRecorder
+    options : TeachOptions
+    hand : HandInput, optional
+        An input device whose force is added to the viewer's pull.
+    """
+
+    def __init__(self, rig: SimulatedRig, viewer, agent: GMRAgent, learner, recorder,
+                 options: TeachOptions, hand=None):
+        self.rig, self.viewer, self.agent, self.learner = rig, viewer, agent, learner
+        self.recorder, self.opt, self.hand = recorder, options, hand
+        self.loop: TeleopLoop | None = None
+        self._body = viewer.body_id("master") if viewer is not None else -1
+        self.view = RigView() if viewer is not None else None
+        self._queue: collections.deque = collections.deque()
+        self._k = 0
+        self.paused = False
+        self.quit = False
+        self.undos: list[dict] = []
+        self.pauses: list[dict] = []
+        self.caps: list[dict] = []
+        self.stop_reason: str | None = None
+        # the models swapped in (with their tables), for undo: [(model, prepared)] per version
+        self._stack: list = [(agent.models[DAD_AXIS], agent.tabulate(agent.models[DAD_AXIS]))]
+        self.shown = _Shown(caps=tuple(sorted(rig.blocked)))
+        self._ghost = None
+        self._present_stop = threading.Event()
+        self._presenter: threading.Thread | None = None
+
+    # ------------------------------------------------------------------ commands
+    def command(self, name: str) -> None:
+        """Queue a command (``cap N``, ``pause``, ``undo``, ``save``) for the next tick; any
+        thread. ``TeachError`` names an unknown one."""
+        name = " ".join(str(name).split())
+        if name not in {c for c, _ in BUTTONS}:
+            raise TeachError(f"teach: unknown command {name!r}: give one of "
+                             + ", ".join(c for c, _ in BUTTONS))
+        self._queue.append(name)
+
+    def _handle(self, name: str, t: float) -> None:
+        rec = self.recorder
+        if name.startswith("cap "):
+            h = int(name.split()[1])
+            on = h not in self.rig.blocked
+            self.rig.set_cap(h, on)
+            self.caps.append({"t_s": t, "hole": h, "on": on})
+            rec.event("cap", t, hole=h, on=on)
+            self.shown.caps = tuple(sorted(self.rig.blocked))
+            self.shown.message = f"cap {'on' if on else 'off'} hole {h}"
+        elif name == "pause":
+            self.paused = not self.paused
+            if self.paused:
+                self.pauses.append({"t_s": t, "wall_s": None})
+                self._pause_wall = time.monotonic()
+            else:
+                self.pauses[-1]["wall_s"] = time.monotonic() - self._pause_wall
+            rec.event("pause" if self.paused else "resume", t)
+            self.shown.paused = self.paused
+        elif name == "undo":
+            self._undo(t)
+        elif name == "save":
+            self.quit = True
+            rec.event("save", t)
+
+    def _undo(self, t: float) -> None:
+        if len(self._stack) < 2:
+            self.shown.message = "nothing to undo"
+            return
+        version = self.recorder.undo(DAD_AXIS, t)
+        self._stack.pop()
+        model, table = self._stack[-1]
+        self.learner.reset(DAD_AXIS, model)
+        self.agent.set_model(DAD_AXIS, model, table)
+        self.undos.append({"t_s": t, "version": None if version is None else version.id})
+        self.shown.undos = len(self.undos)
+        self.shown.message = "undone: the reference is back to the version before"
+        self._ghost = None
+
+    # ------------------------------------------------------------------ the loop's hooks
+    def start(self, t: float) -> None:
+        """Swapped-in models onto the undo stack; queued commands; the viewer's copy; a pause
+        holds here (the world does not advance)."""
+        learner = self.learner
+        n_up = len(learner.versions) - 1
+        if n_up > self.shown.updates:
+            for v in learner.versions[self.shown.updates + 1:]:
+                self._stack.append((v.model, learner.prepared.get(v.axis)))
+                self.shown.last_range = v.phase_range
+            self.shown.updates = n_up
+            self.shown.message = "update landed"
+        while self._queue:
+            self._handle(self._queue.popleft(), t)
+        v = self.viewer
+        if v is not None:
+            if self._k % self.opt.publish_every == 0:
+                v.publish(self.view.update(self.rig.data))
+            self._k += 1
+        while self.paused and not self.quit:
+            time.sleep(0.02)
+            while self._queue:
+                self._handle(self._queue.popleft(), t)
+        if self.quit and self.loop is not None:
+            self.loop.end_now = True
+
+    def actuated(self, local, f_master: np.ndarray) -> np.ndarray:
+        """The person's hand force for this tick: the viewer's pull on the handle times
+        ``gain``, plus the input device's force (a lost device is a safe stop)."""
+        f = np.zeros(3)
+        if self.viewer is not None:
+            f += self.opt.gain * RigView.to_rig(self.viewer.wrench(self._body))
+        if self.hand is not None and self.stop_reason is None:
+            try:
+                f += self.hand.hand_force(local.t, local.master_pos, local.master_vel)
+                self.hand.display(f_master)
+            except OSError as e:
+                self.stop_reason = f"input device lost: {e}"
+                self.loop.safety.command.stop(self.stop_reason)
+                self.recorder.event("stop", local.t, reason=self.stop_reason)
+                print(f"liveteach teach: {e}", file=sys.stderr)
+        self.rig.apply_hand_force(f)
+        g, x = self.loop.safety.command.gamma, local.slave_pos
+        self.shown.gamma = (float(g[0]), float(g[1]), float(g[2]))
+        self.shown.slave = (float(x[0]), float(x[1]), float(x[2]))
+        self.shown.t = local.t
+        return f
+
+    # ------------------------------------------------------------------ the presenter
+    def start_presenter(self) -> None:
+        """Start the thread that draws the overlay and forwards the viewer's commands."""
+        if self.viewer is None:
+            return
+        self._presenter = threading.Thread(target=self._present, daemon=True,
+                                           name="liveteach-teach-presenter")
+        self._presenter.start()
+
+    def stop_presenter(self) -> None:
+        self._present_stop.set()
+        if self._presenter is not None:
+            self._presenter.join(timeout=5.0)
+
+    def reference_path(self, table=None) -> np.ndarray:
+        """The agent's reference over one cycle, (n, 3) m, world frame (y from ``table`` if
+        given: an earlier version's)."""
+        a = self.agent
+        cols = [a.table(i) for i in range(3)]
+        if table is not None:
+            cols[DAD_AXIS] = np.asarray(table)
+        step = max(1, len(cols[0]) // 240)
+        path = np.column_stack(cols)[::step]
+        return RigView.to_view(np.vstack([path, path[:1]]))
+
+    def _present(self) -> None:
+        period = 1.0 / self.opt.overlay_hz
+        seen_updates, seen_undos = -1, -1
+        ref = ghost = None
+        while not self._present_stop.wait(period):
+            try:
+                for c in self.viewer.commands():
+                    try:
+                        self.command(c)
+                    except TeachError:
+                        pass
+                sh = self.shown
+                if (sh.updates, sh.undos) != (seen_updates, seen_undos):
+                    if sh.updates > seen_updates >= 0 and ref is not None:
+                        ghost = ref  # the reference before this update
+                    elif sh.undos != seen_undos:
+                        ghost = None
+                    ref = self.reference_path()
+                    seen_updates, seen_undos = sh.updates, sh.undos
+                self.viewer.show(self._lines(ref, ghost, sh), self._text(sh), BUTTONS)
+            except Exception as e:  # noqa: BLE001 - a viewer gone must not stop the teaching
+                print(f"liveteach teach: the view is not updated: {e}", file=sys.stderr)
+                return
+
+    @staticmethod
+    def _lines(ref, ghost, sh: _Shown) -> list[dict]:
+        lines = []
+        if ghost is not None:
+            lines.append({"points": ghost, "rgba": GHOST_RGBA, "width": 0.0008})
+        lines.append({"points": ref, "rgba": REFERENCE_RGBA, "width": 0.001})
+        x = np.array(sh.slave)
+        g = max(sh.gamma[DAD_AXIS], 0.0)
+        if g > 0.01:
+            bar = np.array([x + (0.01, 0, 0), x + (0.01, 0.04 * g, 0)])
+            lines.append({"points": RigView.to_view(bar), "rgba": AUTHORITY_RGBA,
+                          "width": 0.002})
+        return lines
+
+    def _text(self, sh: _Shown) -> str:
+        g = sh.gamma
+        rng = "" if sh.last_range is None else \
+            f" (phase {sh.last_range[0]:.2f}-{sh.last_range[1]:.2f} rad)"
+        return "\n".join([
+            f"t {sh.t:7.1f} s   cycle {int(sh.t // self.loop.period) + 1 if self.loop else 1}"
+            + ("   PAUSED" if sh.paused else ""),
+            f"your authority   x {g[0]:.2f}   y {g[1]:.2f}   z {g[2]:.2f}",
+            f"updates {sh.updates}{rng}   undos {sh.undos}",
+            "caps on: " + (", ".join(str(h) for h in sh.caps) if sh.caps else "none"),
+            "Ctrl + right drag on the yellow handle to correct",
+            sh.message])
+
+
+class _TeachLoop(TeleopLoop):
+    """The experiment's loop, ended at a tick boundary when the person saves."""
+
+    end_now = False
+
+    def tick(self, k: int):
+        if self.end_now:
+            return False
+        return super().tick(k)
+
+
+@dataclass
+class TeachResult:
+    """What :func:`run_teach` returns: the summary (also ``summary.json``) and the run's log."""
+
+    summary: dict
+    log: RunLog
+    teaching: Teaching = field(repr=False)
+
+
+def run_teach(out_dir, options: TeachOptions | None = None, *, viewer=None, hand=None,
+              force: bool = False, progress: bool = True, on_ready=None) -> TeachResult:
+    """Run a teaching session into ``out_dir`` (see the module docstring).
+
+    Parameters
+    ----------
+    out_dir : path
+        The session folder (refused if it holds a session, unless ``force``: then moved aside).
+    options : TeachOptions
+    viewer : liveteach.sim.viewer.Viewer, optional
+        A running viewer on a :class:`SimulatedRig`'s model (``open_viewer(kind, rig.model,
+        select="master")``); the caller closes it. None: no viewer.
+    hand : HandInput, optional
+        An input device (:mod:`liveteach.devices.hands`).
+    on_ready : callable(Teaching), optional
+        Called once the loop is built, before the first tick (a script or a test gets the
+        :class:`Teaching` to send commands).
+
+    Returns
+    -------
+    TeachResult
+    """
+    opt = options if options is not None else TeachOptions()
+    out = Path(out_dir)
+    moved = prepare_output_folder(out, force)
+    if moved is not None:
+        print(f"liveteach: moved the earlier session in {out} to {moved}", file=sys.stderr)
+    settings = {"scenario": SCENARIO, **opt.settings()}
+    write_config(out, {**settings, "stage": "demonstration"})
+    plan = opt.plan
+    wall0 = time.perf_counter()
+    with SessionLog(out, signals=DEMO_SIGNALS, name="demo") as demo_log:
+        t_demo, X_demo, period = record_demonstration(opt.seed, plan, log=demo_log)
+    models, fit_info = fit_models(t_demo, X_demo, period, opt.n_components)
+    write_config(out, {**settings, "period_s": period, "stage": "teaching"})
+    agent0 = GMRAgent(models)
+    agent = GMRAgent(models)
+    r0, _ = agent.reference(0.0)
+    rig = SimulatedRig(slave_start=r0, master_start=r0)
+    for h in opt.blocked:
+        rig.set_cap(h)
+    offset = r0 - rig.read().master_pos
+    half_x, half_z = SLAVE_WORKSPACE[0] / 2, SLAVE_WORKSPACE[2] / 2
+    safe = SafeCommand(np.array([-half_x, SLAVE_Y_RANGE[0], -half_z]),
+                       np.array([half_x, SLAVE_Y_RANGE[1], half_z]),
+                       MasterWatchdog(timeout=DEFAULT_TIMEOUT, dt=TIMESTEP))
+    safety = TeleopSafety(safe, LinkMonitor(dt=TIMESTEP), HoldLast(r0), HoldLast(np.zeros(3)),
+                          MASTER_MAX_FORCE, SETTLE_TICKS)
+    auth = DynamicAuthority(enabled=[i == DAD_AXIS for i in range(3)], dt=TIMESTEP,
+                            n_max=N_MAX, power_deadband=POWER_DEADBAND,
+                            outflow_deadband=OUTFLOW_DEADBAND, release_force=opt.release_force)
+    coup = KinestheticCoupling(enabled=opt.coupling)
+    update = None
+    if opt.input_marginal != "seed":
+        import functools
+
+        from liveteach.models.partial import partial_update
+        update = functools.partial(partial_update, input_marginal=opt.input_marginal)
+    learner = ThreadedLearner({DAD_AXIS: models[DAD_AXIS]}, opt.batch_size, opt.alpha,
+                              opt.threshold, dt=TIMESTEP, threaded=opt.realtime,
+                              prepare=lambda axis, m: agent.tabulate(m),
+                              flush_on_release=FLUSH_ON_RELEASE, update=update)
+    recorder = SessionRecorder(out, background=opt.realtime)
+    teaching = None
+    try:
+        for i, mod in enumerate(models):
+            recorder.original(mod, i, note=f"original {AXES[i]}")
+        teaching = Teaching(rig, viewer, agent, learner, recorder, opt, hand=hand)
+        n_ticks = int(round(opt.cycles * period / TIMESTEP))
+        loop = _TeachLoop(rig, agent, auth, coup, safety, learner, recorder, period=period,
+                          n_ticks=n_ticks, dt=TIMESTEP, master_offset=offset, hooks=teaching)
+        teaching.loop = loop
+        if hand is not None:
+            hand.open()
+        if viewer is not None:
+            viewer.publish(teaching.view.update(rig.data))
+        teaching.start_presenter()
+        if on_ready is not None:
+            on_ready(teaching)
+        run = loop.run(RealClock(TIMESTEP) if opt.realtime else SimClock(TIMESTEP))
+    finally:
+        if teaching is not None:
+            teaching.stop_presenter()
+        if hand is not None:
+            hand.close()
+        learner.close()
+        recorder.close()
+    log = RunLog(run.t, run.phase, run.gamma, run.master, run.slave, run.ref, run.hand,
+                 run.master_vel, run.display, run.contact, period, learner, None, None,
+                 time.perf_counter() - wall0,
+                 extra={"ticks": run.ticks, "stopped": run.stopped})
+    summary = summarize(opt, period, log, agent0, teaching, fit_info)
+    write_config(out, {**settings, "period_s": period, "stage": "done"})
+    figures(out, opt, period, log, agent0, models, t_demo, X_demo, summary, teaching)
+    from liveteach.scenarios.peg_in_hole.report import write_summary
+    write_summary(out, summary)
+    learner.models[DAD_AXIS].save(out / "models" / f"final_{AXES[DAD_AXIS]}.npz")
+    return TeachResult(summary, log, teaching)
+
+
+def summarize(opt: TeachOptions, period: float, log: RunLog, agent0: GMRAgent,
+              teaching: Teaching, fit_info) -> dict:
+    """``summary.json`` of a teaching session: the experiment's measures of the run (holes,
+    locality outside the corrected phase ranges, dominance per cycle, updates) and what the
+    person did (caps, undos, pauses)."""
+    blocked = tuple(sorted({c["hole"] for c in teaching.caps if c["on"]} | set(opt.blocked)))
+    meas = measure_run(log, agent0, blocked, opt.threshold) if len(log.t) else {}
+    ticks = log.extra["ticks"].summary() if len(log.t) else {}
+    return {"format_version": 1, "scenario": SCENARIO, "settings": opt.settings(),
+            "period_s": period, "ticks_run": int(len(log.t)), "blocked": list(blocked),
+            "simulated_s": float(len(log.t) * TIMESTEP), "wall_s": log.wall_s,
+            "fit": fit_info, **meas,
+            "updates_kept": len(teaching._stack) - 1,
+            "person": {"caps": teaching.caps, "undos": teaching.undos, "pauses": teaching.pauses,
+                       "stopped": teaching.stop_reason},
+            "dominance_max_overall": float(log.gamma[:, DAD_AXIS].max()) if len(log.t) else 0.0,
+            "realtime": ticks if opt.realtime else None}
+
+
+def figures(out: Path, opt: TeachOptions, period: float, log: RunLog, agent0: GMRAgent, models,
+            t_demo, X_demo, summary: dict, teaching: Teaching) -> None:
+    """fig3.png (the demonstration, the original model and every update the person kept) and
+    fig4.png (the session's dominance and y signals), as the experiment draws them."""
+    if not len(log.t):
+        return
+    from liveteach.plots import teleop as tplots
+    kept = [m for m, _ in teaching._stack[1:]]
+    tplots.fig3(out / "fig3.png", t_demo, X_demo[:, DAD_AXIS], period, models[DAD_AXIS],
+                agent0.phases, agent0.table(DAD_AXIS), [GMRAgent([m]).table(0) for m in kept],
+                blocked=tuple(summary["blocked"]))
+    tplots.fig4(out / "fig4.png", log.t, log.gamma[:, DAD_AXIS], log.master[:, DAD_AXIS],
+                log.ref[:, DAD_AXIS], log.slave[:, DAD_AXIS], period,
+                summary.get("cycles_run", 1), opt.threshold,
+                summary.get("modified_phase_ranges", []), None)
+
+
+def print_tick_summary(summary: dict) -> None:
+    """The real-time tick statistics of a session on stderr."""
+    if summary.get("realtime"):
+        print(format_tick_summary(summary["realtime"]), file=sys.stderr)
+
+
+__all__ = ["BUTTONS", "DRAG_GAIN", "RELEASE_FORCE", "SCENARIO", "TeachError", "TeachOptions",
+           "TeachResult", "Teaching", "run_teach"]
