@@ -95,7 +95,7 @@ def test_commands_cap_undo_and_save(tmp_path):
                     box["t"].command(name)
             return super().hand_force(t, pos, vel)
 
-    hand = Hand()
+    hand = Hand(window=(0.06, 0.12))  # lets go while it holds the authority
 
     def ready(teaching):
         hand.ready(teaching)
@@ -115,6 +115,15 @@ def test_commands_cap_undo_and_save(tmp_path):
         s["holes"][0]["depth_first_cycle_mm"], abs=0.05)
     with pytest.raises(TeachError, match="unknown command"):
         box["t"].command("jump")
+    # the scripted hand lets go at the end of its window (zero force, as a mouse that lets go)
+    # while it holds the authority: DAD's release hands it back under 0.5 within a second
+    log = res.log
+    pulled = np.flatnonzero(np.abs(log.hand[:, 1]) > 0)
+    let_go = pulled[-1]
+    back = let_go + np.flatnonzero(log.gamma[let_go:, 1] < 0.5)[0]
+    print(f"\nscripted drag: authority {log.gamma[let_go, 1]:.2f} at letting go, under 0.5 "
+          f"{log.t[back] - log.t[let_go]:.3f} s later")
+    assert log.gamma[let_go, 1] > 0.7 and log.t[back] - log.t[let_go] < 1.0
 
 
 def test_options_are_checked():
@@ -143,3 +152,143 @@ def test_the_view_is_the_rig_turned_upright():
         j = mujoco.mj_name2id(view.model, mujoco.mjtObj.mjOBJ_BODY, name)
         np.testing.assert_allclose(d.xpos[j], R @ rig.data.xpos[i], atol=1e-12)
     np.testing.assert_allclose(RigView.to_rig([0.0, 0.0, 1.0]), [0.0, 1.0, 0.0])
+
+
+# ---------------------------------------------------------------------------- the real browser
+from test_viewer import CTRL, _key, _screenshot, _scene, _yellow, browser  # noqa: E402,F401
+
+
+def _green(img) -> int:
+    """Pixels of the reference path's colour (rgba 0.1 0.8 0.2)."""
+    r, g, b = img[..., 0], img[..., 1], img[..., 2]
+    return int(np.sum((g > 110) & (g > 1.6 * r) & (g > 1.6 * b)))
+
+
+def _retry(fn, tries=5):
+    """A screenshot under load can time out in the renderer: try again."""
+    for i in range(tries):
+        try:
+            return fn()
+        except Exception:  # noqa: BLE001 - selenium's timeouts
+            if i == tries - 1:
+                raise
+            time.sleep(1.0)
+
+
+def test_a_person_teaches_in_the_browser(browser, tmp_path):
+    """``liveteach teach``'s parts with a real headless Chromium: the page shows the rig, the
+    reference and the panel; a Ctrl + right drag of the real mouse (CDP events) upward over the
+    capped hole 1 in cycle 2 raises the person's authority, a batch is learned and the reference
+    changes only in the corrected phase range; letting go hands the authority back within a
+    second; undo (the button's command) goes back one version; save ends the session."""
+    viewer = open_viewer("web", RigView().model, token=new_token(), quiet=True, select="master")
+    viewer.look_at("upright", 0.4)
+    box, ready = {}, threading.Event()
+
+    def on_ready(teaching):
+        box["t"] = teaching
+        ready.set()
+
+    # the loop sleeps most of each slot: the software-rendering browser needs the cores
+    opt = TeachOptions(cycles=4, blocked=(1,), time_scale=0.4, start_paused=True, spin_s=2e-4)
+    out = tmp_path / "s"
+
+    def run():
+        try:
+            box["res"] = run_teach(out, opt, viewer=viewer, on_ready=on_ready)
+        except BaseException as e:  # noqa: BLE001 - reported by the test
+            box["error"] = e
+            ready.set()
+
+    th = threading.Thread(target=run, daemon=True)
+    th.start()
+    try:
+        assert ready.wait(120) and "error" not in box, box.get("error")
+        teach = box["t"]
+        browser.get(viewer.url)
+        deadline = time.monotonic() + 40
+        while True:  # the page shows the rig (handle) and the reference (green path)
+            scene = _scene(_retry(lambda: _screenshot(browser)))
+            if scene.std() > 8 and _yellow(scene) > 30 and _green(scene) > 30:
+                break
+            assert time.monotonic() < deadline, (
+                f"the page shows no scene: std {scene.std():.1f}, {_yellow(scene)} handle and "
+                f"{_green(scene)} reference pixels; refused {viewer.refused}")
+            time.sleep(0.5)
+        assert teach.shown.t == 0.0 and teach.paused   # waiting for the person
+        viewer.press("pause")                         # what the page's button does
+        T = teach.loop.period
+        # the person takes the handle at the end of cycle 1 (Ctrl + right button on it: the
+        # page sends its input with its frames, so the grab lands a few frames later) ...
+        while teach.shown.t < 0.97 * T:
+            assert th.is_alive(), box.get("error")
+            time.sleep(0.01)
+        viewer.press("pause")  # (the person pauses to take the handle at leisure)
+        while not teach.paused:
+            time.sleep(0.01)
+        def cdp(*a):
+            return _retry(lambda: browser.execute_cdp_cmd(*a))
+
+        w, h = browser.execute_script("return [window.innerWidth, window.innerHeight]")
+        x, y = w // 2, h // 2
+        _key(browser, True)
+        cdp("Input.dispatchMouseEvent", {"type": "mousePressed", "x": x, "y": y,
+                                         "button": "right", "buttons": 2, "clickCount": 1,
+                                         "modifiers": CTRL})
+        until = time.monotonic() + 20
+        while not viewer.wrench("master").any() and time.monotonic() < until:
+            y -= 1
+            cdp("Input.dispatchMouseEvent", {"type": "mouseMoved", "x": x, "y": y,
+                                             "button": "right", "buttons": 2, "modifiers": CTRL})
+            time.sleep(0.1)
+        assert viewer.wrench("master").any(), "the drag never reached the handle"
+        viewer.press("pause")
+        # ... and over hole 1 in cycle 2 pulls it up, letting go once it has the authority
+        while teach.shown.t < 1.6 * T and not (teach.shown.gamma[1] > 0.75 and y < h // 2 - 20):
+            if y > h // 2 - 80:
+                y -= 6
+                cdp("Input.dispatchMouseEvent", {"type": "mouseMoved", "x": x, "y": y,
+                                                 "button": "right", "buttons": 2,
+                                                 "modifiers": CTRL})
+            time.sleep(0.05)
+        cdp("Input.dispatchMouseEvent", {"type": "mouseReleased", "x": x, "y": y,
+                                         "button": "right", "buttons": 0, "modifiers": CTRL})
+        _key(browser, False)
+        until = time.monotonic() + 20
+        while viewer.wrench("master").any() and time.monotonic() < until:
+            time.sleep(0.01)  # the release reaches the loop with the page's next frame
+        t_release = teach.shown.t
+        while teach.shown.t < t_release + 1.5 or (teach.shown.updates < 1
+                                                   and teach.shown.t < 2.2 * T):
+            time.sleep(0.05)
+        n_up = teach.shown.updates
+        assert n_up >= 1, "no batch was learned from the drag"
+        viewer.press("undo")
+        while teach.shown.undos < 1:
+            time.sleep(0.01)
+        viewer.press("save")
+        th.join(60)
+    finally:
+        viewer.close()
+    assert "error" not in box, box.get("error")
+    s, log = box["res"].summary, box["res"].log
+    # letting go, from the log: the last tick with the person's force, then the first tick the
+    # authority is back under 0.5
+    pulled = np.flatnonzero(np.abs(log.hand[:, 1]) > 0)
+    assert pulled.size, "no hand force reached the loop"
+    let_go = pulled[-1]
+    under = np.flatnonzero(log.gamma[let_go:, 1] < 0.5)
+    assert under.size, (f"the authority stayed with the person after letting go: "
+                        f"{log.gamma[let_go, 1]:.2f} then, {log.t[-1] - log.t[let_go]:.2f} s run")
+    back_s = log.t[let_go + under[0]] - log.t[let_go]
+    print(f"\nteach: authority {log.gamma[let_go, 1]:.2f} at letting go, under 0.5 {back_s:.2f} s "
+          f"later; {n_up} updates; locality max {s['locality_max_mm']} mm; arcs "
+          f"{s['modified_phase_ranges']}; ticks missed {s['realtime']['missed_deadlines']} of "
+          f"{s['ticks_run']}")
+    assert s["dominance_max"][1] > opt.threshold, s["dominance_max"]
+    assert back_s < 1.0  # (from a high authority: the scripted drag's test above)
+    assert s["updates"] == n_up and s["updates_kept"] == n_up - 1
+    assert len(s["person"]["undos"]) == 1
+    assert s["modified_phase_ranges"] and s["locality_max_mm"] < 2.0
+    hist = ModelHistory(out, create=False)
+    assert len(hist.versions(1)) == 1 + n_up and hist.current(1).id != hist.versions(1)[-1].id

@@ -59,7 +59,8 @@ def run(args: argparse.Namespace) -> int:
 
     opt = TeachOptions(seed=args.seed, cycles=args.cycles, time_scale=args.time_scale,
                        blocked=args.blocked, gain=DRAG_GAIN if args.gain is None else args.gain,
-                       coupling=not args.no_coupling, input_marginal=args.input_marginal)
+                       coupling=not args.no_coupling, input_marginal=args.input_marginal,
+                       start_paused=args.viewer != "none")
     hand = None
     if args.device != "mouse":
         from liveteach.devices.hands import open_hand
@@ -70,10 +71,10 @@ def run(args: argparse.Namespace) -> int:
         model = RigView().model
         viewer = open_viewer(args.viewer, model, host=args.host, port=args.port, token=token,
                              select="master")
-        viewer.look_at("plate0", 0.4)
+        viewer.look_at("upright", 0.4)
         if args.viewer == "web":
-            print(f"liveteach teach: open {viewer.url} and drag the yellow handle with Ctrl + "
-                  "right mouse button", file=sys.stderr, flush=True)
+            print(f"liveteach teach: open {viewer.url} , press 'pause' to start, and drag the "
+                  "yellow handle with Ctrl + right mouse button", file=sys.stderr, flush=True)
     try:
         result = run_teach(args.out, opt, viewer=viewer, hand=hand, force=args.force)
     except KeyboardInterrupt:

@@ -124,6 +124,13 @@ class TeachOptions:
         Ticks between two copies of the world into the viewer (16: about 60 Hz).
     overlay_hz : float
         How often the presenter thread redraws the overlay and the panel.
+    spin_s : float, optional
+        :class:`~liveteach.runtime.loop.RealClock`'s spin before each tick, s (default: the
+        whole slot, the fewest missed deadlines; a short spin leaves the core to a browser on
+        the same machine).
+    start_paused : bool
+        The world waits at its first tick until the person presses ``pause`` (the CLI's default
+        with a viewer: the page may take seconds to load).
     """
 
     seed: int = 0
@@ -141,6 +148,8 @@ class TeachOptions:
     realtime: bool = True
     publish_every: int = 16
     overlay_hz: float = 5.0
+    start_paused: bool = False
+    spin_s: float | None = None
 
     def __post_init__(self):
         def bad(name, value, what):
@@ -234,6 +243,8 @@ class Teaching(TeleopHooks):
         self._ghost = None
         self._present_stop = threading.Event()
         self._presenter: threading.Thread | None = None
+        if options.start_paused:
+            self._queue.append("pause")
 
     # ------------------------------------------------------------------ commands
     def command(self, name: str) -> None:
@@ -401,7 +412,7 @@ class Teaching(TeleopHooks):
             f" (phase {sh.last_range[0]:.2f}-{sh.last_range[1]:.2f} rad)"
         return "\n".join([
             f"t {sh.t:7.1f} s   cycle {int(sh.t // self.loop.period) + 1 if self.loop else 1}"
-            + ("   PAUSED" if sh.paused else ""),
+            + ("   PAUSED: press pause to go on" if sh.paused else ""),
             f"your authority   x {g[0]:.2f}   y {g[1]:.2f}   z {g[2]:.2f}",
             f"updates {sh.updates}{rng}   undos {sh.undos}",
             "caps on: " + (", ".join(str(h) for h in sh.caps) if sh.caps else "none"),
@@ -415,9 +426,8 @@ class _TeachLoop(TeleopLoop):
     end_now = False
 
     def tick(self, k: int):
-        if self.end_now:
-            return False
-        return super().tick(k)
+        result = super().tick(k)  # the tick in which the person saved is the last one logged
+        return False if self.end_now else result
 
 
 @dataclass
@@ -508,7 +518,8 @@ def run_teach(out_dir, options: TeachOptions | None = None, *, viewer=None, hand
         teaching.start_presenter()
         if on_ready is not None:
             on_ready(teaching)
-        run = loop.run(RealClock(TIMESTEP) if opt.realtime else SimClock(TIMESTEP))
+        run = loop.run(RealClock(TIMESTEP, spin_s=opt.spin_s) if opt.realtime
+                       else SimClock(TIMESTEP))
     finally:
         if teaching is not None:
             teaching.stop_presenter()
