@@ -1,0 +1,294 @@
+"""``liveteach teach peg-in-hole`` with the real parts: the web viewer, a real headless Chromium
+(Selenium, Debian's chromedriver) whose mouse drags the master handle, the 1 kHz loop on the wall
+clock, the learner on its worker thread and the session on disk. One session serves the tests
+of the browser; the session's logic (commands, undo, the summary) is tested in simulated time
+with a scripted hand, which is cheap."""
+import json
+import threading
+import time
+
+import numpy as np
+import pytest
+
+from liveteach.scenarios.peg_in_hole.teach import (BUTTONS, SCENARIO, TeachError, TeachOptions,
+                                                   run_teach)
+from liveteach.sim.rig_view import R, RigView
+from liveteach.sim.viewer import new_token, open_viewer
+from liveteach.storage.history import ModelHistory
+from liveteach.storage.session import read_config
+
+pytestmark = pytest.mark.xdist_group("wall_clock_timing")
+
+
+class SpringHand:
+    """A scripted person: during ``window`` (fractions of the cycle) of cycle ``cycle`` it pulls
+    the handle to ``lift`` (m) above where it started with a spring-damper, as a mouse's spring
+    pulls toward the cursor (the HandInput interface of ``liveteach.devices.hands``)."""
+
+    def __init__(self, cycle=1, window=(0.06, 0.21), lift=0.004, k=60.0, b=4.0):
+        self.cycle, self.window, self.lift, self.k, self.b = cycle, window, lift, k, b
+        self.T = self.y0 = None
+
+    def ready(self, teaching):
+        self.T = teaching.loop.period
+        self.y0 = teaching.rig.read().master_pos[1]
+
+    def open(self):
+        pass
+
+    def close(self):
+        pass
+
+    def display(self, f):
+        pass
+
+    def hand_force(self, t, pos, vel):
+        c, ph = divmod(t, self.T)
+        f = np.zeros(3)
+        if c == self.cycle and self.window[0] * self.T <= ph <= self.window[1] * self.T:
+            f[1] = self.k * (self.y0 + self.lift - pos[1]) - self.b * vel[1]
+        return np.clip(f, -3.0, 3.0)
+
+
+@pytest.fixture(scope="module")
+def scripted(tmp_path_factory):
+    """A simulated-time session: hole 1 capped, the scripted person corrects it in cycle 2,
+    then the session undoes nothing (the run the other tests compare with)."""
+    hand = SpringHand()
+    out = tmp_path_factory.mktemp("teach") / "s"
+    res = run_teach(out, TeachOptions(cycles=3, blocked=(1,), realtime=False), hand=hand,
+                    on_ready=hand.ready)
+    return out, res
+
+
+def test_a_scripted_correction_is_learned_locally(scripted):
+    out, res = scripted
+    s = res.summary
+    assert s["scenario"] == SCENARIO and s["cycles_run"] == 3
+    assert s["dominance_max"][0] < 0.5 < 0.7 < s["dominance_max"][1]
+    assert s["updates"] >= 1 and s["updates_kept"] == s["updates"]
+    h1 = s["holes"][0]
+    assert h1["depth_first_cycle_mm"] > 9 and h1["depth_final_model_mm"] < 2
+    for h in s["holes"][1:]:   # the open holes are still inserted, the same depth
+        assert abs(h["depth_final_model_mm"] - h["depth_first_cycle_mm"]) < 0.1
+    assert s["locality_max_mm"] < 1.5
+    # the session is an experiment's: history, log, summary, figures
+    hist = ModelHistory(out, create=False)
+    assert len(hist.versions(1)) == 1 + s["updates"]
+    for f in ("summary.json", "fig3.png", "fig4.png", "session.json", "models/final_y.npz"):
+        assert (out / f).exists(), f
+    assert read_config(out)["stage"] == "done"
+
+
+def test_commands_cap_undo_and_save(tmp_path):
+    """The person's commands in a simulated-time session (a shorter task): a cap placed while it
+    runs, the last correction undone (the history's revert; the final model is the original),
+    save ends the session at the next tick."""
+    box = {"sent": set()}
+    sched = [(0.05, "cap 3"), (1.999, "undo"), (2.05, "save")]  # in cycles
+
+    class Hand(SpringHand):
+        def hand_force(self, t, pos, vel):
+            for c, name in sched:
+                if t >= c * self.T and name not in box["sent"]:
+                    box["sent"].add(name)
+                    box["t"].command(name)
+            return super().hand_force(t, pos, vel)
+
+    hand = Hand(window=(0.06, 0.12))  # lets go while it holds the authority
+
+    def ready(teaching):
+        hand.ready(teaching)
+        box["t"] = teaching
+
+    out = tmp_path / "s"
+    res = run_teach(out, TeachOptions(cycles=3, blocked=(1,), realtime=False, time_scale=0.4),
+                    hand=hand, on_ready=ready)
+    s, T = res.summary, hand.T
+    assert s["person"]["caps"][0]["hole"] == 3 and s["person"]["caps"][0]["on"]
+    assert s["updates"] >= 1 and s["updates_kept"] == 0 and len(s["person"]["undos"]) == 1
+    assert 2.05 * T < s["simulated_s"] < 2.05 * T + 0.01   # saved at the next tick
+    # undone: the final model is the original one again, in the history and in the summary
+    hist = ModelHistory(out, create=False)
+    assert hist.current(1).parent is None
+    assert s["holes"][0]["depth_final_model_mm"] == pytest.approx(
+        s["holes"][0]["depth_first_cycle_mm"], abs=0.05)
+    with pytest.raises(TeachError, match="unknown command"):
+        box["t"].command("jump")
+    # the scripted hand lets go at the end of its window (zero force, as a mouse that lets go)
+    # while it holds the authority: DAD's release hands it back under 0.5 within a second
+    log = res.log
+    pulled = np.flatnonzero(np.abs(log.hand[:, 1]) > 0)
+    let_go = pulled[-1]
+    back = let_go + np.flatnonzero(log.gamma[let_go:, 1] < 0.5)[0]
+    print(f"\nscripted drag: authority {log.gamma[let_go, 1]:.2f} at letting go, under 0.5 "
+          f"{log.t[back] - log.t[let_go]:.3f} s later")
+    assert log.gamma[let_go, 1] > 0.7 and log.t[back] - log.t[let_go] < 1.0
+
+
+def test_options_are_checked():
+    with pytest.raises(TeachError, match="cycles"):
+        TeachOptions(cycles=0)
+    with pytest.raises(TeachError, match="gain"):
+        TeachOptions(gain=-1.0)
+    with pytest.raises(TeachError, match="blocked|hole"):
+        TeachOptions(blocked="7")
+
+
+def test_the_view_is_the_rig_turned_upright():
+    """The display copy: rig y is the view's z (a vertical drag on the screen moves the handle
+    along the insertion axis), the peg and the caps are where the rig has them, turned."""
+    import mujoco
+
+    from liveteach.sim.rig import SimulatedRig
+    rig, view = SimulatedRig(), RigView()
+    rig.set_cap(2)
+    rig.data.qpos[:3] = (0.01, 0.03, -0.02)
+    mujoco.mj_forward(rig.model, rig.data)
+    d = view.update(rig.data)
+    mujoco.mj_forward(view.model, d)
+    for name in ("slave", "cap2"):
+        i = mujoco.mj_name2id(rig.model, mujoco.mjtObj.mjOBJ_BODY, name)
+        j = mujoco.mj_name2id(view.model, mujoco.mjtObj.mjOBJ_BODY, name)
+        np.testing.assert_allclose(d.xpos[j], R @ rig.data.xpos[i], atol=1e-12)
+    np.testing.assert_allclose(RigView.to_rig([0.0, 0.0, 1.0]), [0.0, 1.0, 0.0])
+
+
+# ---------------------------------------------------------------------------- the real browser
+from test_viewer import CTRL, _key, _screenshot, _scene, _yellow, browser  # noqa: E402,F401
+
+
+def _green(img) -> int:
+    """Pixels of the reference path's colour (rgba 0.1 0.8 0.2)."""
+    r, g, b = img[..., 0], img[..., 1], img[..., 2]
+    return int(np.sum((g > 110) & (g > 1.6 * r) & (g > 1.6 * b)))
+
+
+def _retry(fn, tries=5):
+    """A screenshot under load can time out in the renderer: try again."""
+    for i in range(tries):
+        try:
+            return fn()
+        except Exception:  # noqa: BLE001 - selenium's timeouts
+            if i == tries - 1:
+                raise
+            time.sleep(1.0)
+
+
+def test_a_person_teaches_in_the_browser(browser, tmp_path):
+    """``liveteach teach``'s parts with a real headless Chromium: the page shows the rig, the
+    reference and the panel; a Ctrl + right drag of the real mouse (CDP events) upward over the
+    capped hole 1 in cycle 2 raises the person's authority, a batch is learned and the reference
+    changes only in the corrected phase range; letting go hands the authority back within a
+    second; undo (the button's command) goes back one version; save ends the session."""
+    viewer = open_viewer("web", RigView().model, token=new_token(), quiet=True, select="master")
+    viewer.look_at("upright", 0.4)
+    box, ready = {}, threading.Event()
+
+    def on_ready(teaching):
+        box["t"] = teaching
+        ready.set()
+
+    # the loop sleeps most of each slot: the software-rendering browser needs the cores
+    opt = TeachOptions(cycles=4, blocked=(1,), time_scale=0.4, start_paused=True, spin_s=2e-4)
+    out = tmp_path / "s"
+
+    def run():
+        try:
+            box["res"] = run_teach(out, opt, viewer=viewer, on_ready=on_ready)
+        except BaseException as e:  # noqa: BLE001 - reported by the test
+            box["error"] = e
+            ready.set()
+
+    th = threading.Thread(target=run, daemon=True)
+    th.start()
+    try:
+        assert ready.wait(120) and "error" not in box, box.get("error")
+        teach = box["t"]
+        browser.get(viewer.url)
+        deadline = time.monotonic() + 40
+        while True:  # the page shows the rig (handle) and the reference (green path)
+            scene = _scene(_retry(lambda: _screenshot(browser)))
+            if scene.std() > 8 and _yellow(scene) > 30 and _green(scene) > 30:
+                break
+            assert time.monotonic() < deadline, (
+                f"the page shows no scene: std {scene.std():.1f}, {_yellow(scene)} handle and "
+                f"{_green(scene)} reference pixels; refused {viewer.refused}")
+            time.sleep(0.5)
+        assert teach.shown.t == 0.0 and teach.paused   # waiting for the person
+        viewer.press("pause")                         # what the page's button does
+        T = teach.loop.period
+        # the person takes the handle at the end of cycle 1 (Ctrl + right button on it: the
+        # page sends its input with its frames, so the grab lands a few frames later) ...
+        while teach.shown.t < 0.97 * T:
+            assert th.is_alive(), box.get("error")
+            time.sleep(0.01)
+        viewer.press("pause")  # (the person pauses to take the handle at leisure)
+        while not teach.paused:
+            time.sleep(0.01)
+        def cdp(*a):
+            return _retry(lambda: browser.execute_cdp_cmd(*a))
+
+        w, h = browser.execute_script("return [window.innerWidth, window.innerHeight]")
+        x, y = w // 2, h // 2
+        _key(browser, True)
+        cdp("Input.dispatchMouseEvent", {"type": "mousePressed", "x": x, "y": y,
+                                         "button": "right", "buttons": 2, "clickCount": 1,
+                                         "modifiers": CTRL})
+        until = time.monotonic() + 20
+        while not viewer.wrench("master").any() and time.monotonic() < until:
+            y -= 1
+            cdp("Input.dispatchMouseEvent", {"type": "mouseMoved", "x": x, "y": y,
+                                             "button": "right", "buttons": 2, "modifiers": CTRL})
+            time.sleep(0.1)
+        assert viewer.wrench("master").any(), "the drag never reached the handle"
+        viewer.press("pause")
+        # ... and over hole 1 in cycle 2 pulls it up, letting go once it has the authority
+        while teach.shown.t < 1.6 * T and not (teach.shown.gamma[1] > 0.75 and y < h // 2 - 20):
+            if y > h // 2 - 80:
+                y -= 6
+                cdp("Input.dispatchMouseEvent", {"type": "mouseMoved", "x": x, "y": y,
+                                                 "button": "right", "buttons": 2,
+                                                 "modifiers": CTRL})
+            time.sleep(0.05)
+        cdp("Input.dispatchMouseEvent", {"type": "mouseReleased", "x": x, "y": y,
+                                         "button": "right", "buttons": 0, "modifiers": CTRL})
+        _key(browser, False)
+        until = time.monotonic() + 20
+        while viewer.wrench("master").any() and time.monotonic() < until:
+            time.sleep(0.01)  # the release reaches the loop with the page's next frame
+        t_release = teach.shown.t
+        while teach.shown.t < t_release + 1.5 or (teach.shown.updates < 1
+                                                   and teach.shown.t < 2.2 * T):
+            time.sleep(0.05)
+        n_up = teach.shown.updates
+        assert n_up >= 1, "no batch was learned from the drag"
+        viewer.press("undo")
+        while teach.shown.undos < 1:
+            time.sleep(0.01)
+        viewer.press("save")
+        th.join(60)
+    finally:
+        viewer.close()
+    assert "error" not in box, box.get("error")
+    s, log = box["res"].summary, box["res"].log
+    # letting go, from the log: the last tick with the person's force, then the first tick the
+    # authority is back under 0.5
+    pulled = np.flatnonzero(np.abs(log.hand[:, 1]) > 0)
+    assert pulled.size, "no hand force reached the loop"
+    let_go = pulled[-1]
+    under = np.flatnonzero(log.gamma[let_go:, 1] < 0.5)
+    assert under.size, (f"the authority stayed with the person after letting go: "
+                        f"{log.gamma[let_go, 1]:.2f} then, {log.t[-1] - log.t[let_go]:.2f} s run")
+    back_s = log.t[let_go + under[0]] - log.t[let_go]
+    print(f"\nteach: authority {log.gamma[let_go, 1]:.2f} at letting go, under 0.5 {back_s:.2f} s "
+          f"later; {n_up} updates; locality max {s['locality_max_mm']} mm; arcs "
+          f"{s['modified_phase_ranges']}; ticks missed {s['realtime']['missed_deadlines']} of "
+          f"{s['ticks_run']}")
+    assert s["dominance_max"][1] > opt.threshold, s["dominance_max"]
+    assert back_s < 1.0  # (from a high authority: the scripted drag's test above)
+    assert s["updates"] == n_up and s["updates_kept"] == n_up - 1
+    assert len(s["person"]["undos"]) == 1
+    assert s["modified_phase_ranges"] and s["locality_max_mm"] < 2.0
+    hist = ModelHistory(out, create=False)
+    assert len(hist.versions(1)) == 1 + n_up and hist.current(1).id != hist.versions(1)[-1].id
