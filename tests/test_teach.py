@@ -292,3 +292,26 @@ def test_a_person_teaches_in_the_browser(browser, tmp_path):
     assert s["modified_phase_ranges"] and s["locality_max_mm"] < 2.0
     hist = ModelHistory(out, create=False)
     assert len(hist.versions(1)) == 1 + n_up and hist.current(1).id != hist.versions(1)[-1].id
+
+
+def test_viewer_keys_reach_a_keyboard_device():
+    """The page's arrow and page keys (``key NAME down|up``) and the desktop window's presses
+    (``press NAME``) go to a keyboard input device; the session's own commands are queued."""
+    from liveteach.devices.hands import KeyboardHand
+    from liveteach.scenarios.peg_in_hole.teach import Teaching
+
+    t = Teaching.__new__(Teaching)
+    t.hand = KeyboardHand(force=2.0, ramp=0.25)
+    import collections
+    t._queue = collections.deque()
+    t._from_viewer("key pageup down")
+    t.hand.hand_force(0.0)
+    np.testing.assert_allclose(t.hand.hand_force(0.25), [0.0, 2.0, 0.0])  # lifts, ramped
+    t._from_viewer("key pageup up")
+    np.testing.assert_allclose(t.hand.hand_force(0.5), [0.0, 0.0, 0.0])
+    t._from_viewer("press left")
+    t.hand.hand_force(0.5)
+    np.testing.assert_allclose(t.hand.hand_force(0.75), [-2.0, 0.0, 0.0])
+    t._from_viewer("undo")
+    t._from_viewer("key nonsense")  # ignored
+    assert list(t._queue) == ["undo"]

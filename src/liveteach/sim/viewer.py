@@ -167,7 +167,10 @@ class Viewer:
             self._overlay_new = True
 
     def commands(self) -> list[str]:
-        """The commands the person gave since the last call (buttons, keys), oldest first."""
+        """The commands the person gave since the last call (buttons, keys), oldest first.
+        The arrow and page keys come as ``"key NAME down"`` / ``"key NAME up"`` (web) or
+        ``"press NAME"`` (desktop: presses and autorepeats only), for a keyboard input device
+        (:class:`liveteach.devices.hands.KeyboardHand`)."""
         with self._lock:
             out, self._commands = self._commands, []
         return out
@@ -585,9 +588,18 @@ class WebViewer(Viewer):
             """The overlay (extra geoms), the status text and the buttons: liveteach's panel."""
 
             state = {"text": "", "buttons": ()}
+            keys = {"up": imgui.Key.UpArrow, "down": imgui.Key.DownArrow,
+                    "left": imgui.Key.LeftArrow, "right": imgui.Key.RightArrow,
+                    "pageup": imgui.Key.PageUp, "pagedown": imgui.Key.PageDown}
+            held: dict = {}
 
             @messages.handler
             def on_update(self, _: messages.UpdateEvent) -> None:
+                for name, key in self.keys.items():  # an input device's keys: down and up
+                    down = bool(imgui.IsKeyDown(key))
+                    if down != self.held.get(name, False):
+                        self.held[name] = down
+                        outer.press(f"key {name} {'down' if down else 'up'}")
                 new = outer._take_overlay()
                 if new is not None:
                     geoms, text, buttons = new
@@ -784,9 +796,14 @@ class DesktopViewer(Viewer):
         keys = {ord(str(h)): f"cap {h}" for h in range(1, 5)}
         keys.update({ord("P"): "pause", 259: "undo", ord("Q"): "save"})  # 259: GLFW Backspace
 
-        def key(code: int) -> None:
+        glfw_keys = {265: "up", 264: "down", 263: "left", 262: "right", 266: "pageup",
+                     267: "pagedown"}
+
+        def key(code: int) -> None:  # a press or its autorepeat (the window reports no release)
             if code in keys:
                 self.press(keys[code])
+            elif code in glfw_keys:
+                self.press(f"press {glfw_keys[code]}")
 
         self._handle = mujoco.viewer.launch_passive(self.model, self.mirror, key_callback=key,
                                                     show_left_ui=False, show_right_ui=False)

@@ -256,6 +256,23 @@ class Teaching(TeleopHooks):
                              + ", ".join(c for c, _ in BUTTONS))
         self._queue.append(name)
 
+    def _from_viewer(self, c: str) -> None:
+        """A command from the viewer: a button or key of the session, or a key for a keyboard
+        input device (``key NAME down|up``, ``press NAME``); others are ignored."""
+        parts = c.split()
+        hand = self.hand
+        if parts and parts[0] == "key" and len(parts) == 3:
+            if hand is not None and hasattr(hand, "key"):
+                hand.key(parts[1], parts[2] == "down")
+        elif parts and parts[0] == "press" and len(parts) == 2:
+            if hand is not None and hasattr(hand, "press"):
+                hand.press(parts[1])
+        else:
+            try:
+                self.command(c)
+            except TeachError:
+                pass
+
     def _handle(self, name: str, t: float) -> None:
         rec = self.recorder
         if name.startswith("cap "):
@@ -369,16 +386,19 @@ class Teaching(TeleopHooks):
         return RigView.to_view(np.vstack([path, path[:1]]))
 
     def _present(self) -> None:
-        period = 1.0 / self.opt.overlay_hz
+        # the viewer's commands 20 times a second (keys of an input device among them), the
+        # overlay at overlay_hz
+        every = max(1, round(20.0 / self.opt.overlay_hz))
         seen_updates, seen_undos = -1, -1
         ref = ghost = None
-        while not self._present_stop.wait(period):
+        n = -1
+        while not self._present_stop.wait(0.05):
+            n += 1
             try:
                 for c in self.viewer.commands():
-                    try:
-                        self.command(c)
-                    except TeachError:
-                        pass
+                    self._from_viewer(c)
+                if n % every:
+                    continue
                 sh = self.shown
                 if (sh.updates, sh.undos) != (seen_updates, seen_undos):
                     if sh.updates > seen_updates >= 0 and ref is not None:
