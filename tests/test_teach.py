@@ -315,3 +315,18 @@ def test_viewer_keys_reach_a_keyboard_device():
     t._from_viewer("undo")
     t._from_viewer("key nonsense")  # ignored
     assert list(t._queue) == ["undo"]
+
+
+def test_cli_refuses_bad_options_in_one_line(tmp_path, capsys):
+    from liveteach.cli import main
+    out = str(tmp_path / "s")
+    assert main(["teach", "peg-in-hole", "--out", out, "--host", "0.0.0.0"]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "0.0.0.0" in err[0] and "token" in err[0]
+    assert main(["teach", "peg-in-hole", "--out", out, "--cycles", "0"]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "cycles" in err[0]
+    assert main(["teach", "peg-in-hole", "--out", out, "--device", "trackball"]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "trackball" in err[0] and "keyboard" in err[0]
+    assert not (tmp_path / "s").exists()   # nothing started
