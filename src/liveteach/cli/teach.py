@@ -17,8 +17,10 @@ def register(subparsers) -> None:
                     "part on the fly. The panel's buttons place or remove caps, pause, undo the "
                     "last correction and save. The session (history, log, summary.json, "
                     "fig3.png, fig4.png) is written to --out like an experiment's.")
-    p.add_argument("task", choices=("peg-in-hole",),
-                   help="what to teach (peg-in-hole: teleoperation with DAD and coupling)")
+    p.add_argument("task", choices=("peg-in-hole", "goal-refinement"),
+                   help="what to teach: peg-in-hole (teleoperation with DAD and coupling: drag "
+                        "the master handle) or goal-refinement (kinesthetic: push the arm's "
+                        "last link; the arm learns the guided path when the motion ends)")
     p.add_argument("--out", required=True, help="session folder")
     p.add_argument("--force", action="store_true",
                    help="if --out holds a session, move it aside (nothing is deleted)")
@@ -39,7 +41,9 @@ def register(subparsers) -> None:
                    help="holes capped from the start, comma separated (default none; the page's "
                         "buttons add caps while it runs)")
     p.add_argument("--cycles", type=int, default=20,
-                   help="cycles at most (default 20; 'save and quit' ends earlier)")
+                   help="peg-in-hole: cycles at most (default 20; 'save and quit' ends earlier)")
+    p.add_argument("--executions", type=int, default=20,
+                   help="goal-refinement: executions at most (default 20)")
     p.add_argument("--gain", type=float, default=None,
                    help="hand force per newton of the viewer's drag spring (default 5)")
     p.add_argument("--input-marginal", choices=("seed", "keep", "local"), default="local",
@@ -53,6 +57,8 @@ def register(subparsers) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
+    if args.task == "goal-refinement":
+        return run_arm(args)
     from liveteach.scenarios.peg_in_hole.teach import DRAG_GAIN, TeachOptions, run_teach
     from liveteach.sim.rig_view import RigView
     from liveteach.sim.viewer import new_token, open_viewer
@@ -91,3 +97,37 @@ def run(args: argparse.Namespace) -> int:
                       "locality_rms_mm": s.get("locality_rms_mm"),
                       "stopped": s.get("stopped")}, indent=1))
     return 3 if s.get("stopped") else 0
+
+
+def run_arm(args: argparse.Namespace) -> int:
+    """``liveteach teach goal-refinement``."""
+    from liveteach.scenarios.arm.teach import ARM_DRAG_GAIN, ArmTeachOptions, run_arm_teach
+    from liveteach.scenarios.arm.teaching import START_Q
+    from liveteach.sim.arm import LWR4Arm
+    from liveteach.sim.viewer import new_token, open_viewer
+
+    opt = ArmTeachOptions(seed=args.seed, executions=args.executions,
+                          gain=ARM_DRAG_GAIN if args.gain is None else args.gain,
+                          start_paused=args.viewer != "none")
+    token = new_token() if args.token == "new" else args.token
+    viewer = None
+    if args.viewer != "none":
+        viewer = open_viewer(args.viewer, LWR4Arm(q0=START_Q).model, host=args.host,
+                             port=args.port, token=token, select="link7")
+        viewer.look_at("link4", 1.6)
+        if args.viewer == "web":
+            print(f"liveteach teach: open {viewer.url} , press 'pause' to start, and push the "
+                  "arm's last link with Ctrl + right mouse button", file=sys.stderr, flush=True)
+    try:
+        s = run_arm_teach(args.out, opt, viewer=viewer, force=args.force)
+    except KeyboardInterrupt:
+        print("liveteach teach: interrupted; the session so far is in " + args.out,
+              file=sys.stderr)
+        return 130
+    finally:
+        if viewer is not None:
+            viewer.close()
+    print(json.dumps({"out": args.out, "executions": len(s["executions"]),
+                      "refinements_kept": s["refinements_kept"],
+                      "current_model_file": s["current_model_file"]}, indent=1))
+    return 0

@@ -36,7 +36,7 @@ SETTLE = 0.5               # extra execution time after the primitive's end, s
 def execute(arm: LWR4Arm, duration: float, *, ee_ref: Reference | None = None,
             elbow_ref: Reference | None = None, hand: Hand | None = None,
             gains: ControlGains | None = None, mode: str = "execute",
-            reanchor: str | None = "offset") -> dict:
+            reanchor: str | None = "offset", clock=None) -> dict:
     """Run the arm for ``duration`` seconds under Task Transition Control, a person's hand on it.
 
     The arm loop (:class:`liveteach.runtime.arm.ArmLoop`, see there for the task definitions,
@@ -56,6 +56,8 @@ def execute(arm: LWR4Arm, duration: float, *, ee_ref: Reference | None = None,
     gains : ControlGains
     mode : {"execute", "teach"}
     reanchor : {"offset", "pause", None}
+    clock : SimClock or RealClock, optional
+        Simulated time by default; a ``RealClock`` for a person at a viewer.
 
     Returns
     -------
@@ -66,7 +68,7 @@ def execute(arm: LWR4Arm, duration: float, *, ee_ref: Reference | None = None,
     loop = ArmLoop(device, duration, ee_ref=ee_ref, elbow_ref=elbow_ref,
                    contact_link=hand.link if hand is not None else "link7", gains=gains,
                    mode=mode, reanchor=reanchor, dt=DT)
-    rec = loop.run(SimClock(DT))
+    rec = loop.run(clock if clock is not None else SimClock(DT))
     rec["force_true"] = device.true_forces()[::loop.record_every]
     arm.clear_forces()
     return rec
