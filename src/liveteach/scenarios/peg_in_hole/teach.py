@@ -237,6 +237,9 @@ class Teaching(TeleopHooks):
         self.pauses: list[dict] = []
         self.caps: list[dict] = []
         self.stop_reason: str | None = None
+        #: ``time.monotonic()`` of each tick at which the person's force became nonzero (latency)
+        self.pull_onsets: list[float] = []
+        self._pulling = False
         # the models swapped in (with their tables), for undo: [(model, prepared)] per version
         self._stack: list = [(agent.models[DAD_AXIS], agent.tabulate(agent.models[DAD_AXIS]))]
         self.shown = _Shown(caps=tuple(sorted(rig.blocked)))
@@ -354,6 +357,10 @@ class Teaching(TeleopHooks):
                 self.recorder.event("stop", local.t, reason=self.stop_reason)
                 print(f"liveteach teach: {e}", file=sys.stderr)
         self.rig.apply_hand_force(f)
+        pulling = bool(f[0] or f[1] or f[2])
+        if pulling and not self._pulling:
+            self.pull_onsets.append(time.monotonic())
+        self._pulling = pulling
         g, x = self.loop.safety.command.gamma, local.slave_pos
         self.shown.gamma = (float(g[0]), float(g[1]), float(g[2]))
         self.shown.slave = (float(x[0]), float(x[1]), float(x[2]))

@@ -1,0 +1,136 @@
+"""``liveteach teach`` with a real headless browser on the page: the 1 kHz loop's missed
+deadlines with the page open against the same session without a viewer, and the time from a
+Ctrl + drag's mouse event (dispatched through CDP) to the first tick with a hand force.
+
+The viewer runs in its own process (``open_viewer(process=True)``) when the library has it.
+Needs Debian's chromium and chromedriver (``make browser``) and selenium (the test extra); a
+missing browser gives a row that says so. Each session: the peg-in-hole task at 0.4 of its
+durations, 2 cycles (about 15 s), started from the page (not paused).
+"""
+from __future__ import annotations
+
+import sys
+import tempfile
+import threading
+import time
+from pathlib import Path
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT / "src"))
+sys.path.insert(0, str(ROOT / "tests"))
+
+CYCLES, SCALE = 2, 0.4
+
+
+def _session(out, viewer=None, during=None):
+    from liveteach.scenarios.peg_in_hole.teach import TeachOptions, run_teach
+    box, ready = {}, threading.Event()
+
+    def on_ready(t):
+        box["t"] = t
+        ready.set()
+
+    th = threading.Thread(target=lambda: box.update(res=run_teach(
+        out, TeachOptions(cycles=CYCLES, time_scale=SCALE, blocked=(1,)), viewer=viewer,
+        on_ready=on_ready, progress=False)), daemon=True)
+    th.start()
+    ready.wait(120)
+    if during is not None:
+        during(box["t"])
+    th.join(120)
+    return box["res"].summary, box["t"]
+
+
+def _browser():
+    from test_viewer import CHROMEDRIVER, CHROMIUM, CHROMIUM_FLAGS
+    from selenium import webdriver
+    from selenium.webdriver.chrome.service import Service
+    opts = webdriver.ChromeOptions()
+    opts.binary_location = CHROMIUM
+    for f in CHROMIUM_FLAGS:
+        opts.add_argument(f)
+    return webdriver.Chrome(service=Service(CHROMEDRIVER), options=opts)
+
+
+def _open_viewer():
+    from liveteach.sim.rig_view import RigView
+    from liveteach.sim.viewer import new_token, open_viewer
+    kw = dict(token=new_token(), quiet=True, select="master")
+    try:
+        return open_viewer("web", RigView().model, process=True, **kw), "own process"
+    except TypeError:  # a library without the process viewer
+        return open_viewer("web", RigView().model, **kw), "loop's process"
+
+
+def run(repeats: int = 1) -> list[dict]:
+    from test_viewer import CTRL, _key
+    rows = []
+    with tempfile.TemporaryDirectory() as d:
+        base, _ = _session(Path(d) / "none")
+        rt0 = base["realtime"]
+        try:
+            driver = _browser()
+        except Exception as e:  # noqa: BLE001 - the row says why
+            return [{"name": "teach with a browser page", "ours_ms_median": None,
+                     "ours_ms_spread": None, "peer": "no viewer", "peer_ms_median": None,
+                     "ratio": None, "note": f"no browser: {type(e).__name__}: {e}"[:120]}]
+        viewer, where = _open_viewer()
+        lat = []
+
+        def during(t):
+            driver.get(viewer.url)
+            time.sleep(6.0)  # the page renders (software WebGL) while the loop runs
+            cdp = driver.execute_cdp_cmd
+            w, h = driver.execute_script("return [window.innerWidth, window.innerHeight]")
+            for _ in range(3):  # three drags: mouse event -> first tick with a hand force
+                x, y = w // 2, h // 2
+                _key(driver, True)
+                cdp("Input.dispatchMouseEvent", {"type": "mousePressed", "x": x, "y": y,
+                                                 "button": "right", "buttons": 2,
+                                                 "clickCount": 1, "modifiers": CTRL})
+                time.sleep(0.6)
+                n0 = len(t.pull_onsets)
+                for _ in range(6):
+                    y -= 5
+                    sent = time.monotonic()
+                    cdp("Input.dispatchMouseEvent", {"type": "mouseMoved", "x": x, "y": y,
+                                                     "button": "right", "buttons": 2,
+                                                     "modifiers": CTRL})
+                    until = time.monotonic() + 1.0
+                    while len(t.pull_onsets) == n0 and time.monotonic() < until:
+                        time.sleep(0.001)
+                    if len(t.pull_onsets) > n0:
+                        lat.append(t.pull_onsets[n0] - sent)
+                        break
+                cdp("Input.dispatchMouseEvent", {"type": "mouseReleased", "x": x, "y": y,
+                                                 "button": "right", "buttons": 0,
+                                                 "modifiers": CTRL})
+                _key(driver, False)
+                time.sleep(0.8)
+
+        try:
+            with_page, _ = _session(Path(d) / "page", viewer, during)
+        finally:
+            driver.quit()
+            viewer.close()
+    rt1 = with_page["realtime"]
+    pct = lambda rt: 100.0 * rt["missed_deadlines"] / max(rt["ticks"], 1)
+    rows.append({"name": f"teach, 1 kHz loop with a headless browser page (viewer in the "
+                         f"{where}): missed deadlines (%)",
+                 "ours_ms_median": pct(rt1), "ours_ms_spread": None, "peer": "no viewer",
+                 "peer_ms_median": pct(rt0), "ratio": None,
+                 "note": f"target < 0.05 %; {rt1['missed_deadlines']} of {rt1['ticks']} ticks "
+                         f"(no viewer: {rt0['missed_deadlines']} of {rt0['ticks']})"})
+    rows.append({"name": "teach: Ctrl + drag mouse event -> hand force in the loop (ms)",
+                 "ours_ms_median": 1e3 * float(np.median(lat)) if lat else None,
+                 "ours_ms_spread": None, "peer": "-", "peer_ms_median": None, "ratio": None,
+                 "note": f"target < 50 ms; {len(lat)} drags: "
+                         + ", ".join(f"{1e3 * v:.0f}" for v in lat)})
+    return rows
+
+
+if __name__ == "__main__":
+    for row in run():
+        print(row)
