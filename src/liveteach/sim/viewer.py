@@ -698,10 +698,15 @@ class DesktopViewer(Viewer):
 # ====================================================================== factory
 def open_viewer(kind: str, model: mujoco.MjModel, *, host: str = "127.0.0.1", port: int = 0,
                 token: str | None = None, rate_hz: float = 60.0, select: str | None = None,
-                quiet: bool = False) -> Viewer:
+                quiet: bool = False, process: bool = False) -> Viewer:
     """A running viewer of ``kind`` ('web' or 'desktop') on ``model``; ``select`` preselects a body
     for Ctrl + drag (e.g. the master handle). ``host``, ``port`` and ``token`` apply to the web
-    viewer (see :class:`WebViewer`)."""
+    viewer (see :class:`WebViewer`). ``process``: run it in its own process (the same interface;
+    see :mod:`liveteach.sim.viewer_process`)."""
+    if process:
+        from .viewer_process import ProcessViewer
+        return ProcessViewer(kind, model, host=host, port=port, token=token, rate_hz=rate_hz,
+                             select=select, quiet=quiet)
     if kind == "web":
         v: Viewer = WebViewer(model, host=host, port=port, token=token, rate_hz=rate_hz,
                               quiet=quiet)
