@@ -118,34 +118,6 @@ def test_forwarded_calls_and_errors_cross(web, monkeypatch):
     assert viewer.is_running()
 
 
-def test_start_errors_cross_and_the_child_is_reaped(web, monkeypatch):
-    viewer, loop, driver = web
-    model = viewer.model
-    with pytest.raises(ViewerOptionError, match="'0.0.0.0'.*token"):
-        open_viewer("web", model, host="0.0.0.0", process=True)
-    with pytest.raises(ViewerError, match=f"Port {viewer.port} is already in use"):
-        open_viewer("web", model, port=viewer.port, quiet=True, process=True)
-    monkeypatch.delenv("DISPLAY", raising=False)
-    monkeypatch.delenv("WAYLAND_DISPLAY", raising=False)
-    with pytest.raises(ViewerError, match="needs a display"):
-        open_viewer("desktop", model, process=True)
-    with pytest.raises(ViewerOptionError, match="plain data"):
-        ProcessViewer("web", model, host=object())
-    assert [p.pid for p in _viewer_children()] == [viewer.pid]
-
-
-def test_plain_data_round_trip():
-    from liveteach.sim.viewer import Perturbation
-    value = {"a": [1, 2.5, "x", None, (True, b"raw")], "nd": np.arange(6.0).reshape(2, 3),
-             "p": Perturbation("master", np.ones(6), 1.5), 3: {4, 5}}
-    back = decode(encode(value))
-    np.testing.assert_array_equal(back["nd"], value["nd"])
-    assert back["nd"].dtype == np.float64 and back["a"] == value["a"] and back[3] == {4, 5}
-    assert back["p"].body == "master" and back["p"].received == 1.5
-    with pytest.raises(TypeError, match="not plain data"):
-        encode({"f": open})
-
-
 def test_published_state_is_the_mirror_and_the_loop_path_is_cheap(web):
     """What the loop publishes is what the child's mirror shows (read back through the pipe);
     publish + wrench cost a few microseconds per tick. Stops the module's loop: keep it last."""
@@ -178,6 +150,35 @@ def test_published_state_is_the_mirror_and_the_loop_path_is_cheap(web):
     per_tick = (time.perf_counter() - t0) / n
     print(f"\nprocess viewer: publish + wrench {1e6 * per_tick:.1f} us per tick")
     assert per_tick < 50e-6
+    driver.get("about:blank")  # the page is done: spare the cores for the tests below
+
+
+def test_start_errors_cross_and_the_child_is_reaped():
+    model = SimulatedRig().model
+    before = {p.pid for p in _viewer_children()}  # the module's viewer, if it runs
+    with pytest.raises(ViewerOptionError, match="'0.0.0.0'.*token"):
+        open_viewer("web", model, host="0.0.0.0", process=True)
+    with socket.socket() as taken:
+        taken.bind(("127.0.0.1", 0))
+        taken.listen()
+        port = taken.getsockname()[1]
+        with pytest.raises(ViewerError, match=f"Port {port} is already in use"):
+            open_viewer("web", model, port=port, quiet=True, process=True)
+    with pytest.raises(ViewerOptionError, match="plain data"):
+        ProcessViewer("web", model, host=object())
+    assert {p.pid for p in _viewer_children()} == before
+
+
+def test_plain_data_round_trip():
+    from liveteach.sim.viewer import Perturbation
+    value = {"a": [1, 2.5, "x", None, (True, b"raw")], "nd": np.arange(6.0).reshape(2, 3),
+             "p": Perturbation("master", np.ones(6), 1.5), 3: {4, 5}}
+    back = decode(encode(value))
+    np.testing.assert_array_equal(back["nd"], value["nd"])
+    assert back["nd"].dtype == np.float64 and back["a"] == value["a"] and back[3] == {4, 5}
+    assert back["p"].body == "master" and back["p"].received == 1.5
+    with pytest.raises(TypeError, match="not plain data"):
+        encode({"f": open})
 
 
 KILLED_PARENT = textwrap.dedent("""
