@@ -156,9 +156,10 @@ def _model_bytes(model: mujoco.MjModel) -> bytes:
 
 
 def _views(shm, nstate: int, nbody: int):
-    """(control words as int64, the same as float64, state, xfrc) views of the shared block."""
-    ctl_i = np.ndarray((_CTL_WORDS,), np.int64, shm.buf, 0)
-    ctl_f = np.ndarray((_CTL_WORDS,), np.float64, shm.buf, 0)
+    """(control words as int64, the same as float64, state, xfrc) views of the shared block.
+    The control words are memoryviews: one item costs less than a numpy scalar."""
+    ctl_i = shm.buf[:_CTL_BYTES].cast("q")
+    ctl_f = shm.buf[:_CTL_BYTES].cast("d")
     state = np.ndarray((nstate,), np.float64, shm.buf, _CTL_BYTES)
     xfrc = np.ndarray((nbody, 6), np.float64, shm.buf, _CTL_BYTES + 8 * nstate)
     return ctl_i, ctl_f, state, xfrc
@@ -218,7 +219,8 @@ class ProcessViewer(Viewer):
                                                size=_block_bytes(self._nstate, model.nbody))
         self._ctl, self._ctlf, self._state, self._xfrc = _views(self._shm, self._nstate,
                                                                 model.nbody)
-        self._ctl[:] = 0
+        for k in range(_CTL_WORDS):
+            self._ctl[k] = 0
         self._ctl[_BODY] = -1
         self._ctlf[_HEARTBEAT] = -np.inf
         self._xfrc[:] = 0.0
@@ -296,7 +298,7 @@ class ProcessViewer(Viewer):
             s = ctl[_SEQ_OUT]
             if s & 1:
                 continue
-            i, received = int(ctl[_BODY]), float(self._ctlf[_RECEIVED])
+            i, received = ctl[_BODY], self._ctlf[_RECEIVED]
             w = self._xfrc[i].copy() if i >= 0 else None
             if ctl[_SEQ_OUT] == s:
                 break
@@ -407,9 +409,12 @@ class ProcessViewer(Viewer):
 
     def _release(self) -> None:
         # local arrays in place of the shared views (a closed viewer pulls nothing), then free
-        self._ctl = np.zeros(_CTL_WORDS, np.int64)
+        for view in (self._ctl, self._ctlf, self._state, self._xfrc):
+            view.release() if isinstance(view, memoryview) else None
+        local = bytearray(_CTL_BYTES)
+        self._ctl, self._ctlf = memoryview(local).cast("q"), memoryview(local).cast("d")
         self._ctl[_BODY] = -1
-        self._ctlf = np.full(_CTL_WORDS, -np.inf)
+        self._ctlf[_HEARTBEAT] = -np.inf
         self._state = np.zeros(self._nstate)
         self._xfrc = np.zeros((self.model.nbody, 6))
         self._shm.close()
@@ -554,10 +559,10 @@ def _copy_loop(viewer, model, views, period: float, stop) -> None:
     ctl[_RUNNING] = 1
     try:
         while not stop.is_set():
-            s = int(ctl[_SEQ_IN])
+            s = ctl[_SEQ_IN]
             if s != last_seq and not s & 1:
                 np.copyto(buf, state)
-                if int(ctl[_SEQ_IN]) == s:  # not torn: the loop did not write meanwhile
+                if ctl[_SEQ_IN] == s:  # not torn: the loop did not write meanwhile
                     mujoco.mj_setState(model, scratch, buf, STATE_SIG)
                     viewer.publish(scratch)
                     last_seq = s
@@ -567,11 +572,11 @@ def _copy_loop(viewer, model, views, period: float, stop) -> None:
                 for i in range(model.nbody):
                     rows[i] = viewer.wrench(i) if running else 0.0
                 body = _body_index(model, p.body) if p.body and running else -1
-                out = int(ctl[_SEQ_OUT]) + 1
+                out = ctl[_SEQ_OUT] + 1
                 ctl[_SEQ_OUT] = out           # odd: a write in progress
                 xfrc[:] = rows
                 ctl[_BODY] = body
-                ctlf[_RECEIVED] = p.received
+                ctlf[_RECEIVED] = float(p.received)
                 ctl[_SEQ_OUT] = out + 1
                 last_received = p.received
             ctlf[_HEARTBEAT] = time.monotonic()
@@ -580,7 +585,7 @@ def _copy_loop(viewer, model, views, period: float, stop) -> None:
             stop.wait(period)
     finally:
         ctl[_RUNNING] = 0
-        out = int(ctl[_SEQ_OUT]) + 1
+        out = ctl[_SEQ_OUT] + 1
         ctl[_SEQ_OUT] = out
         xfrc[:] = 0.0                    # a viewer that is gone pulls nothing
         ctl[_BODY] = -1
