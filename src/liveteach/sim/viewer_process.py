@@ -409,15 +409,19 @@ class ProcessViewer(Viewer):
 
     def _release(self) -> None:
         # local arrays in place of the shared views (a closed viewer pulls nothing), then free
-        for view in (self._ctl, self._ctlf, self._state, self._xfrc):
-            view.release() if isinstance(view, memoryview) else None
+        # the block; a view another thread still holds (a wrench in flight) keeps the mapping
+        # until it drops it, so the block is only unlinked then
         local = bytearray(_CTL_BYTES)
-        self._ctl, self._ctlf = memoryview(local).cast("q"), memoryview(local).cast("d")
-        self._ctl[_BODY] = -1
-        self._ctlf[_HEARTBEAT] = -np.inf
+        ctl, ctlf = memoryview(local).cast("q"), memoryview(local).cast("d")
+        ctl[_BODY] = -1
+        ctlf[_HEARTBEAT] = -np.inf
+        self._ctl, self._ctlf = ctl, ctlf
         self._state = np.zeros(self._nstate)
         self._xfrc = np.zeros((self.model.nbody, 6))
-        self._shm.close()
+        try:
+            self._shm.close()
+        except BufferError:
+            pass
         self._shm.unlink()
 
 
@@ -495,7 +499,7 @@ def _child_main(conn, kind: str, mjb: bytes, options: bytes, shm_name: str, poll
         del views  # the shared views, before the block closes
         try:
             shm.close()
-        except BufferError:
+        except BufferError:  # the copier thread still holds them: the exit unmaps the block
             pass
 
 
