@@ -29,11 +29,19 @@ def _viewer_children() -> list:
     return [p for p in multiprocessing.active_children() if p.name.startswith("liveteach-")]
 
 
+def _free_port() -> int:
+    """A port the system has free now: not 8080 and up, where a page that an earlier, killed test
+    run left open may still be knocking (it would count as a second browser)."""
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
 @pytest.fixture(scope="module")
 def web(browser):
     rig = SimulatedRig()
-    viewer = open_viewer("web", rig.model, token=new_token(), select="master", quiet=True,
-                         process=True)
+    viewer = open_viewer("web", rig.model, port=_free_port(), token=new_token(), select="master",
+                         quiet=True, process=True)
     viewer.look_at("master", 0.25)
     loop = Loop(viewer, rig)
     browser.get(viewer.url)
@@ -182,10 +190,10 @@ def test_plain_data_round_trip():
 
 
 KILLED_PARENT = textwrap.dedent("""
-    import time
+    import sys, time
     from liveteach.sim.rig import SimulatedRig
     from liveteach.sim.viewer import open_viewer
-    v = open_viewer("web", SimulatedRig().model, quiet=True, process=True)
+    v = open_viewer("web", SimulatedRig().model, port=int(sys.argv[1]), quiet=True, process=True)
     print(v.pid, v.port, flush=True)
     time.sleep(60)
 """)
@@ -201,7 +209,7 @@ def _gone(pid: int) -> bool:
 
 def test_a_parent_killed_with_sigkill_leaves_no_child():
     env = dict(os.environ, PYTHONPATH=os.pathsep.join(sys.path))
-    parent = subprocess.Popen([sys.executable, "-c", KILLED_PARENT], stdout=subprocess.PIPE,
+    parent = subprocess.Popen([sys.executable, "-c", KILLED_PARENT, str(_free_port())], stdout=subprocess.PIPE,
                               stderr=subprocess.DEVNULL, text=True, env=env)
     try:
         line = parent.stdout.readline()
