@@ -1,13 +1,16 @@
 """The 1 kHz loop beside a viewer: how late its ticks start (docs/teaching.md, issue 17).
 
-Usage: ``PYTHONPATH=src .venv/bin/python benchmarks/viewer_loop.py CONDITION [SECONDS]`` with
+Usage: ``PYTHONPATH=src .venv/bin/python benchmarks/viewer_loop.py CONDITION [SECONDS] [rt]`` with
 CONDITION one of ``none``, ``process``, ``process-page``, ``inproc``, ``inproc-page`` (the web
 viewer in its own process or in this one; ``-page``: a headless Chromium on the same machine
 shows the page). The loop sleeps to absolute 1 ms deadlines (no re-anchoring: a late tick makes
 the ticks after it late until the loop has caught up), steps the peg-in-hole rig and calls
 ``publish`` and ``wrench``. Prints one JSON line: the load average, the share of ticks that
 started more than 1 ms late, the p99 and max lateness, and what publish + wrench cost per tick.
-A diagnostic, not part of ``make bench``.
+``rt``: the loop's thread (only it: the viewer, its threads, its process and the browser
+started before) runs at ``SCHED_FIFO`` priority 10 while it loops (Linux; needs the right to),
+as a real-time loop would, so that the machine's other load mostly stops delaying it and what
+remains is what the viewer itself costs the loop. A diagnostic, not part of ``make bench``.
 """
 import json
 import os
@@ -35,7 +38,7 @@ def _browser(url):
     return driver
 
 
-def main(condition: str, seconds: float = 5.0) -> None:
+def main(condition: str, seconds: float = 5.0, realtime: bool = False) -> None:
     rig = SimulatedRig()
     viewer = driver = None
     if condition != "none":
@@ -51,6 +54,8 @@ def main(condition: str, seconds: float = 5.0) -> None:
     n = int(seconds * 1000)
     late = np.empty(n)
     cost = np.empty(n)
+    if realtime:
+        os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(10))  # this thread only
     t0 = time.perf_counter() + 0.01
     for k in range(n):
         deadline = t0 + 1e-3 * k
@@ -67,6 +72,8 @@ def main(condition: str, seconds: float = 5.0) -> None:
             cost[k] = time.perf_counter() - c0
         else:
             cost[k] = 0.0
+    if realtime:
+        os.sched_setscheduler(0, os.SCHED_OTHER, os.sched_param(0))
     load = os.getloadavg()[0]
     frames = None
     if driver is not None:
@@ -76,7 +83,7 @@ def main(condition: str, seconds: float = 5.0) -> None:
     if viewer is not None:
         viewer.close()
     print(json.dumps({
-        "condition": condition, "load": round(load, 1),
+        "condition": condition, "realtime": realtime, "load": round(load, 1),
         "late_over_1ms_pct": round(100 * float(np.mean(late > 1e-3)), 2),
         "p99_ms": round(1e3 * float(np.percentile(late, 99)), 2),
         "max_ms": round(1e3 * float(late.max()), 1),
@@ -86,4 +93,4 @@ def main(condition: str, seconds: float = 5.0) -> None:
 
 
 if __name__ == "__main__":
-    main(sys.argv[1], float(sys.argv[2]) if len(sys.argv) > 2 else 5.0)
+    main(sys.argv[1], float(sys.argv[2]) if len(sys.argv) > 2 else 5.0, sys.argv[3:] == ["rt"])
