@@ -41,6 +41,7 @@ import os
 import signal
 import threading
 import time
+from collections import deque as _deque
 
 import mujoco
 import numpy as np
@@ -78,7 +79,7 @@ def decode(raw: bytes):
 
 
 def _plain(x):
-    if isinstance(x, _SCALARS):
+    if type(x) in _SCALARS:  # exactly: marshal takes no subclasses (np.float64, enums)
         return x
     if isinstance(x, np.ndarray):
         if x.dtype.hasobject:
@@ -103,7 +104,7 @@ def _plain(x):
 
 
 def _unplain(x):
-    if isinstance(x, _SCALARS):
+    if type(x) in _SCALARS:
         return x
     if isinstance(x, tuple):
         return tuple(_unplain(v) for v in x)
@@ -123,9 +124,6 @@ def _unplain(x):
             return cls(**{k: _unplain(v) for k, v in fields.items()})
         return {_unplain(k): _unplain(v) for k, v in x.items()}
     raise TypeError(f"a {type(x).__name__} is not plain data")
-
-
-from collections import deque as _deque  # noqa: E402 - used by _plain above
 
 
 def _error_reply(e: BaseException) -> tuple:
