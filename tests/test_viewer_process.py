@@ -194,7 +194,7 @@ KILLED_PARENT = textwrap.dedent("""
     from liveteach.sim.rig import SimulatedRig
     from liveteach.sim.viewer import open_viewer
     v = open_viewer("web", SimulatedRig().model, port=int(sys.argv[1]), quiet=True, process=True)
-    print(v.pid, v.port, flush=True)
+    print("viewer", v.pid, v.port, flush=True)
     time.sleep(60)
 """)
 
@@ -212,9 +212,12 @@ def test_a_parent_killed_with_sigkill_leaves_no_child():
     parent = subprocess.Popen([sys.executable, "-c", KILLED_PARENT, str(_free_port())], stdout=subprocess.PIPE,
                               stderr=subprocess.DEVNULL, text=True, env=env)
     try:
-        line = parent.stdout.readline()
-        assert line, "the parent process did not start its viewer"
-        pid, port = map(int, line.split())
+        for line in parent.stdout:  # the child writes to the same stdout (Studio's lines)
+            if line.startswith("viewer "):
+                break
+        else:
+            pytest.fail("the parent process did not start its viewer")
+        pid, port = map(int, line.split()[1:])
         assert not _gone(pid)
         socket.create_connection(("127.0.0.1", port), timeout=5).close()  # it serves
         parent.send_signal(signal.SIGKILL)

@@ -65,6 +65,7 @@ MIRROR_SIG = int(mujoco.mjtState.mjSTATE_INTEGRATION)
 
 _ND, _DC = "\0ndarray", "\0dataclass"
 _SCALARS = (type(None), bool, int, float, complex, str, bytes)
+_SCALAR_SET = frozenset(_SCALARS)
 
 
 def encode(obj):
@@ -90,6 +91,8 @@ def _plain(x):
     if isinstance(x, tuple):
         return tuple(_plain(v) for v in x)
     if isinstance(x, (list, _deque)):
+        if set(map(type, x)) <= _SCALAR_SET:  # e.g. input_times: no walk in Python
+            return list(x)
         return [_plain(v) for v in x]
     if isinstance(x, (set, frozenset)):
         return type(x)(_plain(v) for v in x)
@@ -109,6 +112,8 @@ def _unplain(x):
     if isinstance(x, tuple):
         return tuple(_unplain(v) for v in x)
     if isinstance(x, list):
+        if set(map(type, x)) <= _SCALAR_SET:
+            return x
         return [_unplain(v) for v in x]
     if isinstance(x, (set, frozenset)):
         return x
