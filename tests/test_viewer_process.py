@@ -19,8 +19,8 @@ import pytest
 from liveteach.sim.rig import SimulatedRig
 from liveteach.sim.viewer import Viewer, ViewerError, ViewerOptionError, new_token, open_viewer
 from liveteach.sim.viewer_process import ProcessViewer, _forward_viewer_api, decode, encode
-from test_viewer import (LATENCY_S, Loop, _drag, _until_released, _wait_rendered,  # noqa: F401
-                         browser)
+from test_viewer import (_RENDERED, LATENCY_S, Loop, _drag, _until_released,  # noqa: F401
+                         _wait_rendered, browser)
 
 pytestmark = pytest.mark.xdist_group("wall_clock_timing")
 
@@ -44,6 +44,9 @@ def web(browser):
                          quiet=True, process=True)
     viewer.look_at("master", 0.25)
     loop = Loop(viewer, rig)
+    # test_viewer's helper remembers the first page it saw render (one viewer per run there):
+    # this module's page has to render on its own
+    _RENDERED.clear()
     browser.get(viewer.url)
     yield viewer, loop, browser
     loop.stop()
