@@ -54,6 +54,27 @@ def _browser():
     return webdriver.Chrome(service=Service(CHROMEDRIVER), options=opts)
 
 
+def _renice_browser(driver, nice: int = 10) -> None:
+    """The browser's processes at a lower priority than the loop (a person's browser would run
+    on their own machine; here it shares the loop's two cores)."""
+    import os
+    root = driver.service.process.pid
+    kids, todo = set(), [root]
+    while todo:
+        p = todo.pop()
+        try:
+            for c in open(f"/proc/{p}/task/{p}/children").read().split():
+                kids.add(int(c))
+                todo.append(int(c))
+        except OSError:
+            pass
+    for pid in kids | {root}:
+        try:
+            os.setpriority(os.PRIO_PROCESS, pid, nice)
+        except OSError:
+            pass
+
+
 def _open_viewer():
     from liveteach.sim.rig_view import RigView
     from liveteach.sim.viewer import new_token, open_viewer
@@ -110,6 +131,7 @@ def run(repeats: int = 1) -> list[dict]:
                 _key(driver, False)
                 time.sleep(0.8)
 
+        _renice_browser(driver)
         try:
             with_page, _ = _session(Path(d) / "page", viewer, during)
         finally:

@@ -181,7 +181,8 @@ def test_a_person_teaches_in_the_browser(browser, tmp_path):
     capped hole 1 in cycle 2 raises the person's authority, a batch is learned and the reference
     changes only in the corrected phase range; letting go hands the authority back within a
     second; undo (the button's command) goes back one version; save ends the session."""
-    viewer = open_viewer("web", RigView().model, token=new_token(), quiet=True, select="master")
+    viewer = open_viewer("web", RigView().model, token=new_token(), quiet=True, select="master",
+                         process=True)  # as the CLI: the viewer in its own process
     viewer.look_at("upright", 0.4)
     box, ready = {}, threading.Event()
 

@@ -51,6 +51,9 @@ from .viewer import STATE_SIG, Perturbation, Viewer, ViewerError, ViewerOptionEr
 
 # the shared block: [control words | state (float64) | xfrc (float64, nbody x 6)]; the two
 # counters on their own cache lines (the loop writes one, the child the other)
+#: the viewer process's niceness (lower priority than the control loop's process)
+NICE = 10
+
 _SEQ_IN = 0            # int64 index: the state's sequence counter (the loop writes)
 _SEQ_OUT = 8           # the pull's counter (the child writes), then:
 _RECEIVED = 9          # float64: time.monotonic() the viewer received the pull (s)
@@ -470,6 +473,10 @@ def _child_main(conn, kind: str, mjb: bytes, options: bytes, shm_name: str, poll
     goes away."""
     from multiprocessing import shared_memory
     signal.signal(signal.SIGINT, signal.SIG_IGN)  # the parent decides when we stop
+    try:  # the control loop comes first: the view can wait a frame, a tick cannot
+        os.nice(NICE)
+    except OSError:
+        pass
     # (a spawned child shares its parent's resource tracker: the parent's unlink unregisters
     # the block for both; a killed parent's block is unlinked by the tracker)
     shm = shared_memory.SharedMemory(name=shm_name)
