@@ -263,8 +263,13 @@ class OperatorLog:
     interventions: list = field(default_factory=list)
 
 
+#: hole centres (x, z) as Python floats, for the per-tick geometry of :func:`_lateral2`
+_HOLE_XZ = [(float(x), float(z)) for x, z in HOLE_CENTERS]
+
+
 def _lateral2(pos, hole) -> float:
-    cx, cz = HOLE_CENTERS[hole - 1]
+    """Squared horizontal (x, z) distance of ``pos`` (3 floats, m) from the centre of ``hole``."""
+    cx, cz = _HOLE_XZ[hole - 1]
     return (pos[0] - cx) ** 2 + (pos[2] - cz) ** 2
 
 
@@ -312,8 +317,10 @@ class SimulatedOperator:
         self.dt = float(dt)
         nv = max(1, int(round(params.vision_delay / dt)))
         nh = max(1, int(round(params.haptic_delay / dt)))
-        self._vis = np.zeros((nv, 6))  # seen slave (pos, vel), ring buffer
-        self._hap = np.zeros((nh, 6))  # felt handle (pos, vel)
+        # ring buffers of (position, velocity) pairs, each a list of 3 floats (m, m/s): the
+        # person's perception runs every tick on 3-vectors, where floats cost less than numpy
+        self._vis = [None] * nv  # seen slave
+        self._hap = [None] * nh  # felt handle
         self._k = 0
         self._primed = False
         self._cap_events: list[tuple[float, int]] = []
@@ -321,37 +328,43 @@ class SimulatedOperator:
         self._expect_insert = {h: True for h in range(1, 5)}
         self._done_hole = None
         self.mode = self.SUPERVISE
-        self._xh = None
-        self._tremor = np.zeros(3)
+        self._xh = None  # where the hand wants the handle, list of 3 floats (m)
+        self._tremor = [0.0, 0.0, 0.0]  # N
         self._cue_since = None
         self._t_mode = 0.0
         self._push = None
         self._hb_pos = None
         self.log = OperatorLog()
-        self._tremor_a = np.exp(-2 * np.pi * 10.0 * dt)
+        self._tremor_a = a = np.exp(-2 * np.pi * 10.0 * dt)  # 10 Hz low-pass of the tremor
+        self._tremor_b = np.sqrt(1 - a * a) * params.tremor  # keeps its variance at tremor**2
 
     # ------------------------------------------------------------------ perception
     def cap_placed(self, hole: int, t: float) -> None:
         """A cap was put on ``hole`` at time ``t`` (s); the person will know after cap_reaction."""
         self._cap_events.append((float(t) + self.p.cap_reaction, check_hole(hole)))
 
-    def _perceive(self, st: RigState):
+    def _perceive(self, st: RigState, xm: list, vm: list):
+        """Seen slave position and velocity and felt handle position and velocity, each a list
+        of 3 floats, as the delays let the person perceive them this tick (``xm``, ``vm``: the
+        handle now)."""
         k = self._k
+        vis, hap = self._vis, self._hap
+        now_seen = (st.slave_pos.tolist(), st.slave_vel.tolist())
+        now_felt = (xm, vm)
         if not self._primed:
-            self._vis[:, :3], self._vis[:, 3:] = st.slave_pos, st.slave_vel
-            self._hap[:, :3], self._hap[:, 3:] = st.master_pos, st.master_vel
+            vis[:] = [now_seen] * len(vis)
+            hap[:] = [now_felt] * len(hap)
             self._primed = True
-        iv, ih = k % len(self._vis), k % len(self._hap)
-        seen, felt = self._vis[iv].copy(), self._hap[ih].copy()  # oldest entries = delayed
-        self._vis[iv, :3], self._vis[iv, 3:] = st.slave_pos, st.slave_vel
-        self._hap[ih, :3], self._hap[ih, 3:] = st.master_pos, st.master_vel
-        self._k += 1
+        iv, ih = k % len(vis), k % len(hap)
+        seen, felt = vis[iv], hap[ih]  # oldest entries = delayed
+        vis[iv], hap[ih] = now_seen, now_felt
+        self._k = k + 1
         if self._cap_events:
             for tk, hole in list(self._cap_events):
                 if st.t >= tk:
                     self.known_blocked.add(hole)
                     self._cap_events.remove((tk, hole))
-        return seen[:3], seen[3:], felt[:3], felt[3:]
+        return seen[0], seen[1], felt[0], felt[1]
 
     def knowledge(self) -> dict:
         """What the person knows, for a session to record (and :meth:`restore` after a resume):
@@ -399,16 +412,18 @@ class SimulatedOperator:
         -------
         array, shape (3,), N.
         """
+        # per-axis arithmetic on floats, the same operations as on (3,) arrays
         p, dt, t = self.p, self.dt, st.t
-        seen_pos, seen_vel, felt_pos, felt_vel = self._perceive(st)
-        xm, vm = st.master_pos, st.master_vel
+        xm, vm = st.master_pos.tolist(), st.master_vel.tolist()
+        seen_pos, seen_vel, felt_pos, felt_vel = self._perceive(st, xm, vm)
         if self._xh is None:
-            self._xh = xm.copy()
+            self._xh = list(xm)
         # a yielding hand follows the handle with a lag
-        self._xh += (xm - self._xh) * (dt / p.yield_lag)
+        c = dt / p.yield_lag
+        self._xh = [h + (m - h) * c for h, m in zip(self._xh, xm)]
         K = [p.yield_stiffness] * 3
         B = [p.yield_damping] * 3
-        target, tvel = self._xh.copy(), np.zeros(3)
+        target, tvel = list(self._xh), [0.0, 0.0, 0.0]
         y = 1
         if self.dad[y]:
             slow = 1.0 if self.coupling else 1.5  # visual-only cues take longer
@@ -443,7 +458,7 @@ class SimulatedOperator:
                 self._xh[y] = xm[y]
                 if t - self._t_mode >= tr:
                     self.mode = self.SUPERVISE
-                    self._xh = xm.copy()
+                    self._xh = list(xm)
             elif self.mode == self.JERKS:
                 # no coupling to yield to: brief pushes braked slowly, alternating in direction
                 # (negative power while braking), until the slave is seen back near the transit
@@ -483,12 +498,13 @@ class SimulatedOperator:
                 back = abs(seen_pos[y] - self.plan.transit_height) < p.raise_height / 3
                 if (on_its_own and back) or t - self._t_mode > 3.0:
                     self.mode = self.SUPERVISE
-                    self._xh = xm.copy()
-        a = self._tremor_a
-        self._tremor = a * self._tremor + np.sqrt(1 - a * a) * p.tremor * self.rng.standard_normal(3)
-        f = np.asarray(K) * (target - xm) + np.asarray(B) * (tvel - vm) + self._tremor
+                    self._xh = list(xm)
+        a, b = self._tremor_a, self._tremor_b
+        self._tremor = tremor = [a * r + b * n for r, n in
+                                 zip(self._tremor, self.rng.standard_normal(3).tolist())]
         lim = p.force_limit
-        return np.minimum(np.maximum(f, -lim), lim)
+        return np.array([min(max(k * (x_t - x) + d * (v_t - v) + r, -lim), lim)
+                         for k, x_t, x, d, v_t, v, r in zip(K, target, xm, B, tvel, vm, tremor)])
 
     def _start_push(self, t, xm, seen_pos, felt_pos, hole, kind):
         self.mode = self.PUSH
