@@ -45,6 +45,10 @@ class GMRAgent:
         self.models = list(models)
         self._ref = np.empty((self.n_grid + 1, len(self.models)))
         self._dref = np.empty_like(self._ref)
+        # the same tables per axis as lists of floats: the tick interpolates 3 scalars, where
+        # indexing lists costs less than numpy's per-call overhead
+        self._ref_l = [None] * len(self.models)
+        self._dref_l = [None] * len(self.models)
         for a, m in enumerate(self.models):
             self.set_model(a, m)
 
@@ -71,23 +75,39 @@ class GMRAgent:
         self.models[axis] = model
         self._ref[:-1, axis], self._ref[-1, axis] = r, r[0]
         self._dref[:-1, axis], self._dref[-1, axis] = d, d[0]
+        self._ref_l[axis] = self._ref[:, axis].tolist()
+        self._dref_l[axis] = self._dref[:, axis].tolist()
 
-    def reference(self, s: float):
-        """Reference position (m) and its phase derivative (m/rad), arrays shape (n_axes,)."""
+    def _reference(self, s: float) -> tuple[list, list]:
+        """:meth:`reference` as two lists of floats (one per axis)."""
         u = (s % TWO_PI) * (self.n_grid / TWO_PI)
         j = int(u)
         if j >= self.n_grid:
             j = self.n_grid - 1
         f = u - j
-        r0, d0 = self._ref[j], self._dref[j]
-        return r0 + f * (self._ref[j + 1] - r0), d0 + f * (self._dref[j + 1] - d0)
+        r, d = [], []
+        for ra, da in zip(self._ref_l, self._dref_l):
+            r0, d0 = ra[j], da[j]
+            r.append(r0 + f * (ra[j + 1] - r0))
+            d.append(d0 + f * (da[j + 1] - d0))
+        return r, d
+
+    def reference(self, s: float):
+        """Reference position (m) and its phase derivative (m/rad), arrays shape (n_axes,):
+        linear interpolation in the tables between the two grid phases around ``s``."""
+        r, d = self._reference(s)
+        return np.array(r), np.array(d)
 
     def velocity(self, s: float, ds_dt: float, x) -> tuple[np.ndarray, np.ndarray]:
-        """Agent velocity ``r'(s) ds/dt + sat(kp (r(s) - x))`` (m/s) and the reference (m), (n_axes,)."""
-        r, d = self.reference(s)
-        fb = self.kp * (r - np.asarray(x, dtype=float))
-        vm = self.v_fb_max
-        return d * ds_dt + np.minimum(np.maximum(fb, -vm), vm), r
+        """Agent velocity ``r'(s) ds/dt + sat(kp (r(s) - x))`` (m/s) and the reference (m), (n_axes,).
+
+        A non-finite ``x_i`` gives a NaN velocity on axis i (the saturation keeps NaN)."""
+        r, d = self._reference(s)
+        kp, vm = self.kp, self.v_fb_max
+        x = x.tolist() if isinstance(x, np.ndarray) else [float(v) for v in x]
+        # min(max(nan, -vm), vm) is nan, as np.minimum(np.maximum(...)) is
+        v = [di * ds_dt + min(max(kp * (ri - xi), -vm), vm) for ri, di, xi in zip(r, d, x)]
+        return np.array(v), np.array(r)
 
     def table(self, axis: int) -> np.ndarray:
         """The tabulated reference of ``axis`` on :attr:`phases`, shape (grid,), m."""

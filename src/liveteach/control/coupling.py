@@ -66,5 +66,16 @@ class KinestheticCoupling:
         self.enabled = bool(enabled)
 
     def __call__(self, gamma, v_agent, v_op, f_slave) -> np.ndarray:
-        """See :func:`coupling_force`."""
-        return coupling_force(gamma, v_agent, v_op, f_slave, self.gain, self.enabled)
+        """See :func:`coupling_force`; 1-D float arrays (the tick's case) are computed per axis
+        on floats, the same operations in the same order."""
+        args = (gamma, v_agent, v_op, f_slave)
+        if not all(type(a) is np.ndarray and a.ndim == 1 and a.dtype.char == "d" for a in args):
+            return coupling_force(gamma, v_agent, v_op, f_slave, self.gain, self.enabled)
+        g, va, vo, fs = (a.tolist() for a in args)
+        if not len(g) == len(va) == len(vo) == len(fs):
+            return coupling_force(gamma, v_agent, v_op, f_slave, self.gain, self.enabled)
+        if not self.enabled:
+            return np.array([gi * fi for gi, fi in zip(g, fs)])
+        k = self.gain
+        return np.array([gi * fi + k * (a - o) * (1.0 - gi)
+                         for gi, fi, a, o in zip(g, fs, va, vo)])

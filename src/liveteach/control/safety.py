@@ -84,6 +84,15 @@ def limit_norm(v, limit: float) -> np.ndarray:
     NaN command means a fault upstream, and the safe command is to stop, not to raise.
     """
     v = np.asarray(v, dtype=float)
+    if v.ndim == 1 and v.size <= 8 and limit > 0:
+        # the tick's case: a short vector well inside the limit is returned as it is, decided
+        # on floats; within a relative 1e-9 of the limit (where the sum of squares here and
+        # numpy's dot may round differently) or above it, the norm below decides
+        n2 = 0.0
+        for x in v.tolist():
+            n2 += x * x
+        if n2 < limit * limit * (1.0 - 1e-9):
+            return v.copy()
     n = math.sqrt(float(v @ v)) if v.ndim == 1 else float(np.linalg.norm(v))
     if not math.isfinite(n):
         return np.zeros_like(v)
@@ -126,6 +135,13 @@ def workspace_clamp(x, v, lo, hi, margin: float = DEFAULT_MARGIN) -> np.ndarray:
     scale = np.clip(room / margin, 0.0, 1.0)
     scale = np.where(np.isfinite(scale), scale, 1.0)
     return v * scale
+
+
+def _floats(v) -> list:
+    """A 1-D array or sequence as a list of Python floats."""
+    if isinstance(v, np.ndarray) and v.dtype.char == "d":
+        return v.tolist()
+    return [float(x) for x in v]
 
 
 def _limit_list(v: list, limit: float) -> list:
@@ -356,25 +372,21 @@ class SafeCommand:
         # plain floats: this runs every 1 ms tick on 3-vectors, where numpy calls cost more
         # than the arithmetic (same laws as limit_norm and workspace_clamp; the blend is
         # authority.blend, per axis)
-        vm = self._vm
+        vm, v_max, isfinite = self._vm, self.v_max, math.isfinite
         if valid:
-            target = _limit_list([float(v) for v in v_master], self.v_max)
+            target = _limit_list(_floats(v_master), v_max)
             step = _limit_list([t - v for t, v in zip(target, vm)], self.a_max * self.dt)
             vm = self._vm = [v + d for v, d in zip(vm, step)]
         sa = self._agent_scale
-        va = _limit_list([float(v) if math.isfinite(v) else 0.0 for v in v_agent], self.v_max)
-        gl = []
-        for gi in gamma:
-            gi = float(gi)
-            gl.append((gi if gi < c else c) if math.isfinite(gi) else 0.0)
+        va = _limit_list([v if isfinite(v) else 0.0 for v in _floats(v_agent)], v_max)
+        gl = [(g if g < c else c) if isfinite(g) else 0.0 for g in _floats(gamma)]
         self.gamma = np.array(gl)
-        v = _limit_list([blend(g, m, a * sa) for g, m, a in zip(gl, vm, va)], self.v_max)
-        lo, hi, margin = self._lo, self._hi, self.margin
-        for i, x in enumerate(x_slave):
+        v = _limit_list([blend(g, m, a * sa) for g, m, a in zip(gl, vm, va)], v_max)
+        margin = self.margin
+        for i, (x, lo, hi) in enumerate(zip(_floats(x_slave), self._lo, self._hi)):
             vi = v[i]
-            room = (hi[i] - x) if vi > 0 else (x - lo[i])
-            scale = room / margin
-            if math.isfinite(scale):
+            scale = ((hi - x) if vi > 0 else (x - lo)) / margin
+            if isfinite(scale):
                 v[i] = vi * (0.0 if scale < 0.0 else 1.0 if scale > 1.0 else scale)
         return np.array(v)
 
@@ -426,7 +438,7 @@ class LinkMonitor:
             raise ValueError(f"max_stale_fraction must lie in (0, 1], got {max_stale_fraction!r}")
         self.dt, self.window = float(dt), float(window)
         self.max_stale_fraction, self.max_outage = float(max_stale_fraction), float(max_outage)
-        self._ring = np.zeros(max(int(round(window / dt)), 1), dtype=bool)
+        self._ring = bytearray(max(int(round(window / dt)), 1))  # 1: that tick was stale
         self._i = 0
         self._n_stale = 0
         self._filled = 0
@@ -437,10 +449,12 @@ class LinkMonitor:
         """One tick; returns the reason on the tick the monitor trips, else None."""
         stale = bool(stale)
         ring, i = self._ring, self._i
-        self._n_stale += int(stale) - int(ring[i])
+        size = len(ring)
+        self._n_stale += stale - ring[i]
         ring[i] = stale
-        self._i = (i + 1) % ring.size
-        self._filled = min(self._filled + 1, ring.size)
+        self._i = (i + 1) % size
+        if self._filled < size:
+            self._filled += 1
         self._run = self._run + 1 if stale else 0
         if self.reason is not None:
             return None
@@ -449,8 +463,8 @@ class LinkMonitor:
             self.reason = (f"master link down for more than {self.max_outage:g} s in one "
                            f"stretch: the operator cannot take over")
             return self.reason
-        if self._filled == ring.size:
-            share = self._n_stale / ring.size
+        if self._filled == size:
+            share = self._n_stale / size
             if share > self.max_stale_fraction:
                 self.reason = (f"master link stale {100 * share:.1f} % of the last "
                                f"{self.window:g} s (limit {100 * self.max_stale_fraction:.0f} %): "

@@ -36,6 +36,8 @@ from liveteach.control.safety import HoldLast, LinkMonitor, SafeCommand, limit_f
 from liveteach.devices import RigState, TeleopDevices
 from liveteach.runtime.loop import ControlLoop, SimClock, TickStats
 
+TWO_PI = 2 * np.pi
+
 #: ticks between two reports of the learner's refused batches and of :meth:`TeleopHooks.report`
 REPORT_EVERY = 100
 
@@ -171,6 +173,7 @@ class TeleopLoop:
         n = self.n_ticks
         self._t, self._s = np.empty(n), np.empty(n)
         self._L = {k: np.empty((n, 3)) for k in _SIGNALS}
+        self._rows = [self._L[k] for k in _SIGNALS]  # the same arrays, in _SIGNALS' order
         self.stop_tick = self.halt_tick = None
         self._refused_seen = 0
 
@@ -189,7 +192,7 @@ class TeleopLoop:
                     recorder.version(v.model, v.axis, phase_range=v.phase_range,
                                      n_points=v.n_points, alpha=learner.alpha, t=t)
         hooks.start(t)
-        s = (self.rate * t) % (2 * np.pi)
+        s = (self.rate * t) % TWO_PI
         local = dev.local()
         auth = self.authority
         # DAD counts every valid master sample that arrived (a jittery link delivers bursts)
@@ -236,12 +239,10 @@ class TeleopLoop:
 
     def _record(self, k, t, s, gamma, st, ref, f_h, f_m) -> None:
         """Log tick k (``st``: the devices' local state)."""
-        L = self._L
         self._t[k], self._s[k] = t, s
-        L["gamma"][k], L["master"][k], L["slave"][k], L["ref"][k] = gamma, st.master_pos, \
-            st.slave_pos, ref
-        L["hand"][k], L["mvel"][k], L["display"][k], L["contact"][k] = f_h, st.master_vel, f_m, \
-            st.contact_force
+        g, m, x, r, h, v, d, c = self._rows
+        g[k], m[k], x[k], r[k], h[k], v[k], d[k], c[k] = gamma, st.master_pos, st.slave_pos, ref, \
+            f_h, st.master_vel, f_m, st.contact_force
 
     def _report_refused(self, t) -> None:
         """Refused batches and failed updates not yet in the session's log."""

@@ -39,6 +39,7 @@ devices can replace this simulation, and what only a simulation has (``set_cap``
 """
 from __future__ import annotations
 
+import math
 
 import mujoco
 import numpy as np
@@ -186,6 +187,11 @@ class SimulatedRig:
         self._mv = np.array([m.jnt_dofadr[j] for j in jid[3:]])
         # contiguous slices make the reads cheap views
         assert list(self._sq) == [0, 1, 2] and list(self._mq) == [3, 4, 5]
+        assert list(self._sv) == [0, 1, 2] and list(self._mv) == [3, 4, 5]
+        d = self.data  # views into MjData made once (its buffers live as long as it does)
+        self._slave_q, self._slave_v = d.qpos[0:3], d.qvel[0:3]
+        self._master_q, self._master_v = d.qpos[3:6], d.qvel[3:6]
+        self._ctrl, self._qfrc_master = d.ctrl, d.qfrc_applied[3:6]
         self._hand = np.zeros(3)
         self._f6 = np.zeros(6)
         self.blocked: set[int] = set()
@@ -232,14 +238,14 @@ class SimulatedRig:
     def read(self) -> RigState:
         """State of both devices; see :class:`RigState`."""
         d = self.data
-        self._last = RigState(float(d.time), d.qpos[3:6].copy(), d.qvel[3:6].copy(),
-                              self._hand.copy(), d.qpos[0:3].copy(), d.qvel[0:3].copy(),
+        self._last = RigState(d.time, self._master_q.copy(), self._master_v.copy(),
+                              self._hand.copy(), self._slave_q.copy(), self._slave_v.copy(),
                               self.contact_force())
         return self._last
 
     def local(self) -> RigState:
         """This tick's state (no link here: the last :meth:`read`, the same object)."""
-        if self._last is None or self._last.t != float(self.data.time):
+        if self._last is None or self._last.t != self.data.time:
             return self.read()
         return self._last
 
@@ -247,6 +253,8 @@ class SimulatedRig:
         """Force of the environment on the peg (N, world frame, shape (3,)), from the contacts."""
         d = self.data
         out = np.zeros(3)
+        if not d.ncon:
+            return out
         for i in range(d.ncon):
             c = d.contact[i]
             if c.geom1 != self._peg and c.geom2 != self._peg:
@@ -259,10 +267,10 @@ class SimulatedRig:
 
     def command(self, v_slave, f_master) -> None:
         """Slave velocity command (m/s, (3,)) and master display force (N, (3,), clipped at 3.3 N)."""
-        ctrl = self.data.ctrl
+        ctrl = self._ctrl
         ctrl[0:3] = v_slave
         ctrl[3:6] = f_master
-        if not np.isfinite(ctrl.sum()):
+        if not all(map(math.isfinite, ctrl.tolist())):
             bad = int(np.flatnonzero(~np.isfinite(ctrl))[0])
             ctrl[:] = 0.0
             raise ValueError(f"command: {'v_slave' if bad < 3 else 'f_master'} axis {bad % 3} is "
@@ -271,7 +279,7 @@ class SimulatedRig:
     def apply_hand_force(self, f_hand) -> None:
         """Force of the operator's hand on the handle (N, (3,)), held until the next call."""
         self._hand[:] = f_hand
-        self.data.qfrc_applied[3:6] = self._hand
+        self._qfrc_master[:] = self._hand
 
     def step(self) -> None:
         """Advance the physics by 1 ms."""
