@@ -15,6 +15,12 @@ import numpy as np
 TWO_PI = 2.0 * np.pi
 
 
+def _clip(v: float, limit: float) -> float:
+    """``v`` clipped to ``[-limit, limit]`` (``limit > 0``); NaN stays NaN, as with
+    ``np.minimum(np.maximum(v, -limit), limit)``."""
+    return -limit if v < -limit else limit if v > limit else v
+
+
 class GMRAgent:
     """The agent: replays one GMM per axis along the phase (see the module docstring).
 
@@ -105,8 +111,7 @@ class GMRAgent:
         r, d = self._reference(s)
         kp, vm = self.kp, self.v_fb_max
         x = x.tolist() if isinstance(x, np.ndarray) else [float(v) for v in x]
-        # min(max(nan, -vm), vm) is nan, as np.minimum(np.maximum(...)) is
-        v = [di * ds_dt + min(max(kp * (ri - xi), -vm), vm) for ri, di, xi in zip(r, d, x)]
+        v = [di * ds_dt + _clip(kp * (ri - xi), vm) for ri, di, xi in zip(r, d, x)]
         return np.array(v), np.array(r)
 
     def table(self, axis: int) -> np.ndarray:

@@ -47,6 +47,11 @@ def coupling_force(gamma, v_agent, v_op, f_slave, gain: float = DEFAULT_GAIN,
     return f
 
 
+def _vector(a) -> bool:
+    """``a`` is a 1-D float64 array."""
+    return type(a) is np.ndarray and a.ndim == 1 and a.dtype.char == "d"
+
+
 class KinestheticCoupling:
     """The coupling law with its gain and switch bound.
 
@@ -68,12 +73,10 @@ class KinestheticCoupling:
     def __call__(self, gamma, v_agent, v_op, f_slave) -> np.ndarray:
         """See :func:`coupling_force`; 1-D float arrays (the tick's case) are computed per axis
         on floats, the same operations in the same order."""
-        args = (gamma, v_agent, v_op, f_slave)
-        if not all(type(a) is np.ndarray and a.ndim == 1 and a.dtype.char == "d" for a in args):
+        if not (_vector(gamma) and _vector(v_agent) and _vector(v_op) and _vector(f_slave)
+                and len(gamma) == len(v_agent) == len(v_op) == len(f_slave)):
             return coupling_force(gamma, v_agent, v_op, f_slave, self.gain, self.enabled)
-        g, va, vo, fs = (a.tolist() for a in args)
-        if not len(g) == len(va) == len(vo) == len(fs):
-            return coupling_force(gamma, v_agent, v_op, f_slave, self.gain, self.enabled)
+        g, va, vo, fs = gamma.tolist(), v_agent.tolist(), v_op.tolist(), f_slave.tolist()
         if not self.enabled:
             return np.array([gi * fi for gi, fi in zip(g, fs)])
         k = self.gain

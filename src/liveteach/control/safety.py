@@ -109,6 +109,30 @@ def limit_force(f, f_max: float = OMNI_MAX_FORCE) -> np.ndarray:
     return limit_norm(f, f_max)
 
 
+def limit_display_force(f, clip: float, f_max: float = OMNI_MAX_FORCE) -> np.ndarray:
+    """The force displayed on the master: each axis clipped to ``[-clip, clip]`` (N, the
+    motors' range), then the norm limited to ``f_max`` (N, :func:`limit_force`).
+
+    Parameters
+    ----------
+    f : array, shape (3,), N
+    clip, f_max : float, N (> 0)
+
+    Returns
+    -------
+    array, shape (3,), N: ``limit_force(np.minimum(np.maximum(f, -clip), clip), f_max)``
+    (computed on floats; the norm decides exactly as :func:`limit_norm` does).
+    """
+    # NaN stays NaN, as with np.minimum(np.maximum(f, -clip), clip)
+    c = [-clip if x < -clip else clip if x > clip else x for x in _floats(f)]
+    n2 = 0.0
+    for x in c:
+        n2 += x * x
+    if f_max > 0 and n2 < f_max * f_max * (1.0 - 1e-9):  # well inside: see limit_norm
+        return np.array(c)
+    return limit_norm(np.array(c), f_max)
+
+
 def workspace_clamp(x, v, lo, hi, margin: float = DEFAULT_MARGIN) -> np.ndarray:
     """Scale the velocity components that point toward a near wall of the box ``[lo, hi]``.
 
@@ -256,7 +280,8 @@ class HoldLast:
 
     def __call__(self, x) -> np.ndarray:
         """The signal with holes filled, shape (n,)."""
-        x = np.asarray(x, dtype=float)
+        if type(x) is not np.ndarray or x.dtype.char != "d":
+            x = np.asarray(x, dtype=float)
         if x.ndim == 1 and x.size <= 8 and all(map(math.isfinite, x.tolist())):
             self.value = x.copy()  # the usual case, without numpy's per-call overhead
         else:

@@ -293,15 +293,15 @@ class ControlLoop:
         return stats
 
     def _loop(self, n_ticks, tick, progress, late, comp, missed, dt, perf, idle=None) -> int:
+        wait, workers = self.clock.wait_for_tick, self.workers
         for k in range(n_ticks):
-            late[k] = self.clock.wait_for_tick(k)
+            lk = wait(k)
             t0 = perf()
-            for w in self.workers:
+            for w in workers:
                 w.poll(k)
             result = tick(k)
-            t1 = perf()
-            comp[k] = t1 - t0
-            missed[k] = late[k] + comp[k] > dt
+            ck = perf() - t0
+            late[k], comp[k], missed[k] = lk, ck, lk + ck > dt
             if result is False:
                 return k + 1
             if idle is not None:

@@ -32,7 +32,7 @@ from typing import Callable
 
 import numpy as np
 
-from liveteach.control.safety import HoldLast, LinkMonitor, SafeCommand, limit_force
+from liveteach.control.safety import HoldLast, LinkMonitor, SafeCommand, limit_display_force
 from liveteach.devices import RigState, TeleopDevices
 from liveteach.runtime.loop import ControlLoop, SimClock, TickStats
 
@@ -212,10 +212,9 @@ class TeleopLoop:
         # the coupling's damping runs in the master's own haptic loop, on its local velocity: fed
         # with the link's delayed velocity it is a delayed damper, which shakes the handle
         # (an example: docs/decisions.md)
-        fmax = safety.max_display_force
-        f_m = limit_force(np.minimum(np.maximum(
+        f_m = limit_display_force(
             self.coupling(gamma, v_a, local.master_vel, safety.contact_hold(st.contact_force)),
-            -fmax), fmax))
+            safety.max_display_force)
         dev.command(v_cmd, f_m)
         f_h = hooks.actuated(local, f_m)
         if f_h is None:

@@ -503,8 +503,10 @@ class SimulatedOperator:
         self._tremor = tremor = [a * r + b * n for r, n in
                                  zip(self._tremor, self.rng.standard_normal(3).tolist())]
         lim = p.force_limit
-        return np.array([min(max(k * (x_t - x) + d * (v_t - v) + r, -lim), lim)
-                         for k, x_t, x, d, v_t, v, r in zip(K, target, xm, B, tvel, vm, tremor)])
+        f = [k * (x_t - x) + d * (v_t - v) + r
+             for k, x_t, x, d, v_t, v, r in zip(K, target, xm, B, tvel, vm, tremor)]
+        # clipped to +-lim (NaN stays NaN, as with np.minimum(np.maximum(f, -lim), lim))
+        return np.array([-lim if fi < -lim else lim if fi > lim else fi for fi in f])
 
     def _start_push(self, t, xm, seen_pos, felt_pos, hole, kind):
         self.mode = self.PUSH
