@@ -10,11 +10,20 @@ reports simulated seconds per wall second. The real-time row runs it on the wall
 (``liveteach peg-in-hole --realtime --no-workload``: 3 cycles at 1 kHz, learning on a worker
 thread, the session recorded) and reports its tick timing against the 1 ms deadline: missed
 deadlines, slots lost and re-anchors of the schedule (:meth:`liveteach.runtime.loop.TickStats.summary`).
+The whole-simulated-tick row (:func:`sim_tick_rows`) times what a sweep pays per tick: MuJoCo step,
+simulated person, safety layer and control tick (``sim_tick.py``), against the issue's target of
+30 µs, or, with ``BENCH_BASELINE_SRC`` naming another tree's ``src`` folder (an older commit),
+against that tree, the two run alternately in the same minutes.
 """
 from __future__ import annotations
 
+import json
+import os
+import subprocess
+import sys
 import tempfile
 import time
+from pathlib import Path
 
 import numpy as np
 
@@ -156,6 +165,47 @@ def realtime_rows(time_scale: float = 1.0) -> list[dict]:
                      f"{at_s['max']:.3f} ms; {s['updates']} updates"}]
 
 
+SIM_TICK_TARGET_US = 30.0  #: the issue's target for the whole simulated tick (issue 18, item 5)
+
+
+def _sim_tick(src: str, cycles: int = 1) -> dict:
+    """``sim_tick.py`` run in a fresh interpreter on the tree ``src`` (its ``src`` folder)."""
+    env = dict(os.environ, PYTHONPATH=src, OPENBLAS_NUM_THREADS="1")
+    out = subprocess.run([sys.executable, str(Path(__file__).with_name("sim_tick.py")),
+                          str(cycles)], env=env, capture_output=True, text=True, check=True)
+    return json.loads(out.stdout.strip().splitlines()[-1])
+
+
+def sim_tick_rows(repeats: int = 3, baseline: str | None = None) -> list[dict]:
+    """The whole simulated tick, µs: the best median over ``repeats`` runs of one cycle (the
+    machine's load only adds time). ``baseline``: another tree's ``src`` folder (default the
+    environment's ``BENCH_BASELINE_SRC``), run alternately with this one."""
+    here = str(Path(__file__).resolve().parents[1] / "src")
+    baseline = baseline or os.environ.get("BENCH_BASELINE_SRC")
+    ours, base = [], []
+    for _ in range(max(1, repeats)):
+        ours.append(_sim_tick(here))
+        if baseline:
+            base.append(_sim_tick(baseline))
+    best = min(ours, key=lambda r: r["median_us"])
+    note = (f"{best['ticks']} ticks; best of {len(ours)} runs: median {best['median_us']:.1f} "
+            f"µs, p10 {best['p10_us']:.1f} µs, loop wall time {best['wall_us']:.1f} µs per tick")
+    if base:
+        b = min(base, key=lambda r: r["median_us"])
+        same = all(r["hash"] == b["hash"] for r in ours + base)
+        peer, peer_ms = f"the same tick of {baseline}", b["median_us"] * 1e-3
+        note += (f"; baseline median {b['median_us']:.1f} µs, wall {b['wall_us']:.1f} µs per "
+                 f"tick; logs {'identical' if same else 'DIFFER'}")
+    else:
+        peer, peer_ms = "target (issue 18)", SIM_TICK_TARGET_US * 1e-3
+    return [{"name": "whole simulated tick (MuJoCo step, simulated person, safety layer, control "
+                     "tick; supervised peg-in-hole, 1 cycle), median per tick",
+             "ours_ms_median": best["median_us"] * 1e-3, "ours_ms_spread": 0.0, "peer": peer,
+             "peer_ms_median": peer_ms, "ratio": best["median_us"] * 1e-3 / peer_ms,
+             "note": note}]
+
+
 def run(repeats: int = 15) -> list[dict]:
-    """Tick rows, the scenario row and the real-time row (see the module docstring)."""
-    return tick_rows(repeats) + scenario_rows() + realtime_rows()
+    """Tick rows, the whole simulated tick, the scenario row and the real-time row (see the
+    module docstring)."""
+    return tick_rows(repeats) + sim_tick_rows() + scenario_rows() + realtime_rows()
