@@ -335,8 +335,10 @@ class SimulatedOperator:
         self._push = None
         self._hb_pos = None
         self.log = OperatorLog()
-        self._tremor_a = a = np.exp(-2 * np.pi * 10.0 * dt)  # 10 Hz low-pass of the tremor
-        self._tremor_b = np.sqrt(1 - a * a) * params.tremor  # keeps its variance at tremor**2
+        # 10 Hz low-pass of the tremor, its gain keeping the variance at tremor**2 (Python
+        # floats of the same values: numpy scalars are slow in the per-tick float arithmetic)
+        a = np.exp(-2 * np.pi * 10.0 * dt)
+        self._tremor_a, self._tremor_b = float(a), float(np.sqrt(1 - a * a) * params.tremor)
 
     # ------------------------------------------------------------------ perception
     def cap_placed(self, hole: int, t: float) -> None:
