@@ -408,12 +408,13 @@ class SafeCommand:
         self.gamma = np.array(gl)
         v = _limit_list([blend(g, m, a * sa) for g, m, a in zip(gl, vm, va)], v_max)
         margin = self.margin
-        for i, (x, lo, hi) in enumerate(zip(_floats(x_slave), self._lo, self._hi)):
-            vi = v[i]
+        out = []
+        for vi, x, lo, hi in zip(v, _floats(x_slave), self._lo, self._hi):
             scale = ((hi - x) if vi > 0 else (x - lo)) / margin
             if isfinite(scale):
-                v[i] = vi * (0.0 if scale < 0.0 else 1.0 if scale > 1.0 else scale)
-        return np.array(v)
+                vi = vi * (0.0 if scale < 0.0 else 1.0 if scale > 1.0 else scale)
+            out.append(vi)
+        return np.array(out)
 
     @property
     def v_master(self) -> np.ndarray:

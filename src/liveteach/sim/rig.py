@@ -189,8 +189,7 @@ class SimulatedRig:
         assert list(self._sq) == [0, 1, 2] and list(self._mq) == [3, 4, 5]
         assert list(self._sv) == [0, 1, 2] and list(self._mv) == [3, 4, 5]
         d = self.data  # views into MjData made once (its buffers live as long as it does)
-        self._slave_q, self._slave_v = d.qpos[0:3], d.qvel[0:3]
-        self._master_q, self._master_v = d.qpos[3:6], d.qvel[3:6]
+        self._q6, self._v6 = d.qpos[0:6], d.qvel[0:6]  # slave x, y, z, then master x, y, z
         self._ctrl, self._qfrc_master = d.ctrl, d.qfrc_applied[3:6]
         self._hand = np.zeros(3)
         self._f6 = np.zeros(6)
@@ -238,8 +237,8 @@ class SimulatedRig:
     def read(self) -> RigState:
         """State of both devices; see :class:`RigState`."""
         d = self.data
-        self._last = RigState(d.time, self._master_q.copy(), self._master_v.copy(),
-                              self._hand.copy(), self._slave_q.copy(), self._slave_v.copy(),
+        q, v = self._q6.copy(), self._v6.copy()  # two copies; each field a view into one
+        self._last = RigState(d.time, q[3:6], v[3:6], self._hand.copy(), q[0:3], v[0:3],
                               self.contact_force())
         return self._last
 
