@@ -267,6 +267,11 @@ class OperatorLog:
 _HOLE_XZ = [(float(x), float(z)) for x, z in HOLE_CENTERS]
 
 
+def _floats(v) -> list:
+    """A vector (array or sequence) as a list of Python floats."""
+    return v.tolist() if isinstance(v, np.ndarray) else [float(x) for x in v]
+
+
 def _lateral2(pos, hole) -> float:
     """Squared horizontal (x, z) distance of ``pos`` (3 floats, m) from the centre of ``hole``."""
     cx, cz = _HOLE_XZ[hole - 1]
@@ -351,7 +356,7 @@ class SimulatedOperator:
         handle now)."""
         k = self._k
         vis, hap = self._vis, self._hap
-        now_seen = (st.slave_pos.tolist(), st.slave_vel.tolist())
+        now_seen = (_floats(st.slave_pos), _floats(st.slave_vel))
         now_felt = (xm, vm)
         if not self._primed:
             vis[:] = [now_seen] * len(vis)
@@ -416,7 +421,7 @@ class SimulatedOperator:
         """
         # per-axis arithmetic on floats, the same operations as on (3,) arrays
         p, dt, t = self.p, self.dt, st.t
-        xm, vm = st.master_pos.tolist(), st.master_vel.tolist()
+        xm, vm = _floats(st.master_pos), _floats(st.master_vel)
         seen_pos, seen_vel, felt_pos, felt_vel = self._perceive(st, xm, vm)
         if self._xh is None:
             self._xh = list(xm)
