@@ -188,14 +188,17 @@ def sim_tick_rows(repeats: int = 3, baseline: str | None = None) -> list[dict]:
         if baseline:
             base.append(_sim_tick(baseline))
     best = min(ours, key=lambda r: r["median_us"])
+    wall = min(r["wall_us"] for r in ours)
     note = (f"{best['ticks']} ticks; best of {len(ours)} runs: median {best['median_us']:.1f} "
-            f"µs, p10 {best['p10_us']:.1f} µs, loop wall time {best['wall_us']:.1f} µs per tick")
+            f"µs, p10 {best['p10_us']:.1f} µs; the loop's wall time per tick (learning "
+            f"updates and the machine's load included) {wall:.1f} µs")
     if base:
         b = min(base, key=lambda r: r["median_us"])
         same = all(r["hash"] == b["hash"] for r in ours + base)
         peer, peer_ms = f"the same tick of {baseline}", b["median_us"] * 1e-3
-        note += (f"; baseline median {b['median_us']:.1f} µs, wall {b['wall_us']:.1f} µs per "
-                 f"tick; logs {'identical' if same else 'DIFFER'}")
+        note += (f"; baseline median {b['median_us']:.1f} µs, p10 {b['p10_us']:.1f} µs, wall "
+                 f"{min(r['wall_us'] for r in base):.1f} µs per tick; logs "
+                 f"{'identical' if same else 'DIFFER'}")
     else:
         peer, peer_ms = "target (issue 18)", SIM_TICK_TARGET_US * 1e-3
     return [{"name": "whole simulated tick (MuJoCo step, simulated person, safety layer, control "
