@@ -47,10 +47,11 @@ def main() -> int:
     import bench_gmm
     import bench_hmm
     import bench_sweep
+    import bench_teach
     import bench_teleop
     repeats = int(os.environ.get("BENCH_REPEATS", "15"))
     rows = []
-    for mod in (bench_gmm, bench_hmm, bench_teleop, bench_sweep):
+    for mod in (bench_gmm, bench_hmm, bench_teleop, bench_sweep, bench_teach):
         print(f"running {mod.__name__} ...", file=sys.stderr, flush=True)
         rows += mod.run(repeats)
     stamp = datetime.datetime.now().strftime("%Y-%m-%d %H:%M")

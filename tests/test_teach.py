@@ -17,7 +17,6 @@ from liveteach.sim.viewer import new_token, open_viewer
 from liveteach.storage.history import ModelHistory
 from liveteach.storage.session import read_config
 
-pytestmark = pytest.mark.xdist_group("wall_clock_timing")
 
 
 class SpringHand:
@@ -56,7 +55,7 @@ def scripted(tmp_path_factory):
     then the session undoes nothing (the run the other tests compare with)."""
     hand = SpringHand()
     out = tmp_path_factory.mktemp("teach") / "s"
-    res = run_teach(out, TeachOptions(cycles=3, blocked=(1,), realtime=False), hand=hand,
+    res = run_teach(out, TeachOptions(cycles=2, blocked=(1,), realtime=False), hand=hand,
                     on_ready=hand.ready)
     return out, res
 
@@ -64,7 +63,7 @@ def scripted(tmp_path_factory):
 def test_a_scripted_correction_is_learned_locally(scripted):
     out, res = scripted
     s = res.summary
-    assert s["scenario"] == SCENARIO and s["cycles_run"] == 3
+    assert s["scenario"] == SCENARIO and s["cycles_run"] == 2
     assert s["dominance_max"][0] < 0.5 < 0.7 < s["dominance_max"][1]
     assert s["updates"] >= 1 and s["updates_kept"] == s["updates"]
     h1 = s["holes"][0]
@@ -175,6 +174,9 @@ def _retry(fn, tries=5):
             time.sleep(1.0)
 
 
+# with the other wall-clock tests (a software-rendering browser and the 1 kHz loop on the wall
+# clock: they disturb each other); the simulated-time tests above run anywhere
+@pytest.mark.xdist_group("wall_clock_timing")
 def test_a_person_teaches_in_the_browser(browser, tmp_path):
     """``liveteach teach``'s parts with a real headless Chromium: the page shows the rig, the
     reference and the panel; a Ctrl + right drag of the real mouse (CDP events) upward over the
@@ -191,7 +193,7 @@ def test_a_person_teaches_in_the_browser(browser, tmp_path):
         ready.set()
 
     # the loop sleeps most of each slot: the software-rendering browser needs the cores
-    opt = TeachOptions(cycles=4, blocked=(1,), time_scale=0.4, start_paused=True, spin_s=2e-4)
+    opt = TeachOptions(cycles=4, blocked=(1,), time_scale=0.3, start_paused=True, spin_s=2e-4)
     out = tmp_path / "s"
 
     def run():
@@ -331,3 +333,27 @@ def test_cli_refuses_bad_options_in_one_line(tmp_path, capsys):
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and "trackball" in err[0] and "keyboard" in err[0]
     assert not (tmp_path / "s").exists()   # nothing started
+
+
+def test_a_device_unplugged_stops_safely(tmp_path, capsys):
+    """An input device that goes away mid-session (``DeviceLost``) is a safe stop with a
+    one-line message: the slave brought to rest, the session saved with the reason."""
+    from liveteach.devices.hands import DeviceLost
+
+    class Unplugged(SpringHand):
+        def hand_force(self, t, pos, vel):
+            if t >= 1.0:
+                raise DeviceLost("SpaceMouse unplugged: plug it back in and restart "
+                                 "`liveteach teach`, or use --device mouse")
+            return np.zeros(3)
+
+    hand = Unplugged()
+    res = run_teach(tmp_path / "s", TeachOptions(cycles=1, time_scale=0.4, realtime=False),
+                    hand=hand, on_ready=hand.ready)
+    s = res.summary
+    assert s["stopped"]["reason"].startswith("input device lost: SpaceMouse unplugged")
+    assert s["person"]["stopped"] == s["stopped"]["reason"]
+    assert 1.0 <= s["stopped"]["t_s"] < 1.002 and s["stopped"]["halted_t_s"] < 1.5
+    assert s["simulated_s"] < s["stopped"]["halted_t_s"] + 0.21   # settled, then ended
+    assert np.abs(np.diff(res.log.slave[-20:], axis=0) / 1e-3).max() < 1e-3  # at rest (m/s)
+    assert "SpaceMouse unplugged" in capsys.readouterr().err

@@ -354,6 +354,7 @@ class Teaching(TeleopHooks):
             except OSError as e:
                 self.stop_reason = f"input device lost: {e}"
                 self.loop.safety.command.stop(self.stop_reason)
+                self.loop.stop_tick = int(round(local.t / self.loop.dt))  # this tick's index
                 self.recorder.event("stop", local.t, reason=self.stop_reason)
                 print(f"liveteach teach: {e}", file=sys.stderr)
         self.rig.apply_hand_force(f)
