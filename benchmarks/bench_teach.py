@@ -102,6 +102,7 @@ def run(repeats: int = 1) -> list[dict]:
 
         def during(t):
             driver.get(viewer.url)
+            _renice_browser(driver)  # its page's processes exist now
             time.sleep(6.0)  # the page renders (software WebGL) while the loop runs
             cdp = driver.execute_cdp_cmd
             w, h = driver.execute_script("return [window.innerWidth, window.innerHeight]")
@@ -131,7 +132,6 @@ def run(repeats: int = 1) -> list[dict]:
                 _key(driver, False)
                 time.sleep(0.8)
 
-        _renice_browser(driver)
         try:
             with_page, _ = _session(Path(d) / "page", viewer, during)
         finally:
