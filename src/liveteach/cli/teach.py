@@ -76,7 +76,7 @@ def run(args: argparse.Namespace) -> int:
     if args.viewer != "none":
         model = RigView().model
         viewer = open_viewer(args.viewer, model, host=args.host, port=args.port, token=token,
-                             select="master", process=True)
+                             select="master", process=True, quiet=True)
         viewer.look_at("upright", 0.4)
         if args.viewer == "web":
             print(f"liveteach teach: open {viewer.url} , press 'pause' to start, and drag the "
@@ -113,7 +113,8 @@ def run_arm(args: argparse.Namespace) -> int:
     viewer = None
     if args.viewer != "none":
         viewer = open_viewer(args.viewer, LWR4Arm(q0=START_Q).model, host=args.host,
-                             port=args.port, token=token, select="link7", process=True)
+                             port=args.port, token=token, select="link7", process=True,
+                             quiet=True)
         viewer.look_at("link4", 1.6)
         if args.viewer == "web":
             print(f"liveteach teach: open {viewer.url} , press 'pause' to start, and push the "
