@@ -608,14 +608,18 @@ class WebViewer(Viewer):
                 if not self.state["text"] and not self.state["buttons"]:
                     return
                 imgui.SetNextWindowPos(imgui.Vec2(10, 40), int(imgui.Cond.FirstUseEver))
+                imgui.SetNextWindowSize(imgui.Vec2(330, 0), int(imgui.Cond.FirstUseEver))
                 imgui.Begin("liveteach")
-                for line in self.state["text"].splitlines():
-                    imgui.TextUnformatted(line)
+                # the buttons first: where they are does not move with the text below them
                 for j, (cmd, label) in enumerate(self.state["buttons"]):
                     if j % 4:
                         imgui.SameLine()
                     if imgui.Button(label):
                         outer.press(cmd)
+                if self.state["buttons"]:
+                    imgui.Separator()
+                for line in self.state["text"].splitlines():
+                    imgui.TextUnformatted(line)
                 imgui.End()
 
         class _NoPause(plugin.ViewerPlugin):

@@ -234,7 +234,7 @@ class ArmTeaching:
                 st = self.status
                 text = "\n".join([
                     f"execution {st['execution']}   refinements {st['refinements']}"
-                    + ("   PAUSED: press pause to go on" if self.paused else ""),
+                    + ("   PAUSED (press pause)" if self.paused else ""),
                     f"t {st['t']:5.2f} s   TTC level {st['level']}   "
                     f"estimated push {st['force']:.1f} N",
                     "Ctrl + right drag on the arm's last link to guide it;",

@@ -440,11 +440,11 @@ class Teaching(TeleopHooks):
             f" (phase {sh.last_range[0]:.2f}-{sh.last_range[1]:.2f} rad)"
         return "\n".join([
             f"t {sh.t:7.1f} s   cycle {int(sh.t // self.loop.period) + 1 if self.loop else 1}"
-            + ("   PAUSED: press pause to go on" if sh.paused else ""),
+            + ("   PAUSED (press pause)" if sh.paused else ""),
             f"your authority   x {g[0]:.2f}   y {g[1]:.2f}   z {g[2]:.2f}",
             f"updates {sh.updates}{rng}   undos {sh.undos}",
             "caps on: " + (", ".join(str(h) for h in sh.caps) if sh.caps else "none"),
-            "Ctrl + right drag on the yellow handle to correct",
+            "Ctrl + right drag the yellow handle to correct",
             sh.message])
 
 
