@@ -623,16 +623,16 @@ class WebViewer(Viewer):
                 imgui.End()
 
         class _NoPause(plugin.ViewerPlugin):
-            """After Studio's UI (priority 0 runs last): Studio's own pause (Space) would turn a
-            drag into a pose edit without force; it is undone here and becomes the
-            ``"pause"`` command."""
+            """After Studio's UI (priority 0 runs last): Studio's own pause (Space, and whatever
+            else sets it) would turn a drag into a pose edit without force; it is undone here.
+            Pausing the world is the panel's ``pause`` button, never Studio's state (a state
+            change Studio makes by itself must not pause or resume a session)."""
 
             @messages.handler(priority=0)
             def on_update(self, _: messages.UpdateEvent) -> None:
                 sc = app.step_control_state
                 if sc.get_pause_state() != studio_sim.PauseState.UNPAUSED:
                     sc.set_pause_state(studio_sim.PauseState.UNPAUSED)
-                    outer.press("pause")
 
         app = studio_app.App(studio_app.Config(show_toolbar=False, show_options=False,
                                                show_inspector=False))
