@@ -44,14 +44,9 @@ def _session(out, viewer=None, during=None):
 
 
 def _browser():
-    from test_viewer import CHROMEDRIVER, CHROMIUM, CHROMIUM_FLAGS
-    from selenium import webdriver
-    from selenium.webdriver.chrome.service import Service
-    opts = webdriver.ChromeOptions()
-    opts.binary_location = CHROMIUM
-    for f in CHROMIUM_FLAGS:
-        opts.add_argument(f)
-    return webdriver.Chrome(service=Service(CHROMEDRIVER), options=opts)
+    from browser import launch  # tests/browser.py: the tests' one launch of Chromium
+    from test_viewer import CHROMIUM_FLAGS
+    return launch(CHROMIUM_FLAGS)
 
 
 def _renice_browser(driver, nice: int = 10) -> None:

@@ -26,8 +26,7 @@ from liveteach.sim.viewer import new_token
 # The browser tests share one xdist group (a software-rendering browser and wall-clock waits).
 pytestmark = pytest.mark.xdist_group("wall_clock_timing")
 
-CHROMIUM = "/usr/bin/chromium"
-CHROMEDRIVER = "/usr/bin/chromedriver"
+from browser import launch
 CHROMIUM_FLAGS = ("--headless=new", "--no-sandbox", "--window-size=800,1000",
                   "--disable-dev-shm-usage")
 RATINGS = {"mental": 70, "physical": 20, "temporal": 55, "performance": 35, "effort": 60,
@@ -35,32 +34,11 @@ RATINGS = {"mental": 70, "physical": 20, "temporal": 55, "performance": 35, "eff
 SRC = str(Path(study.__file__).resolve().parents[2])
 
 
-def _fail_without(path, what):
-    if not os.access(path, os.X_OK):
-        pytest.fail(f"{what} not found at {path}: run `make browser` (apt-get install chromium "
-                    "chromium-driver xvfb)", pytrace=False)
-
-
 @pytest.fixture(scope="module")
 def browser():
-    """One headless Chromium for the module (the launch of tests/test_viewer.py's fixture,
-    without the software-WebGL flags a form does not need)."""
-    _fail_without(CHROMIUM, "Chromium")
-    _fail_without(CHROMEDRIVER, "chromedriver")
-    try:
-        from selenium import webdriver
-        from selenium.webdriver.chrome.service import Service
-    except ImportError as e:
-        pytest.fail(f"selenium is not installed ({e}): pip install -e '.[test]'", pytrace=False)
-    opts = webdriver.ChromeOptions()
-    opts.binary_location = CHROMIUM
-    for flag in CHROMIUM_FLAGS:
-        opts.add_argument(flag)
-    try:
-        driver = webdriver.Chrome(service=Service(CHROMEDRIVER), options=opts)
-    except Exception as e:  # noqa: BLE001 - any failure to start is the reason to report
-        pytest.fail(f"headless Chromium did not start: {type(e).__name__}: {e}", pytrace=False)
-    driver.set_page_load_timeout(30)
+    """One headless Chromium for the module (``tests/browser.py``), without the software-WebGL
+    flags a form does not need."""
+    driver = launch(CHROMIUM_FLAGS)
     yield driver
     driver.quit()
 

@@ -332,6 +332,9 @@ def test_cli_refuses_bad_options_in_one_line(tmp_path, capsys):
     assert main(["teach", "peg-in-hole", "--out", out, "--device", "trackball"]) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and "trackball" in err[0] and "keyboard" in err[0]
+    assert main(["teach", "goal-refinement", "--out", out, "--device", "keyboard"]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "--device keyboard" in err[0]
     assert not (tmp_path / "s").exists()   # nothing started
 
 

@@ -29,8 +29,7 @@ from liveteach.sim.viewer import (STATE_SIG, ViewerError, ViewerOptionError, Web
 # each other nor beside those.
 pytestmark = pytest.mark.xdist_group("wall_clock_timing")
 
-CHROMIUM = "/usr/bin/chromium"
-CHROMEDRIVER = "/usr/bin/chromedriver"
+from browser import launch
 #: flags known to render MuJoCo Studio's page headless here (software WebGL)
 CHROMIUM_FLAGS = ("--headless=new", "--no-sandbox", "--enable-unsafe-swiftshader",
                   "--use-angle=swiftshader", "--window-size=640,480", "--disable-dev-shm-usage")
@@ -38,30 +37,9 @@ CTRL = 2  # CDP modifier bit of the Control key
 LATENCY_S = 0.050
 
 
-def _fail_without(path, what):
-    if not os.access(path, os.X_OK):
-        pytest.fail(f"{what} not found at {path}: run `make browser` (apt-get install chromium "
-                    "chromium-driver xvfb)", pytrace=False)
-
-
 @pytest.fixture(scope="module")
 def browser():
-    _fail_without(CHROMIUM, "Chromium")
-    _fail_without(CHROMEDRIVER, "chromedriver")
-    try:
-        from selenium import webdriver
-        from selenium.webdriver.chrome.service import Service
-    except ImportError as e:
-        pytest.fail(f"selenium is not installed ({e}): pip install -e '.[test]'", pytrace=False)
-    opts = webdriver.ChromeOptions()
-    opts.binary_location = CHROMIUM
-    for flag in CHROMIUM_FLAGS:
-        opts.add_argument(flag)
-    try:
-        driver = webdriver.Chrome(service=Service(CHROMEDRIVER), options=opts)
-    except Exception as e:  # noqa: BLE001 - any failure to start is the reason to report
-        pytest.fail(f"headless Chromium did not start: {type(e).__name__}: {e}", pytrace=False)
-    driver.set_page_load_timeout(30)
+    driver = launch(CHROMIUM_FLAGS)
     yield driver
     driver.quit()
 

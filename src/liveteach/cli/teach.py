@@ -56,12 +56,39 @@ def register(subparsers) -> None:
     p.set_defaults(func=run)
 
 
+def _open_viewer(args, model, select: str, look: tuple, what: str):
+    """The viewer the options ask for (its own process), or None for ``--viewer none``."""
+    if args.viewer == "none":
+        return None
+    from liveteach.sim.viewer import new_token, open_viewer
+    token = new_token() if args.token == "new" else args.token
+    viewer = open_viewer(args.viewer, model, host=args.host, port=args.port, token=token,
+                         select=select, process=True, quiet=True)
+    viewer.look_at(*look)
+    if args.viewer == "web":
+        print(f"liveteach teach: open {viewer.url} , press 'pause' to start, and {what} with "
+              "Ctrl + right mouse button", file=sys.stderr, flush=True)
+    return viewer
+
+
+def _run_session(args, viewer, session):
+    """``session()``'s result; the viewer closed in any case; None after Ctrl + C."""
+    try:
+        return session()
+    except KeyboardInterrupt:
+        print("liveteach teach: interrupted; the session so far is in " + args.out,
+              file=sys.stderr)
+        return None
+    finally:
+        if viewer is not None:
+            viewer.close()
+
+
 def run(args: argparse.Namespace) -> int:
     if args.task == "goal-refinement":
         return run_arm(args)
     from liveteach.scenarios.peg_in_hole.teach import DRAG_GAIN, TeachOptions, run_teach
     from liveteach.sim.rig_view import RigView
-    from liveteach.sim.viewer import new_token, open_viewer
 
     opt = TeachOptions(seed=args.seed, cycles=args.cycles, time_scale=args.time_scale,
                        blocked=args.blocked, gain=DRAG_GAIN if args.gain is None else args.gain,
@@ -71,25 +98,12 @@ def run(args: argparse.Namespace) -> int:
     if args.device != "mouse":
         from liveteach.devices.hands import open_hand
         hand = open_hand(args.device)
-    token = new_token() if args.token == "new" else args.token
-    viewer = None
-    if args.viewer != "none":
-        model = RigView().model
-        viewer = open_viewer(args.viewer, model, host=args.host, port=args.port, token=token,
-                             select="master", process=True, quiet=True)
-        viewer.look_at("upright", 0.4)
-        if args.viewer == "web":
-            print(f"liveteach teach: open {viewer.url} , press 'pause' to start, and drag the "
-                  "yellow handle with Ctrl + right mouse button", file=sys.stderr, flush=True)
-    try:
-        result = run_teach(args.out, opt, viewer=viewer, hand=hand, force=args.force)
-    except KeyboardInterrupt:
-        print("liveteach teach: interrupted; the session so far is in " + args.out,
-              file=sys.stderr)
+    viewer = _open_viewer(args, RigView().model, "master", ("upright", 0.4),
+                          "drag the yellow handle")
+    result = _run_session(args, viewer, lambda: run_teach(args.out, opt, viewer=viewer,
+                                                          hand=hand, force=args.force))
+    if result is None:
         return 130
-    finally:
-        if viewer is not None:
-            viewer.close()
     s = result.summary
     print(json.dumps({"out": args.out, "updates": s.get("updates"),
                       "updates_kept": s.get("updates_kept"),
@@ -104,30 +118,19 @@ def run_arm(args: argparse.Namespace) -> int:
     from liveteach.scenarios.arm.teach import ARM_DRAG_GAIN, ArmTeachOptions, run_arm_teach
     from liveteach.scenarios.arm.teaching import START_Q
     from liveteach.sim.arm import LWR4Arm
-    from liveteach.sim.viewer import new_token, open_viewer
 
+    if args.device != "mouse":
+        raise ValueError(f"--device {args.device}: goal-refinement is taught with the mouse "
+                         "(input devices drive the peg-in-hole master handle)")
     opt = ArmTeachOptions(seed=args.seed, executions=args.executions,
                           gain=ARM_DRAG_GAIN if args.gain is None else args.gain,
                           start_paused=args.viewer != "none")
-    token = new_token() if args.token == "new" else args.token
-    viewer = None
-    if args.viewer != "none":
-        viewer = open_viewer(args.viewer, LWR4Arm(q0=START_Q).model, host=args.host,
-                             port=args.port, token=token, select="link7", process=True,
-                             quiet=True)
-        viewer.look_at("link4", 1.6)
-        if args.viewer == "web":
-            print(f"liveteach teach: open {viewer.url} , press 'pause' to start, and push the "
-                  "arm's last link with Ctrl + right mouse button", file=sys.stderr, flush=True)
-    try:
-        s = run_arm_teach(args.out, opt, viewer=viewer, force=args.force)
-    except KeyboardInterrupt:
-        print("liveteach teach: interrupted; the session so far is in " + args.out,
-              file=sys.stderr)
+    viewer = _open_viewer(args, LWR4Arm(q0=START_Q).model, "link7", ("link4", 1.6),
+                          "push the arm's last link")
+    s = _run_session(args, viewer, lambda: run_arm_teach(args.out, opt, viewer=viewer,
+                                                         force=args.force))
+    if s is None:
         return 130
-    finally:
-        if viewer is not None:
-            viewer.close()
     print(json.dumps({"out": args.out, "executions": len(s["executions"]),
                       "refinements_kept": s["refinements_kept"],
                       "current_model_file": s["current_model_file"]}, indent=1))

@@ -37,6 +37,7 @@ from pathlib import Path
 
 import numpy as np
 
+from liveteach.numerics.validation import check_int, check_real
 from liveteach.runtime.loop import RealClock, SimClock
 from liveteach.scenarios.arm.goal_refinement import FORGETTING, REANCHOR
 from liveteach.scenarios.arm.teaching import (SETTLE, START_Q, demo_array, execute,
@@ -102,15 +103,15 @@ class ArmTeachOptions:
     publish_every: int = 16
 
     def __post_init__(self):
-        if isinstance(self.executions, bool) or not isinstance(self.executions, int) \
-                or not 1 <= self.executions <= 1000:
-            raise ArmTeachError(f"teach: executions {self.executions!r}: give 1 to 1000")
-        for name in ("gain", "min_guided_s"):
-            v = getattr(self, name)
-            if not (isinstance(v, (int, float)) and np.isfinite(v) and v > 0):
-                raise ArmTeachError(f"teach: {name} {v!r}: give a finite number > 0")
-        if not 0 < self.forgetting <= 1:
-            raise ArmTeachError(f"teach: forgetting {self.forgetting!r}: give a weight in (0, 1]")
+        try:  # the project's checks; the message names the option
+            self.executions = check_int("executions", self.executions, min=1, max=1000)
+            for name in ("gain", "min_guided_s"):
+                setattr(self, name, check_real(name, getattr(self, name), min=0,
+                                               include=(False, True)))
+            self.forgetting = check_real("forgetting", self.forgetting, min=0, max=1,
+                                         include=(False, True))
+        except ValueError as e:
+            raise ArmTeachError(f"teach: {e}") from None
 
     def settings(self) -> dict:
         return {"seed": int(self.seed), "executions": int(self.executions),

@@ -52,6 +52,7 @@ from liveteach.control.coupling import KinestheticCoupling
 from liveteach.control.safety import (DEFAULT_TIMEOUT, HoldLast, LinkMonitor, MasterWatchdog,
                                       SafeCommand)
 from liveteach.learning.learner import check_learning_params
+from liveteach.numerics.validation import check_choice, check_int, check_real
 from liveteach.learning.learner_thread import ThreadedLearner
 from liveteach.runtime.loop import RealClock, SimClock, format_tick_summary
 from liveteach.runtime.teleop import TeleopHooks, TeleopLoop, TeleopSafety
@@ -152,23 +153,15 @@ class TeachOptions:
     spin_s: float | None = None
 
     def __post_init__(self):
-        def bad(name, value, what):
-            raise TeachError(f"teach: {name} {value!r}: {what}")
-
-        if isinstance(self.cycles, bool) or not isinstance(self.cycles, (int, np.integer)) \
-                or not 1 <= self.cycles <= 1000:
-            bad("cycles", self.cycles, "give a whole number of cycles from 1 to 1000")
-        for name in ("time_scale", "gain", "overlay_hz"):
-            v = getattr(self, name)
-            if not (isinstance(v, (int, float)) and np.isfinite(v) and v > 0):
-                bad(name, v, "give a finite number > 0")
-        if not (np.isfinite(self.release_force) and self.release_force >= 0):
-            bad("release_force", self.release_force, "give a force >= 0 N")
-        if not isinstance(self.publish_every, int) or not 1 <= self.publish_every <= 1000:
-            bad("publish_every", self.publish_every, "give 1 to 1000 ticks")
-        if self.input_marginal not in ("seed", "keep", "local"):
-            bad("input_marginal", self.input_marginal, "give seed, keep or local")
-        try:
+        try:  # the project's checks; the message names the option
+            self.cycles = check_int("cycles", self.cycles, min=1, max=1000)
+            for name in ("time_scale", "gain", "overlay_hz"):
+                setattr(self, name, check_real(name, getattr(self, name), min=0,
+                                               include=(False, True)))
+            self.release_force = check_real("release_force", self.release_force, min=0,
+                                            note="N")
+            self.publish_every = check_int("publish_every", self.publish_every, min=1, max=1000)
+            check_choice("input_marginal", self.input_marginal, ("seed", "keep", "local"))
             self.blocked = parse_blocked(self.blocked) if self.blocked else ()
             check_learning_params(self.batch_size, self.alpha, self.threshold, self.n_components)
         except ValueError as e:
