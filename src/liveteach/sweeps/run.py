@@ -31,7 +31,14 @@ def run_cell(experiment: str, params: dict, cell_id: str, runs_dir: str,
     The run's outputs go to ``runs_dir/cell_id``; they are removed after a run that meets its
     criteria unless ``keep_runs``, and kept after one that fails or raises (to look into).
     A folder left by an earlier attempt is moved aside first (nothing is deleted).
+
+    The run uses one BLAS thread wherever it runs (in this process, a ``LocalCluster`` worker or
+    a worker of someone's cluster): a matrix product summed by two threads rounds differently
+    from one summed by one, so without the limit the same cell gave rows that differ in the
+    11th digit between ``--workers 0`` and a cluster.
     """
+    from threadpoolctl import threadpool_limits
+
     from liveteach.storage.session import move_aside
 
     folder = Path(runs_dir) / cell_id
@@ -42,7 +49,8 @@ def run_cell(experiment: str, params: dict, cell_id: str, runs_dir: str,
     row.update({k: param_text(v) for k, v in params.items()})
     t0 = time.perf_counter()
     try:
-        measures = EXPERIMENTS[experiment].run(dict(params), folder)
+        with threadpool_limits(limits=1):
+            measures = EXPERIMENTS[experiment].run(dict(params), folder)
         row.update(error=None, traceback=None)
     except Exception as e:  # the row records it; the sweep goes on
         measures = {"success": False, "reasons": f"raised {type(e).__name__}: {e}"}
