@@ -102,7 +102,7 @@ def run(repeats: int = 1) -> list[dict]:
             cdp = driver.execute_cdp_cmd
             w, h = driver.execute_script("return [window.innerWidth, window.innerHeight]")
             for _ in range(3):  # three drags: mouse event -> first tick with a hand force
-                x, y = w // 2, h // 2
+                x, y = 3 * w // 4, 2 * h // 3  # right of the panel; the handle is selected
                 _key(driver, True)
                 cdp("Input.dispatchMouseEvent", {"type": "mousePressed", "x": x, "y": y,
                                                  "button": "right", "buttons": 2,

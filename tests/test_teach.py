@@ -233,7 +233,10 @@ def test_a_person_teaches_in_the_browser(browser, tmp_path):
             return _retry(lambda: browser.execute_cdp_cmd(*a))
 
         w, h = browser.execute_script("return [window.innerWidth, window.innerHeight]")
-        x, y = w // 2, h // 2
+        # right of the panel (its size is ImGui's, not ours): the handle is selected already,
+        # so a Ctrl + right drag anywhere in the scene pulls it
+        x, y0 = 3 * w // 4, 2 * h // 3
+        y = y0
         _key(browser, True)
         cdp("Input.dispatchMouseEvent", {"type": "mousePressed", "x": x, "y": y,
                                          "button": "right", "buttons": 2, "clickCount": 1,
@@ -247,8 +250,8 @@ def test_a_person_teaches_in_the_browser(browser, tmp_path):
         assert viewer.wrench("master").any(), "the drag never reached the handle"
         viewer.press("pause")
         # ... and over hole 1 in cycle 2 pulls it up, letting go once it has the authority
-        while teach.shown.t < 1.6 * T and not (teach.shown.gamma[1] > 0.75 and y < h // 2 - 20):
-            if y > h // 2 - 80:
+        while teach.shown.t < 1.6 * T and not (teach.shown.gamma[1] > 0.75 and y < y0 - 20):
+            if y > y0 - 80:
                 y -= 6
                 cdp("Input.dispatchMouseEvent", {"type": "mouseMoved", "x": x, "y": y,
                                                  "button": "right", "buttons": 2,

@@ -56,7 +56,8 @@ def web(browser):
 
 def test_ctrl_drag_through_the_child_reaches_wrench(web):
     """A real Ctrl + right drag in the page pulls the master handle in the child's viewer; the
-    pull reaches the loop's ``wrench`` (shared memory) within 50 ms of the page's input packet,
+    pull reaches the loop's ``wrench`` (shared memory) with the page's input packet (the 50 ms
+    budget is `make bench`'s row),
     equals what the child's viewer holds, and falls to zero when the mouse lets go."""
     viewer, loop, driver = web
     assert isinstance(viewer, ProcessViewer) and isinstance(viewer, Viewer)
