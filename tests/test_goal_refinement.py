@@ -42,10 +42,10 @@ def test_goal_error_decreases_to_within_10_mm(result):
     _check_refinement_claim(result[1])
 
 
-@pytest.mark.parametrize("seed", [2, 3])
+@pytest.mark.parametrize("seed", [2])
 def test_goal_refinement_claim_holds_on_other_seeds(seed, tmp_path):
-    """Seeds 2 and 3 rise at the last step (2.9 -> 4.4 mm, 1.8 -> 2.6 mm), inside the floor
-    (seeds 1 and 4-7 measured too: docs/decisions.md; left out to keep the suite short)."""
+    """Seed 2 rises at the last step (2.9 -> 4.4 mm), inside the floor; the other seeds are the
+    sweep's (`liveteach sweep goal-refinement`, docs/reliability.md), not the suite's."""
     _check_refinement_claim(run_goal_refinement(tmp_path, seed=seed, refinements=4,
                                                 progress=False))
 
