@@ -26,6 +26,12 @@ def register(subparsers) -> None:
     p.add_argument("--input-marginal", choices=("seed", "keep", "local"), default="seed",
                    help="the learner's partial update: seed (the paper's M-step, default), keep "
                         "or local (the library's local correction; see liveteach update)")
+    p.add_argument("--power-deadband", type=float, default=None, metavar="W",
+                   help="DAD's inflow power deadband, W, >= 0 (default 5e-4)")
+    p.add_argument("--outflow-deadband", type=float, default=None, metavar="W",
+                   help="DAD's outflow power deadband, W, >= 0 (default 3e-4)")
+    p.add_argument("--coupling-gain", type=float, default=None, metavar="N_S_PER_M",
+                   help="the kinesthetic coupling's gain, N s/m, >= 0 (default 30)")
     p.add_argument("--no-coupling", action="store_true",
                    help="switch the kinesthetic coupling off in the main run")
     p.add_argument("--no-workload", action="store_true",
@@ -66,6 +72,8 @@ def run(args: argparse.Namespace) -> int:
     after a safe stop (the master link unusable under an injected fault; reason on stderr)."""
     from liveteach.scenarios.peg_in_hole import run_peg_in_hole
 
+    given = {k: getattr(args, k) for k in ("power_deadband", "outflow_deadband", "coupling_gain")
+             if getattr(args, k) is not None}  # the scenario's defaults otherwise
     s = run_peg_in_hole(args.out, blocked=args.blocked, cycles=args.cycles,
                         batch_size=args.batch_size, alpha=args.alpha, threshold=args.threshold,
                         coupling=not args.no_coupling, seed=args.seed,
@@ -73,7 +81,7 @@ def run(args: argparse.Namespace) -> int:
                         workload_operators=args.workload_operators,
                         workload_cycles=args.workload_cycles, realtime=args.realtime,
                         faults=args.fault, force=args.force,
-                        input_marginal=args.input_marginal)
+                        input_marginal=args.input_marginal, **given)
     brief = {k: s[k] for k in ("holes", "locality_rms_mm", "updates", "update_ms",
                                "dominance_max", "timing", "stopped")}
     print(json.dumps(brief, indent=1))

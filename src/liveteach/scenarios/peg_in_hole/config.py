@@ -3,8 +3,8 @@ is written to the session's ``session.json`` and read back by a resume.
 
 Choices where the seed is silent are documented where they are made: the rig
 (:mod:`liveteach.sim.rig`), the person (:mod:`liveteach.sim.operator`), the control laws
-(:mod:`liveteach.control.authority`; here ``n_max = 1.5``, a 0.5 mW inflow and a 0.3 mW outflow power
-deadband, see ``N_MAX``, ``POWER_DEADBAND`` and ``OUTFLOW_DEADBAND``), the agent
+(:mod:`liveteach.control.authority`; here ``n_max = 1.5``, by default a 0.5 mW inflow and a 0.3 mW
+outflow power deadband, see ``N_MAX``, ``POWER_DEADBAND`` and ``OUTFLOW_DEADBAND``), the agent
 (:class:`liveteach.control.agent.GMRAgent`, ``k_p = 10 1/s`` saturated at 25 mm/s).
 """
 from __future__ import annotations
@@ -15,6 +15,7 @@ from typing import Any, Mapping
 
 import numpy as np
 
+from liveteach.control.coupling import DEFAULT_GAIN
 from liveteach.learning.learner import check_learning_params
 from liveteach.numerics.validation import check_choice, check_int, check_real
 from liveteach.sim.faults import parse_faults
@@ -99,6 +100,14 @@ class PegInHoleConfig:
         Learner settings (3000, 10, 0.7 in the seed).
     coupling : bool
         Kinesthetic coupling in the main run.
+    power_deadband, outflow_deadband : float
+        DAD's inflow and outflow power deadbands, W, >= 0 (default ``POWER_DEADBAND`` 0.5 mW
+        and ``OUTFLOW_DEADBAND`` 0.3 mW; see
+        :class:`liveteach.control.authority.DynamicAuthority`).
+    coupling_gain : float
+        The kinesthetic coupling's gain ``K_c``, N s/m, >= 0 (default
+        :data:`liveteach.control.coupling.DEFAULT_GAIN`, 30); used by every run with coupling,
+        the workload's included.
     seed : int
     workload : bool
         Run the three-condition workload comparison.
@@ -149,6 +158,9 @@ class PegInHoleConfig:
     faults: Any = None
     force: bool = False
     input_marginal: str = "seed"
+    power_deadband: float = POWER_DEADBAND
+    outflow_deadband: float = OUTFLOW_DEADBAND
+    coupling_gain: float = DEFAULT_GAIN
 
     def __post_init__(self):
         put = lambda name, v: object.__setattr__(self, name, v)  # noqa: E731 (frozen)
@@ -160,6 +172,11 @@ class PegInHoleConfig:
         put("n_components", int(self.n_components))
         put("alpha", check_real("alpha", self.alpha, min=0))
         put("threshold", float(self.threshold))
+        put("power_deadband", check_real("power_deadband", self.power_deadband, min=0, note="W"))
+        put("outflow_deadband", check_real("outflow_deadband", self.outflow_deadband, min=0,
+                                           note="W"))
+        put("coupling_gain", check_real("coupling_gain", self.coupling_gain, min=0,
+                                        note="N s/m"))
         put("workload_operators", check_int("workload_operators", self.workload_operators, min=1))
         put("workload_cycles", check_int("workload_cycles", self.workload_cycles, min=1))
         fault_cfg = parse_faults(self.faults)  # a bad spec fails before anything is written
@@ -190,7 +207,8 @@ class PegInHoleConfig:
         Keys that are not options (``scenario``, ``period_s``, ``stage``, ...) are ignored;
         options missing from it (a session written before they were recorded, which holds
         ``blocked``, ``cycles``, ``batch_size``, ``alpha``, ``threshold``, ``coupling``, ``seed``,
-        ``n_components``, ``time_scale`` and ``faults``) take their defaults.
+        ``n_components``, ``time_scale`` and ``faults``; or before the deadbands and the
+        coupling gain were options) take their defaults.
         """
         names = {f.name for f in dataclasses.fields(cls)}
         return cls(**{k: v for k, v in settings.items() if k in names})

@@ -52,7 +52,7 @@ from tqdm import tqdm
 
 from liveteach.control.agent import GMRAgent
 from liveteach.control.authority import DynamicAuthority
-from liveteach.control.coupling import KinestheticCoupling
+from liveteach.control.coupling import DEFAULT_GAIN, KinestheticCoupling
 from liveteach.control.safety import (DEFAULT_TIMEOUT, HoldLast, LinkMonitor, MasterWatchdog,
                                       SafeCommand)
 from liveteach.devices import RigState, SimulatedTeleop
@@ -198,7 +198,9 @@ def supervise(models, period: float, *, cycles: int, blocked=(), cap_time: float
               seed: int = 0, plan: TaskPlan | None = None, progress: tqdm | None = None,
               label: str = "", flush_on_release: bool | None = None, clock=None,
               threaded: bool = False, faults=None, recorder=None, person=None,
-              input_marginal: str = "seed") -> RunLog:
+              input_marginal: str = "seed", power_deadband: float = POWER_DEADBAND,
+              outflow_deadband: float = OUTFLOW_DEADBAND,
+              coupling_gain: float = DEFAULT_GAIN) -> RunLog:
     """Supervised execution on the rig: agent, DAD, coupling, simulated operator, learner, run by
     a :class:`~liveteach.runtime.teleop.TeleopLoop` with :class:`PegInHoleWorld` as its hooks.
 
@@ -234,6 +236,12 @@ def supervise(models, period: float, *, cycles: int, blocked=(), cap_time: float
     input_marginal : str
         The learner's variant of the partial update: ``"seed"`` (the paper's M-step, the
         default), ``"keep"`` or ``"local"``.
+    power_deadband, outflow_deadband : float
+        DAD's inflow and outflow power deadbands, W (:class:`DynamicAuthority`; default
+        ``POWER_DEADBAND``, ``OUTFLOW_DEADBAND``).
+    coupling_gain : float
+        The coupling's gain ``K_c``, N s/m (:class:`KinestheticCoupling`; default
+        ``DEFAULT_GAIN``); unused when ``coupling`` is False.
     recorder : liveteach.storage.session.SessionRecorder, optional
         Records the run while it goes: every tick's Fig. 4 signals, every swapped-in model as a
         version of the history, fault episodes, refused batches and a safe stop as events, and
@@ -279,9 +287,9 @@ def supervise(models, period: float, *, cycles: int, blocked=(), cap_time: float
     safety = TeleopSafety(safe, LinkMonitor(dt=TIMESTEP), HoldLast(r0), HoldLast(np.zeros(3)),
                           MASTER_MAX_FORCE, SETTLE_TICKS)
     auth = DynamicAuthority(enabled=[i == DAD_AXIS for i in range(3)], dt=TIMESTEP,
-                            n_max=N_MAX, power_deadband=POWER_DEADBAND,
-                            outflow_deadband=OUTFLOW_DEADBAND)
-    coup = KinestheticCoupling(enabled=coupling)
+                            n_max=N_MAX, power_deadband=power_deadband,
+                            outflow_deadband=outflow_deadband)
+    coup = KinestheticCoupling(coupling_gain, enabled=coupling)
     op = SimulatedOperator(op_params, coupling, rng, plan, learning_expected=learning)
     if person is not None:
         op.restore(person)
@@ -313,8 +321,12 @@ def supervise(models, period: float, *, cycles: int, blocked=(), cap_time: float
 
 
 def run_workload(models, period, blocked, *, operators: int, cycles: int, batch_size, alpha,
-                 threshold, seed, plan, progress=None, input_marginal: str = "seed") -> dict:
-    """The three conditions x ``operators`` seeded persons; mean, min, max of each measure."""
+                 threshold, seed, plan, progress=None, input_marginal: str = "seed",
+                 power_deadband: float = POWER_DEADBAND,
+                 outflow_deadband: float = OUTFLOW_DEADBAND,
+                 coupling_gain: float = DEFAULT_GAIN) -> dict:
+    """The three conditions x ``operators`` seeded persons; mean, min, max of each measure
+    (the deadbands and the coupling gain as :func:`supervise`'s, in every condition)."""
     out = {}
     for cond in CONDITIONS:
         per = []
@@ -325,7 +337,9 @@ def run_workload(models, period, blocked, *, operators: int, cycles: int, batch_
                             learning=cond != "shared_teleoperation", batch_size=batch_size,
                             alpha=alpha, threshold=threshold, op_params=params,
                             seed=seed * 1000 + 100 + j, plan=plan, progress=progress,
-                            label=f"workload {cond} #{j + 1}", input_marginal=input_marginal)
+                            label=f"workload {cond} #{j + 1}", input_marginal=input_marginal,
+                            power_deadband=power_deadband, outflow_deadband=outflow_deadband,
+                            coupling_gain=coupling_gain)
             m = workload_measures(log, blocked, threshold)
             m["updates"] = len(log.learner.updates()) if log.learner else 0
             per.append(m)
@@ -341,7 +355,10 @@ def run_peg_in_hole(out_dir, *, blocked=(1,), cycles: int = 3, batch_size: int =
                     workload_operators: int = 3, workload_cycles: int = 3,
                     time_scale: float = 1.0, figures: bool = True,
                     n_components: int = N_COMPONENTS, realtime: bool = False,
-                    faults=None, force: bool = False, input_marginal: str = "seed") -> dict:
+                    faults=None, force: bool = False, input_marginal: str = "seed",
+                    power_deadband: float = POWER_DEADBAND,
+                    outflow_deadband: float = OUTFLOW_DEADBAND,
+                    coupling_gain: float = DEFAULT_GAIN) -> dict:
     """Run the experiment and write its outputs; returns the summary (also ``summary.json``).
 
     Parameters
@@ -354,7 +371,8 @@ def run_peg_in_hole(out_dir, *, blocked=(1,), cycles: int = 3, batch_size: int =
         ``log/``. A folder that already holds a session is refused
         (:class:`liveteach.storage.session.SessionExistsError`) unless ``force``.
     blocked, cycles, batch_size, alpha, threshold, coupling, seed, workload, progress,
-    workload_operators, workload_cycles, time_scale, figures, n_components, input_marginal :
+    workload_operators, workload_cycles, time_scale, figures, n_components, input_marginal,
+    power_deadband, outflow_deadband, coupling_gain :
         As the fields of :class:`~liveteach.scenarios.peg_in_hole.config.PegInHoleConfig` (which
         checks them; ``workload`` adds fig5.png and ``workload`` to the summary; ``time_scale``
         shortens runs for tests).
@@ -384,8 +402,16 @@ def run_peg_in_hole(out_dir, *, blocked=(1,), cycles: int = 3, batch_size: int =
                           progress=progress, workload_operators=workload_operators,
                           workload_cycles=workload_cycles, time_scale=time_scale,
                           figures=figures, n_components=n_components, realtime=realtime,
-                          faults=faults, force=force, input_marginal=input_marginal)
+                          faults=faults, force=force, input_marginal=input_marginal,
+                          power_deadband=power_deadband, outflow_deadband=outflow_deadband,
+                          coupling_gain=coupling_gain)
     return run_config(out_dir, cfg)
+
+
+def dad_coupling(cfg: PegInHoleConfig) -> dict:
+    """The configuration's DAD deadbands and coupling gain as :func:`supervise`'s keywords."""
+    return {"power_deadband": cfg.power_deadband, "outflow_deadband": cfg.outflow_deadband,
+            "coupling_gain": cfg.coupling_gain}
 
 
 def run_config(out_dir, cfg: PegInHoleConfig) -> dict:
@@ -435,7 +461,7 @@ def run_config(out_dir, cfg: PegInHoleConfig) -> dict:
                             clock=RealClock(TIMESTEP) if cfg.realtime else None,
                             threaded=cfg.realtime,
                             faults=fault_cfg if fault_cfg.active else None, recorder=recorder,
-                            input_marginal=cfg.input_marginal)
+                            input_marginal=cfg.input_marginal, **dad_coupling(cfg))
         finally:
             recorder.close()
 
@@ -446,7 +472,8 @@ def run_config(out_dir, cfg: PegInHoleConfig) -> dict:
             wl = run_workload(models, period, blocked, operators=cfg.workload_operators,
                               cycles=cfg.workload_cycles, batch_size=cfg.batch_size,
                               alpha=cfg.alpha, threshold=cfg.threshold, seed=cfg.seed, plan=plan,
-                              progress=bar, input_marginal=cfg.input_marginal)
+                              progress=bar, input_marginal=cfg.input_marginal,
+                              **dad_coupling(cfg))
         stage(bar, "done")
         bar.update(bar.total - bar.n)
     finally:

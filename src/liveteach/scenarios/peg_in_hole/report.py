@@ -9,7 +9,6 @@ import numpy as np
 
 from liveteach.control.agent import GMRAgent
 from liveteach.scenarios.peg_in_hole.config import (AXES, DAD_AXIS, FLUSH_ON_RELEASE,
-                                                    OUTFLOW_DEADBAND, POWER_DEADBAND,
                                                     PegInHoleConfig)
 from liveteach.storage import files as lio
 
@@ -40,8 +39,10 @@ def summarize(cfg: PegInHoleConfig, *, period: float, cap_t: float, t_demo, fit_
                    "batch_size": cfg.batch_size, "alpha": cfg.alpha, "threshold": cfg.threshold,
                    "coupling": cfg.coupling, "seed": cfg.seed,
                    "n_components": cfg.n_components, "period_s": period, "dad_axis": "y",
-                   "cap_time_s": cap_t, "power_deadband_W": POWER_DEADBAND,
-                   "outflow_deadband_W": OUTFLOW_DEADBAND, "flush_on_release": FLUSH_ON_RELEASE,
+                   "cap_time_s": cap_t, "power_deadband_W": cfg.power_deadband,
+                   "outflow_deadband_W": cfg.outflow_deadband,
+                   "coupling_gain_N_s_per_m": cfg.coupling_gain,
+                   "flush_on_release": FLUSH_ON_RELEASE,
                    "workload_operators": cfg.workload_operators if cfg.workload else 0,
                    "workload_cycles": cfg.workload_cycles if cfg.workload else 0,
                    "faults": log.extra["fault_config"]},

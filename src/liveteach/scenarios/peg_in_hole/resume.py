@@ -49,8 +49,9 @@ from liveteach.numerics.validation import check_int
 from liveteach.runtime.loop import RealClock
 from liveteach.scenarios.peg_in_hole.config import (AXES, DAD_AXIS, SCENARIO, PegInHoleConfig,
                                                     session_config)
-from liveteach.scenarios.peg_in_hole.experiment import (cap_time_after_last_insertion, fit_models,
-                                                        progress_bar, supervise)
+from liveteach.scenarios.peg_in_hole.experiment import (cap_time_after_last_insertion,
+                                                        dad_coupling, fit_models, progress_bar,
+                                                        supervise)
 from liveteach.scenarios.peg_in_hole.measures import measure_run
 from liveteach.sim.rig import TIMESTEP
 from liveteach.storage import files as lio
@@ -214,7 +215,8 @@ def resume_session(session_dir, cycles: int | None = None, progress: bool = True
                         progress=bar, label=f"resume {n_resume}",
                         input_marginal=cfg.input_marginal,
                         clock=RealClock(TIMESTEP) if realtime else None, threaded=realtime,
-                        faults=cfg.faults, recorder=recorder, person=person)
+                        faults=cfg.faults, recorder=recorder, person=person,
+                        **dad_coupling(cfg))
     finally:
         recorder.close()
         bar.close()
