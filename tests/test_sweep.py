@@ -304,9 +304,73 @@ def test_tune_writes_a_study_optuna_reloads_and_resumes(tmp_path):
     assert rep["complete"] == 5 and set(rep["importances"]) <= set(OBJECTIVES)
     assert rep["importances"]      # 5 trials: enough for PED-ANOVA on the varying objectives
     for imp in rep["importances"].values():
-        assert set(imp) == {"alpha", "batch_size", "threshold", "n_components"}
+        assert set(imp) == {"alpha", "batch_size", "threshold", "n_components", "power_deadband",
+                            "outflow_deadband", "coupling_gain"}
     assert (tmp_path / "rep" / "pareto.png").stat().st_size > 5_000
     assert (tmp_path / "rep" / "importances.png").stat().st_size > 5_000
+
+
+def test_the_dad_deadbands_and_the_coupling_gain_are_axes(tmp_path, capsys):
+    """Sweep axes of peg-in-hole (as the scenario's options: W, W, N s/m), refused below 0 or not
+    finite with the axis named, before any cell runs."""
+    axes = convert("peg-in-hole", {"power_deadband": ["5e-4", 1e-3], "outflow_deadband": [3e-4],
+                                   "coupling_gain": ["0", 30]})
+    assert axes == {"power_deadband": [5e-4, 1e-3], "outflow_deadband": [3e-4],
+                    "coupling_gain": [0.0, 30.0]}
+    assert all(type(v) is float for vs in axes.values() for v in vs)
+    for axis, value, match in [
+            ("power_deadband", "-1e-4", r"^power_deadband: '-1e-4' must be a finite number >= 0 "
+                                        r"\(W\)$"),
+            ("outflow_deadband", "nan", r"^outflow_deadband: 'nan' must be a finite number >= 0 "
+                                        r"\(W\)$"),
+            ("coupling_gain", -1, r"^coupling_gain: -1 must be a finite number >= 0 \(N s/m\)$"),
+            ("coupling_gain", "inf", r"^coupling_gain: 'inf' must be"),
+            ("coupling_gain", "strong", r"^coupling_gain: 'strong' is not a number \(N s/m, "
+                                        r">= 0\)$")]:
+        with pytest.raises(GridError, match=match):
+            convert("peg-in-hole", {axis: [1.0, value]})
+    out = tmp_path / "s.parquet"
+    assert cli.main(["sweep", "peg-in-hole", "--seeds", "0", "--param",
+                     "coupling_gain=30,-5", "--workers", "0", "--out", str(out)]) == 2
+    assert "coupling_gain: '-5' must be a finite number >= 0 (N s/m)" in capsys.readouterr().err
+    assert not out.exists()
+
+
+def test_the_tune_space_holds_the_dad_deadbands_and_the_coupling_gain():
+    """Each default inside its range; the deadbands drawn on a log scale; Optuna's own trials
+    stay in the ranges; a log range from 0 is refused when the space is written."""
+    import optuna
+    from liveteach.control.coupling import DEFAULT_GAIN
+    from liveteach.scenarios.peg_in_hole.config import OUTFLOW_DEADBAND, POWER_DEADBAND
+    from liveteach.sweeps.tune import PEG_IN_HOLE_SPACE, Space
+
+    space = {s.name: s for s in PEG_IN_HOLE_SPACE}
+    defaults = {"power_deadband": POWER_DEADBAND, "outflow_deadband": OUTFLOW_DEADBAND,
+                "coupling_gain": DEFAULT_GAIN}
+    for name, default in defaults.items():
+        s = space[name]
+        assert s.kind == "float" and s.low < default < s.high
+        assert s.log == (name != "coupling_gain")
+    assert (space["coupling_gain"].low, space["coupling_gain"].high) == (0.0, 80.0)
+    optuna.logging.set_verbosity(optuna.logging.WARNING)
+    study = optuna.create_study(sampler=optuna.samplers.RandomSampler(seed=0))
+    drawn = {name: [] for name in defaults}
+    for _ in range(50):
+        trial = study.ask()
+        for name in defaults:
+            drawn[name].append(space[name].suggest(trial))
+        assert trial.distributions["power_deadband"].log
+        study.tell(trial, 0.0)
+    for name, v in drawn.items():
+        assert min(v) >= space[name].low and max(v) <= space[name].high, name
+    # log scale: about half the draws below the geometric centre (50 draws, seeded)
+    p = np.array(drawn["power_deadband"])
+    assert 15 < (p < np.sqrt(space["power_deadband"].low * space["power_deadband"].high)).sum() \
+        < 35
+    with pytest.raises(ValueError, match="coupling_gain: a log range needs low > 0, got 0.0"):
+        Space("coupling_gain", "float", 0.0, 80.0, log=True)
+    with pytest.raises(ValueError, match="alpha: low 5.0 is above high 1.0"):
+        Space("alpha", "float", 5.0, 1.0)
 
 
 def test_the_tune_command(tmp_path, capsys):

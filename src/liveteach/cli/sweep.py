@@ -32,7 +32,8 @@ def register(subparsers) -> None:
         q.add_argument("--param", action="append", default=[], metavar="NAME=V1,V2",
                        help="a metaparameter axis, e.g. alpha=5,10,20 or batch_size=1000,3000 "
                             "(repeatable; peg-in-hole takes alpha, batch_size, threshold, "
-                            "n_components, coupling, cycles, time_scale, input_marginal)")
+                            "n_components, coupling, cycles, time_scale, input_marginal, "
+                            "power_deadband, outflow_deadband (W), coupling_gain (N s/m))")
         q.add_argument("--config", default=None,
                        help="a TOML grid file ([grid] table of axes); the options above add to "
                             "or override its axes")
@@ -62,7 +63,8 @@ def register(subparsers) -> None:
     p = subparsers.add_parser(
         "tune", help="Optuna over the metaparameters of DAD and learning (multi-objective)",
         description="Each trial runs peg-in-hole over --seeds x --blocked with metaparameters "
-                    "drawn by Optuna (alpha, batch size, threshold, components) and scores the "
+                    "drawn by Optuna (alpha, batch size, threshold, components, the two DAD "
+                    "power deadbands, the coupling gain) and scores the "
                     "success rate (maximised), the operator's time in control and the change "
                     "outside the correction (minimised). The study is stored in --storage "
                     "(SQLite by default; any RDB URL) and resumes where it stopped. Writes the "

@@ -57,6 +57,20 @@ def _bool(v) -> bool:
     raise ValueError(f"{v!r} is not a yes/no value")
 
 
+def _nonnegative(unit: str) -> Callable[[Any], float]:
+    """A converter to a finite float >= 0 (``unit`` for its message), refusing others now rather
+    than in a worker."""
+    def convert(v) -> float:
+        try:
+            x = float(v)
+        except (TypeError, ValueError):
+            raise ValueError(f"{v!r} is not a number ({unit}, >= 0)") from None
+        if not (x >= 0 and x != float("inf")):
+            raise ValueError(f"{v!r} must be a finite number >= 0 ({unit})")
+        return x
+    return convert
+
+
 def _peg_in_hole(params: dict, folder: Path) -> dict:
     from liveteach.scenarios.peg_in_hole.criteria import judge
     from liveteach.scenarios.peg_in_hole import run_peg_in_hole
@@ -117,7 +131,9 @@ def _nullspace(params: dict, folder: Path) -> dict:
 
 _PEG = {"seed": int, "blocked": _blocked, "faults": _faults, "alpha": float,
         "batch_size": int, "threshold": float, "n_components": int, "coupling": _bool,
-        "cycles": int, "time_scale": float, "input_marginal": str}
+        "cycles": int, "time_scale": float, "input_marginal": str,
+        "power_deadband": _nonnegative("W"), "outflow_deadband": _nonnegative("W"),
+        "coupling_gain": _nonnegative("N s/m")}
 
 EXPERIMENTS = {
     "peg-in-hole": Experiment("peg-in-hole", _peg_in_hole, _PEG,

@@ -28,7 +28,9 @@ DIRECTIONS = ("maximize", "minimize", "minimize")
 
 @dataclass(frozen=True)
 class Space:
-    """One metaparameter's range: ``kind`` "float" (``log`` for a log scale), "int" (``step``)."""
+    """One metaparameter's range: ``kind`` "float" (``log`` for a log scale, which needs
+    ``low > 0``), "int" (``step``); a range Optuna would refuse at the first trial is refused when
+    it is written (``ValueError`` naming the parameter)."""
 
     name: str
     kind: str
@@ -37,6 +39,14 @@ class Space:
     log: bool = False
     step: int = 1
 
+    def __post_init__(self):
+        if self.kind not in ("float", "int"):
+            raise ValueError(f"{self.name}: kind must be 'float' or 'int', got {self.kind!r}")
+        if not self.low <= self.high:
+            raise ValueError(f"{self.name}: low {self.low!r} is above high {self.high!r}")
+        if self.log and not self.low > 0:  # Optuna would refuse it only at the first trial
+            raise ValueError(f"{self.name}: a log range needs low > 0, got {self.low!r}")
+
     def suggest(self, trial):
         if self.kind == "int":
             return trial.suggest_int(self.name, int(self.low), int(self.high), step=self.step)
@@ -44,11 +54,23 @@ class Space:
 
 
 #: The search space of peg-in-hole's metaparameters (the seed's values inside each range:
-#: alpha 10, batch 3000, threshold 0.7, 20 components).
+#: alpha 10, batch 3000, threshold 0.7, 20 components; the scenario's deadbands 0.5 and 0.3 mW and
+#: coupling gain 30 N s/m). The deadbands on a log scale, each default near the range's geometric
+#: centre: the inflow deadband from 0.1 mW (tremor on a still handle reaches ~0.2 mW) to 3 mW
+#: (above a hand yielding to the pull, ~1 mW, still below deliberate pushes, ~10 mW); the outflow
+#: deadband from 0.05 mW (below a hand holding against the drag, ~0.1 mW) to 1.5 mW (above the
+#: ~0.6 mW a yielding hand absorbs), so both ends include the failures the defaults were chosen
+#: to avoid (``config.POWER_DEADBAND``, ``config.OUTFLOW_DEADBAND``). The coupling gain on a
+#: linear scale (a log scale cannot hold 0) from 0 (no coupling force: the interaction-force term
+#: only) to 80 N s/m, where 60 mm/s of disagreement already asks 4.8 N, beyond the master's 3.3 N
+#: limit.
 PEG_IN_HOLE_SPACE = (Space("alpha", "float", 1.0, 100.0, log=True),
                      Space("batch_size", "int", 1000, 5000, step=500),
                      Space("threshold", "float", 0.55, 0.85),
-                     Space("n_components", "int", 10, 30, step=2))
+                     Space("n_components", "int", 10, 30, step=2),
+                     Space("power_deadband", "float", 1e-4, 3e-3, log=True),
+                     Space("outflow_deadband", "float", 5e-5, 1.5e-3, log=True),
+                     Space("coupling_gain", "float", 0.0, 80.0))
 
 
 def storage_url(storage: str | Path) -> str:
