@@ -44,11 +44,16 @@ def _deterministic(summary: dict) -> dict:
 
 @pytest.fixture(scope="module")
 def runs(tmp_path_factory):
+    """The runs with one BLAS thread: with two, OpenBLAS's sums can differ in the last digits
+    between two calls of the same run (see test_sweep's ``in_process``)."""
+    from threadpoolctl import threadpool_limits  # scikit-learn's dependency (the test extra)
     d = tmp_path_factory.mktemp("options")
-    out = {"implicit": P.run_peg_in_hole(d / "implicit", **SHORT),
-           "explicit": P.run_peg_in_hole(d / "explicit", **SHORT, **dict(zip(NAMES, DEFAULTS))),
-           "no_dad": P.run_peg_in_hole(d / "no_dad", **SHORT, power_deadband=1.0,
-                                       outflow_deadband=1e-3, coupling_gain=0.0)}
+    with threadpool_limits(limits=1, user_api="blas"):
+        out = {"implicit": P.run_peg_in_hole(d / "implicit", **SHORT),
+               "explicit": P.run_peg_in_hole(d / "explicit", **SHORT,
+                                             **dict(zip(NAMES, DEFAULTS))),
+               "no_dad": P.run_peg_in_hole(d / "no_dad", **SHORT, power_deadband=1.0,
+                                           outflow_deadband=1e-3, coupling_gain=0.0)}
     return d, out
 
 
