@@ -46,7 +46,7 @@ def _deterministic(summary: dict) -> dict:
 def runs(tmp_path_factory):
     """The runs with one BLAS thread: with two, OpenBLAS's sums can differ in the last digits
     between two calls of the same run (see test_sweep's ``in_process``)."""
-    from threadpoolctl import threadpool_limits  # scikit-learn's dependency (the test extra)
+    from threadpoolctl import threadpool_limits
     d = tmp_path_factory.mktemp("options")
     with threadpool_limits(limits=1, user_api="blas"):
         out = {"implicit": P.run_peg_in_hole(d / "implicit", **SHORT),

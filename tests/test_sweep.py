@@ -36,16 +36,12 @@ def _stable(rows):
 
 @pytest.fixture(scope="module")
 def in_process(tmp_path_factory):
-    """The cells run in this process with one BLAS thread, as in the workers (``WORKER_ENV``):
-    with two, OpenBLAS's sums can differ in the 11th digit from one version of the code to the
-    next (measured: locality_rms_mm 2.7171494412142656 against 2.717149441224567 with one
-    thread), which the comparison with the workers' rows below would see."""
-    from threadpoolctl import threadpool_limits  # scikit-learn's dependency (the test extra)
+    """The cells run in this process (``run_cell`` limits BLAS to one thread there, as in the
+    workers, so the rows are the same to the last digit)."""
     d = tmp_path_factory.mktemp("inproc")
     table = SweepTable(d / "t.parquet")
-    with threadpool_limits(limits=1, user_api="blas"):
-        stats = run_sweep(_cells(), table, runs_dir=d / "runs", scheduler="in-process",
-                          progress=False)
+    stats = run_sweep(_cells(), table, runs_dir=d / "runs", scheduler="in-process",
+                      progress=False)
     return table, stats, d
 
 
