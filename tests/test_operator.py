@@ -61,14 +61,16 @@ def fitted():
 def runs(fitted):
     plan, models, T = fitted
 
-    def run(blocked, coupling):
+    def run(blocked, coupling, **kw):
         # one cycle, caps on from the start (the person knows): the first 8 s cover hole 1 and 2
         log = P.supervise(models, T, cycles=1, blocked=blocked, cap_time=0.0, coupling=coupling,
-                          learning=True, plan=plan, seed=5)
+                          learning=True, plan=plan, seed=5, **kw)
         return log
 
+    # (the handle held at the slave's height, 15 mm above the centre of its travel: the second
+    # push without coupling then reaches the end of the travel)
     return {"open": run((), True), "blocked": run((1,), True), "blocked_nc": run((1,), False),
-            "blocked13_nc": run((1, 3), False)}
+            "blocked13_nc": run((1, 3), False, handle_start_y=0.015)}
 
 
 def test_yields_when_the_agent_does_what_it_intends(runs):
@@ -111,7 +113,7 @@ def test_without_coupling_hands_back_only_when_the_slave_moves_on_its_own(runs):
     log = runs["blocked13_nc"]
     iv = log.operator.log.interventions
     assert [i[2] for i in iv] == [1, 3] and all(i[1] is not None for i in iv)
-    at_stop = log.master[:, 1] > 0.060
+    at_stop = log.master[:, 1] > 0.0600  # (the log's handle: its y + ~0.3 mm to the slave's)
     assert at_stop.any()  # the handle reached the end stop in the second push
     big = np.abs(log.hand[:, 1]) > 3.0
     assert big.any() and not (big & ~at_stop).any()  # forces over 3 N only at the end stop

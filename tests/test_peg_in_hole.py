@@ -281,12 +281,18 @@ PAIR_SEEDS = (0, 1)
 
 
 @pytest.mark.parametrize("seed", PAIR_SEEDS)
-@pytest.mark.parametrize("blocked", [(3,), (1, 2), (1, 3), (1, 4), (2, 3), (2, 4), (3, 4)])
+@pytest.mark.parametrize("blocked", [(3,), (1, 2), (1, 3), (1, 4), (2, 3), (2, 4), (3, 4),
+                                     (1, 2, 3)])
 def test_other_blocked_holes(fits, blocked, seed):
     # every pair of blocked holes; (1, 4) corrects hole 4 at the end of cycle 2, right before hole
-    # 1 at the start of cycle 3: the authority must be back with the agent by the cycle boundary
+    # 1 at the start of cycle 3: the authority must be back with the agent by the cycle boundary.
+    # (1, 2, 3): three corrections in one cycle, ~75 mm of the handle's travel (HANDLE_START_Y);
+    # learned with the local update: the paper's M-step moves the rest of the skill by 2.0-2.1 mm
+    # RMS after three corrections, just over the 2 mm limit (docs/reliability.md)
     plan, models, T, agent0, cap_t = fits(seed)
-    log = P.supervise(models, T, cycles=3, blocked=blocked, cap_time=cap_t, plan=plan, seed=seed)
+    kw = {"input_marginal": "local"} if len(blocked) == 3 else {}
+    log = P.supervise(models, T, cycles=3, blocked=blocked, cap_time=cap_t, plan=plan, seed=seed,
+                      **kw)
     m = P.measure_run(log, agent0, blocked, 0.7)
     assert judge(m) == []
     # one correction per blocked hole, all in cycle 2, each handed back (dominance under the
@@ -300,6 +306,10 @@ def test_other_blocked_holes(fits, blocked, seed):
         assert log.gamma[after, 1].min() < 0.7
     # nothing is left unlearned: the last correction's tail was flushed on release
     assert log.learner.buffered(1) == 0
+    # the handle never reached the end of its travel (60 mm; the log's handle is in the slave's
+    # coordinates, offset by where it started)
+    handle_y = log.master[:, 1] - log.master[0, 1] + P.HANDLE_START_Y
+    assert handle_y.max() < 0.058 and handle_y.min() > -0.058
 
 
 def test_fixed_batches_leave_the_tail_of_the_last_correction_unlearned(fitted):

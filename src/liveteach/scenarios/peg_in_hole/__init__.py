@@ -7,8 +7,8 @@ Modules: :mod:`~.config` (the options, :class:`PegInHoleConfig`, and the constan
 recorded session). The names below are the ones tests, benchmarks and the CLI use.
 """
 from liveteach.scenarios.peg_in_hole.config import (AXES, CONDITIONS, CONTROL_RADIUS_MM, DAD_AXIS,
-                                                    FIT_TOL, FLUSH_ON_RELEASE, MERGE_GAP_S,
-                                                    N_COMPONENTS, N_MAX, OUTFLOW_DEADBAND,
+                                                    FIT_TOL, FLUSH_ON_RELEASE, HANDLE_START_Y,
+                                                    MERGE_GAP_S, N_COMPONENTS, N_MAX, OUTFLOW_DEADBAND,
                                                     POWER_DEADBAND, SETTLE_TICKS, PegInHoleConfig,
                                                     parse_blocked)
 from liveteach.scenarios.peg_in_hole.experiment import (PegInHoleWorld,
@@ -21,7 +21,7 @@ from liveteach.scenarios.peg_in_hole.measures import (RunLog, hole_depths_mm, me
 from liveteach.scenarios.peg_in_hole.report import table1_markdown
 
 __all__ = ["AXES", "CONDITIONS", "CONTROL_RADIUS_MM", "DAD_AXIS", "FIT_TOL", "FLUSH_ON_RELEASE",
-           "MERGE_GAP_S", "N_COMPONENTS", "N_MAX", "OUTFLOW_DEADBAND", "POWER_DEADBAND",
+           "HANDLE_START_Y", "MERGE_GAP_S", "N_COMPONENTS", "N_MAX", "OUTFLOW_DEADBAND", "POWER_DEADBAND",
            "SETTLE_TICKS", "PegInHoleConfig", "PegInHoleWorld", "RunLog",
            "cap_time_after_last_insertion", "fit_models", "hole_depths_mm", "measure_latency",
            "measure_run", "parse_blocked", "progress_bar", "record_demonstration", "run_config",

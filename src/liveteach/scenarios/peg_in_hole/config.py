@@ -47,6 +47,13 @@ POWER_DEADBAND = 5e-4
 OUTFLOW_DEADBAND = 3e-4
 #: counter clamp (see liveteach.control.authority): gamma in [0.138, 0.862]
 N_MAX = 1.5
+#: Where the person holds the master's handle along y when a supervised run starts, relative to
+#: the centre of its travel (m; the Omni's is +-60 mm). Teleoperation maps velocities, so the
+#: handle need not start where the slave is (y ~ +15 mm), and every correction here lifts: it
+#: leaves the handle ~25 mm higher (the person pushes against the agent's share of ``V_sd``).
+#: Started at the slave's height, the third correction of a cycle stalls at the end of the
+#: travel and is learned too low; from -25 mm three corrections fit (docs/reliability.md).
+HANDLE_START_Y = -0.025
 #: runs of recorded ticks closer than this (s) belong to one intervention (one modified region)
 MERGE_GAP_S = 0.5
 #: Learn the partial buffer when the dominance falls back to the threshold (see

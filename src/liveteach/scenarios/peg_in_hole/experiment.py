@@ -64,8 +64,9 @@ from liveteach.runtime.loop import RealClock, SimClock
 from liveteach.runtime.teleop import TeleopHooks, TeleopLoop, TeleopSafety
 from liveteach.scenarios.peg_in_hole import report
 from liveteach.scenarios.peg_in_hole.config import (AXES, CONDITIONS, DAD_AXIS, FIT_TOL,
-                                                    FLUSH_ON_RELEASE, N_COMPONENTS, N_MAX,
-                                                    OUTFLOW_DEADBAND, POWER_DEADBAND, SETTLE_TICKS,
+                                                    FLUSH_ON_RELEASE, HANDLE_START_Y,
+                                                    N_COMPONENTS, N_MAX, OUTFLOW_DEADBAND,
+                                                    POWER_DEADBAND, SETTLE_TICKS,
                                                     PegInHoleConfig, session_config)
 from liveteach.scenarios.peg_in_hole.measures import (RunLog, _stats, measure_latency, measure_run,
                                                       workload_measures)
@@ -200,7 +201,8 @@ def supervise(models, period: float, *, cycles: int, blocked=(), cap_time: float
               threaded: bool = False, faults=None, recorder=None, person=None,
               input_marginal: str = "seed", power_deadband: float = POWER_DEADBAND,
               outflow_deadband: float = OUTFLOW_DEADBAND,
-              coupling_gain: float = DEFAULT_GAIN) -> RunLog:
+              coupling_gain: float = DEFAULT_GAIN,
+              handle_start_y: float = HANDLE_START_Y) -> RunLog:
     """Supervised execution on the rig: agent, DAD, coupling, simulated operator, learner, run by
     a :class:`~liveteach.runtime.teleop.TeleopLoop` with :class:`PegInHoleWorld` as its hooks.
 
@@ -242,6 +244,9 @@ def supervise(models, period: float, *, cycles: int, blocked=(), cap_time: float
     coupling_gain : float
         The coupling's gain ``K_c``, N s/m (:class:`KinestheticCoupling`; default
         ``DEFAULT_GAIN``); unused when ``coupling`` is False.
+    handle_start_y : float
+        Where the person holds the master's handle along y at the start, m from the centre of
+        its travel (default ``HANDLE_START_Y``).
     recorder : liveteach.storage.session.SessionRecorder, optional
         Records the run while it goes: every tick's Fig. 4 signals, every swapped-in model as a
         version of the history, fault episodes, refused batches and a safe stop as events, and
@@ -273,7 +278,7 @@ def supervise(models, period: float, *, cycles: int, blocked=(), cap_time: float
     rng = np.random.default_rng([seed, 2])
     agent = GMRAgent(models)
     r0, _ = agent.reference(0.0)
-    rig = SimulatedRig(slave_start=r0, master_start=r0)
+    rig = SimulatedRig(slave_start=r0, master_start=(r0[0], handle_start_y, r0[2]))
     offset = r0 - rig.read().master_pos
     cfg = parse_faults(faults)
     faulty = bool(cfg.active)

@@ -56,8 +56,9 @@ from liveteach.numerics.validation import check_choice, check_int, check_real
 from liveteach.learning.learner_thread import ThreadedLearner
 from liveteach.runtime.loop import RealClock, SimClock, format_tick_summary
 from liveteach.runtime.teleop import TeleopHooks, TeleopLoop, TeleopSafety
-from liveteach.scenarios.peg_in_hole.config import (AXES, DAD_AXIS, FLUSH_ON_RELEASE, N_COMPONENTS,
-                                                    N_MAX, OUTFLOW_DEADBAND, POWER_DEADBAND,
+from liveteach.scenarios.peg_in_hole.config import (AXES, DAD_AXIS, FLUSH_ON_RELEASE,
+                                                    HANDLE_START_Y, N_COMPONENTS, N_MAX,
+                                                    OUTFLOW_DEADBAND, POWER_DEADBAND,
                                                     SETTLE_TICKS, parse_blocked)
 from liveteach.scenarios.peg_in_hole.experiment import fit_models, record_demonstration
 from liveteach.scenarios.peg_in_hole.measures import RunLog, measure_run
@@ -498,7 +499,7 @@ def run_teach(out_dir, options: TeachOptions | None = None, *, viewer=None, hand
     agent0 = GMRAgent(models)
     agent = GMRAgent(models)
     r0, _ = agent.reference(0.0)
-    rig = SimulatedRig(slave_start=r0, master_start=r0)
+    rig = SimulatedRig(slave_start=r0, master_start=(r0[0], HANDLE_START_Y, r0[2]))
     for h in opt.blocked:
         rig.set_cap(h)
     offset = r0 - rig.read().master_pos
