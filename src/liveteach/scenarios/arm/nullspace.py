@@ -51,6 +51,13 @@ ENGAGE = 0.22               # m, the person starts pushing when the elbow comes 
 NS_GAINS = ControlGains(admittance=0.03)
 
 
+def pushing_hand(centre: np.ndarray, seed: int) -> Hand:
+    """The simulated person who pushes the elbow (link 3) away from the obstacle at ``centre``
+    (3,), m: a soft hand (150 N/m), at most 4.5 N (below ``f_M``), force noise seeded ``seed``."""
+    return Hand("link3", _push_intent(centre), stiffness=150.0, damping=10.0, f_max=4.5,
+                integral_gain=0.0, noise=0.15, seed=seed)
+
+
 def _push_intent(centre: np.ndarray):
     def intent(t, x_seen):
         d = x_seen - centre
@@ -61,8 +68,46 @@ def _push_intent(centre: np.ndarray):
     return intent
 
 
-def _clearance(rec_q: np.ndarray, arm: LWR4Arm) -> np.ndarray:
-    """Least distance of the upper arm and forearm to the obstacle along recorded configurations."""
+def obstacle_on_elbow_path(arm: LWR4Arm, nominal: dict, duration: float) -> np.ndarray:
+    """Where the obstacle stands: on the nominal elbow path at :data:`OBSTACLE_AT` of the motion,
+    moved :data:`OBSTACLE_SHIFT` along the elbow's self-motion direction (on the side the elbow
+    is heading to), so that the elbow would run into it.
+
+    Parameters
+    ----------
+    arm : LWR4Arm
+        Any arm of the experiment (it is reset to a configuration of ``nominal``).
+    nominal : dict
+        The log of an execution with nobody touching the robot (:func:`execute`): ``t`` (N,),
+        ``q`` (N, 7), ``elbow`` (N, 3).
+    duration : float
+        The primitive's duration, s.
+
+    Returns
+    -------
+    array (3,): the obstacle's centre, m, world frame.
+    """
+    i_obs = int(round(OBSTACLE_AT * duration / (nominal["t"][1] - nominal["t"][0])))
+    arm.reset(nominal["q"][i_obs])
+    null = scipy.linalg.null_space(arm.ee_jacobian())[:, 0]
+    u = arm.jacobian("link3") @ null
+    u /= np.linalg.norm(u)
+    if np.dot(u, nominal["elbow"][-1] - nominal["elbow"][0]) < 0:
+        u = -u  # on the side the elbow is heading to
+    return nominal["elbow"][i_obs] + OBSTACLE_SHIFT * u
+
+
+def obstacle_arm(centre) -> LWR4Arm:
+    """The arm with the obstacle (a sphere of :data:`OBSTACLE_RADIUS`, named ``obstacle``, not
+    colliding: it is measured) at ``centre`` (3,), m."""
+    return LWR4Arm(obstacles=[Obstacle("obstacle", "sphere", tuple(centre), (OBSTACLE_RADIUS,))],
+                   q0=START_Q)
+
+
+def clearance(rec_q: np.ndarray, arm: LWR4Arm) -> np.ndarray:
+    """Least distance of the upper arm and forearm to the obstacle along recorded configurations.
+
+    ``rec_q`` (N, 7) rad, ``arm`` an :func:`obstacle_arm`; returns (N,) m, negative inside."""
     out = np.empty(len(rec_q))
     for i, q in enumerate(rec_q):
         arm.reset(q)
@@ -105,17 +150,9 @@ def run_nullspace(out_dir, *, seed: int = 0, progress: bool = True) -> dict:
     arm.reset(START_Q)
     nominal = execute(arm, T, ee_ref=ref, gains=NS_GAINS)
     sim_time += T
-    i_obs = int(round(OBSTACLE_AT * ref.duration / (nominal["t"][1] - nominal["t"][0])))
-    arm.reset(nominal["q"][i_obs])
-    null = scipy.linalg.null_space(arm.ee_jacobian())[:, 0]
-    u = arm.jacobian("link3") @ null
-    u /= np.linalg.norm(u)
-    if np.dot(u, nominal["elbow"][-1] - nominal["elbow"][0]) < 0:
-        u = -u  # on the side the elbow is heading to
-    centre = nominal["elbow"][i_obs] + OBSTACLE_SHIFT * u
-    obstacle = Obstacle("obstacle", "sphere", tuple(centre), (OBSTACLE_RADIUS,))
-    arm = LWR4Arm(obstacles=[obstacle], q0=START_Q)
-    before = _clearance(nominal["q"], arm)
+    centre = obstacle_on_elbow_path(arm, nominal, ref.duration)
+    arm = obstacle_arm(centre)
+    before = clearance(nominal["q"], arm)
     if progress:
         print(f"  nominal execution: least elbow clearance {1000 * before.min():.0f} mm", flush=True)
 
@@ -123,11 +160,10 @@ def run_nullspace(out_dir, *, seed: int = 0, progress: bool = True) -> dict:
     pushed, elbow_demos = [], []
     for k in range(N_PUSH_DEMOS):
         arm.reset(START_Q)
-        hand = Hand("link3", _push_intent(centre), stiffness=150.0, damping=10.0, f_max=4.5,
-                    integral_gain=0.0, noise=0.15, seed=seed * 1000 + 200 + k)
+        hand = pushing_hand(centre, seed * 1000 + 200 + k)
         rec = execute(arm, T, ee_ref=ref, hand=hand, gains=NS_GAINS)
         sim_time += T
-        rec["clearance"] = _clearance(rec["q"], arm)
+        rec["clearance"] = clearance(rec["q"], arm)
         rec["ee_error"] = np.linalg.norm(rec["ee"] - nominal["ee"], axis=1)
         rec["ee_ref_error"] = np.linalg.norm(rec["ee"] - rec["ee_ref"], axis=1)
         rec["displacement"] = np.linalg.norm(rec["elbow"] - nominal["elbow"], axis=1)
@@ -150,7 +186,7 @@ def run_nullspace(out_dir, *, seed: int = 0, progress: bool = True) -> dict:
     arm.reset(START_Q)
     learned = execute(arm, T, ee_ref=ref, elbow_ref=elbow_ref, gains=NS_GAINS)
     sim_time += T
-    after = _clearance(learned["q"], arm)
+    after = clearance(learned["q"], arm)
     learned["ee_error"] = np.linalg.norm(learned["ee"] - nominal["ee"], axis=1)
     learned["ee_ref_error"] = np.linalg.norm(learned["ee"] - learned["ee_ref"], axis=1)
     if progress:
@@ -206,4 +242,5 @@ def run_nullspace(out_dir, *, seed: int = 0, progress: bool = True) -> dict:
     return summary
 
 
-__all__ = ["run_nullspace"]
+__all__ = ["clearance", "obstacle_arm", "obstacle_on_elbow_path", "pushing_hand",
+           "run_nullspace"]
