@@ -25,6 +25,10 @@ instead of the simulated hand in the refinement executions:
 
 Outputs as the experiment's (``summary.json``, ``demos/``, ``models/hmm_<k>.npz``), plus
 ``session.json`` with the options.
+
+:mod:`~liveteach.scenarios.arm.teach_nullspace` (``liveteach teach nullspace``) is made of the
+same parts: :class:`ArmSessionOptions`, :func:`start_session`, :class:`ViewerHand` and
+:class:`ArmTeaching` (its buttons and view overridden).
 """
 from __future__ import annotations
 
@@ -69,8 +73,9 @@ class ArmTeachError(ValueError):
 
 
 @dataclass
-class ArmTeachOptions:
-    """The options of ``liveteach teach goal-refinement``.
+class ArmSessionOptions:
+    """What the arm's teaching sessions (``liveteach teach goal-refinement``, ``... nullspace``)
+    share.
 
     Attributes
     ----------
@@ -79,12 +84,10 @@ class ArmTeachOptions:
     executions : int
         Executions at most (``save`` ends the session earlier).
     gain : float
-        Hand force per newton of the viewer's pull (:data:`ARM_DRAG_GAIN`).
-    forgetting : float
-        Weight of the new demonstration in a refinement (the experiment's 0.6).
+        The person's force per metre of the viewer's spring stretch, N/m (:data:`ARM_DRAG_GAIN`).
     min_guided_s : float
-        Time with the interaction task at the first priority for an execution to count as
-        guided (and be learned), s.
+        Time with the interaction task at the priority the session asks for (first: guided;
+        low: pushed in the null space) for an execution to count and be learned, s.
     realtime : bool
         Each execution on the wall clock (a person watching); False: simulated time (scripts).
     start_paused : bool
@@ -96,7 +99,6 @@ class ArmTeachOptions:
     seed: int = 0
     executions: int = 20
     gain: float = ARM_DRAG_GAIN
-    forgetting: float = FORGETTING
     min_guided_s: float = 0.2
     realtime: bool = True
     start_paused: bool = False
@@ -108,15 +110,37 @@ class ArmTeachOptions:
             for name in ("gain", "min_guided_s"):
                 setattr(self, name, check_real(name, getattr(self, name), min=0,
                                                include=(False, True)))
-            self.forgetting = check_real("forgetting", self.forgetting, min=0, max=1,
-                                         include=(False, True))
+            self.check()
         except ValueError as e:
             raise ArmTeachError(f"teach: {e}") from None
 
+    def check(self) -> None:
+        """A session's own options (ValueError naming the option)."""
+
     def settings(self) -> dict:
         return {"seed": int(self.seed), "executions": int(self.executions),
-                "gain": float(self.gain), "forgetting": float(self.forgetting),
-                "min_guided_s": float(self.min_guided_s), "realtime": bool(self.realtime)}
+                "gain": float(self.gain), "min_guided_s": float(self.min_guided_s),
+                "realtime": bool(self.realtime)}
+
+
+@dataclass
+class ArmTeachOptions(ArmSessionOptions):
+    """The options of ``liveteach teach goal-refinement``: :class:`ArmSessionOptions` and
+
+    Attributes
+    ----------
+    forgetting : float
+        Weight of the new demonstration in a refinement (the experiment's 0.6).
+    """
+
+    forgetting: float = FORGETTING
+
+    def check(self) -> None:
+        self.forgetting = check_real("forgetting", self.forgetting, min=0, max=1,
+                                     include=(False, True))
+
+    def settings(self) -> dict:
+        return {**super().settings(), "forgetting": float(self.forgetting)}
 
 
 class ViewerHand:
@@ -132,12 +156,15 @@ class ViewerHand:
     gain : float
     script : callable(t, pos (3,), vel (3,)) -> force (3,) N, optional
         A scripted push (tests, demonstrations of the interface).
+    max_force : float
+        The viewer's force is limited to this, N.
     """
 
     def __init__(self, link: str, viewer, arm: LWR4Arm, gain: float, script=None,
-                 publish_every: int = 16, status=None):
+                 publish_every: int = 16, status=None, max_force: float = ARM_MAX_FORCE):
         self.link, self.viewer, self.arm, self.gain = link, viewer, arm, float(gain)
         self.script, self.every, self.status = script, int(publish_every), status
+        self.max_force = float(max_force)
         self._id = viewer.body_id(link) if viewer is not None else -1
         self._k = 0
         self._spring = 100.0 * effective_mass(arm, link) if viewer is not None else 1.0
@@ -151,7 +178,7 @@ class ViewerHand:
             # the viewer's pull -> the spring's stretch (m) -> the person's force
             pull = self.gain / self._spring * v.wrench(self._id)[:3]
             n = float(np.linalg.norm(pull))
-            f += pull if n <= ARM_MAX_FORCE else pull * (ARM_MAX_FORCE / n)
+            f += pull if n <= self.max_force else pull * (self.max_force / n)
         self._k += 1
         if self.script is not None:
             f += np.asarray(self.script(t, pos, vel), dtype=float)
@@ -177,9 +204,15 @@ def effective_mass(arm: LWR4Arm, link: str) -> float:
 
 
 class ArmTeaching:
-    """The person's commands and the view of an arm teaching session (module docstring)."""
+    """The person's commands and the view of an arm teaching session (module docstring).
 
-    def __init__(self, viewer, options: ArmTeachOptions):
+    A session with other commands or another view subclasses it: :attr:`BUTTONS` (the commands),
+    :meth:`lines` and :meth:`text` (what the presenter thread shows a few times a second)."""
+
+    #: (command, label) of the page's buttons
+    BUTTONS = BUTTONS
+
+    def __init__(self, viewer, options: ArmSessionOptions):
         self.viewer, self.opt = viewer, options
         self.paused = bool(options.start_paused)
         self.quit = False
@@ -191,11 +224,11 @@ class ArmTeaching:
         self._thread = None
 
     def command(self, name: str) -> None:
-        """Queue ``pause``, ``undo`` or ``save`` (any thread)."""
+        """Queue one of :attr:`BUTTONS`' commands (any thread)."""
         name = " ".join(str(name).split())
-        if name not in {c for c, _ in BUTTONS}:
+        if name not in {c for c, _ in self.BUTTONS}:
             raise ArmTeachError(f"teach: unknown command {name!r}: give one of "
-                                + ", ".join(c for c, _ in BUTTONS))
+                                + ", ".join(c for c, _ in self.BUTTONS))
         self._queue.append(name)
 
     def take(self) -> list[str]:
@@ -203,6 +236,45 @@ class ArmTeaching:
         while self._queue:
             out.append(self._queue.popleft())
         return out
+
+    def wait(self, on_command) -> bool:
+        """Between two executions: take the queued commands (``pause`` toggles, ``save`` ends,
+        any other goes to ``on_command(name)``) and wait while paused; False once saved."""
+        while self.paused or self._queue:
+            for c in self.take():
+                if c == "pause":
+                    self.paused = not self.paused
+                elif c == "save":
+                    self.quit = True
+                else:
+                    on_command(c)
+            if self.quit:
+                return False
+            if self.paused:
+                time.sleep(0.02)
+        return not self.quit
+
+    def lines(self) -> list:
+        """The view's polylines (:meth:`liveteach.sim.viewer.Viewer.show`): the reference and
+        its ghost."""
+        lines = []
+        if self.ghost is not None:
+            lines.append({"points": self.ghost, "rgba": GHOST_RGBA, "width": 0.002})
+        if self.ref is not None:
+            lines.append({"points": self.ref, "rgba": REFERENCE_RGBA, "width": 0.003})
+        return lines
+
+    def text(self) -> str:
+        """The panel's status text."""
+        st = self.status
+        return "\n".join([
+            f"execution {st['execution']}   refinements {st['refinements']}"
+            + ("   PAUSED (press pause)" if self.paused else ""),
+            f"t {st['t']:5.2f} s   TTC level {st['level']}   "
+            f"estimated push {st['force']:.1f} N",
+            "Ctrl + right drag on the arm's last link to guide it;",
+            "the arm learns the guided path when the motion ends",
+            st["message"]])
 
     def start(self) -> None:
         if self.viewer is not None:
@@ -227,28 +299,49 @@ class ArmTeaching:
                         pass
                 if n % 4:
                     continue
-                lines = []
-                if self.ghost is not None:
-                    lines.append({"points": self.ghost, "rgba": GHOST_RGBA, "width": 0.002})
-                if self.ref is not None:
-                    lines.append({"points": self.ref, "rgba": REFERENCE_RGBA, "width": 0.003})
-                st = self.status
-                text = "\n".join([
-                    f"execution {st['execution']}   refinements {st['refinements']}"
-                    + ("   PAUSED (press pause)" if self.paused else ""),
-                    f"t {st['t']:5.2f} s   TTC level {st['level']}   "
-                    f"estimated push {st['force']:.1f} N",
-                    "Ctrl + right drag on the arm's last link to guide it;",
-                    "the arm learns the guided path when the motion ends",
-                    st["message"]])
-                self.viewer.show(lines, text, BUTTONS)
+                self.viewer.show(self.lines(), self.text(), self.BUTTONS)
             except Exception as e:  # noqa: BLE001 - a viewer gone must not stop the session
                 print(f"liveteach teach: the view is not updated: {e}", file=sys.stderr)
                 return
 
 
+def start_session(out_dir, scenario: str, opt: ArmSessionOptions, force: bool,
+                  primitive=None):
+    """The start of an arm teaching session: the output folder (an earlier session in it moved
+    aside with ``force``), ``session.json``, and the end-effector primitive taught as in the
+    experiments (:func:`~liveteach.scenarios.arm.teaching.teach_primitive`, ``opt.seed``), its
+    demonstrations in ``demos/demo_<d>.csv``.
+
+    Parameters
+    ----------
+    primitive : (demos, model), optional
+        What ``teach_primitive(LWR4Arm(q0=START_Q), seed=opt.seed)`` returned (its first two
+        values), to start from it instead of teaching it again (it is the same for a seed).
+
+    Returns
+    -------
+    (out, arm, model): the folder (Path), the arm (``LWR4Arm`` at the start posture's model)
+    and the end-effector ``HMM``.
+    """
+    out = Path(out_dir)
+    moved = prepare_output_folder(out, force)
+    if moved is not None:
+        print(f"liveteach: moved the earlier session in {out} to {moved}", file=sys.stderr)
+    out = output_folder(out)
+    write_config(out, {"scenario": scenario, **opt.settings(), "stage": "demonstration"})
+    arm = LWR4Arm(q0=START_Q)
+    if primitive is None:
+        demos, model, _ = teach_primitive(arm, seed=opt.seed, progress=False)
+    else:
+        demos, model = primitive
+    for d, X in enumerate(demos):
+        save_demo_csv(out / "demos" / f"demo_{d}.csv", X, ["t", "x", "y", "z"])
+    return out, arm, model
+
+
 def run_arm_teach(out_dir, options: ArmTeachOptions | None = None, *, viewer=None,
-                  script=None, force: bool = False, on_ready=None, progress: bool = True) -> dict:
+                  script=None, force: bool = False, on_ready=None, progress: bool = True,
+                  primitive=None) -> dict:
     """Run an arm teaching session into ``out_dir`` (module docstring); returns the summary.
 
     Parameters
@@ -262,19 +355,12 @@ def run_arm_teach(out_dir, options: ArmTeachOptions | None = None, *, viewer=Non
         A scripted push in execution ``k`` (0 is the first execution).
     on_ready : callable(ArmTeaching), optional
         Called before the first execution.
+    primitive : (demos, model), optional
+        The taught primitive (:func:`start_session`).
     """
     opt = options if options is not None else ArmTeachOptions()
-    out = Path(out_dir)
-    moved = prepare_output_folder(out, force)
-    if moved is not None:
-        print(f"liveteach: moved the earlier session in {out} to {moved}", file=sys.stderr)
-    out = output_folder(out)
-    write_config(out, {"scenario": SCENARIO, **opt.settings(), "stage": "demonstration"})
     wall0 = time.perf_counter()
-    arm = LWR4Arm(q0=START_Q)
-    demos, model, _ = teach_primitive(arm, seed=opt.seed, progress=False)
-    for d, X in enumerate(demos):
-        save_demo_csv(out / "demos" / f"demo_{d}.csv", X, ["t", "x", "y", "z"])
+    out, arm, model = start_session(out_dir, SCENARIO, opt, force, primitive)
     model.save(out / "models" / "hmm_0.npz")
     write_config(out, {"scenario": SCENARIO, **opt.settings(), "stage": "teaching"})
     models, files = [model], ["models/hmm_0.npz"]
@@ -285,28 +371,19 @@ def run_arm_teach(out_dir, options: ArmTeachOptions | None = None, *, viewer=Non
         on_ready(teaching)
     executions, undos, missed, ticks = [], [], 0, 0
     try:
+        def undo(_c, k):   # the only other command
+            if len(models) > 1:
+                models.pop()
+                files.pop()
+                undos.append({"execution": k, "model": len(models) - 1})
+                teaching.status["refinements"] = len(models) - 1
+                teaching.status["message"] = "undone: back to the model before"
+                teaching.ghost = None
+            else:
+                teaching.status["message"] = "nothing to undo"
+
         for k in range(opt.executions):
-            while teaching.paused or teaching._queue:
-                for c in teaching.take():
-                    if c == "pause":
-                        teaching.paused = not teaching.paused
-                    elif c == "undo":
-                        if len(models) > 1:
-                            models.pop()
-                            files.pop()
-                            undos.append({"execution": k, "model": len(models) - 1})
-                            teaching.status["refinements"] = len(models) - 1
-                            teaching.status["message"] = "undone: back to the model before"
-                            teaching.ghost = None
-                        else:
-                            teaching.status["message"] = "nothing to undo"
-                    elif c == "save":
-                        teaching.quit = True
-                if teaching.quit:
-                    break
-                if teaching.paused:
-                    time.sleep(0.02)
-            if teaching.quit:
+            if not teaching.wait(lambda c, _k=k: undo(c, _k)):
                 break
             model = models[-1]
             gen = model.generate()
