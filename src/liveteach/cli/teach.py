@@ -17,10 +17,13 @@ def register(subparsers) -> None:
                     "part on the fly. The panel's buttons place or remove caps, pause, undo the "
                     "last correction and save. The session (history, log, summary.json, "
                     "fig3.png, fig4.png) is written to --out like an experiment's.")
-    p.add_argument("task", choices=("peg-in-hole", "goal-refinement"),
+    p.add_argument("task", choices=("peg-in-hole", "goal-refinement", "nullspace"),
                    help="what to teach: peg-in-hole (teleoperation with DAD and coupling: drag "
-                        "the master handle) or goal-refinement (kinesthetic: push the arm's "
-                        "last link; the arm learns the guided path when the motion ends)")
+                        "the master handle), goal-refinement (kinesthetic: push the arm's "
+                        "last link; the arm learns the guided path when the motion ends) or "
+                        "nullspace (push the elbow gently away from the red ball while the hand "
+                        "keeps its path; after 3 pushed executions the arm learns the elbow's "
+                        "motion)")
     p.add_argument("--out", required=True, help="session folder")
     p.add_argument("--force", action="store_true",
                    help="if --out holds a session, move it aside (nothing is deleted)")
@@ -43,9 +46,11 @@ def register(subparsers) -> None:
     p.add_argument("--cycles", type=int, default=20,
                    help="peg-in-hole: cycles at most (default 20; 'save and quit' ends earlier)")
     p.add_argument("--executions", type=int, default=20,
-                   help="goal-refinement: executions at most (default 20)")
+                   help="goal-refinement, nullspace: executions at most (default 20)")
     p.add_argument("--gain", type=float, default=None,
-                   help="hand force per newton of the viewer's drag spring (default 5)")
+                   help="peg-in-hole: hand force per newton of the viewer's drag spring "
+                        "(default 5); the arm: N per m of the spring's stretch (goal-refinement "
+                        "200, nullspace 90)")
     p.add_argument("--input-marginal", choices=("seed", "keep", "local"), default="local",
                    help="the learner's partial update: local (default: the rest of the skill "
                         "stays), seed (the paper's M-step) or keep")
@@ -85,7 +90,7 @@ def _run_session(args, viewer, session):
 
 
 def run(args: argparse.Namespace) -> int:
-    if args.task == "goal-refinement":
+    if args.task in ("goal-refinement", "nullspace"):
         return run_arm(args)
     from liveteach.scenarios.peg_in_hole.teach import DRAG_GAIN, TeachOptions, run_teach
     from liveteach.sim.rig_view import RigView
@@ -114,24 +119,39 @@ def run(args: argparse.Namespace) -> int:
 
 
 def run_arm(args: argparse.Namespace) -> int:
-    """``liveteach teach goal-refinement``."""
+    """``liveteach teach goal-refinement`` and ``liveteach teach nullspace``."""
     from liveteach.scenarios.arm.teach import ARM_DRAG_GAIN, ArmTeachOptions, run_arm_teach
+    from liveteach.scenarios.arm.teach_nullspace import (ELBOW_LINK, NS_DRAG_GAIN,
+                                                         NullspaceTeachOptions,
+                                                         run_nullspace_teach)
     from liveteach.scenarios.arm.teaching import START_Q
     from liveteach.sim.arm import LWR4Arm
 
     if args.device != "mouse":
-        raise ValueError(f"--device {args.device}: goal-refinement is taught with the mouse "
+        raise ValueError(f"--device {args.device}: {args.task} is taught with the mouse "
                          "(input devices drive the peg-in-hole master handle)")
-    opt = ArmTeachOptions(seed=args.seed, executions=args.executions,
-                          gain=ARM_DRAG_GAIN if args.gain is None else args.gain,
-                          start_paused=args.viewer != "none")
-    viewer = _open_viewer(args, LWR4Arm(q0=START_Q).model, "link7", ("link4", 1.6),
-                          "push the arm's last link")
-    s = _run_session(args, viewer, lambda: run_arm_teach(args.out, opt, viewer=viewer,
-                                                         force=args.force))
+    nullspace = args.task == "nullspace"
+    options, run_session, link, what = (
+        (NullspaceTeachOptions, run_nullspace_teach, ELBOW_LINK, "push the elbow") if nullspace
+        else (ArmTeachOptions, run_arm_teach, "link7", "push the arm's last link"))
+    default_gain = NS_DRAG_GAIN if nullspace else ARM_DRAG_GAIN
+    opt = options(seed=args.seed, executions=args.executions,
+                  gain=default_gain if args.gain is None else args.gain,
+                  start_paused=args.viewer != "none")
+    viewer = _open_viewer(args, LWR4Arm(q0=START_Q).model, link, ("link4", 1.6), what)
+    s = _run_session(args, viewer, lambda: run_session(args.out, opt, viewer=viewer,
+                                                       force=args.force))
     if s is None:
         return 130
-    print(json.dumps({"out": args.out, "executions": len(s["executions"]),
-                      "refinements_kept": s["refinements_kept"],
-                      "current_model_file": s["current_model_file"]}, indent=1))
+    if nullspace:
+        c = s["obstacle_clearance_mm"]
+        print(json.dumps({"out": args.out, "executions": len(s["executions"]),
+                          "elbow_demos_kept": s["elbow_demos_kept"],
+                          "current_elbow_model_file": s["current_elbow_model_file"],
+                          "clearance_mm_before_learning": c["before_learning"],
+                          "clearance_mm_after_learning": c["after_learning"]}, indent=1))
+    else:
+        print(json.dumps({"out": args.out, "executions": len(s["executions"]),
+                          "refinements_kept": s["refinements_kept"],
+                          "current_model_file": s["current_model_file"]}, indent=1))
     return 0
