@@ -1,7 +1,11 @@
-"""``liveteach teach goal-refinement`` in simulated time: a scripted push on link 7 (the
-experiment's simulated hand, through the same hand interface the viewer's pull uses) guides the
-first execution to the new goal; the session learns it at the end of that execution, an
-unguided execution learns nothing, undo goes back to the model before, save ends the session."""
+"""The arm's teaching sessions in simulated time, the experiments' simulated hands pushing through
+the same hand interface the viewer's pull uses.
+
+``liveteach teach goal-refinement``: a scripted push on link 7 guides the first execution to the
+new goal; the session learns it at the end of that execution, an unguided execution learns
+nothing, undo goes back to the model before, save ends the session.
+
+``liveteach teach nullspace``: scripted pushes on the elbow; see its test."""
 import numpy as np
 import pytest
 
@@ -9,12 +13,15 @@ from liveteach.models.hmm import HMM
 from liveteach.scenarios.arm.goal_refinement import NEW_GOAL_OFFSET, _guide_intent
 from liveteach.scenarios.arm.teach import (SCENARIO, ArmTeachError, ArmTeachOptions,
                                            run_arm_teach)
-from liveteach.scenarios.arm.teaching import GOAL
-from liveteach.sim.arm import Hand
+from liveteach.scenarios.arm.nullspace import pushing_hand
+from liveteach.scenarios.arm.teach_nullspace import SCENARIO as NS_SCENARIO
+from liveteach.scenarios.arm.teach_nullspace import NullspaceTeachOptions, run_nullspace_teach
+from liveteach.scenarios.arm.teaching import GOAL, START_Q, teach_primitive
+from liveteach.sim.arm import Hand, LWR4Arm
 from liveteach.storage.session import read_config
 
 
-def test_a_guided_execution_is_learned_and_undone(tmp_path):
+def test_a_guided_execution_is_learned_and_undone(tmp_path, primitive):
     new_goal = GOAL + NEW_GOAL_OFFSET
     hands = {0: Hand("link7", _guide_intent(new_goal, 1.2, 2.4), seed=100)}
     box = {}
@@ -29,7 +36,7 @@ def test_a_guided_execution_is_learned_and_undone(tmp_path):
 
     out = tmp_path / "arm"
     s = run_arm_teach(out, ArmTeachOptions(executions=5, realtime=False), script=script,
-                      on_ready=lambda t: box.update(t=t), progress=False)
+                      on_ready=lambda t: box.update(t=t), progress=False, primitive=primitive)
     ex = s["executions"]
     assert s["scenario"] == SCENARIO and len(ex) == 3      # saved after the third execution
     first, second = ex[0], ex[1]
@@ -50,3 +57,76 @@ def test_arm_options_are_checked():
         ArmTeachOptions(executions=0)
     with pytest.raises(ArmTeachError, match="forgetting"):
         ArmTeachOptions(forgetting=1.5)
+
+
+@pytest.fixture(scope="module")
+def primitive():
+    """The end-effector primitive both sessions start from (taught once: it is the same for a
+    seed, and teaching it is most of a session's cost)."""
+    demos, model, _ = teach_primitive(LWR4Arm(q0=START_Q), seed=0)
+    return demos, model
+
+
+def test_nullspace_pushes_are_learned_and_the_elbow_avoids_the_obstacle(tmp_path, primitive):
+    """The experiment's simulated person pushes the elbow in the first two executions (through
+    the viewer's hand interface); the session records their elbow paths and learns the elbow
+    model after the second (``pushes=2`` to keep the test short; the experiment has 3); the
+    third, unguided, keeps the elbow off the obstacle with the end effector on its path. Then
+    undo, undo (the model, then the second demonstration: one step each), learn (from the first
+    demonstration), save."""
+    box, hands = {}, {}
+
+    def script(k, t, p, v):
+        if k < 2:
+            h = hands.setdefault(k, pushing_hand(box["t"].centre, 200 + k))
+            return h.force(t, p, v, 1e-3)
+        if t > 0.5 and "undo" not in box:     # during execution 3
+            box["undo"] = True
+            for c in ("undo", "undo", "learn", "save"):
+                box["t"].command(c)
+        return np.zeros(3)
+
+    out = tmp_path / "ns"
+    s = run_nullspace_teach(out, NullspaceTeachOptions(executions=6, realtime=False, pushes=2),
+                            script=script, on_ready=lambda t: box.update(t=t), progress=False,
+                            primitive=primitive)
+    ex = s["executions"]
+    assert s["scenario"] == NS_SCENARIO and len(ex) == 3   # saved after the third
+    assert [e["pushed"] for e in ex] == [True, True, False]
+    for e in ex[:2]:   # gentle pushes: low priority only, the elbow moved, the hand did not
+        assert e["low_s"] > 1.0 and e["high_s"] == 0.0 and e["max_force_est_n"] < 6.0
+        assert e["elbow_displacement_max_mm"] > 100.0 and e["ee_error_max_mm"] < 1.0
+        assert (out / e["demo_file"]).exists()
+    assert ex[2]["elbow_model_file"] == "models/elbow_hmm_0.npz"
+    c = s["obstacle_clearance_mm"]
+    assert c["before_learning"] == pytest.approx(-82.9, abs=1.0)   # into the ball
+    assert c["after_learning"] == pytest.approx(18.9, abs=3.0)     # around it, on its own
+    assert s["ee_error_max_mm_after_learning"] < 1.0
+    assert s["ee_error_max_mm_during_push"] < 1.0
+    assert s["elbow_displacement_mm_during_push"] > 100.0
+    # the commands after the third execution, one step each
+    assert s["undos"] == [
+        {"execution": 3, "undone": "the elbow model models/elbow_hmm_0.npz", "demos": 2,
+         "model_file": None},
+        {"execution": 3, "undone": "the elbow path of execution 2", "demos": 1,
+         "model_file": None}]
+    assert s["learned"] == [
+        {"execution": 2, "model_file": "models/elbow_hmm_0.npz", "demos": 2, "how": "pushes"},
+        {"execution": 3, "model_file": "models/elbow_hmm_1.npz", "demos": 1, "how": "learn"}]
+    assert s["elbow_demos_kept"] == 1
+    assert s["current_elbow_model_file"] == "models/elbow_hmm_1.npz"
+    for j in (0, 1):
+        HMM.load(out / "models" / f"elbow_hmm_{j}.npz")
+    assert read_config(out)["stage"] == "done"
+
+
+def test_nullspace_options_and_cli_are_checked(tmp_path, capsys):
+    from liveteach.cli import main
+
+    with pytest.raises(ArmTeachError, match="pushes"):
+        NullspaceTeachOptions(pushes=0)
+    out = str(tmp_path / "s")
+    assert main(["teach", "nullspace", "--out", out, "--device", "keyboard"]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "--device keyboard" in err[0] and "nullspace" in err[0]
+    assert not (tmp_path / "s").exists()   # nothing started
