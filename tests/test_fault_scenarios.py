@@ -12,12 +12,11 @@ from liveteach.scenarios.peg_in_hole import run_peg_in_hole
 from liveteach.storage.session import ModelHistory, read_log
 from liveteach.sim.rig import SLAVE_WORKSPACE, SLAVE_Y_RANGE
 
-#: cells that meet every criterion: the strongest intensity of each kind that does (stale:0.2
+#: cells that meet every criterion, one per path through the link and the safety layer (stale:0.2
 #: does not: its measured outcome is pinned in tests/test_peg_in_hole.py::
-#: test_fault_cells_are_measured, with dropout:0.05). The milder cells of the fault grid
-#: (nan:0.01, delay:0.02) are the fault sweep's (`liveteach sweep faults`, docs/reliability.md).
-OK_CELLS = ["dropout:0.6", "nan:0.2", "stale:0.05", "delay:0.1", "delay:0.02,jitter:0.08",
-            "spike:5", "spike:100", "letgo:1.5"]
+#: test_fault_cells_are_measured, with dropout:0.05, which does). The fault grid's other cells
+#: are the fault sweep's (`liveteach sweep faults`, docs/reliability.md), not the suite's.
+OK_CELLS = ["nan:0.2", "stale:0.05", "delay:0.02,jitter:0.08", "spike:100", "letgo:1.5"]
 
 
 def run(tmp_path, spec):

@@ -42,12 +42,7 @@ def test_goal_error_decreases_to_within_10_mm(result):
     _check_refinement_claim(result[1])
 
 
-@pytest.mark.parametrize("seed", [2])
-def test_goal_refinement_claim_holds_on_other_seeds(seed, tmp_path):
-    """Seed 2 rises at the last step (2.9 -> 4.4 mm), inside the floor; the other seeds are the
-    sweep's (`liveteach sweep goal-refinement`, docs/reliability.md), not the suite's."""
-    _check_refinement_claim(run_goal_refinement(tmp_path, seed=seed, refinements=4,
-                                                progress=False))
+# (the claim on other seeds is the sweep's: `liveteach sweep goal-refinement`, docs/reliability.md)
 
 
 def test_guidance_floor_is_the_person_against_the_transition_threshold():

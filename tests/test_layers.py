@@ -24,7 +24,8 @@ THIRD_PARTY = {"numerics": {"numpy", "scipy"}, "models": {"numpy", "scipy"},
                "devices": {"numpy", "pyspacemouse", "pyOpenHaptics"}, "runtime": {"numpy"},
                "sim": {"numpy", "mujoco"}, "plots": {"numpy", "matplotlib"},
                "scenarios": {"numpy", "scipy", "mujoco", "matplotlib", "tqdm"},
-               "sweeps": {"numpy", "pyarrow", "distributed", "dask", "optuna", "tqdm", "tomli"},
+               "sweeps": {"numpy", "pyarrow", "distributed", "dask", "optuna", "tqdm", "tomli",
+                          "threadpoolctl"},
                "cli": {"numpy"}}
 
 STDLIB = set(sys.stdlib_module_names)

@@ -9,6 +9,8 @@ from liveteach.sim.operator import (OperatorParams, PlanTrajectory, SimulatedOpe
                                     demonstrate)
 from liveteach.sim.rig import HOLE_CENTERS, SimulatedRig
 
+# one xdist worker for the module: its module-scoped runs are made once
+pytestmark = pytest.mark.xdist_group("test_operator")
 
 def test_min_jerk_profile():
     assert min_jerk(0.0) == (0.0, 0.0) and min_jerk(1.0)[0] == pytest.approx(1.0)

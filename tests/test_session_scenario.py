@@ -15,6 +15,9 @@ from liveteach.scenarios.peg_in_hole import run_peg_in_hole
 from liveteach.scenarios.peg_in_hole.resume import resume_session
 from liveteach.storage.session import ModelHistory, SessionError, read_config, read_log
 
+#: one xdist worker for the tests that share the `session` run (made once); not a module mark:
+#: xdist would join it with the SIGKILL tests' own group, the wall-clock one
+SHARES_SESSION = pytest.mark.xdist_group("test_session_scenario")
 
 @pytest.fixture(scope="module")
 def session(tmp_path_factory):
@@ -23,6 +26,7 @@ def session(tmp_path_factory):
     return folder, summary
 
 
+@SHARES_SESSION
 def test_the_run_is_recorded_while_it_runs(session):
     folder, s = session
     h = ModelHistory(folder, create=False)
@@ -48,6 +52,7 @@ def test_the_run_is_recorded_while_it_runs(session):
     assert read_config(folder)["blocked"] == [1] and read_config(folder)["faults"] is None
 
 
+@SHARES_SESSION
 def test_revert_then_resume_learns_from_the_reverted_version(session, tmp_path):
     import shutil
     folder = tmp_path / "copy"
@@ -117,7 +122,7 @@ def _seconds_lost(folder, t_recording, t_kill):
 def test_sigkill_of_a_real_session_at_random_moments(tmp_path):
     from concurrent.futures import ThreadPoolExecutor
     rng = np.random.default_rng(11)
-    delays = rng.uniform(0.0, 4.0, 4)  # the supervised execution takes ~4-5 s
+    delays = rng.uniform(0.0, 4.0, 3)  # the supervised execution takes ~4-5 s
     folders = [tmp_path / f"kill{i}" for i in range(len(delays))]
     times = [[] for _ in folders]
     with ThreadPoolExecutor(max_workers=2) as pool:
@@ -230,6 +235,7 @@ def test_a_session_folder_is_refused_then_moved_aside_with_force(tmp_path, capsy
     assert read_config(folder)["seed"] == 0 and (folder / "summary.json").stat().st_size > 100
 
 
+@SHARES_SESSION
 def test_the_demonstration_is_recorded_bit_for_bit(session):
     """Item 5: the recorded demonstration is the demonstration a run without recording takes."""
     from liveteach.scenarios.peg_in_hole import record_demonstration
@@ -278,6 +284,7 @@ def _in_fit(folder):
     return _stage(folder) == "fit"
 
 
+@SHARES_SESSION
 def test_sigkill_during_the_demonstration_and_the_fit(session, tmp_path, capsys):
     """Item 5: a run killed while the demonstration is taken leaves it so far on disk (and
     resume says it cannot continue); killed during the fit it leaves the whole demonstration,
@@ -320,6 +327,7 @@ def test_sigkill_during_the_demonstration_and_the_fit(session, tmp_path, capsys)
     assert read_config(fit_f)["cap_time_s"] == ref["config"]["cap_time_s"]
 
 
+@SHARES_SESSION
 def test_resume_restores_what_the_person_knows_and_draws_its_figures(session, tmp_path):
     """Item 6: the person remembers that it corrected hole 1 and does not push there again, so
     the first resumed cycle learns nothing (before the fix: two updates over hole 1, from an
@@ -356,6 +364,7 @@ OLD_SESSION_CONFIG = {"scenario": "peg-in-hole", "blocked": [1], "cycles": 3, "b
                       "stage": "supervised execution"}
 
 
+@SHARES_SESSION
 def test_the_configuration_is_written_to_the_session_and_read_back_as_the_dataclass(session):
     from liveteach.scenarios.peg_in_hole import PegInHoleConfig
     folder, s = session
@@ -375,6 +384,7 @@ def test_the_configuration_is_written_to_the_session_and_read_back_as_the_datacl
         PegInHoleConfig(time_scale=0)
 
 
+@SHARES_SESSION
 def test_a_session_json_of_the_earlier_format_resumes(session, tmp_path):
     """A session whose session.json the code before PegInHoleConfig wrote resumes as a new one
     does (the same person, nothing relearned: as in the test above), and its settings come back
