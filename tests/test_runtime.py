@@ -1,4 +1,5 @@
 """The control loop and the learning handoff (correctness only; timing is benchmarked)."""
+import os
 import threading
 import time
 
@@ -154,6 +155,29 @@ def test_sim_clock_loses_no_slot_and_old_summaries_still_format():
                                                    "slots_lost_fraction", "reanchors")}
     assert "missed deadlines: 0" in format_tick_summary(old)
     assert "slots lost" not in format_tick_summary(old)
+
+
+@pytest.mark.xdist_group("wall_clock_timing")
+@pytest.mark.skipif(not hasattr(os, "sched_setscheduler"), reason="Linux scheduling calls")
+def test_real_time_priority_while_the_loop_runs_and_back_after():
+    """``RealClock(priority=)``: the loop's thread is under SCHED_FIFO during the ticks (where the
+    machine gives the right to; otherwise the stats say it was refused) and back to its old
+    policy after the run."""
+    before = os.sched_getscheduler(0)
+    seen = []
+    stats = ControlLoop(RealClock(1e-3, spin_s=2e-4, priority=10)).run(
+        50, lambda k: seen.append(os.sched_getscheduler(0)))
+    if stats.scheduling == "SCHED_FIFO 10":
+        assert set(seen) == {os.SCHED_FIFO} and os.sched_getparam(0).sched_priority == 0
+    else:
+        assert stats.scheduling.startswith("normal (SCHED_FIFO 10 refused")
+        assert set(seen) == {before}
+    assert os.sched_getscheduler(0) == before
+    assert stats.summary()["scheduling"] == stats.scheduling
+    assert ControlLoop(RealClock(1e-3)).run(5, lambda k: None).scheduling == "normal"
+    for bad in (0, 100, 1.5):
+        with pytest.raises(ValueError, match="priority must be an integer 1-99"):
+            RealClock(1e-3, priority=bad)
 
 
 def test_loop_stops_early_and_bad_parameters():

@@ -15,7 +15,7 @@ from liveteach.scenarios.peg_in_hole.teach import (BUTTONS, SCENARIO, TeachError
 from liveteach.sim.rig_view import R, RigView
 from liveteach.sim.viewer import new_token, open_viewer
 from liveteach.storage.history import ModelHistory
-from liveteach.storage.session import read_config
+from liveteach.storage.session import read_config, read_log
 
 
 
@@ -157,6 +157,11 @@ def test_the_view_is_the_rig_turned_upright():
 from test_viewer import CTRL, _key, _screenshot, _scene, _yellow, browser  # noqa: E402,F401
 
 
+#: the panel's pause button on the test's 640 x 480 page: ImGui places the panel at (10, 40) and
+#: lays the buttons out first (cap 1-4, then pause, undo, save; docs/teach.png)
+PAUSE_BUTTON = (35, 108)
+
+
 def _green(img) -> int:
     """Pixels of the reference path's colour (rgba 0.1 0.8 0.2)."""
     r, g, b = img[..., 0], img[..., 1], img[..., 2]
@@ -182,7 +187,9 @@ def test_a_person_teaches_in_the_browser(browser, tmp_path):
     reference and the panel; a Ctrl + right drag of the real mouse (CDP events) upward over the
     capped hole 1 in cycle 2 raises the person's authority, a batch is learned and the reference
     changes only in the corrected phase range; letting go hands the authority back within a
-    second; undo (the button's command) goes back one version; save ends the session."""
+    second; the log has every tick, on disk too; a real click on the panel's pause button
+    starts the world; undo (the button's command) goes back one version; save ends the
+    session."""
     viewer = open_viewer("web", RigView().model, token=new_token(), quiet=True, select="master",
                          process=True)  # as the CLI: the viewer in its own process
     viewer.look_at("upright", 0.4)
@@ -219,7 +226,17 @@ def test_a_person_teaches_in_the_browser(browser, tmp_path):
                 f"{_green(scene)} reference pixels; refused {viewer.refused}")
             time.sleep(0.5)
         assert teach.shown.t == 0.0 and teach.paused   # waiting for the person
-        viewer.press("pause")                         # what the page's button does
+        # the person starts the world with the panel's pause button: a real click
+        _retry(lambda: browser.execute_cdp_cmd("Input.dispatchMouseEvent", {
+            "type": "mousePressed", "x": PAUSE_BUTTON[0], "y": PAUSE_BUTTON[1],
+            "button": "left", "buttons": 1, "clickCount": 1}))
+        _retry(lambda: browser.execute_cdp_cmd("Input.dispatchMouseEvent", {
+            "type": "mouseReleased", "x": PAUSE_BUTTON[0], "y": PAUSE_BUTTON[1],
+            "button": "left", "buttons": 0, "clickCount": 1}))
+        until = time.monotonic() + 20
+        while teach.paused and time.monotonic() < until:
+            time.sleep(0.02)
+        assert not teach.paused, "the click on the panel's pause button did not register"
         T = teach.loop.period
         # the person takes the handle at the end of cycle 1 (Ctrl + right button on it: the
         # page sends its input with its frames, so the grab lands a few frames later) ...
@@ -234,9 +251,13 @@ def test_a_person_teaches_in_the_browser(browser, tmp_path):
 
         w, h = browser.execute_script("return [window.innerWidth, window.innerHeight]")
         # right of the panel (its size is ImGui's, not ours): the handle is selected already,
-        # so a Ctrl + right drag anywhere in the scene pulls it
+        # so a Ctrl + right drag anywhere in the scene pulls it. The pointer goes there first
+        # (from the pause button: a press where the panel last saw the pointer is the panel's)
         x, y0 = 3 * w // 4, 2 * h // 3
         y = y0
+        cdp("Input.dispatchMouseEvent", {"type": "mouseMoved", "x": x, "y": y, "button": "none",
+                                         "buttons": 0})
+        time.sleep(1.0)
         _key(browser, True)
         cdp("Input.dispatchMouseEvent", {"type": "mousePressed", "x": x, "y": y,
                                          "button": "right", "buttons": 2, "clickCount": 1,
@@ -267,8 +288,8 @@ def test_a_person_teaches_in_the_browser(browser, tmp_path):
         while teach.shown.t < t_release + 1.5 or (teach.shown.updates < 1
                                                    and teach.shown.t < 2.2 * T):
             time.sleep(0.05)
+        assert teach.shown.updates >= 1, "no batch was learned from the drag"
         n_up = teach.shown.updates
-        assert n_up >= 1, "no batch was learned from the drag"
         viewer.press("undo")
         while teach.shown.undos < 1:
             time.sleep(0.01)
@@ -293,6 +314,9 @@ def test_a_person_teaches_in_the_browser(browser, tmp_path):
           f"{s['ticks_run']}")
     assert s["dominance_max"][1] > opt.threshold, s["dominance_max"]
     assert back_s < 1.0  # (from a high authority: the scripted drag's test above)
+    # nothing lost: every tick up to the save is in the log, contiguous, and on disk
+    np.testing.assert_allclose(np.diff(log.t), np.diff(log.t)[0], rtol=1e-6)
+    assert read_log(out).rows == len(log.t) == s["ticks_run"]
     assert s["updates"] == n_up and s["updates_kept"] == n_up - 1
     assert len(s["person"]["undos"]) == 1
     assert s["modified_phase_ranges"] and s["locality_max_mm"] < 2.0
@@ -338,6 +362,12 @@ def test_cli_refuses_bad_options_in_one_line(tmp_path, capsys):
     assert main(["teach", "goal-refinement", "--out", out, "--device", "keyboard"]) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and "--device keyboard" in err[0]
+    assert main(["teach", "peg-in-hole", "--out", out, "--rt-priority", "0"]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "rt_priority" in err[0]
+    assert main(["teach", "nullspace", "--out", out, "--rt-priority", "10"]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "--rt-priority" in err[0] and "peg-in-hole" in err[0]
     assert not (tmp_path / "s").exists()   # nothing started
 
 

@@ -58,6 +58,10 @@ def register(subparsers) -> None:
     p.add_argument("--seed", type=int, default=0, help="seed of the demonstration (0)")
     p.add_argument("--time-scale", type=float, default=1.0,
                    help="scale the task's durations (default 1)")
+    p.add_argument("--rt-priority", type=int, default=None, metavar="N",
+                   help="peg-in-hole: run the 1 kHz loop under SCHED_FIFO at priority N (1-99; "
+                        "Linux, as root or with an rtprio limit): fewer missed ticks with a "
+                        "browser on the same machine")
     p.set_defaults(func=run)
 
 
@@ -98,7 +102,7 @@ def run(args: argparse.Namespace) -> int:
     opt = TeachOptions(seed=args.seed, cycles=args.cycles, time_scale=args.time_scale,
                        blocked=args.blocked, gain=DRAG_GAIN if args.gain is None else args.gain,
                        coupling=not args.no_coupling, input_marginal=args.input_marginal,
-                       start_paused=args.viewer != "none")
+                       start_paused=args.viewer != "none", rt_priority=args.rt_priority)
     hand = None
     if args.device != "mouse":
         from liveteach.devices.hands import open_hand
@@ -130,6 +134,9 @@ def run_arm(args: argparse.Namespace) -> int:
     if args.device != "mouse":
         raise ValueError(f"--device {args.device}: {args.task} is taught with the mouse "
                          "(input devices drive the peg-in-hole master handle)")
+    if args.rt_priority is not None:
+        raise ValueError(f"--rt-priority: {args.task}'s loop runs at normal priority; the "
+                         "option is peg-in-hole's")
     nullspace = args.task == "nullspace"
     options, run_session, link, what = (
         (NullspaceTeachOptions, run_nullspace_teach, ELBOW_LINK, "push the elbow") if nullspace

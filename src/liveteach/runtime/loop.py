@@ -29,6 +29,7 @@ only polls it at a tick boundary.
 from __future__ import annotations
 
 import gc
+import os
 import sys
 import time
 from dataclasses import dataclass, field
@@ -77,16 +78,28 @@ class RealClock:
     catch_up : bool
         False (default): a tick starting more than one slot late shifts the schedule by its
         lateness. True: keep the fixed schedule and run late ticks back to back.
+    priority : int, optional
+        Run the loop's thread under Linux's ``SCHED_FIFO`` at this priority (1-99) while it
+        runs: the kernel then wakes it on time even with a busy machine (a browser rendering
+        the view, say). Needs the right to (root, CAP_SYS_NICE or an rtprio limit); without it
+        the loop runs at normal priority and :class:`TickStats` says why. Spin only part of the
+        slot with it (``spin_s`` well under ``dt``): a real-time thread that spins whole slots
+        takes its core from every other thread, and Linux throttles it for 50 ms of each second.
+        None (default): normal priority.
     """
 
     realtime = True
 
-    def __init__(self, dt: float = 1e-3, spin_s: float | None = None, catch_up: bool = False):
+    def __init__(self, dt: float = 1e-3, spin_s: float | None = None, catch_up: bool = False,
+                 priority: int | None = None):
         if not dt > 0:
             raise ValueError(f"dt must be > 0 seconds, got {dt!r}")
+        if priority is not None and not (isinstance(priority, int) and 1 <= priority <= 99):
+            raise ValueError(f"priority must be an integer 1-99 (SCHED_FIFO), got {priority!r}")
         self.dt = float(dt)
         self.spin_s = self.dt if spin_s is None else float(spin_s)
         self.catch_up = bool(catch_up)
+        self.priority = priority
         self.t0 = None
         self.t_start = None
         self.reanchored = 0
@@ -138,6 +151,9 @@ class TickStats:
         simulated time for a :class:`SimClock`. None: ``n_ticks * dt``.
     reanchors : int
         How many times a :class:`RealClock` shifted its schedule after a late tick.
+    scheduling : str
+        How the loop's thread was scheduled: "normal", "SCHED_FIFO N", or why the asked
+        priority could not be had.
     """
 
     dt: float
@@ -148,6 +164,7 @@ class TickStats:
     events: dict = field(default_factory=dict)
     elapsed_s: float | None = None
     reanchors: int = 0
+    scheduling: str = "normal"
 
     def mark(self, name: str, tick: int) -> None:
         """Record that event ``name`` happened at ``tick``."""
@@ -181,6 +198,7 @@ class TickStats:
             "slots_lost": lost,
             "slots_lost_fraction": lost / (n + lost) if n + lost else 0.0,
             "reanchors": int(self.reanchors),
+            "scheduling": self.scheduling,
         }
         for name, ticks in self.events.items():
             ticks = [t for t in ticks if 0 <= t < n]
@@ -211,6 +229,25 @@ def format_tick_summary(s: dict) -> str:
                      f"{s['elapsed_s']:.3f} s at {s['dt_ms']:g} ms: no tick ran in them); "
                      f"schedule re-anchored {s['reanchors']} time(s)")
     return "\n".join(lines)
+
+
+def _raise_priority(priority: int | None, stats: TickStats):
+    """Put the calling thread under ``SCHED_FIFO`` at ``priority`` (None: leave it); note the
+    outcome in ``stats.scheduling``; return the function that puts the thread back, or None."""
+    if priority is None:
+        return None
+    try:
+        old_policy = os.sched_getscheduler(0)  # 0: the calling thread (Linux)
+        old_param = os.sched_getparam(0)
+        os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(priority))
+    except (AttributeError, OSError) as e:
+        why = getattr(e, "strerror", None) or type(e).__name__
+        stats.scheduling = f"normal (SCHED_FIFO {priority} refused: {why})"
+        print(f"liveteach: the loop runs at normal priority: SCHED_FIFO {priority} was refused "
+              f"({why}); run as root or give the user an rtprio limit", file=sys.stderr)
+        return None
+    stats.scheduling = f"SCHED_FIFO {priority}"
+    return lambda: os.sched_setscheduler(0, old_policy, old_param)
 
 
 def _percentiles(x: np.ndarray) -> dict:
@@ -275,6 +312,7 @@ class ControlLoop:
             gc_was_enabled = gc.isenabled()
             gc.collect()
             gc.disable()
+            restore = _raise_priority(getattr(self.clock, "priority", None), stats)
         self.clock.start()
         perf = time.perf_counter
         ran = n_ticks
@@ -288,6 +326,8 @@ class ControlLoop:
                 sys.setswitchinterval(old_switch)
                 if gc_was_enabled:
                     gc.enable()
+                if restore is not None:
+                    restore()
         if ran < n_ticks:
             stats.lateness_s, stats.compute_s, stats.missed = late[:ran], comp[:ran], missed[:ran]
         return stats

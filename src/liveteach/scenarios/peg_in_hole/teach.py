@@ -78,6 +78,9 @@ DRAG_GAIN = 5.0
 
 #: hand force (N) at or below which the person counts as having let go (DAD's ``release_force``)
 RELEASE_FORCE = 0.05
+#: the loop's spin before each tick under ``rt_priority`` (s): the kernel wakes a real-time
+#: thread on time, so it sleeps most of the slot and leaves the core to the other threads
+RT_SPIN_S = 2e-4
 
 #: the page's buttons: (command, label)
 BUTTONS = tuple([(f"cap {h}", f"cap {h}") for h in range(1, 5)]
@@ -133,6 +136,10 @@ class TeachOptions:
     start_paused : bool
         The world waits at its first tick until the person presses ``pause`` (the CLI's default
         with a viewer: the page may take seconds to load).
+    rt_priority : int, optional
+        Run the 1 kHz loop's thread under ``SCHED_FIFO`` at this priority (1-99; Linux, with the
+        right to; :class:`~liveteach.runtime.loop.RealClock`), spinning only ``RT_SPIN_S`` of
+        each slot unless ``spin_s`` says otherwise. None (default): normal priority.
     """
 
     seed: int = 0
@@ -152,6 +159,7 @@ class TeachOptions:
     overlay_hz: float = 5.0
     start_paused: bool = False
     spin_s: float | None = None
+    rt_priority: int | None = None
 
     def __post_init__(self):
         try:  # the project's checks; the message names the option
@@ -165,6 +173,8 @@ class TeachOptions:
             check_choice("input_marginal", self.input_marginal, ("seed", "keep", "local"))
             self.blocked = parse_blocked(self.blocked) if self.blocked else ()
             check_learning_params(self.batch_size, self.alpha, self.threshold, self.n_components)
+            if self.rt_priority is not None:
+                self.rt_priority = check_int("rt_priority", self.rt_priority, min=1, max=99)
         except ValueError as e:
             raise TeachError(f"teach: {e}") from None
 
@@ -180,7 +190,7 @@ class TeachOptions:
                 "alpha": float(self.alpha), "threshold": float(self.threshold),
                 "coupling": bool(self.coupling), "release_force": float(self.release_force),
                 "n_components": int(self.n_components), "input_marginal": self.input_marginal,
-                "realtime": bool(self.realtime)}
+                "realtime": bool(self.realtime), "rt_priority": self.rt_priority}
 
 
 @dataclass
@@ -540,7 +550,8 @@ def run_teach(out_dir, options: TeachOptions | None = None, *, viewer=None, hand
         teaching.start_presenter()
         if on_ready is not None:
             on_ready(teaching)
-        run = loop.run(RealClock(TIMESTEP, spin_s=opt.spin_s) if opt.realtime
+        spin = opt.spin_s if opt.spin_s is not None or opt.rt_priority is None else RT_SPIN_S
+        run = loop.run(RealClock(TIMESTEP, spin_s=spin, priority=opt.rt_priority) if opt.realtime
                        else SimClock(TIMESTEP))
     finally:
         if teaching is not None:
