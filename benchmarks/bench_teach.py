@@ -24,7 +24,7 @@ sys.path.insert(0, str(ROOT / "tests"))
 CYCLES, SCALE = 2, 0.4
 
 
-def _session(out, viewer=None, during=None):
+def _session(out, viewer=None, during=None, rt_priority=None):
     from liveteach.scenarios.peg_in_hole.teach import TeachOptions, run_teach
     box, ready = {}, threading.Event()
 
@@ -32,8 +32,9 @@ def _session(out, viewer=None, during=None):
         box["t"] = t
         ready.set()
 
+    kw = {"rt_priority": rt_priority} if rt_priority is not None else {}
     th = threading.Thread(target=lambda: box.update(res=run_teach(
-        out, TeachOptions(cycles=CYCLES, time_scale=SCALE, blocked=(1,)), viewer=viewer,
+        out, TeachOptions(cycles=CYCLES, time_scale=SCALE, blocked=(1,), **kw), viewer=viewer,
         on_ready=on_ready, progress=False)), daemon=True)
     th.start()
     ready.wait(120)
@@ -80,8 +81,61 @@ def _open_viewer():
         return open_viewer("web", RigView().model, **kw), "loop's process"
 
 
-def run(repeats: int = 1) -> list[dict]:
+#: the loop's SCHED_FIFO priority in the second page session (what `--rt-priority` gives)
+TEACH_PRIORITY = 10
+
+
+def _page_session(out, driver, rt_priority):
+    """One session with the page open and three drags; (realtime summary, drag latencies (s),
+    where the viewer runs, the loop's scheduling)."""
     from test_viewer import CTRL, _key
+    viewer, where = _open_viewer()
+    lat = []
+
+    def during(t):
+        driver.get(viewer.url)
+        _renice_browser(driver)  # its page's processes exist now
+        time.sleep(6.0)  # the page renders (software WebGL) while the loop runs
+        cdp = driver.execute_cdp_cmd
+        w, h = driver.execute_script("return [window.innerWidth, window.innerHeight]")
+        for _ in range(3):  # three drags: mouse event -> first tick with a hand force
+            x, y = 3 * w // 4, 2 * h // 3  # right of the panel; the handle is selected
+            cdp("Input.dispatchMouseEvent", {"type": "mouseMoved", "x": x, "y": y,
+                                             "button": "none", "buttons": 0})
+            _key(driver, True)
+            cdp("Input.dispatchMouseEvent", {"type": "mousePressed", "x": x, "y": y,
+                                             "button": "right", "buttons": 2,
+                                             "clickCount": 1, "modifiers": CTRL})
+            time.sleep(0.6)
+            n0 = len(t.pull_onsets)
+            for _ in range(6):
+                y -= 5
+                sent = time.monotonic()
+                cdp("Input.dispatchMouseEvent", {"type": "mouseMoved", "x": x, "y": y,
+                                                 "button": "right", "buttons": 2,
+                                                 "modifiers": CTRL})
+                until = time.monotonic() + 1.0
+                while len(t.pull_onsets) == n0 and time.monotonic() < until:
+                    time.sleep(0.001)
+                if len(t.pull_onsets) > n0:
+                    lat.append(t.pull_onsets[n0] - sent)
+                    break
+            cdp("Input.dispatchMouseEvent", {"type": "mouseReleased", "x": x, "y": y,
+                                             "button": "right", "buttons": 0,
+                                             "modifiers": CTRL})
+            _key(driver, False)
+            time.sleep(0.8)
+
+    try:
+        summary, _ = _session(out, viewer, during, rt_priority=rt_priority)
+    finally:
+        viewer.close()
+        driver.get("about:blank")
+    rt = summary["realtime"]
+    return rt, lat, where, rt.get("scheduling", "normal")
+
+
+def run(repeats: int = 1) -> list[dict]:
     rows = []
     with tempfile.TemporaryDirectory() as d:
         base, _ = _session(Path(d) / "none")
@@ -92,59 +146,28 @@ def run(repeats: int = 1) -> list[dict]:
             return [{"name": "teach with a browser page", "ours_ms_median": None,
                      "ours_ms_spread": None, "peer": "no viewer", "peer_ms_median": None,
                      "ratio": None, "note": f"no browser: {type(e).__name__}: {e}"[:120]}]
-        viewer, where = _open_viewer()
-        lat = []
-
-        def during(t):
-            driver.get(viewer.url)
-            _renice_browser(driver)  # its page's processes exist now
-            time.sleep(6.0)  # the page renders (software WebGL) while the loop runs
-            cdp = driver.execute_cdp_cmd
-            w, h = driver.execute_script("return [window.innerWidth, window.innerHeight]")
-            for _ in range(3):  # three drags: mouse event -> first tick with a hand force
-                x, y = 3 * w // 4, 2 * h // 3  # right of the panel; the handle is selected
-                _key(driver, True)
-                cdp("Input.dispatchMouseEvent", {"type": "mousePressed", "x": x, "y": y,
-                                                 "button": "right", "buttons": 2,
-                                                 "clickCount": 1, "modifiers": CTRL})
-                time.sleep(0.6)
-                n0 = len(t.pull_onsets)
-                for _ in range(6):
-                    y -= 5
-                    sent = time.monotonic()
-                    cdp("Input.dispatchMouseEvent", {"type": "mouseMoved", "x": x, "y": y,
-                                                     "button": "right", "buttons": 2,
-                                                     "modifiers": CTRL})
-                    until = time.monotonic() + 1.0
-                    while len(t.pull_onsets) == n0 and time.monotonic() < until:
-                        time.sleep(0.001)
-                    if len(t.pull_onsets) > n0:
-                        lat.append(t.pull_onsets[n0] - sent)
-                        break
-                cdp("Input.dispatchMouseEvent", {"type": "mouseReleased", "x": x, "y": y,
-                                                 "button": "right", "buttons": 0,
-                                                 "modifiers": CTRL})
-                _key(driver, False)
-                time.sleep(0.8)
-
+        pct = lambda rt: 100.0 * rt["missed_deadlines"] / max(rt["ticks"], 1)
         try:
-            with_page, _ = _session(Path(d) / "page", viewer, during)
+            # at normal priority, then under SCHED_FIFO 10 (`liveteach teach`'s default; a
+            # machine that refuses it says so in the row)
+            for prio in (None, TEACH_PRIORITY):
+                rt1, lat, where, sched = _page_session(Path(d) / f"page{prio}", driver, prio)
+                how = "normal priority" if prio is None else f"loop at {sched}"
+                rows.append({"name": f"teach, 1 kHz loop with a headless browser page (viewer in "
+                                     f"the {where}, {how}): missed deadlines (%)",
+                             "ours_ms_median": pct(rt1), "ours_ms_spread": None,
+                             "peer": "no viewer", "peer_ms_median": pct(rt0), "ratio": None,
+                             "note": f"target < 0.05 %; {rt1['missed_deadlines']} of "
+                                     f"{rt1['ticks']} ticks (no viewer: {rt0['missed_deadlines']}"
+                                     f" of {rt0['ticks']})"})
+                rows.append({"name": f"teach: Ctrl + drag mouse event -> hand force in the loop "
+                                     f"({how}, ms)",
+                             "ours_ms_median": 1e3 * float(np.median(lat)) if lat else None,
+                             "ours_ms_spread": None, "peer": "-", "peer_ms_median": None,
+                             "ratio": None, "note": f"target < 50 ms; {len(lat)} drags: "
+                             + ", ".join(f"{1e3 * v:.0f}" for v in lat)})
         finally:
             driver.quit()
-            viewer.close()
-    rt1 = with_page["realtime"]
-    pct = lambda rt: 100.0 * rt["missed_deadlines"] / max(rt["ticks"], 1)
-    rows.append({"name": f"teach, 1 kHz loop with a headless browser page (viewer in the "
-                         f"{where}): missed deadlines (%)",
-                 "ours_ms_median": pct(rt1), "ours_ms_spread": None, "peer": "no viewer",
-                 "peer_ms_median": pct(rt0), "ratio": None,
-                 "note": f"target < 0.05 %; {rt1['missed_deadlines']} of {rt1['ticks']} ticks "
-                         f"(no viewer: {rt0['missed_deadlines']} of {rt0['ticks']})"})
-    rows.append({"name": "teach: Ctrl + drag mouse event -> hand force in the loop (ms)",
-                 "ours_ms_median": 1e3 * float(np.median(lat)) if lat else None,
-                 "ours_ms_spread": None, "peer": "-", "peer_ms_median": None, "ratio": None,
-                 "note": f"target < 50 ms; {len(lat)} drags: "
-                         + ", ".join(f"{1e3 * v:.0f}" for v in lat)})
     return rows
 
 

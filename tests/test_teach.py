@@ -362,7 +362,7 @@ def test_cli_refuses_bad_options_in_one_line(tmp_path, capsys):
     assert main(["teach", "goal-refinement", "--out", out, "--device", "keyboard"]) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and "--device keyboard" in err[0]
-    assert main(["teach", "peg-in-hole", "--out", out, "--rt-priority", "0"]) == 2
+    assert main(["teach", "peg-in-hole", "--out", out, "--rt-priority", "100"]) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and "rt_priority" in err[0]
     assert main(["teach", "nullspace", "--out", out, "--rt-priority", "10"]) == 2

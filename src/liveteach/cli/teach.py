@@ -60,8 +60,9 @@ def register(subparsers) -> None:
                    help="scale the task's durations (default 1)")
     p.add_argument("--rt-priority", type=int, default=None, metavar="N",
                    help="peg-in-hole: run the 1 kHz loop under SCHED_FIFO at priority N (1-99; "
-                        "Linux, as root or with an rtprio limit): fewer missed ticks with a "
-                        "browser on the same machine")
+                        "default 10 where Linux allows it: as root or with an rtprio limit, "
+                        "else normal priority with a note; 0: normal priority): far fewer "
+                        "missed ticks with a browser on the same machine")
     p.set_defaults(func=run)
 
 
@@ -96,13 +97,16 @@ def _run_session(args, viewer, session):
 def run(args: argparse.Namespace) -> int:
     if args.task in ("goal-refinement", "nullspace"):
         return run_arm(args)
-    from liveteach.scenarios.peg_in_hole.teach import DRAG_GAIN, TeachOptions, run_teach
+    from liveteach.scenarios.peg_in_hole.teach import (DRAG_GAIN, RT_PRIORITY, TeachOptions,
+                                                       run_teach)
     from liveteach.sim.rig_view import RigView
 
     opt = TeachOptions(seed=args.seed, cycles=args.cycles, time_scale=args.time_scale,
                        blocked=args.blocked, gain=DRAG_GAIN if args.gain is None else args.gain,
                        coupling=not args.no_coupling, input_marginal=args.input_marginal,
-                       start_paused=args.viewer != "none", rt_priority=args.rt_priority)
+                       start_paused=args.viewer != "none",
+                       rt_priority=(RT_PRIORITY if args.rt_priority is None
+                                    else args.rt_priority or None))
     hand = None
     if args.device != "mouse":
         from liveteach.devices.hands import open_hand

@@ -81,6 +81,9 @@ RELEASE_FORCE = 0.05
 #: the loop's spin before each tick under ``rt_priority`` (s): the kernel wakes a real-time
 #: thread on time, so it sleeps most of the slot and leaves the core to the other threads
 RT_SPIN_S = 2e-4
+#: ``liveteach teach peg-in-hole``'s SCHED_FIFO priority for the loop where the OS allows it
+#: (the missed ticks with a browser on the machine: benchmarks/results.md)
+RT_PRIORITY = 10
 
 #: the page's buttons: (command, label)
 BUTTONS = tuple([(f"cap {h}", f"cap {h}") for h in range(1, 5)]
