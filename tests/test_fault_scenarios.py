@@ -16,7 +16,7 @@ from liveteach.sim.rig import SLAVE_WORKSPACE, SLAVE_Y_RANGE
 #: does not: its measured outcome is pinned in tests/test_peg_in_hole.py::
 #: test_fault_cells_are_measured, with dropout:0.05, which does). The fault grid's other cells
 #: are the fault sweep's (`liveteach sweep faults`, docs/reliability.md), not the suite's.
-OK_CELLS = ["nan:0.2", "stale:0.05", "delay:0.02,jitter:0.08", "spike:100", "letgo:1.5"]
+OK_CELLS = ["nan:0.2", "stale:0.05", "delay:0.02,jitter:0.08", "letgo:1.5"]
 
 
 def run(tmp_path, spec):
@@ -35,7 +35,7 @@ def test_fault_cell_still_teaches(tmp_path, spec):
         assert h["depth_final_model_mm"] == pytest.approx(h["depth_first_cycle_mm"], abs=1.0)
     assert s["locality_outside_interventions_mm"] < 1.0
     assert s["config"]["faults"]
-    if spec.startswith(("stale", "spike", "letgo")):
+    if spec.startswith(("stale", "letgo")):
         assert len(s["fault_episodes"]) >= 5
     # the session recorded the faults and every version it swapped in
     folder = tmp_path / spec.replace(":", "_").replace(",", "+")

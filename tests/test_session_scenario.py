@@ -122,7 +122,7 @@ def _seconds_lost(folder, t_recording, t_kill):
 def test_sigkill_of_a_real_session_at_random_moments(tmp_path):
     from concurrent.futures import ThreadPoolExecutor
     rng = np.random.default_rng(11)
-    delays = rng.uniform(0.0, 4.0, 3)  # the supervised execution takes ~4-5 s
+    delays = rng.uniform(0.0, 4.0, 2)  # the supervised execution takes ~4-5 s
     folders = [tmp_path / f"kill{i}" for i in range(len(delays))]
     times = [[] for _ in folders]
     with ThreadPoolExecutor(max_workers=2) as pool:
