@@ -42,6 +42,17 @@ def kept_section(path: Path) -> str:
     return "" if i < 0 else "\n" + old[i:]
 
 
+def _cpu_name() -> str:
+    """The processor's model name (Linux's /proc/cpuinfo), or the platform's word for it."""
+    try:
+        for line in open("/proc/cpuinfo"):
+            if line.startswith("model name"):
+                return line.split(":", 1)[1].strip()
+    except OSError:
+        pass
+    return platform.processor() or "unknown processor"
+
+
 def main() -> int:
     import numpy as np
     import bench_gmm
@@ -55,7 +66,7 @@ def main() -> int:
         print(f"running {mod.__name__} ...", file=sys.stderr, flush=True)
         rows += mod.run(repeats)
     stamp = datetime.datetime.now().strftime("%Y-%m-%d %H:%M")
-    head = (f"# liveteach benchmarks\n\nMeasured {stamp} on {platform.machine()}, "
+    head = (f"# liveteach benchmarks\n\nMeasured {stamp} on {platform.machine()} ({_cpu_name()}), "
             f"{os.cpu_count()} cores, Python {platform.python_version()}, numpy {np.__version__}, "
             f"by `make bench` ({repeats} repeats; median and inter-quartile spread in ms; "
             f"ratio = ours / peer, below 1 is faster; BLAS threads: "
