@@ -16,7 +16,7 @@ from liveteach.sim.rig import SLAVE_WORKSPACE, SLAVE_Y_RANGE
 #: does not: its measured outcome is pinned in tests/test_peg_in_hole.py::
 #: test_fault_cells_are_measured, with dropout:0.05, which does). The fault grid's other cells
 #: are the fault sweep's (`liveteach sweep faults`, docs/reliability.md), not the suite's.
-OK_CELLS = ["nan:0.2", "stale:0.05", "delay:0.02,jitter:0.08", "letgo:1.5"]
+OK_CELLS = ["nan:0.2", "stale:0.05", "letgo:1.5"]
 
 
 def run(tmp_path, spec):

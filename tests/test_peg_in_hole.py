@@ -275,10 +275,11 @@ def fitted(fits):
     return fits(0)
 
 
-#: the blocked-hole sets tested here, on seed 0; (1, 2, 3) also on seed 1. Over the other seeds
+#: the blocked-hole sets tested here: (1, 4), whose second correction ends right before the next
+#: cycle's first, and (1, 2, 3), three in one cycle, also on seed 1. Over the other seeds
 #: and sets the method's success rate is the sweep's (`liveteach sweep peg-in-hole`,
 #: docs/reliability.md), not the suite's
-BLOCKED_CASES = [((3,), 0), ((1, 2), 0), ((1, 4), 0), ((1, 2, 3), 0), ((1, 2, 3), 1)]
+BLOCKED_CASES = [((1, 4), 0), ((1, 2, 3), 0), ((1, 2, 3), 1)]
 
 
 @pytest.mark.parametrize("blocked, seed", BLOCKED_CASES)

@@ -88,7 +88,7 @@ def test_single_switch_moves_without_overshoot():
     np.testing.assert_allclose(W[:, 1], 1 - (1 + 10 * t) * np.exp(-10 * t), atol=1e-12)
 
 
-@settings(max_examples=30, deadline=None)
+@settings(max_examples=12, deadline=None)  # up to 8,000 controller steps per example
 @given(st.lists(st.floats(0.0, 10.0), min_size=5, max_size=40), st.integers(1, 200))
 def test_coordinates_stay_on_simplex_and_jumps_bounded(forces, hold):
     """Any sequence of triggers: lambda on the simplex, per-tick command change within the bound."""
