@@ -187,9 +187,10 @@ def test_a_person_teaches_in_the_browser(browser, tmp_path):
     reference and the panel; a Ctrl + right drag of the real mouse (CDP events) upward over the
     capped hole 1 in cycle 2 raises the person's authority, a batch is learned and the reference
     changes only in the corrected phase range; letting go hands the authority back within a
-    second; the log has every tick, on disk too; a real click on the panel's pause button
-    starts the world; undo (the button's command) goes back one version; save ends the
-    session."""
+    second, and so does closing the tab in the middle of a second pull (no mouse-up ever comes:
+    the viewer's stale path ends the pull, and the session goes on); the log has every tick, on
+    disk too; a real click on the panel's pause button starts the world; undo (the button's
+    command) goes back one version; save ends the session."""
     viewer = open_viewer("web", RigView().model, token=new_token(), quiet=True, select="master",
                          process=True)  # as the CLI: the viewer in its own process
     viewer.look_at("upright", 0.4)
@@ -200,7 +201,7 @@ def test_a_person_teaches_in_the_browser(browser, tmp_path):
         ready.set()
 
     # the loop sleeps most of each slot: the software-rendering browser needs the cores
-    opt = TeachOptions(cycles=4, blocked=(1,), time_scale=0.3, start_paused=True, spin_s=2e-4)
+    opt = TeachOptions(cycles=6, blocked=(1, 2), time_scale=0.3, start_paused=True, spin_s=2e-4)
     out = tmp_path / "s"
 
     def run():
@@ -215,6 +216,8 @@ def test_a_person_teaches_in_the_browser(browser, tmp_path):
     try:
         assert ready.wait(120) and "error" not in box, box.get("error")
         teach = box["t"]
+        first_tab = browser.current_window_handle
+        browser.switch_to.new_window("tab")  # the person's tab (closed below)
         browser.get(viewer.url)
         deadline = time.monotonic() + 40
         while True:  # the page shows the rig (handle) and the reference (green path)
@@ -285,11 +288,60 @@ def test_a_person_teaches_in_the_browser(browser, tmp_path):
         while viewer.wrench("master").any() and time.monotonic() < until:
             time.sleep(0.01)  # the release reaches the loop with the page's next frame
         t_release = teach.shown.t
-        while teach.shown.t < t_release + 1.5 or (teach.shown.updates < 1
-                                                   and teach.shown.t < 2.2 * T):
+        while th.is_alive() and (teach.shown.t < t_release + 1.5
+                                 or (teach.shown.updates < 1 and teach.shown.t < 2.2 * T)):
             time.sleep(0.05)
         assert teach.shown.updates >= 1, "no batch was learned from the drag"
-        n_up = teach.shown.updates
+        # a second pull, over hole 2, and the tab closed in the middle of it (no mouse-up ever
+        # comes): the pull ends with the page (the viewer's stale path), the authority goes
+        # back, and the session goes on and loses nothing (undo and save come through the
+        # viewer's pipe)
+        k = teach.shown.t // T  # ... over the capped hole 2 (its slot starts at T / 4)
+        t_pause = (k + 0.22) * T if teach.shown.t < (k + 0.2) * T else (k + 1.22) * T
+        while teach.shown.t < t_pause and th.is_alive():
+            time.sleep(0.01)
+        viewer.press("pause")  # (taken at leisure again)
+        while not teach.paused:
+            time.sleep(0.01)
+        t_second = teach.shown.t
+        cdp("Input.dispatchMouseEvent", {"type": "mouseMoved", "x": x, "y": y0,
+                                         "button": "none", "buttons": 0})
+        time.sleep(1.0)
+        _key(browser, True)
+        cdp("Input.dispatchMouseEvent", {"type": "mousePressed", "x": x, "y": y0,
+                                         "button": "right", "buttons": 2, "clickCount": 1,
+                                         "modifiers": CTRL})
+        y, until = y0, time.monotonic() + 30
+        while not viewer.wrench("master").any() and time.monotonic() < until:
+            y -= 1
+            cdp("Input.dispatchMouseEvent", {"type": "mouseMoved", "x": x, "y": y,
+                                             "button": "right", "buttons": 2, "modifiers": CTRL})
+            time.sleep(0.1)
+        assert viewer.wrench("master").any(), "the second drag never reached the handle"
+        viewer.press("pause")
+        while teach.paused:
+            time.sleep(0.01)
+        until = time.monotonic() + 3  # the person pulls until they have the authority ...
+        while teach.shown.gamma[1] < 0.6 and time.monotonic() < until:
+            if y > y0 - 60:
+                y -= 3
+                cdp("Input.dispatchMouseEvent", {"type": "mouseMoved", "x": x, "y": y,
+                                                 "button": "right", "buttons": 2,
+                                                 "modifiers": CTRL})
+            time.sleep(0.05)
+        browser.close()  # ... and closes the tab
+        browser.switch_to.window(first_tab)
+        gone = time.monotonic()
+        while viewer.wrench("master").any() and time.monotonic() < gone + 5:
+            time.sleep(0.01)
+        assert not viewer.wrench("master").any(), "the pull outlived the page by 5 s"
+        t_gone = teach.shown.t
+        while teach.shown.t < t_gone + 1.5 and th.is_alive():
+            time.sleep(0.05)
+        assert th.is_alive(), ("the session ended before the test did: give it more cycles "
+                               f"(t {teach.shown.t:.1f} s of {opt.cycles * T:.1f}; second pull "
+                               f"at {t_second:.1f} s, page gone at {t_gone:.1f} s; "
+                               f"{box.get('error') or box['res'].summary['person']})")
         viewer.press("undo")
         while teach.shown.undos < 1:
             time.sleep(0.01)
@@ -299,25 +351,31 @@ def test_a_person_teaches_in_the_browser(browser, tmp_path):
         viewer.close()
     assert "error" not in box, box.get("error")
     s, log = box["res"].summary, box["res"].log
-    # letting go, from the log: the last tick with the person's force, then the first tick the
-    # authority is back under 0.5
+    # letting go (the mouse, then the closed tab), from the log: the last tick with the person's
+    # force, then the first tick the authority is back under 0.5
     pulled = np.flatnonzero(np.abs(log.hand[:, 1]) > 0)
     assert pulled.size, "no hand force reached the loop"
-    let_go = pulled[-1]
-    under = np.flatnonzero(log.gamma[let_go:, 1] < 0.5)
-    assert under.size, (f"the authority stayed with the person after letting go: "
-                        f"{log.gamma[let_go, 1]:.2f} then, {log.t[-1] - log.t[let_go]:.2f} s run")
-    back_s = log.t[let_go + under[0]] - log.t[let_go]
-    print(f"\nteach: authority {log.gamma[let_go, 1]:.2f} at letting go, under 0.5 {back_s:.2f} s "
-          f"later; {n_up} updates; locality max {s['locality_max_mm']} mm; arcs "
+    backs = []
+    for ticks in (pulled[log.t[pulled] < t_second], pulled[log.t[pulled] >= t_second]):
+        assert ticks.size, "a pull did not reach the loop"
+        let_go = ticks[-1]
+        under = np.flatnonzero(log.gamma[let_go:, 1] < 0.5)
+        assert under.size, (f"the authority stayed with the person after letting go: "
+                            f"{log.gamma[let_go, 1]:.2f} then, {log.t[-1] - log.t[let_go]:.2f} s")
+        backs.append((log.gamma[let_go, 1], log.t[let_go + under[0]] - log.t[let_go]))
+    n_up = s["updates"]  # (the second pull may have been learned too)
+    print(f"\nteach: authority {backs[0][0]:.2f} at letting go, under 0.5 {backs[0][1]:.2f} s "
+          f"later; {backs[1][0]:.2f} when the tab closed, under 0.5 {backs[1][1]:.2f} s later; "
+          f"{n_up} updates; locality max {s['locality_max_mm']} mm; arcs "
           f"{s['modified_phase_ranges']}; ticks missed {s['realtime']['missed_deadlines']} of "
           f"{s['ticks_run']}")
     assert s["dominance_max"][1] > opt.threshold, s["dominance_max"]
-    assert back_s < 1.0  # (from a high authority: the scripted drag's test above)
+    assert backs[0][1] < 1.0  # (from a high authority: the scripted drag's test above)
+    assert backs[1][1] < 1.0  # (the authority when the tab closed: the page's frames decide)
     # nothing lost: every tick up to the save is in the log, contiguous, and on disk
     np.testing.assert_allclose(np.diff(log.t), np.diff(log.t)[0], rtol=1e-6)
     assert read_log(out).rows == len(log.t) == s["ticks_run"]
-    assert s["updates"] == n_up and s["updates_kept"] == n_up - 1
+    assert n_up >= 1 and s["updates_kept"] == n_up - 1
     assert len(s["person"]["undos"]) == 1
     assert s["modified_phase_ranges"] and s["locality_max_mm"] < 2.0
     hist = ModelHistory(out, create=False)
