@@ -32,11 +32,12 @@ HMM has 8 left-right states like the end-effector one.
 from __future__ import annotations
 
 import time
+from dataclasses import dataclass
 
 import numpy as np
 import scipy.linalg
 
-from liveteach.runtime.arm import ControlGains
+from liveteach.runtime.arm import ControlGains, Reference
 from liveteach.scenarios.arm.teaching import (N_DEMOS, N_STATES, SETTLE, START_Q, execute,
                                               generated_reference, output_folder, teach_primitive)
 from liveteach.sim.arm import Hand, LWR4Arm, Obstacle
@@ -116,6 +117,90 @@ def clearance(rec_q: np.ndarray, arm: LWR4Arm) -> np.ndarray:
     return out
 
 
+def measures(rec: dict, nominal: dict, arm: LWR4Arm) -> dict:
+    """What an execution is measured by, against the nominal one at the same time.
+
+    Parameters
+    ----------
+    rec, nominal : dict
+        Logs of :func:`execute` (``q`` (N, 7) rad, ``ee`` (N, 3) m, ``elbow`` (N, 3) m); the
+        nominal one is the execution with nobody touching the robot. Where the logs differ in
+        length, the errors cover the ticks both have.
+    arm : LWR4Arm
+        An :func:`obstacle_arm` (it is reset to the configurations of ``rec``).
+
+    Returns
+    -------
+    dict of arrays, m: ``clearance`` (N,) (:func:`clearance`), ``ee_error`` (n,) (end-effector
+    distance to the nominal end effector), ``displacement`` (n,) (elbow distance to the nominal
+    elbow), n the shorter log's length.
+    """
+    n = min(len(rec["q"]), len(nominal["q"]))
+    return {"clearance": clearance(rec["q"], arm),
+            "ee_error": np.linalg.norm(rec["ee"][:n] - nominal["ee"][:n], axis=1),
+            "displacement": np.linalg.norm(rec["elbow"][:n] - nominal["elbow"][:n], axis=1)}
+
+
+def fit_elbow_model(demos):
+    """The elbow primitive: a left-right HMM of :data:`N_STATES` states (like the end-effector
+    one) fitted to the elbow demonstrations ``demos`` (each (N_k, 4): t s, x y z m)."""
+    from liveteach.models.hmm import HMM
+
+    return HMM(N_STATES, topology="left-right", reg_covar=1e-5).fit(list(demos))
+
+
+@dataclass(frozen=True)
+class NullspaceSetup:
+    """What the experiment and a teaching session (``liveteach teach nullspace``) start from,
+    made once from the taught end-effector primitive by :func:`nullspace_setup`.
+
+    Attributes
+    ----------
+    generated : array (M, 4)
+        The end-effector primitive's Gaussian-regression trajectory: t (s), x, y, z (m).
+    ref : Reference
+        Its reference from t = 0 (:func:`generated_reference`).
+    duration : float
+        One execution, s: the primitive's duration plus :data:`SETTLE`.
+    nominal : dict
+        The log of the execution with nobody touching the robot (:func:`execute`, ``NS_GAINS``):
+        ``t`` (N,) s, ``q`` (N, 7) rad, ``ee`` and ``elbow`` (N, 3) m, ...
+    centre : array (3,)
+        The obstacle's centre, m, world frame (:func:`obstacle_on_elbow_path`).
+    arm : LWR4Arm
+        The arm with the obstacle (:func:`obstacle_arm`), on which every later execution runs
+        (reset it to ``START_Q`` first).
+    clearance_before : array (N,)
+        The nominal execution's clearance, m (:func:`clearance`; negative: the elbow would be
+        inside the obstacle).
+    """
+
+    generated: np.ndarray
+    ref: Reference
+    duration: float
+    nominal: dict
+    centre: np.ndarray
+    arm: LWR4Arm
+    clearance_before: np.ndarray
+
+
+def nullspace_setup(arm: LWR4Arm, ee_model) -> NullspaceSetup:
+    """Run the nominal execution of the end-effector primitive ``ee_model`` (an HMM) on ``arm``
+    (any arm without the obstacle; reset to ``START_Q`` here) in simulated time and place the
+    obstacle on its elbow path (step 2 of the module docstring). The experiment and the teaching
+    session both start from it, so that they measure against the same nominal execution and
+    obstacle. Its simulated time is ``duration``."""
+    generated = ee_model.generate()
+    ref = generated_reference(generated)
+    duration = ref.duration + SETTLE
+    arm.reset(START_Q)
+    nominal = execute(arm, duration, ee_ref=ref, gains=NS_GAINS)
+    centre = obstacle_on_elbow_path(arm, nominal, ref.duration)
+    arm = obstacle_arm(centre)
+    return NullspaceSetup(generated, ref, duration, nominal, centre, arm,
+                          clearance(nominal["q"], arm))
+
+
 def run_nullspace(out_dir, *, seed: int = 0, progress: bool = True) -> dict:
     """Learn an elbow motion in the null space of the end-effector task, then avoid an obstacle.
 
@@ -132,8 +217,6 @@ def run_nullspace(out_dir, *, seed: int = 0, progress: bool = True) -> dict:
     -------
     dict: the summary (see the module docstring for the fields).
     """
-    from liveteach.models.hmm import HMM
-
     out = output_folder(out_dir)
     wall0 = time.perf_counter()
     arm = LWR4Arm(q0=START_Q)
@@ -142,17 +225,12 @@ def run_nullspace(out_dir, *, seed: int = 0, progress: bool = True) -> dict:
               flush=True)
     demos, ee_model, sim_time = teach_primitive(arm, seed=seed, progress=progress)
     ee_model.save(out / "models" / "ee_hmm.npz")
-    gen = ee_model.generate()
-    ref = generated_reference(gen)
-    T = ref.duration + SETTLE
 
     # Nominal execution and the obstacle on the elbow's way.
-    arm.reset(START_Q)
-    nominal = execute(arm, T, ee_ref=ref, gains=NS_GAINS)
+    setup = nullspace_setup(arm, ee_model)
+    gen, ref, T, nominal = setup.generated, setup.ref, setup.duration, setup.nominal
+    centre, arm, before = setup.centre, setup.arm, setup.clearance_before
     sim_time += T
-    centre = obstacle_on_elbow_path(arm, nominal, ref.duration)
-    arm = obstacle_arm(centre)
-    before = clearance(nominal["q"], arm)
     if progress:
         print(f"  nominal execution: least elbow clearance {1000 * before.min():.0f} mm", flush=True)
 
@@ -163,10 +241,8 @@ def run_nullspace(out_dir, *, seed: int = 0, progress: bool = True) -> dict:
         hand = pushing_hand(centre, seed * 1000 + 200 + k)
         rec = execute(arm, T, ee_ref=ref, hand=hand, gains=NS_GAINS)
         sim_time += T
-        rec["clearance"] = clearance(rec["q"], arm)
-        rec["ee_error"] = np.linalg.norm(rec["ee"] - nominal["ee"], axis=1)
+        rec.update(measures(rec, nominal, arm))
         rec["ee_ref_error"] = np.linalg.norm(rec["ee"] - rec["ee_ref"], axis=1)
-        rec["displacement"] = np.linalg.norm(rec["elbow"] - nominal["elbow"], axis=1)
         pushed.append(rec)
         X = np.column_stack([rec["t"], rec["elbow"]])
         elbow_demos.append(X)
@@ -179,15 +255,16 @@ def run_nullspace(out_dir, *, seed: int = 0, progress: bool = True) -> dict:
                   flush=True)
 
     # The elbow primitive, inserted at low priority.
-    elbow_model = HMM(N_STATES, topology="left-right", reg_covar=1e-5).fit(elbow_demos)
+    elbow_model = fit_elbow_model(elbow_demos)
     elbow_model.save(out / "models" / "elbow_hmm.npz")
     egen = elbow_model.generate()
     elbow_ref = generated_reference(egen)
     arm.reset(START_Q)
     learned = execute(arm, T, ee_ref=ref, elbow_ref=elbow_ref, gains=NS_GAINS)
     sim_time += T
-    after = clearance(learned["q"], arm)
-    learned["ee_error"] = np.linalg.norm(learned["ee"] - nominal["ee"], axis=1)
+    m = measures(learned, nominal, arm)
+    after = m["clearance"]
+    learned["ee_error"] = m["ee_error"]
     learned["ee_ref_error"] = np.linalg.norm(learned["ee"] - learned["ee_ref"], axis=1)
     if progress:
         print(f"  with the learned elbow task: least clearance {1000 * after.min():.0f} mm, "
@@ -242,5 +319,5 @@ def run_nullspace(out_dir, *, seed: int = 0, progress: bool = True) -> dict:
     return summary
 
 
-__all__ = ["clearance", "obstacle_arm", "obstacle_on_elbow_path", "pushing_hand",
-           "run_nullspace"]
+__all__ = ["NullspaceSetup", "clearance", "fit_elbow_model", "measures", "nullspace_setup",
+           "obstacle_arm", "obstacle_on_elbow_path", "pushing_hand", "run_nullspace"]

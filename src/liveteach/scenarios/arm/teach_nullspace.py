@@ -6,8 +6,8 @@ the simulated hand in the pushed executions:
 
 1. The end-effector primitive is taught as in the experiment; an execution with nobody touching
    the robot (in simulated time, before the session starts) gives the nominal elbow path, and the
-   obstacle (a sphere) is placed on it as in the experiment
-   (:func:`~liveteach.scenarios.arm.nullspace.obstacle_on_elbow_path`).
+   obstacle (a sphere) is placed on it: the experiment's own setup
+   (:func:`~liveteach.scenarios.arm.nullspace.nullspace_setup`).
 2. The arm executes the primitive again and again, each execution on the wall clock at 1 kHz.
    The person watches in a viewer (the obstacle a red ball, the nominal elbow path grey) and
    pushes the elbow away from the obstacle (Ctrl + right drag on link 3, preselected): the
@@ -54,11 +54,10 @@ import numpy as np
 from liveteach.numerics.validation import check_int
 from liveteach.runtime.loop import RealClock, SimClock
 from liveteach.scenarios.arm.nullspace import (N_PUSH_DEMOS, NS_GAINS, OBSTACLE_RADIUS,
-                                               clearance, obstacle_arm, obstacle_on_elbow_path)
+                                               fit_elbow_model, measures, nullspace_setup)
 from liveteach.scenarios.arm.teach import (GHOST_RGBA, REFERENCE_RGBA, ArmSessionOptions,
                                            ArmTeaching, ViewerHand, start_session)
-from liveteach.scenarios.arm.teaching import (N_STATES, SETTLE, START_Q, execute,
-                                              generated_reference)
+from liveteach.scenarios.arm.teaching import START_Q, execute, generated_reference
 from liveteach.storage.files import save_demo_csv, write_json
 from liveteach.storage.session import write_config
 
@@ -148,14 +147,6 @@ class NullspaceTeaching(ArmTeaching):
             st["message"]])
 
 
-def _measures(rec: dict, nominal: dict, arm) -> dict:
-    """Clearance (N,), end-effector error (N,) and elbow displacement (N,) of an execution, m."""
-    n = min(len(rec["q"]), len(nominal["q"]))
-    return {"clearance": clearance(rec["q"], arm),
-            "ee_error": np.linalg.norm(rec["ee"][:n] - nominal["ee"][:n], axis=1),
-            "displacement": np.linalg.norm(rec["elbow"][:n] - nominal["elbow"][:n], axis=1)}
-
-
 def run_nullspace_teach(out_dir, options: NullspaceTeachOptions | None = None, *, viewer=None,
                         script=None, force: bool = False, on_ready=None, progress: bool = True,
                         primitive=None) -> dict:
@@ -177,20 +168,12 @@ def run_nullspace_teach(out_dir, options: NullspaceTeachOptions | None = None, *
         The taught end-effector primitive
         (:func:`~liveteach.scenarios.arm.teach.start_session`).
     """
-    from liveteach.models.hmm import HMM
-
     opt = options if options is not None else NullspaceTeachOptions()
     wall0 = time.perf_counter()
     out, arm, ee_model = start_session(out_dir, SCENARIO, opt, force, primitive)
     ee_model.save(out / "models" / "ee_hmm.npz")
-    gen = ee_model.generate()
-    ref = generated_reference(gen)
-    T = ref.duration + SETTLE
-    arm.reset(START_Q)
-    nominal = execute(arm, T, ee_ref=ref, gains=NS_GAINS)
-    centre = obstacle_on_elbow_path(arm, nominal, ref.duration)
-    arm = obstacle_arm(centre)
-    before = clearance(nominal["q"], arm)
+    setup = nullspace_setup(arm, ee_model)
+    arm, nominal = setup.arm, setup.nominal
     write_config(out, {"scenario": SCENARIO, **opt.settings(), "stage": "teaching"})
 
     # the steps undo goes back through: (elbow demonstrations, model, its file, what it added)
@@ -198,14 +181,14 @@ def run_nullspace_teach(out_dir, options: NullspaceTeachOptions | None = None, *
     fitted = [0]   # elbow models written so far
 
     def fit(demos) -> tuple:
-        m = HMM(N_STATES, topology="left-right", reg_covar=1e-5).fit(list(demos))
+        m = fit_elbow_model(demos)
         name = f"models/elbow_hmm_{fitted[0]}.npz"
         m.save(out / name)
         fitted[0] += 1
         return m, name
 
-    teaching = NullspaceTeaching(viewer, opt, centre, nominal["elbow"])
-    teaching.ref = _thin(gen[:, 1:])
+    teaching = NullspaceTeaching(viewer, opt, setup.centre, nominal["elbow"])
+    teaching.ref = _thin(setup.generated[:, 1:])
 
     def show_step(message: str) -> None:
         demos, model, name, _ = steps[-1]
@@ -255,7 +238,7 @@ def run_nullspace_teach(out_dir, options: NullspaceTeachOptions | None = None, *
                               script=(lambda t, p, v, _k=k: script(_k, t, p, v))
                               if script is not None else None,
                               publish_every=opt.publish_every, status=teaching.status)
-            rec = execute(arm, T, ee_ref=ref, hand=hand, gains=NS_GAINS,
+            rec = execute(arm, setup.duration, ee_ref=setup.ref, hand=hand, gains=NS_GAINS,
                           elbow_ref=generated_reference(model.generate())
                           if model is not None else None,
                           clock=RealClock(arm.dt) if opt.realtime else SimClock(arm.dt))
@@ -267,7 +250,7 @@ def run_nullspace_teach(out_dir, options: NullspaceTeachOptions | None = None, *
             high_s = float(np.sum(rec["level"] == 2) * dt_rec)
             f_est = np.linalg.norm(rec["force_est"], axis=1)
             teaching.status["force"] = float(f_est.max()) if len(f_est) else 0.0
-            m = _measures(rec, nominal, arm)
+            m = measures(rec, nominal, arm)
             entry = {"execution": k + 1, "elbow_model_file": name, "low_s": low_s,
                      "high_s": high_s, "max_force_est_n": teaching.status["force"],
                      "clearance_min_mm": 1000.0 * float(m["clearance"].min()),
@@ -310,11 +293,12 @@ def run_nullspace_teach(out_dir, options: NullspaceTeachOptions | None = None, *
              and e["high_s"] == 0.0]
     summary = {
         "format_version": 1, "scenario": SCENARIO, "settings": opt.settings(),
-        "obstacle_centre_m": [float(x) for x in centre], "obstacle_radius_m": OBSTACLE_RADIUS,
+        "obstacle_centre_m": [float(x) for x in setup.centre],
+        "obstacle_radius_m": OBSTACLE_RADIUS,
         "executions": executions, "undos": undos, "learned": learned,
         "elbow_demos_kept": len(steps[-1][0]), "current_elbow_model_file": steps[-1][2],
         "obstacle_clearance_mm": {
-            "before_learning": 1000.0 * float(before.min()),
+            "before_learning": 1000.0 * float(setup.clearance_before.min()),
             "after_learning": after[-1]["clearance_min_mm"] if after else None,
             "during_push": [e["clearance_min_mm"] for e in pushed]},
         "ee_error_max_mm_during_push": max((e["ee_error_max_mm"] for e in pushed), default=None),
