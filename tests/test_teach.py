@@ -168,6 +168,43 @@ def _green(img) -> int:
     return int(np.sum((g > 110) & (g > 1.6 * r) & (g > 1.6 * b)))
 
 
+def _wait(cond, what, timeout=30.0):
+    """Wait (wall clock) until ``cond()``; fail naming ``what`` after ``timeout`` s."""
+    until = time.monotonic() + timeout
+    while not cond():
+        assert time.monotonic() < until, f"{what} did not happen within {timeout:g} s"
+        time.sleep(0.01)
+
+
+def _pull_gone(viewer, timeout: float) -> bool:
+    """True once the viewer's own perturbation (asked through its pipe: the shared memory's copy
+    also reads zero while the viewer process is starved for a second) has been zero for 1 s."""
+    until, since = time.monotonic() + timeout, None
+    while time.monotonic() < until:
+        if viewer.call("perturbation").wrench.any():
+            since = None
+        elif since is None:
+            since = time.monotonic()
+        elif time.monotonic() - since > 1.0:
+            return True
+        time.sleep(0.05)
+    return False
+
+
+def _pause_when(viewer, teach, cond, timeout: float = 60.0) -> threading.Thread:
+    """Press pause (through the viewer's pipe) as soon as ``cond()`` holds, from a thread of its
+    own: the test's CDP calls wait for the page's frames, seconds on a loaded machine, and the
+    world must not run on meanwhile."""
+    def watch():
+        until = time.monotonic() + timeout
+        while not cond() and time.monotonic() < until:
+            time.sleep(0.002)
+        viewer.press("pause")
+    th = threading.Thread(target=watch, daemon=True)
+    th.start()
+    return th
+
+
 def _retry(fn, tries=5):
     """A screenshot under load can time out in the renderer: try again."""
     for i in range(tries):
@@ -198,6 +235,7 @@ def test_a_person_teaches_in_the_browser(browser, tmp_path):
 
     def on_ready(teaching):
         box["t"] = teaching
+        box["original"] = teaching.agent.table(1).copy()  # y reference over the phase grid
         ready.set()
 
     # the loop sleeps most of each slot: the software-rendering browser needs the cores
@@ -216,8 +254,6 @@ def test_a_person_teaches_in_the_browser(browser, tmp_path):
     try:
         assert ready.wait(120) and "error" not in box, box.get("error")
         teach = box["t"]
-        first_tab = browser.current_window_handle
-        browser.switch_to.new_window("tab")  # the person's tab (closed below)
         browser.get(viewer.url)
         deadline = time.monotonic() + 40
         while True:  # the page shows the rig (handle) and the reference (green path)
@@ -243,12 +279,10 @@ def test_a_person_teaches_in_the_browser(browser, tmp_path):
         T = teach.loop.period
         # the person takes the handle at the end of cycle 1 (Ctrl + right button on it: the
         # page sends its input with its frames, so the grab lands a few frames later) ...
-        while teach.shown.t < 0.97 * T:
-            assert th.is_alive(), box.get("error")
-            time.sleep(0.01)
+        _wait(lambda: teach.shown.t >= 0.97 * T or not th.is_alive(), "cycle 1's end")
+        assert th.is_alive(), box.get("error")
         viewer.press("pause")  # (the person pauses to take the handle at leisure)
-        while not teach.paused:
-            time.sleep(0.01)
+        _wait(lambda: teach.paused, "the pause")
         def cdp(*a):
             return _retry(lambda: browser.execute_cdp_cmd(*a))
 
@@ -273,8 +307,14 @@ def test_a_person_teaches_in_the_browser(browser, tmp_path):
             time.sleep(0.1)
         assert viewer.wrench("master").any(), "the drag never reached the handle"
         viewer.press("pause")
-        # ... and over hole 1 in cycle 2 pulls it up, letting go once it has the authority
-        while teach.shown.t < 1.6 * T and not (teach.shown.gamma[1] > 0.75 and y < y0 - 20):
+        _wait(lambda: not teach.paused, "the resume")
+        # ... and over hole 1 in cycle 2 pulls it up, letting go once it has the authority or
+        # hole 1's slot is over (the first quarter of the cycle; longer pulls on a slow page
+        # would correct the whole cycle, leaving no phase outside the corrections to compare).
+        # The world is held while the page takes the mouse-up (seconds on a loaded machine)
+        _pause_when(viewer, teach, lambda: teach.shown.t >= 1.3 * T
+                    or (teach.shown.gamma[1] > 0.75 and teach.shown.t > 1.1 * T))
+        while not teach.paused:
             if y > y0 - 80:
                 y -= 6
                 cdp("Input.dispatchMouseEvent", {"type": "mouseMoved", "x": x, "y": y,
@@ -284,9 +324,10 @@ def test_a_person_teaches_in_the_browser(browser, tmp_path):
         cdp("Input.dispatchMouseEvent", {"type": "mouseReleased", "x": x, "y": y,
                                          "button": "right", "buttons": 0, "modifiers": CTRL})
         _key(browser, False)
-        until = time.monotonic() + 20
-        while viewer.wrench("master").any() and time.monotonic() < until:
-            time.sleep(0.01)  # the release reaches the loop with the page's next frame
+        # (the release reaches the viewer with the page's next frame)
+        assert _pull_gone(viewer, 20), "the mouse-up did not end the pull in 20 s"
+        viewer.press("pause")
+        _wait(lambda: not teach.paused, "the resume")
         t_release = teach.shown.t
         while th.is_alive() and (teach.shown.t < t_release + 1.5
                                  or (teach.shown.updates < 1 and teach.shown.t < 2.2 * T)):
@@ -301,8 +342,7 @@ def test_a_person_teaches_in_the_browser(browser, tmp_path):
         while teach.shown.t < t_pause and th.is_alive():
             time.sleep(0.01)
         viewer.press("pause")  # (taken at leisure again)
-        while not teach.paused:
-            time.sleep(0.01)
+        _wait(lambda: teach.paused, "the pause")
         t_second = teach.shown.t
         cdp("Input.dispatchMouseEvent", {"type": "mouseMoved", "x": x, "y": y0,
                                          "button": "none", "buttons": 0})
@@ -319,22 +359,23 @@ def test_a_person_teaches_in_the_browser(browser, tmp_path):
             time.sleep(0.1)
         assert viewer.wrench("master").any(), "the second drag never reached the handle"
         viewer.press("pause")
-        while teach.paused:
-            time.sleep(0.01)
-        until = time.monotonic() + 3  # the person pulls until they have the authority ...
-        while teach.shown.gamma[1] < 0.6 and time.monotonic() < until:
+        _wait(lambda: not teach.paused, "the resume")
+        # the person pulls until they have the authority (or for a second) and the page goes,
+        # as a closed tab (the world held meanwhile: the page takes seconds to go)
+        t_pull = teach.shown.t
+        _pause_when(viewer, teach, lambda: teach.shown.gamma[1] > 0.6
+                    or teach.shown.t > t_pull + 1.0)
+        while not teach.paused:
             if y > y0 - 60:
                 y -= 3
                 cdp("Input.dispatchMouseEvent", {"type": "mouseMoved", "x": x, "y": y,
                                                  "button": "right", "buttons": 2,
                                                  "modifiers": CTRL})
             time.sleep(0.05)
-        browser.close()  # ... and closes the tab
-        browser.switch_to.window(first_tab)
-        gone = time.monotonic()
-        while viewer.wrench("master").any() and time.monotonic() < gone + 5:
-            time.sleep(0.01)
-        assert not viewer.wrench("master").any(), "the pull outlived the page by 5 s"
+        browser.execute_cdp_cmd("Page.navigate", {"url": "about:blank"})
+        assert _pull_gone(viewer, 10), "the pull outlived the page by 10 s"
+        viewer.press("pause")
+        _wait(lambda: not teach.paused, "the resume")
         t_gone = teach.shown.t
         while teach.shown.t < t_gone + 1.5 and th.is_alive():
             time.sleep(0.05)
@@ -342,9 +383,9 @@ def test_a_person_teaches_in_the_browser(browser, tmp_path):
                                f"(t {teach.shown.t:.1f} s of {opt.cycles * T:.1f}; second pull "
                                f"at {t_second:.1f} s, page gone at {t_gone:.1f} s; "
                                f"{box.get('error') or box['res'].summary['person']})")
+        box["learned"] = teach.agent.table(1).copy()  # (the person's corrections, all in)
         viewer.press("undo")
-        while teach.shown.undos < 1:
-            time.sleep(0.01)
+        _wait(lambda: teach.shown.undos >= 1, "the undo")
         viewer.press("save")
         th.join(60)
     finally:
@@ -377,9 +418,58 @@ def test_a_person_teaches_in_the_browser(browser, tmp_path):
     assert read_log(out).rows == len(log.t) == s["ticks_run"]
     assert n_up >= 1 and s["updates_kept"] == n_up - 1
     assert len(s["person"]["undos"]) == 1
-    assert s["modified_phase_ranges"] and s["locality_max_mm"] < 2.0
+    # what was learned changed the reference only in the corrected phase range (the session's
+    # locality is the final model's, and undo took the last update back)
+    from liveteach.learning.learner import in_arcs
+    from liveteach.scenarios.peg_in_hole.criteria import LOCALITY_MAX_MARGIN_RAD, LOCALITY_MAX_MM
+    arcs = s["modified_phase_ranges"]
+    assert arcs, "no corrected phase range"
+    change = np.abs(box["learned"] - box["original"]) * 1e3  # mm
+    grid = teach.agent.phases
+    away = ~in_arcs(grid, [(lo - LOCALITY_MAX_MARGIN_RAD, hi + LOCALITY_MAX_MARGIN_RAD)
+                           for lo, hi in arcs])
+    print(f"learned: up to {change.max():.1f} mm, {change[away].max():.2f} mm away from the "
+          f"corrections ({away.mean():.0%} of the cycle)")
+    assert away.mean() > 0.3 and change[away].max() < LOCALITY_MAX_MM
+    assert change.max() > 5.0  # (the correction itself: over hole 1, upward)
+    assert s["locality_max_mm"] is None or s["locality_max_mm"] < 2.0
     hist = ModelHistory(out, create=False)
     assert len(hist.versions(1)) == 1 + n_up and hist.current(1).id != hist.versions(1)[-1].id
+
+
+def test_the_presenter_outlives_a_failing_step_and_ends_with_the_viewer(capsys):
+    """``sim.viewer.present``: a step that raises (a viewer process slow to answer) is reported
+    once and the next steps still run (they forward the person's buttons); once the viewer has
+    stopped, one line says so and the loop ends."""
+    from liveteach.sim.viewer import present
+
+    class _Viewer:
+        running = True
+
+        def is_running(self):
+            return self.running
+
+    v, stop, steps = _Viewer(), threading.Event(), []
+
+    def step(n):
+        steps.append(n)
+        if 2 <= n < 5:
+            raise TimeoutError("the viewer process did not answer within 30 s")
+        if n == 8:
+            v.running = False
+            raise OSError("pipe closed")
+
+    th = threading.Thread(target=present, args=(v, stop, step), kwargs={"period": 0.001})
+    th.start()
+    th.join(5.0)
+    alive = th.is_alive()
+    stop.set()
+    assert not alive and steps == list(range(9))
+    err = capsys.readouterr().err.splitlines()
+    assert err == ["liveteach: the view is not updated: TimeoutError: the viewer process did "
+                   "not answer within 30 s",
+                   "liveteach: the view is not updated: OSError: pipe closed",
+                   "liveteach: the viewer has stopped; the session goes on without it"]
 
 
 def test_viewer_keys_reach_a_keyboard_device():

@@ -889,6 +889,40 @@ def open_viewer(kind: str, model: mujoco.MjModel, *, host: str = "127.0.0.1", po
     return v
 
 
+def present(viewer: Viewer, stop: threading.Event, step, period: float = 0.05,
+            who: str = "liveteach") -> None:
+    """A teaching session's presenter loop (run it on its own thread): ``step(n)`` every
+    ``period`` s (n = 0, 1, ...) until ``stop`` is set or the viewer has stopped.
+
+    A step that raises (a viewer process slow to answer under load, a page gone mid-call) is
+    reported on stderr, each new message once, and the next step is tried: the step also
+    forwards the person's buttons, and one bad moment must not take them away for the rest of
+    the session. Once the viewer itself has stopped, one line says so and the loop ends (the
+    session goes on without a view)."""
+    import sys
+    last = None
+    n = -1
+    while not stop.wait(period):
+        n += 1
+        try:
+            step(n)
+            last = None
+            continue
+        except Exception as e:  # noqa: BLE001 - reported, then the next step
+            msg = f"{type(e).__name__}: {e}"
+        if msg != last:
+            print(f"{who}: the view is not updated: {msg}", file=sys.stderr)
+            last = msg
+        try:
+            running = viewer.is_running()
+        except Exception:  # noqa: BLE001 - a viewer that cannot say is gone
+            running = False
+        if not running:
+            print(f"{who}: the viewer has stopped; the session goes on without it",
+                  file=sys.stderr)
+            return
+
+
 def new_token() -> str:
     """A fresh random token for a non-loopback viewer (32 URL-safe characters)."""
     return secrets.token_urlsafe(24)

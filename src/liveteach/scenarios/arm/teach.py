@@ -48,6 +48,7 @@ from liveteach.scenarios.arm.teaching import (SETTLE, START_Q, demo_array, execu
                                               generated_reference, output_folder,
                                               teach_primitive)
 from liveteach.sim.arm import LWR4Arm
+from liveteach.sim.viewer import present
 from liveteach.storage.files import save_demo_csv, write_json
 from liveteach.storage.session import prepare_output_folder, write_config
 
@@ -288,21 +289,16 @@ class ArmTeaching:
             self._thread.join(timeout=5.0)
 
     def _present(self) -> None:
-        n = -1
-        while not self._stop.wait(0.05):
-            n += 1
-            try:
-                for c in self.viewer.commands():
-                    try:
-                        self.command(c)
-                    except ArmTeachError:
-                        pass
-                if n % 4:
-                    continue
+        def step(n: int) -> None:
+            for c in self.viewer.commands():
+                try:
+                    self.command(c)
+                except ArmTeachError:
+                    pass
+            if n % 4 == 0:
                 self.viewer.show(self.lines(), self.text(), self.BUTTONS)
-            except Exception as e:  # noqa: BLE001 - a viewer gone must not stop the session
-                print(f"liveteach teach: the view is not updated: {e}", file=sys.stderr)
-                return
+
+        present(self.viewer, self._stop, step, who="liveteach teach")  # (sim.viewer.present)
 
 
 def start_session(out_dir, scenario: str, opt: ArmSessionOptions, force: bool,

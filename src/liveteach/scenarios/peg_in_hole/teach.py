@@ -64,6 +64,7 @@ from liveteach.scenarios.peg_in_hole.experiment import fit_models, record_demons
 from liveteach.scenarios.peg_in_hole.measures import RunLog, measure_run
 from liveteach.sim.operator import TaskPlan
 from liveteach.sim.rig_view import RigView
+from liveteach.sim.viewer import present
 from liveteach.sim.rig import (MASTER_MAX_FORCE, SLAVE_WORKSPACE, SLAVE_Y_RANGE, TIMESTEP,
                                SimulatedRig)
 from liveteach.storage.session import (DEMO_SIGNALS, SessionLog, SessionRecorder,
@@ -402,30 +403,27 @@ class Teaching(TeleopHooks):
 
     def _present(self) -> None:
         # the viewer's commands 20 times a second (keys of an input device among them), the
-        # overlay at overlay_hz
+        # overlay at overlay_hz (sim.viewer.present: a failed step does not end it)
         every = max(1, round(20.0 / self.opt.overlay_hz))
-        seen_updates, seen_undos = -1, -1
-        ref = ghost = None
-        n = -1
-        while not self._present_stop.wait(0.05):
-            n += 1
-            try:
-                for c in self.viewer.commands():
-                    self._from_viewer(c)
-                if n % every:
-                    continue
-                sh = self.shown
-                if (sh.updates, sh.undos) != (seen_updates, seen_undos):
-                    if sh.updates > seen_updates >= 0 and ref is not None:
-                        ghost = ref  # the reference before this update
-                    elif sh.undos != seen_undos:
-                        ghost = None
-                    ref = self.reference_path()
-                    seen_updates, seen_undos = sh.updates, sh.undos
-                self.viewer.show(self._lines(ref, ghost, sh), self._text(sh), BUTTONS)
-            except Exception as e:  # noqa: BLE001 - a viewer gone must not stop the teaching
-                print(f"liveteach teach: the view is not updated: {e}", file=sys.stderr)
+        seen = {"updates": -1, "undos": -1, "ref": None, "ghost": None}
+
+        def step(n: int) -> None:
+            for c in self.viewer.commands():
+                self._from_viewer(c)
+            if n % every:
                 return
+            sh = self.shown
+            if (sh.updates, sh.undos) != (seen["updates"], seen["undos"]):
+                if sh.updates > seen["updates"] >= 0 and seen["ref"] is not None:
+                    seen["ghost"] = seen["ref"]  # the reference before this update
+                elif sh.undos != seen["undos"]:
+                    seen["ghost"] = None
+                seen["ref"] = self.reference_path()
+                seen["updates"], seen["undos"] = sh.updates, sh.undos
+            self.viewer.show(self._lines(seen["ref"], seen["ghost"], sh), self._text(sh),
+                             BUTTONS)
+
+        present(self.viewer, self._present_stop, step, who="liveteach teach")
 
     @staticmethod
     def _lines(ref, ghost, sh: _Shown) -> list[dict]:
