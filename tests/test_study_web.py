@@ -102,11 +102,18 @@ def _answer_files(folder, pid):
     return sorted(p.name for p in (Path(folder) / "study" / pid).glob("*-*.json"))
 
 
-def _start_cli(folder, *argv):
+def _start_cli(folder, *argv, sigint_ignored=False):
+    """The command in a subprocess; ``sigint_ignored``: started with SIGINT ignored, as a
+    script's ``cmd &`` starts it (the child inherits the disposition)."""
     env = {**os.environ, "PYTHONPATH": SRC, "MPLBACKEND": "Agg"}
-    proc = subprocess.Popen([sys.executable, "-m", "liveteach.cli", "study", "answer",
-                             str(folder), *argv], stdout=subprocess.PIPE, stderr=subprocess.PIPE,
-                            text=True, env=env)
+    previous = signal.signal(signal.SIGINT, signal.SIG_IGN) if sigint_ignored else None
+    try:
+        proc = subprocess.Popen([sys.executable, "-m", "liveteach.cli", "study", "answer",
+                                 str(folder), *argv], stdout=subprocess.PIPE,
+                                stderr=subprocess.PIPE, text=True, env=env)
+    finally:
+        if previous is not None:
+            signal.signal(signal.SIGINT, previous)
     lines = []
     for _ in range(3):
         line = proc.stdout.readline()
@@ -350,6 +357,45 @@ def test_cli_non_loopback_gets_a_token_and_ctrl_c_stores_nothing(tmp_path):
     assert proc.returncode == 130, err
     assert out.endswith("interrupted: nothing was stored\n") and "Traceback" not in err
     assert _answer_files(tmp_path, "P06") == []
+
+
+def test_ctrl_c_the_moment_the_url_is_printed_and_with_sigint_ignored(tmp_path):
+    """SIGINT as soon as the URL line is read (before any request: the main thread is between
+    printing and waiting), and SIGINT to a command started with SIGINT ignored: both stop at
+    once with exit code 130 and the one line, no traceback, nothing stored."""
+    for pid, ignored in (("P07", False), ("P08", True)):
+        proc, url, _ = _start_cli(tmp_path, "--participant", pid, "--browser",
+                                  sigint_ignored=ignored)
+        try:
+            proc.send_signal(signal.SIGINT)
+            out, err = proc.communicate(timeout=10)
+        finally:
+            proc.kill()
+        assert proc.returncode == 130, (pid, err)
+        assert out.endswith("interrupted: nothing was stored\n") and "Traceback" not in err
+        assert _answer_files(tmp_path, pid) == []
+
+
+def test_stop_ends_the_wait_and_close_releases_the_port(tmp_path):
+    """stop() (what the command's SIGINT handler calls) makes wait() return False within a
+    slice; close() after it, and close() of a server never started, return at once."""
+    import socket
+    import threading
+    import time
+    with QuestionnaireServer(tmp_path, "P09") as srv:
+        assert _request(f"http://127.0.0.1:{srv.port}/")[0] == 200
+        threading.Timer(0.2, srv.stop).start()
+        t0 = time.monotonic()
+        assert srv.wait(timeout=5) is False and srv.stopped and not srv.done.is_set()
+        assert 0.2 <= time.monotonic() - t0 < 1.0
+        port = srv.port
+    with socket.socket() as s:  # nothing listens there any more (SO_REUSEADDR: the served
+        s.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)  # connection's TIME_WAIT)
+        s.bind(("127.0.0.1", port))
+        s.listen()
+    t0 = time.monotonic()
+    QuestionnaireServer(tmp_path, "P09").close()
+    assert time.monotonic() - t0 < 1.0
 
 
 def test_all_conditions_in_turn_then_done(tmp_path):

@@ -4,7 +4,9 @@ figure)."""
 from __future__ import annotations
 
 import argparse
+import signal
 import sys
+import threading
 
 
 def register(subparsers) -> None:
@@ -183,15 +185,20 @@ def answer_browser(args: argparse.Namespace, out) -> int:
         port=args.port, token=token,
         on_stored=lambda path: (out.write(f"stored in {path}\n"), out.flush()))
     cond = server.condition
-    out.write(f"Participant {pid}, condition {server.order.index(cond) + 1} of "
-              f"{len(server.order)}: {cond}\n"
-              f"NASA-TLX in the browser: open {server.url}\n"
-              f"(Ctrl+C stops; an answer is stored only when the page is submitted)\n")
-    out.flush()
+    restore = _stop_on_sigint(server)
     try:
+        out.write(f"Participant {pid}, condition {server.order.index(cond) + 1} of "
+                  f"{len(server.order)}: {cond}\n"
+                  f"NASA-TLX in the browser: open {server.url}\n"
+                  f"(Ctrl+C stops; an answer is stored only when the page is submitted)\n")
+        out.flush()
         with server:
             server.wait()
-    except KeyboardInterrupt:
+    except KeyboardInterrupt:  # no handler of ours (not the main thread): Python's own
+        server.stop()
+    finally:
+        restore()
+    if server.stopped and not server.done.is_set():
         out.write("\ninterrupted: " + (f"the {len(server.stored)} answer(s) above are stored;"
                                         f" the open page was not submitted, nothing more was "
                                         f"stored\n" if server.stored else
@@ -201,6 +208,25 @@ def answer_browser(args: argparse.Namespace, out) -> int:
     out.write(f"next for {pid}: {nxt}\n" if nxt else f"{pid} has answered all three "
                                                      f"conditions\n")
     return 0
+
+
+def _stop_on_sigint(server):
+    """Make SIGINT (Ctrl+C) call ``server.stop()`` instead of raising KeyboardInterrupt, from
+    before the URL is printed until the server is closed; returns the function that puts the
+    previous handler back (off the main thread nothing changes: Python's KeyboardInterrupt).
+
+    Why not KeyboardInterrupt: Python raises it wherever the main thread is between two
+    bytecodes, e.g. inside ``threading`` while it waits for the server (an exception there can
+    leave a lock in the wrong state), or before the ``try`` that catches it (a traceback
+    instead of the line saying nothing was stored). A handler that only sets a flag cannot
+    land badly. It is installed even where SIGINT was ignored (a process started with ``&``
+    from a script inherits an ignored SIGINT): the page says Ctrl+C stops, so it does."""
+    if threading.current_thread() is not threading.main_thread():
+        return lambda: None
+    previous = signal.signal(signal.SIGINT, lambda signum, frame: server.stop())
+    if previous is None:  # installed outside Python: nothing to put back but the default
+        previous = signal.SIG_DFL
+    return lambda: signal.signal(signal.SIGINT, previous)
 
 
 def status(args: argparse.Namespace) -> int:

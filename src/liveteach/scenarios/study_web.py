@@ -306,6 +306,7 @@ class QuestionnaireServer:
         self.stored: list[Path] = []
         self.refused: list[str] = []  # why requests were refused ('token /', 'host /', ...)
         self.done = threading.Event()
+        self.stopped = False  # set by stop(): wait() returns False, nothing more is stored
         self._nonces: dict[str, dict] = {}  # nonce -> {"condition": c, "stored": Path | None}
         self._lock = threading.Lock()
         self._thread: threading.Thread | None = None
@@ -339,18 +340,26 @@ class QuestionnaireServer:
         return self
 
     def wait(self, timeout: float | None = None) -> bool:
-        """Block until the questionnaire is done (True) or ``timeout`` s passed (False).
-        Waits in short slices, so Ctrl+C reaches the caller at once."""
+        """Block until the questionnaire is done (True), or :meth:`stop` was called or
+        ``timeout`` s passed (False). Waits in slices of 0.1 s, so a stop is seen at once."""
         end = None if timeout is None else time.monotonic() + timeout
         while not self.done.wait(0.1):
-            if end is not None and time.monotonic() >= end:
+            if self.stopped or (end is not None and time.monotonic() >= end):
                 return False
         return True
+
+    def stop(self) -> None:
+        """Make :meth:`wait` return False within 0.1 s. Safe to call from a signal handler
+        (Ctrl+C): it only sets a flag, it takes no lock (a handler runs between two bytecodes
+        of the main thread, possibly inside a lock that thread holds). Serving ends with
+        :meth:`close`."""
+        self.stopped = True
 
     def close(self) -> None:
         """Stop serving and release the port (a request being answered finishes first)."""
         if self._thread is not None:
-            self._httpd.shutdown()
+            if self._thread.is_alive():  # shutdown() waits for serve_forever: only if it runs
+                self._httpd.shutdown()
             self._thread.join(timeout=5)
             self._thread = None
         self._httpd.server_close()
