@@ -82,8 +82,7 @@ def test_cli_reports_the_stop_and_exits_3(tmp_path, capsys):
     assert "stopped safely at t = " in err and "master link stale" in err and "limit 30 %" in err
     s = json.loads((tmp_path / "run" / "summary.json").read_text())
     # the fault table names the state the stopped run left its model in (measured: the saved
-    # final model still goes 6.4 mm into the blocked hole)
+    # final model still goes 6.7 mm into the blocked hole; the rest of the skill kept)
     assert cell_outcome(s) == (
         "stopped safely at 23.0 s: master link stale 30.0 % of the last 10 s (limit 30 %): the "
-        "operator cannot take over reliably; model left: hole 1 entered 6.4 mm, locality 2.3 mm "
-        "RMS (limit 2.0)")
+        "operator cannot take over reliably; model left: hole 1 entered 6.7 mm")

@@ -47,12 +47,13 @@ def test_default_run_meets_the_seed_claims(default_run):
     out, s = default_run
     assert s["config"]["blocked"] == [1] and s["config"]["batch_size"] == 3000
     assert judge(s) == [] and describe(s) == "ok"
-    # measured (seed 0): the blocked hole 15.6 mm above the plate, open holes as in cycle 1,
-    # locality 0.46 mm RMS, 3.2 mm at the arc's edge, 0.14 mm beyond 0.3 rad of it
-    assert s["holes"][0]["depth_last_cycle_mm"] == pytest.approx(-15.6, abs=0.1)
-    assert s["locality_rms_mm"] == pytest.approx(0.46, abs=0.01)
-    assert s["locality_edge_max_mm"] == pytest.approx(3.15, abs=0.02)
-    assert s["locality_max_mm"] == pytest.approx(0.14, abs=0.01)
+    # measured (seed 0, the local correction): the blocked hole 15.2 mm above the plate, open
+    # holes as in cycle 1, locality 0.18 mm RMS, 1.6 mm at the arc's edge, 0.06 mm beyond
+    # 0.3 rad of it (the paper's M-step: -15.6 mm, 0.46, 3.15 and 0.14 mm)
+    assert s["holes"][0]["depth_last_cycle_mm"] == pytest.approx(-15.2, abs=0.1)
+    assert s["locality_rms_mm"] == pytest.approx(0.18, abs=0.01)
+    assert s["locality_edge_max_mm"] == pytest.approx(1.60, abs=0.02)
+    assert s["locality_max_mm"] == pytest.approx(0.057, abs=0.005)
     assert s["locality_rms_margin_rad"] == 0.0
     assert s["locality_max_margin_rad"] == C.LOCALITY_MAX_MARGIN_RAD
     # the operator took over in cycle 2 only
@@ -376,12 +377,14 @@ def test_fault_cells_are_measured(tmp_path):
     assert [r["spec"] for r in rows] == ["stale:0.2"]
     row = rows[0]
     assert row["fault_episodes"] > 10
-    # measured: a stale link hands the authority back in the middle of a push, and the model
-    # also moves in the rest of the region the person was correcting (outside the person's
-    # interventions the change stays small: the old, looser criterion passed this cell)
-    assert row["outcome"] == ("locality 3.5 mm RMS (limit 2.0); largest change 2.0 mm beyond "
-                              "0.30 rad of the arcs (limit 1.0)")
-    assert row["locality_outside_interventions_mm"] < 1.0
+    # measured: a stale link hands the authority back in the middle of a push, so hole 1 is
+    # learned only 2 mm above the plate and the person corrects again in the last cycle (the
+    # rest of the skill stays; with the paper's M-step the cell failed on locality instead)
+    assert row["outcome"] == (
+        "last cycle: hole 1 only 2.0 mm above the plate (limit 5.0: cap 3.0 + margin 2.0); "
+        "corrected again in the last cycle (dominance 0.86, threshold 0.70); final model: hole 1 "
+        "only 2.2 mm above the plate (limit 5.0: cap 3.0 + margin 2.0)")
+    assert row["locality_rms_mm"] < 2.0 and row["locality_outside_interventions_mm"] < 1.0
     summary = json.loads((tmp_path / "runs" / "stale_0.2" / "summary.json").read_text())
     assert summary["config"]["faults"] and summary["stopped"] is None
     assert row["locality_rms_mm"] == summary["locality_rms_mm"]

@@ -406,8 +406,8 @@ def test_every_experiment_a_sweep_names_can_be_imported():
 
 def test_the_learner_variant_is_a_parameter_of_the_experiment(tmp_path):
     """``input_marginal`` reaches the learner: "local" changes the skill less outside the
-    correction than the paper's M-step on the same short run, and "seed" (the default) is the
-    experiment as before (the same row as a run without the parameter)."""
+    correction than the paper's M-step on the same short run, and "local" is the default (the
+    same row as a run without the parameter)."""
     from liveteach.scenarios.peg_in_hole.config import PegInHoleConfig
     from liveteach.sweeps.run import run_cell
     with pytest.raises(ValueError, match="input_marginal must be one of"):
@@ -417,6 +417,6 @@ def test_the_learner_variant_is_a_parameter_of_the_experiment(tmp_path):
                         f"c{v}", str(tmp_path)) for v in (None, "seed", "local")}
     same = [k for k in rows[None] if k not in ("cell_id", "params", "input_marginal", "wall_s",
                                                 "worker", "finished_at")]
-    assert all(rows[None][k] == rows["seed"][k] for k in same)
+    assert all(rows[None][k] == rows["local"][k] for k in same)
     assert rows["local"]["updates"] >= 1
     assert rows["local"]["locality_rms_mm"] < 0.5 * rows["seed"]["locality_rms_mm"]

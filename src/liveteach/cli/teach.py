@@ -6,6 +6,8 @@ import argparse
 import json
 import sys
 
+from liveteach.models.partial import INPUT_MARGINAL
+
 
 def register(subparsers) -> None:
     """Add the ``teach`` subcommand."""
@@ -51,7 +53,8 @@ def register(subparsers) -> None:
                    help="peg-in-hole: hand force per newton of the viewer's drag spring "
                         "(default 5); the arm: N per m of the spring's stretch (goal-refinement "
                         "200, nullspace 90)")
-    p.add_argument("--input-marginal", choices=("seed", "keep", "local"), default="local",
+    p.add_argument("--input-marginal", choices=("seed", "keep", "local"),
+                   default=INPUT_MARGINAL,
                    help="the learner's partial update: local (default: the rest of the skill "
                         "stays), seed (the paper's M-step) or keep")
     p.add_argument("--no-coupling", action="store_true", help="no kinesthetic coupling")

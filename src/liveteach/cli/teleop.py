@@ -5,6 +5,8 @@ import argparse
 import json
 import sys
 
+from liveteach.models.partial import INPUT_MARGINAL
+
 
 def register(subparsers) -> None:
     """Add the ``peg-in-hole`` subcommand."""
@@ -23,9 +25,10 @@ def register(subparsers) -> None:
     p.add_argument("--alpha", type=float, default=10.0, help="weight of the old model (10)")
     p.add_argument("--threshold", type=float, default=0.7,
                    help="dominance above which samples are recorded, in (0.1, 0.9) (0.7)")
-    p.add_argument("--input-marginal", choices=("seed", "keep", "local"), default="seed",
-                   help="the learner's partial update: seed (the paper's M-step, default), keep "
-                        "or local (the library's local correction; see liveteach update)")
+    p.add_argument("--input-marginal", choices=("seed", "keep", "local"),
+                   default=INPUT_MARGINAL,
+                   help="the learner's partial update: local (the library's local correction, "
+                        "default; see liveteach update), seed (the paper's M-step) or keep")
     p.add_argument("--power-deadband", type=float, default=None, metavar="W",
                    help="DAD's inflow power deadband, W, >= 0 (default 5e-4)")
     p.add_argument("--outflow-deadband", type=float, default=None, metavar="W",

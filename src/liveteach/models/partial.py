@@ -66,6 +66,9 @@ COVARIANCE_BLENDS = ("seed", "shifted")
 #: the names of ``partial_update``'s ``input_marginal``; ``"update"`` (the seed's formula's name
 #: before the default became ``"keep"``) is still accepted as an alias of ``"seed"``
 INPUT_MARGINALS = ("local", "keep", "seed")
+#: the default variant, here and in the experiments and teaching sessions that learn with it:
+#: the local correction (the paper's formula moves the rest of the skill; docs/reliability.md)
+INPUT_MARGINAL = "local"
 _INPUT_MARGINAL_ALIASES = {"update": "seed"}
 
 
@@ -103,7 +106,7 @@ def modified_responsibilities(model: GMM, X_batch, in_dims: Sequence[int] = (0,)
 
 def partial_update(model: GMM, X_batch, alpha: float = 10.0, in_dims: Sequence[int] = (0,),
                    reg_covar: float | None = None, covariance: str = "seed",
-                   input_marginal: str = "local") -> GMM:
+                   input_marginal: str = INPUT_MARGINAL) -> GMM:
     """One iteration of the seed's modified EM on a mini batch of a partial demonstration.
 
     Parameters

@@ -17,6 +17,7 @@ import numpy as np
 
 from liveteach.control.coupling import DEFAULT_GAIN
 from liveteach.learning.learner import check_learning_params
+from liveteach.models.partial import INPUT_MARGINAL as _INPUT_MARGINAL
 from liveteach.numerics.validation import check_choice, check_int, check_real
 from liveteach.sim.faults import parse_faults
 from liveteach.sim.operator import TaskPlan
@@ -63,6 +64,12 @@ MERGE_GAP_S = 0.5
 #: the agent can still head into a blocked hole in the last cycle (how often:
 #: ``docs/decisions.md``).
 FLUSH_ON_RELEASE = True
+#: the learner's partial update in the experiment and in teaching sessions
+#: (:func:`liveteach.models.partial.partial_update`'s ``input_marginal``): the library's default,
+#: ``"local"``. The paper's M-step (``"seed"``) moves every component's phase marginal, so the
+#: rest of the skill moves with a correction: with three holes blocked it failed the 2 mm
+#: locality limit on every seed swept (``docs/reliability.md``)
+INPUT_MARGINAL = _INPUT_MARGINAL
 #: after a safe stop the command is zero; the run goes on this many ticks so the slave comes to
 #: rest (its velocity loop lags the command by ~10 ms) before it ends
 SETTLE_TICKS = 200
@@ -132,8 +139,8 @@ class PegInHoleConfig:
         Pace the supervised execution on the wall clock.
     input_marginal : str
         The learner's variant of the partial update (:func:`liveteach.models.partial.partial_update`):
-        ``"seed"`` (the default: the paper's M-step, the experiment as published), ``"keep"`` or
-        ``"local"`` (the library's local correction).
+        ``"local"`` (the default, :data:`INPUT_MARGINAL`: the library's local correction),
+        ``"seed"`` (the paper's M-step, the experiment as published) or ``"keep"``.
     faults : str or None
         Faults injected into the supervised execution, as a spec string
         (:meth:`liveteach.sim.faults.FaultConfig.describe`; given as anything
@@ -164,7 +171,7 @@ class PegInHoleConfig:
     realtime: bool = False
     faults: Any = None
     force: bool = False
-    input_marginal: str = "seed"
+    input_marginal: str = INPUT_MARGINAL
     power_deadband: float = POWER_DEADBAND
     outflow_deadband: float = OUTFLOW_DEADBAND
     coupling_gain: float = DEFAULT_GAIN

@@ -65,7 +65,7 @@ from liveteach.runtime.teleop import TeleopHooks, TeleopLoop, TeleopSafety
 from liveteach.scenarios.peg_in_hole import report
 from liveteach.scenarios.peg_in_hole.config import (AXES, CONDITIONS, DAD_AXIS, FIT_TOL,
                                                     FLUSH_ON_RELEASE, HANDLE_START_Y,
-                                                    N_COMPONENTS, N_MAX, OUTFLOW_DEADBAND,
+                                                    INPUT_MARGINAL, N_COMPONENTS, N_MAX, OUTFLOW_DEADBAND,
                                                     POWER_DEADBAND, SETTLE_TICKS,
                                                     PegInHoleConfig, session_config)
 from liveteach.scenarios.peg_in_hole.measures import (RunLog, _stats, measure_latency, measure_run,
@@ -199,7 +199,7 @@ def supervise(models, period: float, *, cycles: int, blocked=(), cap_time: float
               seed: int = 0, plan: TaskPlan | None = None, progress: tqdm | None = None,
               label: str = "", flush_on_release: bool | None = None, clock=None,
               threaded: bool = False, faults=None, recorder=None, person=None,
-              input_marginal: str = "seed", power_deadband: float = POWER_DEADBAND,
+              input_marginal: str = INPUT_MARGINAL, power_deadband: float = POWER_DEADBAND,
               outflow_deadband: float = OUTFLOW_DEADBAND,
               coupling_gain: float = DEFAULT_GAIN,
               handle_start_y: float = HANDLE_START_Y) -> RunLog:
@@ -236,8 +236,9 @@ def supervise(models, period: float, *, cycles: int, blocked=(), cap_time: float
         then reads the devices through :class:`FaultyDevices`.
 
     input_marginal : str
-        The learner's variant of the partial update: ``"seed"`` (the paper's M-step, the
-        default), ``"keep"`` or ``"local"``.
+        The learner's variant of the partial update: ``"local"`` (the default,
+        :data:`~liveteach.scenarios.peg_in_hole.config.INPUT_MARGINAL`), ``"seed"`` (the paper's
+        M-step) or ``"keep"``.
     power_deadband, outflow_deadband : float
         DAD's inflow and outflow power deadbands, W (:class:`DynamicAuthority`; default
         ``POWER_DEADBAND``, ``OUTFLOW_DEADBAND``).
@@ -326,7 +327,7 @@ def supervise(models, period: float, *, cycles: int, blocked=(), cap_time: float
 
 
 def run_workload(models, period, blocked, *, operators: int, cycles: int, batch_size, alpha,
-                 threshold, seed, plan, progress=None, input_marginal: str = "seed",
+                 threshold, seed, plan, progress=None, input_marginal: str = INPUT_MARGINAL,
                  power_deadband: float = POWER_DEADBAND,
                  outflow_deadband: float = OUTFLOW_DEADBAND,
                  coupling_gain: float = DEFAULT_GAIN) -> dict:
@@ -360,7 +361,7 @@ def run_peg_in_hole(out_dir, *, blocked=(1,), cycles: int = 3, batch_size: int =
                     workload_operators: int = 3, workload_cycles: int = 3,
                     time_scale: float = 1.0, figures: bool = True,
                     n_components: int = N_COMPONENTS, realtime: bool = False,
-                    faults=None, force: bool = False, input_marginal: str = "seed",
+                    faults=None, force: bool = False, input_marginal: str = INPUT_MARGINAL,
                     power_deadband: float = POWER_DEADBAND,
                     outflow_deadband: float = OUTFLOW_DEADBAND,
                     coupling_gain: float = DEFAULT_GAIN) -> dict:

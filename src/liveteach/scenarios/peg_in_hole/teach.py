@@ -57,7 +57,8 @@ from liveteach.learning.learner_thread import ThreadedLearner
 from liveteach.runtime.loop import RealClock, SimClock, format_tick_summary
 from liveteach.runtime.teleop import TeleopHooks, TeleopLoop, TeleopSafety
 from liveteach.scenarios.peg_in_hole.config import (AXES, DAD_AXIS, FLUSH_ON_RELEASE,
-                                                    HANDLE_START_Y, N_COMPONENTS, N_MAX,
+                                                    HANDLE_START_Y, INPUT_MARGINAL,
+                                                    N_COMPONENTS, N_MAX,
                                                     OUTFLOW_DEADBAND, POWER_DEADBAND,
                                                     SETTLE_TICKS, parse_blocked)
 from liveteach.scenarios.peg_in_hole.experiment import fit_models, record_demonstration
@@ -124,9 +125,9 @@ class TeachOptions:
         DAD's release force, N (:data:`RELEASE_FORCE`).
     n_components : int
     input_marginal : str
-        The learner's variant of the partial update: ``"local"`` (default here: a person expects
-        the rest of the skill to stay; the experiment keeps the paper's ``"seed"``; see
-        ``docs/reliability.md``), ``"seed"`` or ``"keep"``.
+        The learner's variant of the partial update: ``"local"`` (the default, as in the
+        experiment: :data:`~liveteach.scenarios.peg_in_hole.config.INPUT_MARGINAL`), ``"seed"``
+        (the paper's M-step) or ``"keep"``.
     realtime : bool
         Pace on the wall clock (a person is watching); False runs in simulated time (scripts).
     publish_every : int
@@ -157,7 +158,7 @@ class TeachOptions:
     coupling: bool = True
     release_force: float = RELEASE_FORCE
     n_components: int = N_COMPONENTS
-    input_marginal: str = "local"
+    input_marginal: str = INPUT_MARGINAL
     realtime: bool = True
     publish_every: int = 16
     overlay_hz: float = 5.0
