@@ -288,12 +288,10 @@ def test_other_blocked_holes(fits, blocked, seed):
     # every pair of blocked holes; (1, 4) corrects hole 4 at the end of cycle 2, right before hole
     # 1 at the start of cycle 3: the authority must be back with the agent by the cycle boundary.
     # (1, 2, 3): three corrections in one cycle, ~75 mm of the handle's travel (HANDLE_START_Y);
-    # learned with the local update: the paper's M-step moves the rest of the skill by 2.0-2.1 mm
-    # RMS after three corrections, just over the 2 mm limit (docs/reliability.md)
+    # with the local update (the default): the paper's M-step moves the rest of the skill by
+    # 2.0-2.2 mm RMS after three corrections, just over the 2 mm limit (docs/reliability.md)
     plan, models, T, agent0, cap_t = fits(seed)
-    kw = {"input_marginal": "local"} if len(blocked) == 3 else {}
-    log = P.supervise(models, T, cycles=3, blocked=blocked, cap_time=cap_t, plan=plan, seed=seed,
-                      **kw)
+    log = P.supervise(models, T, cycles=3, blocked=blocked, cap_time=cap_t, plan=plan, seed=seed)
     m = P.measure_run(log, agent0, blocked, 0.7)
     assert judge(m) == []
     # one correction per blocked hole, all in cycle 2, each handed back (dominance under the

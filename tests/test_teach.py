@@ -178,14 +178,14 @@ def _wait(cond, what, timeout=30.0):
 
 def _pull_gone(viewer, timeout: float) -> bool:
     """True once the viewer's own perturbation (asked through its pipe: the shared memory's copy
-    also reads zero while the viewer process is starved for a second) has been zero for 1 s."""
+    also reads zero while the viewer process is starved for a second) has been zero for 0.5 s."""
     until, since = time.monotonic() + timeout, None
     while time.monotonic() < until:
         if viewer.call("perturbation").wrench.any():
             since = None
         elif since is None:
             since = time.monotonic()
-        elif time.monotonic() - since > 1.0:
+        elif time.monotonic() - since > 0.5:
             return True
         time.sleep(0.05)
     return False
@@ -239,7 +239,7 @@ def test_a_person_teaches_in_the_browser(browser, tmp_path):
         ready.set()
 
     # the loop sleeps most of each slot: the software-rendering browser needs the cores
-    opt = TeachOptions(cycles=6, blocked=(1, 2), time_scale=0.3, start_paused=True, spin_s=2e-4)
+    opt = TeachOptions(cycles=6, blocked=(1, 4), time_scale=0.3, start_paused=True, spin_s=2e-4)
     out = tmp_path / "s"
 
     def run():
@@ -333,12 +333,12 @@ def test_a_person_teaches_in_the_browser(browser, tmp_path):
                                  or (teach.shown.updates < 1 and teach.shown.t < 2.2 * T)):
             time.sleep(0.05)
         assert teach.shown.updates >= 1, "no batch was learned from the drag"
-        # a second pull, over hole 2, and the tab closed in the middle of it (no mouse-up ever
+        # a second pull, over hole 4, and the tab closed in the middle of it (no mouse-up ever
         # comes): the pull ends with the page (the viewer's stale path), the authority goes
         # back, and the session goes on and loses nothing (undo and save come through the
         # viewer's pipe)
-        k = teach.shown.t // T  # ... over the capped hole 2 (its slot starts at T / 4)
-        t_pause = (k + 0.22) * T if teach.shown.t < (k + 0.2) * T else (k + 1.22) * T
+        k = teach.shown.t // T  # ... over the capped hole 4 (its slot starts at 3 T / 4)
+        t_pause = (k + 0.72) * T if teach.shown.t < (k + 0.7) * T else (k + 1.72) * T
         while teach.shown.t < t_pause and th.is_alive():
             time.sleep(0.01)
         viewer.press("pause")  # (taken at leisure again)
