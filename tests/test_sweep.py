@@ -388,6 +388,13 @@ def test_the_tune_command(tmp_path, capsys):
     assert len(study.trials) == 2
     assert len(read_rows(out / "cells.parquet")) == 2
     assert cli.main(["tune", "peg-in-hole", "--trials", "0", "--out", str(out)]) == 2
+    capsys.readouterr()
+    # a value held fixed for a parameter tune searches would be overridden: refused, named
+    assert cli.main(["tune", "peg-in-hole", "--param", "alpha=7", "--trials", "1", "--workers",
+                     "0", "--no-progress", "--out", str(tmp_path / "u")]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "alpha is what tune searches (1 to 100, log)" in err[0], err
+    assert "liveteach sweep" in err[0] and not (tmp_path / "u" / "study.db").exists()
 
 
 def test_every_experiment_a_sweep_names_can_be_imported():

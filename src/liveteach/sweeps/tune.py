@@ -121,8 +121,14 @@ def tune(experiment: str, base_axes: dict[str, list], *, storage, study_name: st
     """
     from tqdm import tqdm
 
-    from liveteach.sweeps.grid import expand
+    from liveteach.sweeps.grid import GridError, expand
 
+    searched = [s for s in space if s.name in base_axes]
+    if searched:  # each trial would set it: a fixed value would be dropped without a word
+        raise GridError("; ".join(
+            f"{s.name} is what tune searches ({s.low:g} to {s.high:g}"
+            f"{', log' if s.log else ''}): drop the fixed value, or use `liveteach sweep` "
+            f"with --param {s.name}=V" for s in searched))
     study = open_study(storage, study_name, seed)
     with tqdm(total=n_trials, unit="trial", disable=not progress, desc="tune") as bar:
         for _ in range(n_trials):
