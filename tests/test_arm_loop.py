@@ -98,9 +98,11 @@ def test_an_external_force_is_estimated_and_takes_the_first_priority():
     f = np.array([6.0, -8.0, 0.0])                     # 10 N
     arm = LinearArm(force=f)
     ref = Reference([0.0, 1.0], np.zeros((2, 3)))
-    log = ArmLoop(arm, 0.6, ee_ref=ref, gains=ControlGains()).run(SimClock(DT))
+    status = {}  # what a view's panel reads while the arm runs
+    log = ArmLoop(arm, 0.6, ee_ref=ref, gains=ControlGains(), status=status).run(SimClock(DT))
     np.testing.assert_allclose(log["force_est"][-1], f, atol=0.05)
     assert log["level"][0] == 0 and log["level"][-1] == 2
+    assert status == {"level": 2, "force": float(np.linalg.norm(log["force_est"][-1]))}
     assert log["weights"][-1, 2] > 0.99               # omega = 15 1/s: settled after ~0.5 s
 
 

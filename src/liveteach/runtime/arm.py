@@ -165,13 +165,16 @@ class ArmLoop:
         Control period, s (the clock's).
     record_every : int
         Record one tick in this many (10: 100 Hz at 1 kHz).
+    status : dict, optional
+        Written at each recorded tick for a view to show while the arm runs: ``"level"`` (the
+        TTC level, 0-2) and ``"force"`` (the estimated interaction force's norm, N).
     """
 
     def __init__(self, device: ArmDevice, duration: float, *, ee_ref: Reference | None = None,
                  elbow_ref: Reference | None = None, contact_link: str = "link7",
                  gains: ControlGains | None = None, mode: str = "execute",
                  reanchor: str | None = "offset", elbow_link: str = "link3", dt: float = DT,
-                 record_every: int = RECORD_EVERY):
+                 record_every: int = RECORD_EVERY, status: dict | None = None):
         if mode not in MODES:
             raise ValueError(f"mode must be 'execute' or 'teach', got {mode!r}")
         if mode == "execute" and ee_ref is None:
@@ -189,6 +192,7 @@ class ArmLoop:
         self.mode, self.reanchor = mode, reanchor
         self.dt = float(dt)
         self.record_every = int(record_every)
+        self.status = status
         self.n_dof = int(device.n_dof)
         self.q_limits = np.asarray(device.joint_limits, dtype=float)
 
@@ -271,6 +275,8 @@ class ArmLoop:
             rec["force_est"].append(f_est)
             rec["weights"].append(self.ttc.weights.copy())
             rec["level"].append(self.ttc.level)
+            if self.status is not None:
+                self.status["level"], self.status["force"] = int(self.ttc.level), force_norm
         d.step()
 
     def run(self, clock) -> dict:

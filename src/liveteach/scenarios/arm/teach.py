@@ -392,7 +392,8 @@ def run_arm_teach(out_dir, options: ArmTeachOptions | None = None, *, viewer=Non
                               if script is not None else None,
                               publish_every=opt.publish_every, status=teaching.status)
             rec = execute(arm, ref.duration + SETTLE, ee_ref=ref, hand=hand, reanchor=REANCHOR,
-                          clock=RealClock(arm.dt) if opt.realtime else SimClock(arm.dt))
+                          clock=RealClock(arm.dt) if opt.realtime else SimClock(arm.dt),
+                          status=teaching.status)
             st = rec["tick_stats"]
             missed += int(st.missed.sum())
             ticks += len(st.compute_s)

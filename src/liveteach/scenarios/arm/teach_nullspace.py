@@ -241,7 +241,8 @@ def run_nullspace_teach(out_dir, options: NullspaceTeachOptions | None = None, *
             rec = execute(arm, setup.duration, ee_ref=setup.ref, hand=hand, gains=NS_GAINS,
                           elbow_ref=generated_reference(model.generate())
                           if model is not None else None,
-                          clock=RealClock(arm.dt) if opt.realtime else SimClock(arm.dt))
+                          clock=RealClock(arm.dt) if opt.realtime else SimClock(arm.dt),
+                          status=teaching.status)
             st = rec["tick_stats"]
             missed += int(st.missed.sum())
             ticks += len(st.compute_s)

@@ -36,7 +36,7 @@ SETTLE = 0.5               # extra execution time after the primitive's end, s
 def execute(arm: LWR4Arm, duration: float, *, ee_ref: Reference | None = None,
             elbow_ref: Reference | None = None, hand: Hand | None = None,
             gains: ControlGains | None = None, mode: str = "execute",
-            reanchor: str | None = "offset", clock=None) -> dict:
+            reanchor: str | None = "offset", clock=None, status: dict | None = None) -> dict:
     """Run the arm for ``duration`` seconds under Task Transition Control, a person's hand on it.
 
     The arm loop (:class:`liveteach.runtime.arm.ArmLoop`, see there for the task definitions,
@@ -58,6 +58,9 @@ def execute(arm: LWR4Arm, duration: float, *, ee_ref: Reference | None = None,
     reanchor : {"offset", "pause", None}
     clock : SimClock or RealClock, optional
         Simulated time by default; a ``RealClock`` for a person at a viewer.
+    status : dict, optional
+        The loop writes the TTC level and the estimated force into it as it runs (a view's
+        panel; :class:`~liveteach.runtime.arm.ArmLoop`).
 
     Returns
     -------
@@ -67,7 +70,7 @@ def execute(arm: LWR4Arm, duration: float, *, ee_ref: Reference | None = None,
     device = ArmWithHand(arm, hand)
     loop = ArmLoop(device, duration, ee_ref=ee_ref, elbow_ref=elbow_ref,
                    contact_link=hand.link if hand is not None else "link7", gains=gains,
-                   mode=mode, reanchor=reanchor, dt=DT)
+                   mode=mode, reanchor=reanchor, dt=DT, status=status)
     rec = loop.run(clock if clock is not None else SimClock(DT))
     rec["force_true"] = device.true_forces()[::loop.record_every]
     arm.clear_forces()
