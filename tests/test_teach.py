@@ -291,36 +291,49 @@ def test_a_person_teaches_in_the_browser(browser, tmp_path):
         # so a Ctrl + right drag anywhere in the scene pulls it. The pointer goes there first
         # (from the pause button: a press where the panel last saw the pointer is the panel's)
         x, y0 = 3 * w // 4, 2 * h // 3
-        y = y0
-        cdp("Input.dispatchMouseEvent", {"type": "mouseMoved", "x": x, "y": y, "button": "none",
-                                         "buttons": 0})
-        time.sleep(1.0)
-        _key(browser, True)
-        cdp("Input.dispatchMouseEvent", {"type": "mousePressed", "x": x, "y": y,
-                                         "button": "right", "buttons": 2, "clickCount": 1,
-                                         "modifiers": CTRL})
-        until = time.monotonic() + 20
-        while not viewer.wrench("master").any() and time.monotonic() < until:
-            y -= 1
-            cdp("Input.dispatchMouseEvent", {"type": "mouseMoved", "x": x, "y": y,
-                                             "button": "right", "buttons": 2, "modifiers": CTRL})
-            time.sleep(0.1)
-        assert viewer.wrench("master").any(), "the drag never reached the handle"
-        viewer.press("pause")
-        _wait(lambda: not teach.paused, "the resume")
+
+        def grab(what: str) -> int:
+            """Ctrl + right press at (x, y0) and up until the loop sees the pull (the world
+            paused), then the world resumes; the pointer's y."""
+            cdp("Input.dispatchMouseEvent", {"type": "mouseMoved", "x": x, "y": y0,
+                                             "button": "none", "buttons": 0})
+            time.sleep(1.0)
+            _key(browser, True)
+            cdp("Input.dispatchMouseEvent", {"type": "mousePressed", "x": x, "y": y0,
+                                             "button": "right", "buttons": 2, "clickCount": 1,
+                                             "modifiers": CTRL})
+            y, until = y0, time.monotonic() + 30
+            while not viewer.wrench("master").any() and time.monotonic() < until:
+                y -= 1
+                cdp("Input.dispatchMouseEvent", {"type": "mouseMoved", "x": x, "y": y,
+                                                 "button": "right", "buttons": 2,
+                                                 "modifiers": CTRL})
+                time.sleep(0.1)
+            assert viewer.wrench("master").any(), f"the {what} never reached the handle"
+            viewer.press("pause")
+            _wait(lambda: not teach.paused, "the resume")
+            return y
+
+        def pull(y: int, until, reach: int, step: int) -> int:
+            """Drag up by ``step`` px per 50 ms, at most ``reach`` px above y0, until the world
+            is paused, which ``until()`` does (from a thread: CDP calls wait for frames)."""
+            _pause_when(viewer, teach, until)
+            while not teach.paused:
+                if y > y0 - reach:
+                    y -= step
+                    cdp("Input.dispatchMouseEvent", {"type": "mouseMoved", "x": x, "y": y,
+                                                     "button": "right", "buttons": 2,
+                                                     "modifiers": CTRL})
+                time.sleep(0.05)
+            return y
+
+        y = grab("drag")
         # ... and over hole 1 in cycle 2 pulls it up, letting go once it has the authority or
         # hole 1's slot is over (the first quarter of the cycle; longer pulls on a slow page
         # would correct the whole cycle, leaving no phase outside the corrections to compare).
         # The world is held while the page takes the mouse-up (seconds on a loaded machine)
-        _pause_when(viewer, teach, lambda: teach.shown.t >= 1.3 * T
-                    or (teach.shown.gamma[1] > 0.75 and teach.shown.t > 1.1 * T))
-        while not teach.paused:
-            if y > y0 - 80:
-                y -= 6
-                cdp("Input.dispatchMouseEvent", {"type": "mouseMoved", "x": x, "y": y,
-                                                 "button": "right", "buttons": 2,
-                                                 "modifiers": CTRL})
-            time.sleep(0.05)
+        y = pull(y, lambda: teach.shown.t >= 1.3 * T
+                 or (teach.shown.gamma[1] > 0.75 and teach.shown.t > 1.1 * T), 80, 6)
         cdp("Input.dispatchMouseEvent", {"type": "mouseReleased", "x": x, "y": y,
                                          "button": "right", "buttons": 0, "modifiers": CTRL})
         _key(browser, False)
@@ -344,34 +357,11 @@ def test_a_person_teaches_in_the_browser(browser, tmp_path):
         viewer.press("pause")  # (taken at leisure again)
         _wait(lambda: teach.paused, "the pause")
         t_second = teach.shown.t
-        cdp("Input.dispatchMouseEvent", {"type": "mouseMoved", "x": x, "y": y0,
-                                         "button": "none", "buttons": 0})
-        time.sleep(1.0)
-        _key(browser, True)
-        cdp("Input.dispatchMouseEvent", {"type": "mousePressed", "x": x, "y": y0,
-                                         "button": "right", "buttons": 2, "clickCount": 1,
-                                         "modifiers": CTRL})
-        y, until = y0, time.monotonic() + 30
-        while not viewer.wrench("master").any() and time.monotonic() < until:
-            y -= 1
-            cdp("Input.dispatchMouseEvent", {"type": "mouseMoved", "x": x, "y": y,
-                                             "button": "right", "buttons": 2, "modifiers": CTRL})
-            time.sleep(0.1)
-        assert viewer.wrench("master").any(), "the second drag never reached the handle"
-        viewer.press("pause")
-        _wait(lambda: not teach.paused, "the resume")
+        y = grab("second drag")
         # the person pulls until they have the authority (or for a second) and the page goes,
         # as a closed tab (the world held meanwhile: the page takes seconds to go)
         t_pull = teach.shown.t
-        _pause_when(viewer, teach, lambda: teach.shown.gamma[1] > 0.6
-                    or teach.shown.t > t_pull + 1.0)
-        while not teach.paused:
-            if y > y0 - 60:
-                y -= 3
-                cdp("Input.dispatchMouseEvent", {"type": "mouseMoved", "x": x, "y": y,
-                                                 "button": "right", "buttons": 2,
-                                                 "modifiers": CTRL})
-            time.sleep(0.05)
+        y = pull(y, lambda: teach.shown.gamma[1] > 0.6 or teach.shown.t > t_pull + 1.0, 60, 3)
         browser.execute_cdp_cmd("Page.navigate", {"url": "about:blank"})
         assert _pull_gone(viewer, 10), "the pull outlived the page by 10 s"
         viewer.press("pause")
