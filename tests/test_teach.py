@@ -488,24 +488,16 @@ def test_viewer_keys_reach_a_keyboard_device():
 def test_cli_refuses_bad_options_in_one_line(tmp_path, capsys):
     from liveteach.cli import main
     out = str(tmp_path / "s")
-    assert main(["teach", "peg-in-hole", "--out", out, "--host", "0.0.0.0"]) == 2
-    err = capsys.readouterr().err.strip().splitlines()
-    assert len(err) == 1 and "0.0.0.0" in err[0] and "token" in err[0]
-    assert main(["teach", "peg-in-hole", "--out", out, "--cycles", "0"]) == 2
-    err = capsys.readouterr().err.strip().splitlines()
-    assert len(err) == 1 and "cycles" in err[0]
-    assert main(["teach", "peg-in-hole", "--out", out, "--device", "trackball"]) == 2
-    err = capsys.readouterr().err.strip().splitlines()
-    assert len(err) == 1 and "trackball" in err[0] and "keyboard" in err[0]
-    assert main(["teach", "goal-refinement", "--out", out, "--device", "keyboard"]) == 2
-    err = capsys.readouterr().err.strip().splitlines()
-    assert len(err) == 1 and "--device keyboard" in err[0]
-    assert main(["teach", "peg-in-hole", "--out", out, "--rt-priority", "100"]) == 2
-    err = capsys.readouterr().err.strip().splitlines()
-    assert len(err) == 1 and "rt_priority" in err[0]
-    assert main(["teach", "nullspace", "--out", out, "--rt-priority", "10"]) == 2
-    err = capsys.readouterr().err.strip().splitlines()
-    assert len(err) == 1 and "--rt-priority" in err[0] and "peg-in-hole" in err[0]
+    cases = [(["peg-in-hole", "--host", "0.0.0.0"], ("0.0.0.0", "token")),
+             (["peg-in-hole", "--cycles", "0"], ("cycles",)),
+             (["peg-in-hole", "--device", "trackball"], ("trackball", "keyboard")),
+             (["goal-refinement", "--device", "keyboard"], ("--device keyboard",)),
+             (["peg-in-hole", "--rt-priority", "100"], ("rt_priority",)),
+             (["nullspace", "--rt-priority", "10"], ("--rt-priority", "peg-in-hole"))]
+    for (task, *opts), words in cases:
+        assert main(["teach", task, "--out", out, *opts]) == 2
+        err = capsys.readouterr().err.strip().splitlines()
+        assert len(err) == 1 and all(w in err[0] for w in words), (task, opts, err)
     assert not (tmp_path / "s").exists()   # nothing started
 
 
