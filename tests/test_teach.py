@@ -493,7 +493,7 @@ def test_cli_refuses_bad_options_in_one_line(tmp_path, capsys):
              (["peg-in-hole", "--device", "trackball"], ("trackball", "keyboard")),
              (["goal-refinement", "--device", "keyboard"], ("--device keyboard",)),
              (["peg-in-hole", "--rt-priority", "100"], ("rt_priority",)),
-             (["nullspace", "--rt-priority", "10"], ("--rt-priority", "peg-in-hole"))]
+             (["nullspace", "--rt-priority", "100"], ("rt_priority", "1", "99"))]
     for (task, *opts), words in cases:
         assert main(["teach", task, "--out", out, *opts]) == 2
         err = capsys.readouterr().err.strip().splitlines()

@@ -6,17 +6,22 @@ new goal; the session learns it at the end of that execution, an unguided execut
 nothing, undo goes back to the model before, save ends the session.
 
 ``liveteach teach nullspace``: scripted pushes on the elbow; see its test."""
+import os
+import time
+
 import numpy as np
 import pytest
 
 from liveteach.models.hmm import HMM
 from liveteach.scenarios.arm.goal_refinement import NEW_GOAL_OFFSET, _guide_intent
+from liveteach.runtime.arm import Reference
+from liveteach.runtime.loop import RT_SPIN_S, SimClock
 from liveteach.scenarios.arm.teach import (SCENARIO, ArmTeachError, ArmTeachOptions,
-                                           run_arm_teach)
+                                           realtime_summary, run_arm_teach)
 from liveteach.scenarios.arm.nullspace import pushing_hand
 from liveteach.scenarios.arm.teach_nullspace import SCENARIO as NS_SCENARIO
 from liveteach.scenarios.arm.teach_nullspace import NullspaceTeachOptions, run_nullspace_teach
-from liveteach.scenarios.arm.teaching import GOAL, START_Q, teach_primitive
+from liveteach.scenarios.arm.teaching import GOAL, START_Q, execute, teach_primitive
 from liveteach.sim.arm import Hand, LWR4Arm
 from liveteach.storage.session import read_config
 
@@ -57,6 +62,36 @@ def test_arm_options_are_checked():
         ArmTeachOptions(executions=0)
     with pytest.raises(ArmTeachError, match="forgetting"):
         ArmTeachOptions(forgetting=1.5)
+    for bad in (0, 100):
+        with pytest.raises(ArmTeachError, match="rt_priority"):
+            NullspaceTeachOptions(rt_priority=bad)
+
+
+@pytest.mark.xdist_group("wall_clock_timing")
+def test_an_arm_execution_on_the_wall_clock_under_the_sessions_priority():
+    """``--rt-priority`` of the arm's sessions: the execution's loop runs under SCHED_FIFO where
+    the machine allows it (else the summary says why not), spinning only part of each slot, and
+    the session's real-time record sums its executions."""
+    opt = ArmTeachOptions(rt_priority=10)
+    assert opt.settings()["rt_priority"] == 10
+    clock = opt.clock(1e-3)
+    assert (clock.priority, clock.spin_s) == (10, RT_SPIN_S)
+    assert ArmTeachOptions().clock(1e-3).spin_s == 1e-3  # normal priority: the whole slot
+    assert isinstance(ArmTeachOptions(realtime=False).clock(1e-3), SimClock)
+    arm = LWR4Arm(q0=START_Q)
+    hold = Reference(np.array([0.0, 1.0]), np.repeat(arm.ee_position()[None], 2, axis=0))
+    t0 = time.perf_counter()
+    recs = [execute(arm, 0.15, ee_ref=hold, clock=opt.clock(arm.dt))["tick_stats"]
+            for _ in range(2)]
+    assert time.perf_counter() - t0 >= 0.3  # paced: 2 x 150 ticks of 1 ms
+    rt = realtime_summary(recs)
+    assert rt["ticks"] == sum(len(r.compute_s) for r in recs) >= 290
+    assert rt["missed_deadlines"] == sum(int(r.missed.sum()) for r in recs)
+    if os.geteuid() == 0:  # root may: this machine's CI
+        assert rt["scheduling"] == "SCHED_FIFO 10"
+    else:
+        assert rt["scheduling"] in ("SCHED_FIFO 10", recs[0].scheduling)
+    assert os.sched_getscheduler(0) != os.SCHED_FIFO  # back to normal after the run
 
 
 @pytest.fixture(scope="module")

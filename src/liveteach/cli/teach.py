@@ -62,7 +62,7 @@ def register(subparsers) -> None:
     p.add_argument("--time-scale", type=float, default=1.0,
                    help="scale the task's durations (default 1)")
     p.add_argument("--rt-priority", type=int, default=None, metavar="N",
-                   help="peg-in-hole: run the 1 kHz loop under SCHED_FIFO at priority N (1-99; "
+                   help="run the 1 kHz loop under SCHED_FIFO at priority N (1-99; "
                         "default 10 where Linux allows it: as root or with an rtprio limit, "
                         "else normal priority with a note; 0: normal priority): far fewer "
                         "missed ticks with a browser on the same machine")
@@ -97,19 +97,23 @@ def _run_session(args, viewer, session):
             viewer.close()
 
 
+def _rt_priority(args: argparse.Namespace) -> int | None:
+    """``--rt-priority``: unset is the default priority, 0 normal priority."""
+    from liveteach.runtime.loop import RT_PRIORITY
+    return RT_PRIORITY if args.rt_priority is None else args.rt_priority or None
+
+
 def run(args: argparse.Namespace) -> int:
     if args.task in ("goal-refinement", "nullspace"):
         return run_arm(args)
-    from liveteach.scenarios.peg_in_hole.teach import (DRAG_GAIN, RT_PRIORITY, TeachOptions,
-                                                       run_teach)
+    from liveteach.scenarios.peg_in_hole.teach import DRAG_GAIN, TeachOptions, run_teach
     from liveteach.sim.rig_view import RigView
 
     opt = TeachOptions(seed=args.seed, cycles=args.cycles, time_scale=args.time_scale,
                        blocked=args.blocked, gain=DRAG_GAIN if args.gain is None else args.gain,
                        coupling=not args.no_coupling, input_marginal=args.input_marginal,
                        start_paused=args.viewer != "none",
-                       rt_priority=(RT_PRIORITY if args.rt_priority is None
-                                    else args.rt_priority or None))
+                       rt_priority=_rt_priority(args))
     hand = None
     if args.device != "mouse":
         from liveteach.devices.hands import open_hand
@@ -141,9 +145,6 @@ def run_arm(args: argparse.Namespace) -> int:
     if args.device != "mouse":
         raise ValueError(f"--device {args.device}: {args.task} is taught with the mouse "
                          "(input devices drive the peg-in-hole master handle)")
-    if args.rt_priority is not None:
-        raise ValueError(f"--rt-priority: {args.task}'s loop runs at normal priority; the "
-                         "option is peg-in-hole's")
     nullspace = args.task == "nullspace"
     options, run_session, link, what = (
         (NullspaceTeachOptions, run_nullspace_teach, ELBOW_LINK, "push the elbow") if nullspace
@@ -151,7 +152,7 @@ def run_arm(args: argparse.Namespace) -> int:
     default_gain = NS_DRAG_GAIN if nullspace else ARM_DRAG_GAIN
     opt = options(seed=args.seed, executions=args.executions,
                   gain=default_gain if args.gain is None else args.gain,
-                  start_paused=args.viewer != "none")
+                  start_paused=args.viewer != "none", rt_priority=_rt_priority(args))
     viewer = _open_viewer(args, LWR4Arm(q0=START_Q).model, link, ("link4", 1.6), what)
     s = _run_session(args, viewer, lambda: run_session(args.out, opt, viewer=viewer,
                                                        force=args.force))

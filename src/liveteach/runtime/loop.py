@@ -66,6 +66,14 @@ class SimClock:
         return n_ticks * self.dt
 
 
+#: how long before each tick a loop under ``SCHED_FIFO`` spins (s): the kernel wakes a real-time
+#: thread on time, so it sleeps most of the slot and leaves the core to the other threads
+RT_SPIN_S = 2e-4
+#: the ``SCHED_FIFO`` priority ``liveteach teach`` asks for its loop where the OS allows it (the
+#: missed ticks with a browser on the machine: benchmarks/results.md)
+RT_PRIORITY = 10
+
+
 class RealClock:
     """Wall-clock pacing at ``1/dt`` with coarse sleep and a final spin.
 
@@ -135,6 +143,16 @@ class RealClock:
                     self.reanchored += 1
                     self.reanchored_s += late
                 return late
+
+
+def session_clock(dt: float, priority: int | None = None, spin_s: float | None = None):
+    """The wall clock of a person's session: a :class:`RealClock` of period ``dt`` (s) under
+    ``SCHED_FIFO`` at ``priority`` (spinning only :data:`RT_SPIN_S` of each slot unless
+    ``spin_s`` says otherwise), or at normal priority spinning the whole slot (``priority``
+    None)."""
+    if spin_s is None and priority is not None:
+        spin_s = RT_SPIN_S
+    return RealClock(dt, spin_s=spin_s, priority=priority)
 
 
 @dataclass

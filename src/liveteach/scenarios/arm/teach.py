@@ -42,7 +42,7 @@ from pathlib import Path
 import numpy as np
 
 from liveteach.numerics.validation import check_int, check_real
-from liveteach.runtime.loop import RealClock, SimClock
+from liveteach.runtime.loop import SimClock, session_clock
 from liveteach.scenarios.arm.goal_refinement import FORGETTING, REANCHOR
 from liveteach.scenarios.arm.teaching import (SETTLE, START_Q, demo_array, execute,
                                               generated_reference, output_folder,
@@ -95,6 +95,10 @@ class ArmSessionOptions:
         Wait before the first execution until the person presses ``pause``.
     publish_every : int
         Ticks between two copies of the world into the viewer.
+    rt_priority : int, optional
+        Run the 1 kHz loop's thread under ``SCHED_FIFO`` at this priority (1-99; Linux, with the
+        right to; :func:`~liveteach.runtime.loop.session_clock`). None (default): normal
+        priority.
     """
 
     seed: int = 0
@@ -104,6 +108,7 @@ class ArmSessionOptions:
     realtime: bool = True
     start_paused: bool = False
     publish_every: int = 16
+    rt_priority: int | None = None
 
     def __post_init__(self):
         try:  # the project's checks; the message names the option
@@ -111,6 +116,8 @@ class ArmSessionOptions:
             for name in ("gain", "min_guided_s"):
                 setattr(self, name, check_real(name, getattr(self, name), min=0,
                                                include=(False, True)))
+            if self.rt_priority is not None:
+                self.rt_priority = check_int("rt_priority", self.rt_priority, min=1, max=99)
             self.check()
         except ValueError as e:
             raise ArmTeachError(f"teach: {e}") from None
@@ -121,7 +128,19 @@ class ArmSessionOptions:
     def settings(self) -> dict:
         return {"seed": int(self.seed), "executions": int(self.executions),
                 "gain": float(self.gain), "min_guided_s": float(self.min_guided_s),
-                "realtime": bool(self.realtime)}
+                "realtime": bool(self.realtime), "rt_priority": self.rt_priority}
+
+    def clock(self, dt: float):
+        """The clock of one execution: the wall clock (under ``rt_priority``) or simulated time."""
+        return session_clock(dt, self.rt_priority) if self.realtime else SimClock(dt)
+
+
+def realtime_summary(stats: list) -> dict:
+    """The session's real-time record from its executions' :class:`TickStats`: ticks, missed
+    deadlines and how the loop was scheduled (the first execution's; the same for all)."""
+    return {"ticks": sum(len(s.compute_s) for s in stats),
+            "missed_deadlines": sum(int(s.missed.sum()) for s in stats),
+            "scheduling": stats[0].scheduling if stats else "normal"}
 
 
 @dataclass
@@ -365,7 +384,7 @@ def run_arm_teach(out_dir, options: ArmTeachOptions | None = None, *, viewer=Non
     teaching.start()
     if on_ready is not None:
         on_ready(teaching)
-    executions, undos, missed, ticks = [], [], 0, 0
+    executions, undos, timing = [], [], []
     try:
         def undo(_c, k):   # the only other command
             if len(models) > 1:
@@ -392,11 +411,9 @@ def run_arm_teach(out_dir, options: ArmTeachOptions | None = None, *, viewer=Non
                               if script is not None else None,
                               publish_every=opt.publish_every, status=teaching.status)
             rec = execute(arm, ref.duration + SETTLE, ee_ref=ref, hand=hand, reanchor=REANCHOR,
-                          clock=RealClock(arm.dt) if opt.realtime else SimClock(arm.dt),
+                          clock=opt.clock(arm.dt),
                           status=teaching.status)
-            st = rec["tick_stats"]
-            missed += int(st.missed.sum())
-            ticks += len(st.compute_s)
+            timing.append(rec["tick_stats"])
             dt_rec = float(np.median(np.diff(rec["t"]))) if len(rec["t"]) > 1 else arm.dt
             guided_s = float(np.sum(rec["level"] == 2) * dt_rec)
             f_est = np.linalg.norm(rec["force_est"], axis=1)
@@ -428,7 +445,7 @@ def run_arm_teach(out_dir, options: ArmTeachOptions | None = None, *, viewer=Non
                "executions": executions, "undos": undos,
                "refinements_kept": len(models) - 1, "current_model_file": files[-1],
                "final_model_end_m": models[-1].generate()[-1, 1:].tolist(),
-               "realtime": {"ticks": ticks, "missed_deadlines": missed} if opt.realtime else None,
+               "realtime": realtime_summary(timing) if opt.realtime else None,
                "wall_s": time.perf_counter() - wall0}
     write_json(out / "summary.json", summary)
     write_config(out, {"scenario": SCENARIO, **opt.settings(), "stage": "done"})

@@ -52,11 +52,11 @@ from dataclasses import dataclass
 import numpy as np
 
 from liveteach.numerics.validation import check_int
-from liveteach.runtime.loop import RealClock, SimClock
 from liveteach.scenarios.arm.nullspace import (N_PUSH_DEMOS, NS_GAINS, OBSTACLE_RADIUS,
                                                fit_elbow_model, measures, nullspace_setup)
 from liveteach.scenarios.arm.teach import (GHOST_RGBA, REFERENCE_RGBA, ArmSessionOptions,
-                                           ArmTeaching, ViewerHand, start_session)
+                                           ArmTeaching, ViewerHand, realtime_summary,
+                                           start_session)
 from liveteach.scenarios.arm.teaching import START_Q, execute, generated_reference
 from liveteach.storage.files import save_demo_csv, write_json
 from liveteach.storage.session import write_config
@@ -197,7 +197,7 @@ def run_nullspace_teach(out_dir, options: NullspaceTeachOptions | None = None, *
         teaching.elbow = None if model is None else _thin(model.generate()[:, 1:])
         teaching.status["message"] = message
 
-    executions, undos, learned, missed, ticks = [], [], [], 0, 0
+    executions, undos, learned, timing = [], [], [], []
 
     def learn(k: int, how: str) -> None:
         demos = steps[-1][0]
@@ -241,11 +241,9 @@ def run_nullspace_teach(out_dir, options: NullspaceTeachOptions | None = None, *
             rec = execute(arm, setup.duration, ee_ref=setup.ref, hand=hand, gains=NS_GAINS,
                           elbow_ref=generated_reference(model.generate())
                           if model is not None else None,
-                          clock=RealClock(arm.dt) if opt.realtime else SimClock(arm.dt),
+                          clock=opt.clock(arm.dt),
                           status=teaching.status)
-            st = rec["tick_stats"]
-            missed += int(st.missed.sum())
-            ticks += len(st.compute_s)
+            timing.append(rec["tick_stats"])
             dt_rec = float(np.median(np.diff(rec["t"]))) if len(rec["t"]) > 1 else arm.dt
             low_s = float(np.sum(rec["level"] == 1) * dt_rec)
             high_s = float(np.sum(rec["level"] == 2) * dt_rec)
@@ -306,7 +304,7 @@ def run_nullspace_teach(out_dir, options: NullspaceTeachOptions | None = None, *
         "elbow_displacement_mm_during_push": min((e["elbow_displacement_max_mm"]
                                                   for e in pushed), default=None),
         "ee_error_max_mm_after_learning": after[-1]["ee_error_max_mm"] if after else None,
-        "realtime": {"ticks": ticks, "missed_deadlines": missed} if opt.realtime else None,
+        "realtime": realtime_summary(timing) if opt.realtime else None,
         "wall_s": time.perf_counter() - wall0}
     write_json(out / "summary.json", summary)
     write_config(out, {"scenario": SCENARIO, **opt.settings(), "stage": "done"})

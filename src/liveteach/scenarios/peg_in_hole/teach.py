@@ -54,7 +54,8 @@ from liveteach.control.safety import (DEFAULT_TIMEOUT, HoldLast, LinkMonitor, Ma
 from liveteach.learning.learner import check_learning_params
 from liveteach.numerics.validation import check_choice, check_int, check_real
 from liveteach.learning.learner_thread import ThreadedLearner
-from liveteach.runtime.loop import RealClock, SimClock, format_tick_summary
+from liveteach.runtime.loop import (RT_PRIORITY, RT_SPIN_S, SimClock,  # noqa: F401 (re-exported)
+                                    format_tick_summary, session_clock)
 from liveteach.runtime.teleop import TeleopHooks, TeleopLoop, TeleopSafety
 from liveteach.scenarios.peg_in_hole.config import (AXES, DAD_AXIS, FLUSH_ON_RELEASE,
                                                     HANDLE_START_Y, INPUT_MARGINAL,
@@ -80,12 +81,6 @@ DRAG_GAIN = 5.0
 
 #: hand force (N) at or below which the person counts as having let go (DAD's ``release_force``)
 RELEASE_FORCE = 0.05
-#: the loop's spin before each tick under ``rt_priority`` (s): the kernel wakes a real-time
-#: thread on time, so it sleeps most of the slot and leaves the core to the other threads
-RT_SPIN_S = 2e-4
-#: ``liveteach teach peg-in-hole``'s SCHED_FIFO priority for the loop where the OS allows it
-#: (the missed ticks with a browser on the machine: benchmarks/results.md)
-RT_PRIORITY = 10
 
 #: the page's buttons: (command, label)
 BUTTONS = tuple([(f"cap {h}", f"cap {h}") for h in range(1, 5)]
@@ -552,8 +547,7 @@ def run_teach(out_dir, options: TeachOptions | None = None, *, viewer=None, hand
         teaching.start_presenter()
         if on_ready is not None:
             on_ready(teaching)
-        spin = opt.spin_s if opt.spin_s is not None or opt.rt_priority is None else RT_SPIN_S
-        run = loop.run(RealClock(TIMESTEP, spin_s=spin, priority=opt.rt_priority) if opt.realtime
+        run = loop.run(session_clock(TIMESTEP, opt.rt_priority, opt.spin_s) if opt.realtime
                        else SimClock(TIMESTEP))
     finally:
         if teaching is not None:
