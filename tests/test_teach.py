@@ -523,3 +523,44 @@ def test_a_device_unplugged_stops_safely(tmp_path, capsys):
     assert s["simulated_s"] < s["stopped"]["halted_t_s"] + 0.21   # settled, then ended
     assert np.abs(np.diff(res.log.slave[-20:], axis=0) / 1e-3).max() < 1e-3  # at rest (m/s)
     assert "SpaceMouse unplugged" in capsys.readouterr().err
+
+
+@pytest.mark.xdist_group("wall_clock_timing")
+def test_ctrl_c_of_the_teach_command_keeps_the_session(tmp_path):
+    """``liveteach teach`` as a person runs it, stopped with Ctrl + C (SIGINT) in the middle of
+    the supervised execution on the wall clock: it says where the session is and exits 130; the
+    folder keeps what was done (the log on disk up to the interrupt, the history the
+    `liveteach history` command reads)."""
+    import os
+    import signal
+    import subprocess
+    import sys
+
+    out = tmp_path / "s"
+    env = dict(os.environ, PYTHONUNBUFFERED="1", MPLBACKEND="Agg")
+    cmd = [sys.executable, "-m", "liveteach.cli", "teach", "peg-in-hole", "--viewer", "none",
+           "--out", str(out), "--time-scale", "0.3", "--cycles", "3", "--rt-priority", "0"]
+    p = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env)
+    try:
+        deadline = time.monotonic() + 90
+        while not (out / "log" / "chunk_000001.npz").exists():  # 2 s of the execution on disk
+            assert p.poll() is None and time.monotonic() < deadline, p.communicate()
+            time.sleep(0.05)
+        p.send_signal(signal.SIGINT)
+        stdout, err = p.communicate(timeout=60)
+    finally:
+        if p.poll() is None:
+            p.kill()
+    assert p.returncode == 130, err
+    assert err.strip().splitlines()[-1] == ("liveteach teach: interrupted; the session so far is "
+                                            f"in {out}")
+    assert stdout == ""  # no summary of a session that did not end
+    log = read_log(out)
+    T = 18.63 * 0.3  # the cycle at this time scale, s (about)
+    # every tick up to the interrupt (the last part flushed at the interrupt), under 3 cycles
+    assert log.chunks >= 2 and 1500 <= log.rows < 3 * T * 1000
+    np.testing.assert_allclose(np.diff(log["t"]), 1e-3, atol=1e-9)
+    hist = subprocess.run([sys.executable, "-m", "liveteach.cli", "history", str(out)],
+                          capture_output=True, text=True, env=env, timeout=60)
+    assert hist.returncode == 0, hist.stderr
+    assert [line.split()[-1] for line in hist.stdout.splitlines()[1:]] == ["x", "y", "z"]
