@@ -19,6 +19,27 @@ def test_damped_pinv_exact_when_well_conditioned(seed, m):
     np.testing.assert_allclose(damped_pinv(A, 0.05, 0.1), np.linalg.pinv(A), atol=1e-10)
 
 
+@settings(max_examples=60, deadline=None)
+@given(st.integers(0, 10_000), st.integers(1, 7), st.integers(1, 7),
+       st.floats(0.0, 0.2), st.floats(0.01, 0.5))
+def test_damped_pinv_equals_its_array_formula_bit_for_bit(seed, m, n, damping, extra):
+    """The per-singular-value loop on floats gives exactly the array form's result (small and
+    zero singular values included: some under the threshold, one exactly 0 when m, n > 1)."""
+    threshold = damping + extra
+    rng = np.random.default_rng(seed)
+    k = min(m, n)
+    U, _ = np.linalg.qr(rng.normal(size=(m, m)))
+    V, _ = np.linalg.qr(rng.normal(size=(n, n)))
+    sv = rng.uniform(0.0, 2 * threshold, k)
+    if k > 1:
+        sv[-1] = 0.0
+    A = U[:, :k] @ np.diag(sv) @ V[:k]
+    Uu, s, Vt = np.linalg.svd(A, full_matrices=False)
+    lam2 = np.where(s < threshold, damping ** 2 * (1.0 - (s / threshold) ** 2), 0.0)
+    expected = (Vt.T * (s / np.maximum(s * s + lam2, 1e-300))) @ Uu.T
+    assert np.array_equal(damped_pinv(A, damping, threshold), expected)
+
+
 def test_damped_pinv_bounded_and_continuous_through_singularity():
     U, V = np.eye(3), np.eye(7)[:3]
     gains = []

@@ -68,7 +68,7 @@ class MomentumObserver:
         if not np.isfinite(dt) or dt <= 0:
             raise ValueError(f"dt must be > 0 seconds, got {dt!r}")
         gain = np.broadcast_to(np.asarray(gain, dtype=float), (self.n_dof,)).copy()
-        if not np.all(np.isfinite(gain)) or np.any(gain <= 0) or np.any(gain * dt >= 1.0):
+        if not np.isfinite(gain).all() or np.any(gain <= 0) or np.any(gain * dt >= 1.0):
             raise ValueError(f"gain (K_O) must be > 0 and < 1/dt = {1 / dt:g} 1/s, got {gain}")
         self.gain, self.dt = gain, dt
         self._started = False
@@ -76,7 +76,7 @@ class MomentumObserver:
 
     def _vec(self, v, name):
         v = np.asarray(v, dtype=float)
-        if v.shape != (self.n_dof,) or not np.all(np.isfinite(v)):
+        if v.shape != (self.n_dof,) or not np.isfinite(v).all():
             raise ValueError(f"{name} must be {self.n_dof} finite numbers, got shape {v.shape}")
         return v
 
@@ -96,7 +96,7 @@ class MomentumObserver:
         """
         qvel = self._vec(qvel, "qvel")
         M = np.asarray(M, dtype=float)
-        if M.shape != (self.n_dof, self.n_dof) or not np.all(np.isfinite(M)):
+        if M.shape != (self.n_dof, self.n_dof) or not np.isfinite(M).all():
             raise ValueError(f"M must be a finite ({self.n_dof}, {self.n_dof}) matrix, got {M.shape}")
         self._M_prev = M.copy()
         self._p0 = M @ qvel
@@ -129,7 +129,7 @@ class MomentumObserver:
         tau = self._vec(tau, "tau")
         bias = self._vec(bias, "bias")
         M = np.asarray(M, dtype=float)
-        if M.shape != (self.n_dof, self.n_dof) or not np.all(np.isfinite(M)):
+        if M.shape != (self.n_dof, self.n_dof) or not np.isfinite(M).all():
             raise ValueError(f"M must be a finite ({self.n_dof}, {self.n_dof}) matrix, got {M.shape}")
         self._integral += self.dt * (tau - bias + self.residual) + (M - self._M_prev) @ qvel
         self._M_prev = M.copy()
@@ -161,6 +161,6 @@ def contact_wrench(residual, jacobian, damping: float = 1e-3, threshold: float =
     if r.shape != (J.shape[1],):
         raise ValueError(f"residual must have {J.shape[1]} entries (the Jacobian's columns), got "
                          f"shape {r.shape}")
-    if not (np.all(np.isfinite(r)) and np.all(np.isfinite(J))):
+    if not (np.isfinite(r).all() and np.isfinite(J).all()):
         raise ValueError("residual and jacobian must be finite")
     return damped_pinv(J.T, damping=damping, threshold=threshold) @ r

@@ -41,6 +41,7 @@ Bounds (documented, tested)
 """
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 from typing import Mapping, Sequence
 
@@ -73,7 +74,7 @@ class Task:
         if v.shape != (J.shape[0],):
             raise ValueError(f"task {name!r}: velocity must have shape ({J.shape[0]},) to match its "
                              f"jacobian {J.shape}, got {np.shape(self.velocity)}")
-        if not (np.all(np.isfinite(J)) and np.all(np.isfinite(v))):
+        if not (np.isfinite(J).all() and np.isfinite(v).all()):
             raise ValueError(f"task {name!r}: jacobian and velocity must be finite")
         return J, v
 
@@ -133,6 +134,9 @@ def critically_damped_step(x, v, target, omega: float, dt: float):
 
 
 LEVEL_NAMES = ("free", "low", "high")
+#: the simplex's vertices, one per level (read only)
+_VERTICES = np.eye(3)
+_VERTICES.flags.writeable = False
 
 
 class TaskTransitionController:
@@ -235,7 +239,7 @@ class TaskTransitionController:
     def trigger(self, force_norm: float) -> int:
         """Update and return the level from the force magnitude (N), with hysteresis."""
         f = float(force_norm)
-        if not np.isfinite(f) or f < 0:
+        if not math.isfinite(f) or f < 0:
             raise ValueError(f"force_norm must be a finite magnitude >= 0 N, got {force_norm!r}")
         h = self.hysteresis
         if f > self.f_M:
@@ -274,10 +278,10 @@ class TaskTransitionController:
                         raise ValueError(f"task {name!r} (used by a definition) was not given")
                     checked[name] = tasks[name].checked(name, self.n_dof)
         self.trigger(force_norm)
-        target = np.eye(3)[self.level]
+        target = _VERTICES[self.level]
         lam, rate = critically_damped_step(self.weights, self.weight_rates, target, self.omega,
                                            self.dt)
-        lam = np.clip(lam, 0.0, 1.0)  # rounding only: the exact solution stays on the simplex
+        lam = np.minimum(np.maximum(lam, 0.0), 1.0)  # rounding only: the exact solution stays on the simplex
         self.weights, self.weight_rates = lam / lam.sum(), rate
         qdot = np.zeros(self.n_dof)
         for j, d in enumerate(self.definitions):
@@ -286,7 +290,7 @@ class TaskTransitionController:
                 continue
             sol = prioritized_solution([checked[n] for n in d], self.n_dof, self.damping,
                                        self.threshold)
-            scale = np.max(np.abs(sol) / self.qdot_max)
+            scale = (np.abs(sol) / self.qdot_max).max()
             if scale > 1.0:
                 sol = sol / scale
             self.solutions[j] = sol
@@ -299,6 +303,6 @@ class TaskTransitionController:
                 raise ValueError(f"q must have shape ({self.n_dof},), got {q.shape}")
             lo, hi = self.q_limits
             k, mgn = self.limit_gain, self.limit_margin
-            qdot = np.clip(qdot, k * (lo + mgn - q), k * (hi - mgn - q))
+            qdot = np.minimum(np.maximum(qdot, k * (lo + mgn - q)), k * (hi - mgn - q))
         self.qdot = qdot
         return qdot.copy()

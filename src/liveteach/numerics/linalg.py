@@ -35,6 +35,13 @@ def damped_pinv(A, damping: float = 0.05, threshold: float = 0.1) -> np.ndarray:
     if A.size == 0:
         return np.zeros((A.shape[1], A.shape[0]))
     U, s, Vt = np.linalg.svd(A, full_matrices=False)
-    lam2 = np.where(s < threshold, damping ** 2 * (1.0 - (s / threshold) ** 2), 0.0)
-    gain = s / np.maximum(s * s + lam2, 1e-300)   # s = 0 gives 0
-    return (Vt.T * gain) @ U.T
+    # per singular value on floats (at most min(m, n) of them; the control laws call this every
+    # tick), the same operations as on the array: lam2 = where(s < threshold, damping^2 (1 -
+    # (s/threshold)^2), 0), gain = s / maximum(s^2 + lam2, 1e-300) (s = 0 gives 0)
+    d2 = damping ** 2
+    gain = []
+    for si in s.tolist():
+        r = si / threshold
+        lam2 = d2 * (1.0 - r * r) if si < threshold else 0.0
+        gain.append(si / max(si * si + lam2, 1e-300))
+    return (Vt.T * np.array(gain)) @ U.T

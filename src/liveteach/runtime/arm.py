@@ -24,6 +24,7 @@ motion. Both are reset at the start of every run.
 """
 from __future__ import annotations
 
+import math
 import time
 from dataclasses import dataclass
 
@@ -61,7 +62,7 @@ class Reference:
         x = np.asarray(self.x, dtype=float)
         if t.ndim != 1 or t.size < 2 or np.any(np.diff(t) <= 0):
             raise ValueError("reference t must be a strictly increasing 1-D array of >= 2 times")
-        if x.ndim != 2 or x.shape[0] != t.size or not np.all(np.isfinite(x)):
+        if x.ndim != 2 or x.shape[0] != t.size or not np.isfinite(x).all():
             raise ValueError(f"reference x must be finite with shape ({t.size}, D), got {x.shape}")
         v = np.gradient(x, t, axis=0)
         object.__setattr__(self, "t", t)
@@ -226,7 +227,7 @@ class ArmLoop:
         s = d.read()
         if k > 0:
             # the state the previous tick's step left: its joint-limit ratio, then the observer
-            self._max_ratio = max(self._max_ratio, float(np.max(np.abs(s.q) / self.q_limits)))
+            self._max_ratio = max(self._max_ratio, float((np.abs(s.q) / self.q_limits).max()))
             r = self.observer.update(s.qdot, d.mass_matrix(), s.tau, s.bias)
         else:
             r = np.zeros(self.n_dof)
@@ -257,11 +258,11 @@ class ArmLoop:
             e_d, ed_d = self.elbow_ref(t)
             tasks["elbow"] = Task(d.jacobian(self.elbow_link),
                                   ed_d + g.k_elbow * (e_d - d.link_end(self.elbow_link)))
-        force_norm = float(np.linalg.norm(f_est))
+        force_norm = math.sqrt(float(f_est.dot(f_est)))  # np.linalg.norm's own formula
         cmd = self.ttc.step(tasks, force_norm if self.mode == "execute"
                             else max(force_norm, g.f_M + 1.0), s.q)
         if k > 0:
-            self._max_jump = max(self._max_jump, float(np.max(np.abs(cmd - self._prev_cmd))))
+            self._max_jump = max(self._max_jump, float(np.abs(cmd - self._prev_cmd).max()))
         self._prev_cmd = cmd
         d.command(cmd)
         if k % self.record_every == 0:

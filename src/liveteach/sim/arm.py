@@ -101,9 +101,9 @@ class Obstacle:
                              f"cylinder, got {self.kind!r}")
         pos = np.asarray(self.pos, dtype=float)
         size = np.asarray(self.size, dtype=float)
-        if pos.shape != (3,) or not np.all(np.isfinite(pos)):
+        if pos.shape != (3,) or not np.isfinite(pos).all():
             raise ValueError(f"obstacle {self.name!r}: pos must be 3 finite numbers, got {self.pos!r}")
-        if size.ndim != 1 or size.size == 0 or not np.all(np.isfinite(size)) or np.any(size <= 0):
+        if size.ndim != 1 or size.size == 0 or not np.isfinite(size).all() or np.any(size <= 0):
             raise ValueError(f"obstacle {self.name!r}: size must be positive numbers, got "
                              f"{self.size!r}")
 
@@ -257,7 +257,7 @@ class LWR4Arm:
     @staticmethod
     def _check_vec(v, name: str, n: int = N_DOF) -> np.ndarray:
         v = np.asarray(v, dtype=float)
-        if v.shape != (n,) or not np.all(np.isfinite(v)):
+        if v.shape != (n,) or not np.isfinite(v).all():
             raise ValueError(f"{name} must be {n} finite numbers, got shape {v.shape}")
         return v.copy()
 
@@ -335,7 +335,7 @@ class LWR4Arm:
         p = self.link_end(link) if point is None else self._check_vec(point, "point", 3)
         mujoco.mj_jac(self.model, self.data, self._jacp, self._jacr, p, body)
         if rotational:
-            return np.vstack([self._jacp, self._jacr])
+            return np.concatenate((self._jacp, self._jacr))
         return self._jacp.copy()
 
     def ee_jacobian(self) -> np.ndarray:
@@ -401,9 +401,11 @@ class LWR4Arm:
         m, d = self.model, self.data
         for _ in range(n):
             q, qd = d.qpos, d.qvel
-            self.q_ref = np.clip(self.q_ref + self.qdot_ref * self.dt, -JOINT_LIMITS, JOINT_LIMITS)
+            # np.minimum/np.maximum: np.clip's values, without its per-call overhead
+            self.q_ref = np.minimum(np.maximum(self.q_ref + self.qdot_ref * self.dt, -JOINT_LIMITS),
+                                    JOINT_LIMITS)
             # Bound the integral (position) error so that a blocked arm does not wind up.
-            self.q_ref = q + np.clip(self.q_ref - q, -0.05, 0.05)
+            self.q_ref = q + np.minimum(np.maximum(self.q_ref - q, -0.05), 0.05)
             mujoco.mj_fullM(m, d, self._M)
             tau = d.qfrc_bias + self._M @ (self.kv * (self.qdot_ref - qd)
                                            + self.kp * (self.q_ref - q))
