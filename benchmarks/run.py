@@ -55,6 +55,7 @@ def _cpu_name() -> str:
 
 def main() -> int:
     import numpy as np
+    import bench_arm
     import bench_gmm
     import bench_hmm
     import bench_sweep
@@ -62,7 +63,7 @@ def main() -> int:
     import bench_teleop
     repeats = int(os.environ.get("BENCH_REPEATS", "15"))
     rows = []
-    for mod in (bench_gmm, bench_hmm, bench_teleop, bench_sweep, bench_teach):
+    for mod in (bench_gmm, bench_hmm, bench_teleop, bench_arm, bench_sweep, bench_teach):
         print(f"running {mod.__name__} ...", file=sys.stderr, flush=True)
         rows += mod.run(repeats)
     stamp = datetime.datetime.now().strftime("%Y-%m-%d %H:%M")
