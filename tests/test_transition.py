@@ -72,6 +72,31 @@ def test_prioritized_solution_against_constrained_least_squares(seed):
     np.testing.assert_allclose(qd, q1 + N @ z, atol=1e-9)
 
 
+@settings(max_examples=30, deadline=None)
+@given(st.integers(0, 10_000))
+def test_shared_leading_tasks_are_solved_once_with_the_same_numbers(seed):
+    """``memo``: definitions of one tick that start with the same tasks reuse their solution;
+    every definition's result is the one it gets alone, bit for bit (in any order of calls)."""
+    rng = np.random.default_rng(seed)
+    tasks = {n: (rng.normal(size=(m, 7)), rng.normal(size=m))
+             for n, m in (("ee", 6), ("elbow", 3), ("interaction", 3))}
+    defs = [("ee", "elbow"), ("ee",), ("ee", "interaction"), ("interaction", "ee"),
+            ("ee", "elbow", "interaction")]
+    memo, calls = {}, []
+    import liveteach.control.transition as tr
+    real = tr.damped_pinv
+    try:
+        tr.damped_pinv = lambda *a: calls.append(1) or real(*a)
+        shared = [prioritized_solution([tasks[n] for n in d], 7, names=d, memo=memo) for d in defs]
+    finally:
+        tr.damped_pinv = real
+    for d, got in zip(defs, shared):
+        assert np.array_equal(got, prioritized_solution([tasks[n] for n in d], 7)), d
+    # ee, elbow below it; nothing; interaction below ee; interaction, ee below it; interaction
+    # below ee and elbow
+    assert len(calls) == 6
+
+
 def test_compatible_tasks_both_exact():
     rng = np.random.default_rng(3)
     J1, J2 = rng.normal(size=(3, 7)), rng.normal(size=(3, 7))

@@ -80,7 +80,9 @@ class Task:
 
 
 def prioritized_solution(tasks: Sequence[tuple[np.ndarray, np.ndarray]], n_dof: int,
-                         damping: float = 0.05, threshold: float = 0.1) -> np.ndarray:
+                         damping: float = 0.05, threshold: float = 0.1, *,
+                         names: Sequence[str] | None = None,
+                         memo: dict | None = None) -> np.ndarray:
     """Prioritized inverse kinematics (Siciliano-Slotine recursion) with damped pseudo-inverses.
 
     ``qdot_1 = J_1# xdot_1``, then for each lower-priority task
@@ -95,6 +97,11 @@ def prioritized_solution(tasks: Sequence[tuple[np.ndarray, np.ndarray]], n_dof: 
     n_dof : int
     damping, threshold : float
         Of :func:`damped_pinv`.
+    names, memo : optional
+        The tasks' names and a dict shared by the solutions of one tick (Task Transition
+        Control's definitions): a leading run of tasks that another definition of the tick
+        already solved (the same names in the same order) is taken from ``memo``, which gives
+        the same numbers without computing them again.
 
     Returns
     -------
@@ -102,11 +109,24 @@ def prioritized_solution(tasks: Sequence[tuple[np.ndarray, np.ndarray]], n_dof: 
     """
     qdot = np.zeros(n_dof)
     N = np.eye(n_dof)
-    for J, v in tasks:
+    last, start = len(tasks) - 1, 0
+    if memo is not None:
+        names = tuple(names)
+        for i in range(last, -1, -1):
+            if names[:i + 1] in memo:
+                qdot, N = memo[names[:i + 1]]
+                start = i + 1
+                break
+    for i in range(start, last + 1):
+        J, v = tasks[i]
         JN = J @ N
         P = damped_pinv(JN, damping, threshold)
         qdot = qdot + P @ (v - J @ qdot)
-        N = N - P @ JN
+        if memo is not None:
+            N = N - P @ JN
+            memo[names[:i + 1]] = (qdot, N)
+        elif i < last:  # the null space left below the last task is not needed
+            N = N - P @ JN
     return qdot
 
 
@@ -284,12 +304,13 @@ class TaskTransitionController:
         lam = np.minimum(np.maximum(lam, 0.0), 1.0)  # rounding only: the exact solution stays on the simplex
         self.weights, self.weight_rates = lam / lam.sum(), rate
         qdot = np.zeros(self.n_dof)
+        memo = {}  # the definitions share leading tasks (free and low both start with "ee")
         for j, d in enumerate(self.definitions):
             if self.weights[j] < 1e-12 and target[j] == 0.0:
                 self.solutions[j] = 0.0
                 continue
             sol = prioritized_solution([checked[n] for n in d], self.n_dof, self.damping,
-                                       self.threshold)
+                                       self.threshold, names=d, memo=memo)
             scale = (np.abs(sol) / self.qdot_max).max()
             if scale > 1.0:
                 sol = sol / scale
