@@ -1,8 +1,8 @@
 """A sweep on 2 local Dask workers against the same cells run one after another in one process.
 
-The cells: peg-in-hole at 0.3 of the task's durations (about 3 s each), seeds 0.. and hole 1
-blocked; ``BENCH_SWEEP_CELLS`` of them (12 by default; issue 18 names 100). Both runs start from
-nothing (the cluster's start-up is in the Dask time). The target: Dask's wall time at most 0.6 of
+The cells: peg-in-hole at 0.3 of the task's durations, seeds 0.. and hole 1 blocked;
+``BENCH_SWEEP_CELLS`` of them (100 by default, as issue 18 names). Both runs start from nothing
+(the cluster's start-up is in the Dask time). The target: Dask's wall time at most 0.6 of
 the one-after-another time (2 cores: 0.5 is the ideal).
 """
 from __future__ import annotations
@@ -27,7 +27,7 @@ def run(repeats: int = 1) -> list[dict]:
     from liveteach.sweeps.run import run_sweep
     from liveteach.sweeps.table import SweepTable
 
-    n = int(os.environ.get("BENCH_SWEEP_CELLS", "12"))
+    n = int(os.environ.get("BENCH_SWEEP_CELLS", "100"))
     cells = _cells(n)
     walls = {}
     with tempfile.TemporaryDirectory() as d:

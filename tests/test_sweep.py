@@ -46,13 +46,21 @@ def in_process(tmp_path_factory):
 
 
 def test_the_distributed_table_equals_the_in_process_one(in_process, tmp_path):
-    from distributed import Client, LocalCluster
+    """The local cluster ``liveteach sweep`` makes (``local_cluster``): its workers run the cells
+    with one BLAS thread and without Dask's memory-trim setting, and give the in-process rows."""
+    import os
+
+    from distributed import Client
+
+    from liveteach.sweeps.run import local_cluster
 
     table0, stats0, _ = in_process
     assert stats0["ran"] == 3 and stats0["errors"] == 1
-    with LocalCluster(n_workers=2, threads_per_worker=1, processes=True, host="127.0.0.1",
-                      dashboard_address=None) as cluster, Client(cluster) as client:
+    with local_cluster(2) as cluster, Client(cluster) as client:
         assert len(client.scheduler_info()["workers"]) == 2
+        env = client.run(lambda: (os.environ.get("MALLOC_TRIM_THRESHOLD_"),
+                                  os.environ.get("OPENBLAS_NUM_THREADS")))
+        assert sorted(env.values()) == [(None, "1"), (None, "1")]
         table = SweepTable(tmp_path / "t.parquet")
         stats = run_sweep(_cells(), table, runs_dir=tmp_path / "runs", scheduler=client,
                           progress=False)

@@ -75,15 +75,25 @@ def lost_cell_row(cell: Cell, error: BaseException) -> dict:
     return row
 
 
+#: Dask's nannies start each worker with glibc's ``MALLOC_TRIM_THRESHOLD_=65536`` (to hand freed
+#: memory back to the system at once); a cell's many small numpy and MuJoCo allocations then cost
+#: page faults, and a cell ran about 1.4 times slower on a worker than in a plain process
+#: (docs/reliability.md). Our workers start without it: glibc's own adaptive threshold.
+NANNY_CONFIG = {"distributed.nanny.pre-spawn-environ.MALLOC_TRIM_THRESHOLD_": None}
+
+
 def local_cluster(n_workers: int | None = None, dashboard: bool = False):
     """A ``LocalCluster`` on 127.0.0.1: ``n_workers`` processes (default: one per core) of one
-    thread each; the dashboard only if asked for, on 127.0.0.1."""
+    thread each, started without Dask's memory-trim setting (:data:`NANNY_CONFIG`); the
+    dashboard only if asked for, on 127.0.0.1."""
+    import dask
     from distributed import LocalCluster
 
-    return LocalCluster(n_workers=n_workers or os.cpu_count() or 1, threads_per_worker=1,
-                        processes=True, host="127.0.0.1",
-                        dashboard_address="127.0.0.1:8787" if dashboard else None,
-                        env=dict(WORKER_ENV))
+    with dask.config.set(NANNY_CONFIG):  # read by each nanny when it is made
+        return LocalCluster(n_workers=n_workers or os.cpu_count() or 1, threads_per_worker=1,
+                            processes=True, host="127.0.0.1",
+                            dashboard_address="127.0.0.1:8787" if dashboard else None,
+                            env=dict(WORKER_ENV))
 
 
 def run_sweep(cells: Sequence[Cell], table: SweepTable, *, runs_dir, scheduler=None,
