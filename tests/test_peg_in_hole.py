@@ -277,10 +277,10 @@ def fitted(fits):
 
 
 #: the blocked-hole sets tested here: (1, 4), whose second correction ends right before the next
-#: cycle's first, and (1, 2, 3), three in one cycle, also on seed 1. Over the other seeds
-#: and sets the method's success rate is the sweep's (`liveteach sweep peg-in-hole`,
-#: docs/reliability.md), not the suite's
-BLOCKED_CASES = [((1, 4), 0), ((1, 2, 3), 0), ((1, 2, 3), 1)]
+#: cycle's first, and (1, 2, 3), three in one cycle. Over the other seeds and sets the method's
+#: success rate is the sweep's (`liveteach sweep peg-in-hole`, docs/reliability.md: 700 of 700
+#: cells, (1, 2, 3) on seed 1 among them), not the suite's
+BLOCKED_CASES = [((1, 4), 0), ((1, 2, 3), 0)]
 
 
 @pytest.mark.parametrize("blocked, seed", BLOCKED_CASES)
