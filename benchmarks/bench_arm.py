@@ -4,31 +4,12 @@ LWR4's step) against its 1 ms deadline, or, with ``BENCH_BASELINE_SRC`` naming a
 """
 from __future__ import annotations
 
-import json
-import os
-import subprocess
-import sys
-from pathlib import Path
-
-
-def _arm_tick(src: str) -> dict:
-    """``arm_tick.py`` in a fresh interpreter on the tree ``src`` (its ``src`` folder)."""
-    env = dict(os.environ, PYTHONPATH=src, OPENBLAS_NUM_THREADS="1")
-    out = subprocess.run([sys.executable, str(Path(__file__).with_name("arm_tick.py"))],
-                         env=env, capture_output=True, text=True, check=True)
-    return json.loads(out.stdout.strip().splitlines()[-1])
-
 
 def arm_tick_rows(repeats: int = 3, baseline: str | None = None) -> list[dict]:
     """The arm's tick, µs: the best median over ``repeats`` runs (the machine's load only adds
     time)."""
-    here = str(Path(__file__).resolve().parents[1] / "src")
-    baseline = baseline or os.environ.get("BENCH_BASELINE_SRC")
-    ours, base = [], []
-    for _ in range(max(1, repeats)):
-        ours.append(_arm_tick(here))
-        if baseline:
-            base.append(_arm_tick(baseline))
+    from trees import alternate
+    ours, base, baseline = alternate("arm_tick.py", repeats, baseline)
     best = min(ours, key=lambda r: r["median_us"])
     note = (f"{best['ticks']} ticks in 3 executions (TTC levels {best['levels']}); best of "
             f"{len(ours)} runs: median {best['median_us']:.1f} µs, p10 {best['p10_us']:.1f} µs")

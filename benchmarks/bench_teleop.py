@@ -17,13 +17,8 @@ against that tree, the two run alternately in the same minutes.
 """
 from __future__ import annotations
 
-import json
-import os
-import subprocess
-import sys
 import tempfile
 import time
-from pathlib import Path
 
 import numpy as np
 
@@ -168,25 +163,12 @@ def realtime_rows(time_scale: float = 1.0) -> list[dict]:
 SIM_TICK_TARGET_US = 30.0  #: the issue's target for the whole simulated tick (issue 18, item 5)
 
 
-def _sim_tick(src: str, cycles: int = 1) -> dict:
-    """``sim_tick.py`` run in a fresh interpreter on the tree ``src`` (its ``src`` folder)."""
-    env = dict(os.environ, PYTHONPATH=src, OPENBLAS_NUM_THREADS="1")
-    out = subprocess.run([sys.executable, str(Path(__file__).with_name("sim_tick.py")),
-                          str(cycles)], env=env, capture_output=True, text=True, check=True)
-    return json.loads(out.stdout.strip().splitlines()[-1])
-
-
 def sim_tick_rows(repeats: int = 3, baseline: str | None = None) -> list[dict]:
     """The whole simulated tick, µs: the best median over ``repeats`` runs of one cycle (the
     machine's load only adds time). ``baseline``: another tree's ``src`` folder (default the
     environment's ``BENCH_BASELINE_SRC``), run alternately with this one."""
-    here = str(Path(__file__).resolve().parents[1] / "src")
-    baseline = baseline or os.environ.get("BENCH_BASELINE_SRC")
-    ours, base = [], []
-    for _ in range(max(1, repeats)):
-        ours.append(_sim_tick(here))
-        if baseline:
-            base.append(_sim_tick(baseline))
+    from trees import alternate
+    ours, base, baseline = alternate("sim_tick.py", repeats, baseline, "1")
     best = min(ours, key=lambda r: r["median_us"])
     wall = min(r["wall_us"] for r in ours)
     note = (f"{best['ticks']} ticks; best of {len(ours)} runs: median {best['median_us']:.1f} "
