@@ -167,27 +167,16 @@ def sim_tick_rows(repeats: int = 3, baseline: str | None = None) -> list[dict]:
     """The whole simulated tick, µs: the best median over ``repeats`` runs of one cycle (the
     machine's load only adds time). ``baseline``: another tree's ``src`` folder (default the
     environment's ``BENCH_BASELINE_SRC``), run alternately with this one."""
-    from trees import alternate
+    from trees import alternate, tick_row
     ours, base, baseline = alternate("sim_tick.py", repeats, baseline, "1")
     best = min(ours, key=lambda r: r["median_us"])
     wall = min(r["wall_us"] for r in ours)
     note = (f"{best['ticks']} ticks; best of {len(ours)} runs: median {best['median_us']:.1f} "
             f"µs, p10 {best['p10_us']:.1f} µs; the loop's wall time per tick (learning "
             f"updates and the machine's load included) {wall:.1f} µs")
-    if base:
-        b = min(base, key=lambda r: r["median_us"])
-        same = all(r["hash"] == b["hash"] for r in ours + base)
-        peer, peer_ms = f"the same tick of {baseline}", b["median_us"] * 1e-3
-        note += (f"; baseline median {b['median_us']:.1f} µs, p10 {b['p10_us']:.1f} µs, wall "
-                 f"{min(r['wall_us'] for r in base):.1f} µs per tick; logs "
-                 f"{'identical' if same else 'DIFFER'}")
-    else:
-        peer, peer_ms = "target (issue 18)", SIM_TICK_TARGET_US * 1e-3
-    return [{"name": "whole simulated tick (MuJoCo step, simulated person, safety layer, control "
-                     "tick; supervised peg-in-hole, 1 cycle), median per tick",
-             "ours_ms_median": best["median_us"] * 1e-3, "ours_ms_spread": 0.0, "peer": peer,
-             "peer_ms_median": peer_ms, "ratio": best["median_us"] * 1e-3 / peer_ms,
-             "note": note}]
+    return [tick_row("whole simulated tick (MuJoCo step, simulated person, safety layer, control "
+                     "tick; supervised peg-in-hole, 1 cycle), median per tick", ours, base,
+                     baseline, note, "target (issue 18)", SIM_TICK_TARGET_US * 1e-3, "logs")]
 
 
 def run(repeats: int = 15) -> list[dict]:

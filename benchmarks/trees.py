@@ -36,3 +36,22 @@ def alternate(script: str, repeats: int, baseline: str | None = None,
         if baseline:
             base.append(run_script(script, baseline, *args))
     return ours, base, baseline
+
+
+def tick_row(name: str, ours: list[dict], base: list[dict], baseline: str | None, note: str,
+             peer: str, peer_ms: float, what: str = "records") -> dict:
+    """The benchmark row of a tick script's runs: the best median of ``ours`` (µs; the machine's
+    load only adds time) against the best of the baseline's, whose hashes must equal ours
+    (``what`` are identical or DIFFER), or, without a baseline, against ``peer`` (``peer_ms``)."""
+    best = min(ours, key=lambda r: r["median_us"])
+    if base:
+        b = min(base, key=lambda r: r["median_us"])
+        same = all(r["hash"] == b["hash"] for r in ours + base)
+        peer, peer_ms = f"the same tick of {baseline}", b["median_us"] * 1e-3
+        wall = (f", wall {min(r['wall_us'] for r in base):.1f} µs per tick"
+                if "wall_us" in b else "")
+        note += (f"; baseline median {b['median_us']:.1f} µs, p10 {b['p10_us']:.1f} µs{wall}; "
+                 f"{what} {'identical' if same else 'DIFFER'}")
+    return {"name": name, "ours_ms_median": best["median_us"] * 1e-3, "ours_ms_spread": 0.0,
+            "peer": peer, "peer_ms_median": peer_ms, "ratio": best["median_us"] * 1e-3 / peer_ms,
+            "note": note}
