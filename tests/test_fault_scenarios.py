@@ -12,11 +12,12 @@ from liveteach.scenarios.peg_in_hole import run_peg_in_hole
 from liveteach.storage.session import ModelHistory, read_log
 from liveteach.sim.rig import SLAVE_WORKSPACE, SLAVE_Y_RANGE
 
-#: cells that meet every criterion, one per path through the link and the safety layer (stale:0.2
+#: cells that meet every criterion, covering the paths through the link and the safety layer:
+#: NaN samples held and short stale stretches in one run, a hand let go in another (stale:0.2
 #: does not: its measured outcome is pinned in tests/test_peg_in_hole.py::
 #: test_fault_cells_are_measured, with dropout:0.05, which does). The fault grid's other cells
 #: are the fault sweep's (`liveteach sweep faults`, docs/reliability.md), not the suite's.
-OK_CELLS = ["nan:0.2", "stale:0.05", "letgo:1.5"]
+OK_CELLS = ["nan:0.2,stale:0.05", "letgo:1.5"]
 
 
 def run(tmp_path, spec):
@@ -35,7 +36,7 @@ def test_fault_cell_still_teaches(tmp_path, spec):
         assert h["depth_final_model_mm"] == pytest.approx(h["depth_first_cycle_mm"], abs=1.0)
     assert s["locality_outside_interventions_mm"] < 1.0
     assert s["config"]["faults"]
-    if spec.startswith(("stale", "letgo")):
+    if "stale" in spec or "letgo" in spec:
         assert len(s["fault_episodes"]) >= 5
     # the session recorded the faults and every version it swapped in
     folder = tmp_path / spec.replace(":", "_").replace(",", "+")
