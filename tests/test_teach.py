@@ -566,12 +566,19 @@ def test_ctrl_c_of_the_teach_command_keeps_the_session(tmp_path):
         while not (out / "log" / "chunk_000001.npz").exists():  # 2 s of the execution on disk
             assert p.poll() is None and time.monotonic() < deadline, p.communicate()
             time.sleep(0.05)
+        # a child started with SIGINT ignored (inherited from the test's process) cannot be
+        # stopped this way: say so instead of a bare exit code
+        ign = int(next(line.split()[1] for line in open(f"/proc/{p.pid}/status")
+                       if line.startswith("SigIgn:")), 16)
+        assert not ign & (1 << (signal.SIGINT - 1)), "the command was started with SIGINT ignored"
+        sent = time.monotonic()
         p.send_signal(signal.SIGINT)
         stdout, err = p.communicate(timeout=60)
     finally:
         if p.poll() is None:
             p.kill()
-    assert p.returncode == 130, err
+    assert p.returncode == 130, (err, stdout[:300], f"exited {time.monotonic() - sent:.1f} s "
+                                 f"after the SIGINT", read_log(out).rows)
     assert err.strip().splitlines()[-1] == ("liveteach teach: interrupted; the session so far is "
                                             f"in {out}")
     assert stdout == ""  # no summary of a session that did not end
