@@ -566,11 +566,12 @@ def test_ctrl_c_of_the_teach_command_keeps_the_session(tmp_path):
         while not (out / "log" / "chunk_000001.npz").exists():  # 2 s of the execution on disk
             assert p.poll() is None and time.monotonic() < deadline, p.communicate()
             time.sleep(0.05)
-        # a child started with SIGINT ignored (inherited from the test's process) cannot be
-        # stopped this way: say so instead of a bare exit code
-        ign = int(next(line.split()[1] for line in open(f"/proc/{p.pid}/status")
-                       if line.startswith("SigIgn:")), 16)
-        assert not ign & (1 << (signal.SIGINT - 1)), "the command was started with SIGINT ignored"
+        # a child started with SIGINT ignored or blocked (both are inherited from the test's
+        # process) cannot be stopped this way: say so instead of a bare exit code
+        status = {line.split(":")[0]: line.split()[1] for line in open(f"/proc/{p.pid}/status")
+                  if line.startswith(("SigIgn:", "SigBlk:"))}
+        for what, mask in status.items():
+            assert not int(mask, 16) & (1 << (signal.SIGINT - 1)), f"SIGINT in the command's {what}"
         sent = time.monotonic()
         p.send_signal(signal.SIGINT)
         stdout, err = p.communicate(timeout=60)
