@@ -258,7 +258,8 @@ def test_a_person_teaches_in_the_browser(browser, tmp_path):
         deadline = time.monotonic() + 40
         while True:  # the page shows the rig (handle) and the reference (green path)
             scene = _scene(_retry(lambda: _screenshot(browser)))
-            if scene.std() > 8 and _yellow(scene) > 30 and _green(scene) > 30:
+            # (the reference is a 1-pixel line on the page: 18 of its pixels on this view)
+            if scene.std() > 8 and _yellow(scene) > 30 and _green(scene) > 10:
                 break
             assert time.monotonic() < deadline, (
                 f"the page shows no scene: std {scene.std():.1f}, {_yellow(scene)} handle and "

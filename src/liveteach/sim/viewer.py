@@ -151,9 +151,13 @@ class Viewer:
         ----------
         lines : sequence of dict
             Polylines, each ``{"points": (n, 3) m, world frame, "rgba": 4 floats in [0, 1],
-            "width": m}`` (e.g. the agent's reference and its ghost). Drawn as capsules between
-            successive points; at most :data:`MAX_OVERLAY_GEOMS` segments in all (the rest are
-            dropped, the last lines first).
+            "width": m, "tolerance": m, "style": "line" or "tube"}`` (e.g. the agent's
+            reference and its ghost). Drawn between successive points of the line simplified
+            to within ``tolerance`` (default half the width; 0 keeps the points off the
+            segments), as thin lines (``"line"``, the default: cheap for the page) or as
+            capsules ``width`` thick (``"tube"``: a marker, a bar); at most
+            :data:`MAX_OVERLAY_GEOMS` segments in all (the rest are dropped, the last lines
+            first).
         text : str
             Status lines (the authority per axis, the last update): the web page's panel, the
             desktop window's corner.
@@ -290,31 +294,86 @@ class Viewer:
 # ====================================================================== overlay
 #: segments the overlay may hold (MuJoCo Studio streams at most 1024 extra geoms per state)
 MAX_OVERLAY_GEOMS = 1000
+#: how an overlay line is drawn: "line" (``mjGEOM_LINE``, :data:`LINE_PIXELS` wide on the desktop,
+#: a thin line on the web page) or "tube" (capsules ``width`` m thick). The page builds each
+#: tube segment anew every frame: under software WebGL 100 tubes took the page's frame from 233
+#: to 617 ms, 100 lines to 242 (``docs/teaching.md``)
+OVERLAY_STYLES = ("line", "tube")
+LINE_PIXELS = 2.0
+
+
+def simplify_polyline(points, tolerance: float) -> np.ndarray:
+    """The points of a polyline that keep every other point within ``tolerance`` of it
+    (Ramer-Douglas-Peucker): (m, d), m <= n, first and last points kept, order unchanged.
+
+    Why: each segment of the overlay is a geom the page draws every frame, and under software
+    WebGL each one costs milliseconds of the page's frame (``docs/teaching.md``); a cycle's
+    reference of 2,048 table points is a few dozen segments within half a line's width.
+
+    Parameters
+    ----------
+    points : array (n, d)
+    tolerance : float
+        Largest distance of a dropped point from the segment that replaces it (the points'
+        unit); 0 keeps every point that is not exactly (to the last bit) on a segment.
+    """
+    P = np.asarray(points, dtype=float)
+    n = len(P)
+    if n <= 2:
+        return P.copy()
+    keep = np.zeros(n, dtype=bool)
+    keep[0] = keep[-1] = True
+    todo = [(0, n - 1)]
+    while todo:
+        i, j = todo.pop()
+        if j <= i + 1:
+            continue
+        a, seg = P[i], P[j] - P[i]
+        q = P[i + 1:j] - a
+        length2 = float(seg @ seg)
+        if length2 > 0.0:
+            u = np.clip(q @ seg / length2, 0.0, 1.0)
+            q = q - u[:, None] * seg
+        dist = np.sqrt(np.einsum("ij,ij->i", q, q))
+        k = int(np.argmax(dist))
+        if dist[k] > tolerance:
+            m = i + 1 + k
+            keep[m] = True
+            todo += [(i, m), (m, j)]
+    return P[keep]
 
 
 def _overlay_geoms(lines) -> tuple:
-    """``MjvGeom`` capsules for :meth:`Viewer.show`'s polylines; ``ViewerOptionError`` names a
-    malformed line."""
+    """``MjvGeom`` capsules for :meth:`Viewer.show`'s polylines, each simplified to within its
+    ``tolerance`` (:func:`simplify_polyline`); ``ViewerOptionError`` names a malformed line."""
     out = []
     for i, line in enumerate(lines):
         try:
             pts = np.asarray(line["points"], dtype=float)
             rgba = np.asarray(line.get("rgba", (1, 1, 1, 1)), dtype=np.float32)
             width = float(line.get("width", 0.001))
+            tol = float(line.get("tolerance", width / 2))
+            style = line.get("style", "line")
         except (KeyError, TypeError, ValueError) as e:
             raise ViewerOptionError(f"viewer overlay line {i}: give a dict with 'points' (n, 3) "
-                                    f"and optional 'rgba' (4,) and 'width' (m): {e}") from None
+                                    f"and optional 'rgba' (4,), 'width' (m), 'tolerance' (m) "
+                                    f"and 'style': {e}") from None
         if pts.ndim != 2 or pts.shape[1] != 3 or rgba.shape != (4,) or not width > 0 \
-                or not np.isfinite(pts).all():
+                or not np.isfinite(pts).all() or not tol >= 0:
             raise ViewerOptionError(f"viewer overlay line {i}: points must be finite (n, 3), "
-                                    f"rgba 4 floats, width > 0 m")
+                                    f"rgba 4 floats, width > 0 m, tolerance >= 0 m")
+        if style not in OVERLAY_STYLES:
+            raise ViewerOptionError(f"viewer overlay line {i}: style {style!r}: give one of "
+                                    f"{', '.join(OVERLAY_STYLES)}")
+        kind, thick = (int(mujoco.mjtGeom.mjGEOM_LINE), LINE_PIXELS) if style == "line" else \
+            (int(mujoco.mjtGeom.mjGEOM_CAPSULE), width)
+        pts = simplify_polyline(pts, tol)
         for a, b in zip(pts[:-1], pts[1:]):
             if len(out) >= MAX_OVERLAY_GEOMS:
                 return tuple(out)
             g = mujoco.MjvGeom()
-            mujoco.mjv_initGeom(g, int(mujoco.mjtGeom.mjGEOM_CAPSULE), np.zeros(3), np.zeros(3),
-                                np.eye(3).ravel(), rgba)
-            mujoco.mjv_connector(g, int(mujoco.mjtGeom.mjGEOM_CAPSULE), width, a, b)
+            mujoco.mjv_initGeom(g, kind, np.zeros(3), np.zeros(3), np.eye(3).ravel(), rgba)
+            mujoco.mjv_connector(g, kind, thick, a, b)
             out.append(g)
     return tuple(out)
 

@@ -126,7 +126,7 @@ class NullspaceTeaching(ArmTeaching):
         # the ball: a capsule of radius OBSTACLE_RADIUS around a 0.2 mm segment
         c = self.centre
         out = [{"points": np.array([c - [0, 0, 1e-4], c + [0, 0, 1e-4]]),
-                "rgba": OBSTACLE_RGBA, "width": OBSTACLE_RADIUS},
+                "rgba": OBSTACLE_RGBA, "width": OBSTACLE_RADIUS, "style": "tube"},
                {"points": self.nominal_elbow, "rgba": GHOST_RGBA, "width": 0.002}]
         if self.ref is not None:
             out.append({"points": self.ref, "rgba": REFERENCE_RGBA, "width": 0.003})

@@ -66,7 +66,7 @@ from liveteach.scenarios.peg_in_hole.experiment import fit_models, record_demons
 from liveteach.scenarios.peg_in_hole.measures import RunLog, measure_run
 from liveteach.sim.operator import TaskPlan
 from liveteach.sim.rig_view import RigView
-from liveteach.sim.viewer import present
+from liveteach.sim.viewer import present, simplify_polyline
 from liveteach.sim.rig import (MASTER_MAX_FORCE, SLAVE_WORKSPACE, SLAVE_Y_RANGE, TIMESTEP,
                                SimulatedRig)
 from liveteach.storage.session import (DEMO_SIGNALS, SessionLog, SessionRecorder,
@@ -91,6 +91,9 @@ BUTTONS = tuple([(f"cap {h}", f"cap {h}") for h in range(1, 5)]
 REFERENCE_RGBA = (0.1, 0.8, 0.2, 0.9)
 GHOST_RGBA = (0.6, 0.6, 0.6, 0.6)
 AUTHORITY_RGBA = (0.9, 0.2, 0.1, 0.9)
+#: the drawn reference and ghost leave out points within this distance of their segments, m
+#: (under half the lines' widths: invisible; 2,048 table points become a few dozen segments)
+PATH_TOLERANCE = 2e-4
 
 
 class TeachError(ValueError):
@@ -388,14 +391,14 @@ class Teaching(TeleopHooks):
 
     def reference_path(self, table=None) -> np.ndarray:
         """The agent's reference over one cycle, (n, 3) m, world frame (y from ``table`` if
-        given: an earlier version's)."""
+        given: an earlier version's), simplified to within :data:`PATH_TOLERANCE`."""
         a = self.agent
         cols = [a.table(i) for i in range(3)]
         if table is not None:
             cols[DAD_AXIS] = np.asarray(table)
-        step = max(1, len(cols[0]) // 240)
-        path = np.column_stack(cols)[::step]
-        return RigView.to_view(np.vstack([path, path[:1]]))
+        path = np.column_stack(cols)
+        # a few dozen segments, not the table's 2,048: each is a geom in the page's every frame
+        return RigView.to_view(simplify_polyline(np.vstack([path, path[:1]]), PATH_TOLERANCE))
 
     def _present(self) -> None:
         # the viewer's commands 20 times a second (keys of an input device among them), the
@@ -432,7 +435,7 @@ class Teaching(TeleopHooks):
         if g > 0.01:
             bar = np.array([x + (0.01, 0, 0), x + (0.01, 0.04 * g, 0)])
             lines.append({"points": RigView.to_view(bar), "rgba": AUTHORITY_RGBA,
-                          "width": 0.002})
+                          "width": 0.002, "style": "tube"})
         return lines
 
     def _text(self, sh: _Shown) -> str:
