@@ -4,6 +4,7 @@ clock, the learner on its worker thread and the session on disk. One session ser
 of the browser; the session's logic (commands, undo, the summary) is tested in simulated time
 with a scripted hand, which is cheap."""
 import json
+import os
 import threading
 import time
 
@@ -347,6 +348,10 @@ def test_a_person_teaches_in_the_browser(browser, tmp_path):
                                  or (teach.shown.updates < 1 and teach.shown.t < 2.2 * T)):
             time.sleep(0.05)
         assert teach.shown.updates >= 1, "no batch was learned from the drag"
+        shot = os.environ.get("LIVETEACH_TEACH_SCREENSHOT")  # the README's docs/teach.png
+        if shot:
+            time.sleep(2.0)  # the overlay's next drawing, the page's next frames
+            browser.save_screenshot(shot)
         # a second pull, over hole 4, and the tab closed in the middle of it (no mouse-up ever
         # comes): the pull ends with the page (the viewer's stale path), the authority goes
         # back, and the session goes on and loses nothing (undo and save come through the
