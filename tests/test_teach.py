@@ -349,9 +349,13 @@ def test_a_person_teaches_in_the_browser(browser, tmp_path):
             time.sleep(0.05)
         assert teach.shown.updates >= 1, "no batch was learned from the drag"
         shot = os.environ.get("LIVETEACH_TEACH_SCREENSHOT")  # the README's docs/teach.png
-        if shot:
-            time.sleep(2.0)  # the overlay's next drawing, the page's next frames
+        if shot:  # a wider page for the README, then the test's size again
+            size = browser.get_window_size()
+            browser.set_window_size(960, 640)
+            time.sleep(4.0)  # the overlay's next drawing, the page's next frames
             browser.save_screenshot(shot)
+            browser.set_window_size(size["width"], size["height"])
+            time.sleep(2.0)
         # a second pull, over hole 4, and the tab closed in the middle of it (no mouse-up ever
         # comes): the pull ends with the page (the viewer's stale path), the authority goes
         # back, and the session goes on and loses nothing (undo and save come through the
