@@ -180,6 +180,45 @@ def test_real_time_priority_while_the_loop_runs_and_back_after():
             RealClock(1e-3, priority=bad)
 
 
+@pytest.mark.xdist_group("wall_clock_timing")
+@pytest.mark.skipif(not hasattr(os, "sched_setscheduler"), reason="Linux scheduling calls")
+def test_the_processs_other_threads_run_one_below_the_loop_and_back_after():
+    """Under ``SCHED_FIFO`` N the process's other Python threads (they share the loop's GIL)
+    run at FIFO N-1 for the run and at their old policy after it; the summary names them. A
+    thread started during the run is not one of them: it has its creator's policy (Linux)."""
+    import threading
+    stop = threading.Event()
+    helper = threading.Thread(target=stop.wait, name="lt-test-helper", daemon=True)
+    helper.start()
+    late = []
+    seen = []
+
+    def tick(k):
+        if k == 10:
+            t = threading.Thread(target=stop.wait, name="lt-test-late", daemon=True)
+            t.start()
+            late.append(t)
+        seen.append((os.sched_getscheduler(helper.native_id),
+                     os.sched_getparam(helper.native_id).sched_priority,
+                     os.sched_getscheduler(late[0].native_id) if late else None))
+    try:
+        stats = ControlLoop(RealClock(1e-3, spin_s=2e-4, priority=10)).run(30, tick)
+        after = os.sched_getscheduler(helper.native_id)
+    finally:
+        stop.set()
+    assert after == os.SCHED_OTHER
+    if stats.scheduling != "SCHED_FIFO 10":  # a machine that refuses real-time scheduling
+        assert stats.helper_threads == [] and set(seen) == {(os.SCHED_OTHER, 0, None)} | {
+            (os.SCHED_OTHER, 0, os.SCHED_OTHER)}
+        return
+    assert "lt-test-helper" in stats.helper_threads and "lt-test-late" not in \
+        stats.helper_threads
+    assert stats.summary()["helper_threads"] == stats.helper_threads
+    assert {(p, q) for p, q, _ in seen} == {(os.SCHED_FIFO, 9)}
+    assert {x for *_, x in seen[11:]} == {os.SCHED_FIFO}  # started by the loop's thread
+    assert ControlLoop(RealClock(1e-3)).run(5, lambda k: None).helper_threads == []
+
+
 def test_loop_stops_early_and_bad_parameters():
     stats = ControlLoop(SimClock()).run(100, lambda k: False if k == 9 else None)
     assert len(stats.compute_s) == 10

@@ -31,6 +31,7 @@ from __future__ import annotations
 import gc
 import os
 import sys
+import threading
 import time
 from dataclasses import dataclass, field
 from typing import Any, Callable
@@ -172,6 +173,9 @@ class TickStats:
     scheduling : str
         How the loop's thread was scheduled: "normal", "SCHED_FIFO N", or why the asked
         priority could not be had.
+    helper_threads : list of str
+        The process's other Python threads that ran under ``SCHED_FIFO`` one below the loop
+        for the run (see :func:`_raise_helpers`); empty at normal priority.
     """
 
     dt: float
@@ -183,6 +187,7 @@ class TickStats:
     elapsed_s: float | None = None
     reanchors: int = 0
     scheduling: str = "normal"
+    helper_threads: list = field(default_factory=list)
 
     def mark(self, name: str, tick: int) -> None:
         """Record that event ``name`` happened at ``tick``."""
@@ -217,6 +222,7 @@ class TickStats:
             "slots_lost_fraction": lost / (n + lost) if n + lost else 0.0,
             "reanchors": int(self.reanchors),
             "scheduling": self.scheduling,
+            "helper_threads": list(self.helper_threads),
         }
         for name, ticks in self.events.items():
             ticks = [t for t in ticks if 0 <= t < n]
@@ -265,7 +271,51 @@ def _raise_priority(priority: int | None, stats: TickStats):
               f"({why}); run as root or give the user an rtprio limit", file=sys.stderr)
         return None
     stats.scheduling = f"SCHED_FIFO {priority}"
-    return lambda: os.sched_setscheduler(0, old_policy, old_param)
+    restore_helpers = _raise_helpers(max(1, priority - 1), stats)
+
+    def restore():
+        restore_helpers()
+        os.sched_setscheduler(0, old_policy, old_param)
+    return restore
+
+
+def _raise_helpers(priority: int, stats: TickStats):
+    """Put the process's other Python threads that run at normal priority (a learner's worker,
+    a presenter, a caller waiting for the run) under ``SCHED_FIFO`` at ``priority`` (one below
+    the loop's); their names go into ``stats.helper_threads``. Returns the function that puts
+    them back (threads that ended meanwhile are skipped).
+
+    Why: they share the loop's GIL. A thread at normal priority that holds the GIL when a
+    busier process (a software-rendering browser on the same cores) preempts it keeps the
+    real-time loop waiting for milliseconds; one step below the loop it still yields the GIL
+    within the switch interval and never takes the CPU from the loop. Measured with a browser
+    page on the loop's 2 cores: 7-43 of 22,355 ticks missed without, 1-3 with
+    (``docs/teaching.md``). A thread started during the run has its creator's policy (Linux):
+    one that a tick or a raised helper starts stays real-time after the run; start helpers
+    before it."""
+    me = threading.get_ident()
+    raised = []
+    for th in threading.enumerate():
+        tid = getattr(th, "native_id", None)
+        if th.ident == me or tid is None or not th.is_alive():
+            continue
+        try:
+            if os.sched_getscheduler(tid) != os.SCHED_OTHER:
+                continue  # someone chose its scheduling already
+            old = os.sched_getparam(tid)
+            os.sched_setscheduler(tid, os.SCHED_FIFO, os.sched_param(priority))
+        except OSError:  # ended meanwhile, or not ours to change
+            continue
+        raised.append((tid, old))
+        stats.helper_threads.append(th.name)
+
+    def restore():
+        for tid, old in raised:
+            try:
+                os.sched_setscheduler(tid, os.SCHED_OTHER, old)
+            except OSError:  # the thread has ended
+                pass
+    return restore
 
 
 def _percentiles(x: np.ndarray) -> dict:
