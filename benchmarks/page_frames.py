@@ -27,6 +27,7 @@ def main(argv=None) -> None:
     import mujoco
 
     from browser import launch  # tests/browser.py: the tests' one launch of Chromium
+    from test_viewer import CHROMIUM_FLAGS
     from liveteach.sim.rig import SimulatedRig
     from liveteach.sim.rig_view import RigView
     from liveteach.sim.viewer import new_token, open_viewer
@@ -68,9 +69,8 @@ def main(argv=None) -> None:
                 v.publish(view.update(rig.data))
                 time.sleep(1 / args.move)
         threading.Thread(target=mover, daemon=True).start()
-    d = launch(("--headless=new", "--no-sandbox", "--enable-unsafe-swiftshader",
-                "--use-angle=swiftshader", f"--window-size={args.size}",
-                "--disable-dev-shm-usage"))
+    d = launch(tuple(f for f in CHROMIUM_FLAGS if not f.startswith("--window-size="))
+               + (f"--window-size={args.size}",))
     try:
         d.get(v.url)
         time.sleep(6)

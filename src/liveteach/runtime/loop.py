@@ -288,9 +288,8 @@ def _raise_helpers(priority: int, stats: TickStats):
     Why: they share the loop's GIL. A thread at normal priority that holds the GIL when a
     busier process (a software-rendering browser on the same cores) preempts it keeps the
     real-time loop waiting for milliseconds; one step below the loop it still yields the GIL
-    within the switch interval and never takes the CPU from the loop. Measured with a browser
-    page on the loop's 2 cores: 7-43 of 22,355 ticks missed without, 1-3 with
-    (``docs/teaching.md``). A thread started during the run has its creator's policy (Linux):
+    within the switch interval and never takes the CPU from the loop (measured:
+    ``docs/teaching.md``). A thread started during the run has its creator's policy (Linux):
     one that a tick or a raised helper starts stays real-time after the run; start helpers
     before it."""
     me = threading.get_ident()

@@ -295,9 +295,8 @@ class Viewer:
 #: segments the overlay may hold (MuJoCo Studio streams at most 1024 extra geoms per state)
 MAX_OVERLAY_GEOMS = 1000
 #: how an overlay line is drawn: "line" (``mjGEOM_LINE``, :data:`LINE_PIXELS` wide on the desktop,
-#: a thin line on the web page) or "tube" (capsules ``width`` m thick). The page builds each
-#: tube segment anew every frame: under software WebGL 100 tubes took the page's frame from 233
-#: to 617 ms, 100 lines to 242 (``docs/teaching.md``)
+#: a thin line on the web page) or "tube" (capsules ``width`` m thick). The web page builds each
+#: tube segment anew every frame, a line costs it next to nothing (``docs/teaching.md``)
 OVERLAY_STYLES = ("line", "tube")
 LINE_PIXELS = 2.0
 
@@ -306,9 +305,9 @@ def simplify_polyline(points, tolerance: float) -> np.ndarray:
     """The points of a polyline that keep every other point within ``tolerance`` of it
     (Ramer-Douglas-Peucker): (m, d), m <= n, first and last points kept, order unchanged.
 
-    Why: each segment of the overlay is a geom the page draws every frame, and under software
-    WebGL each one costs milliseconds of the page's frame (``docs/teaching.md``); a cycle's
-    reference of 2,048 table points is a few dozen segments within half a line's width.
+    Why: each segment of the overlay is a geom the page draws every frame (its cost:
+    ``docs/teaching.md``); a cycle's reference of 2,048 table points is a few dozen segments
+    within a fraction of a millimetre.
 
     Parameters
     ----------
@@ -344,8 +343,9 @@ def simplify_polyline(points, tolerance: float) -> np.ndarray:
 
 
 def _overlay_geoms(lines) -> tuple:
-    """``MjvGeom`` capsules for :meth:`Viewer.show`'s polylines, each simplified to within its
-    ``tolerance`` (:func:`simplify_polyline`); ``ViewerOptionError`` names a malformed line."""
+    """``MjvGeom`` lines or capsules (by ``style``) for :meth:`Viewer.show`'s polylines, each
+    simplified to within its ``tolerance`` (:func:`simplify_polyline`); ``ViewerOptionError``
+    names a malformed line."""
     out = []
     for i, line in enumerate(lines):
         try:

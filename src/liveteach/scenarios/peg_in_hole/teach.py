@@ -92,7 +92,8 @@ REFERENCE_RGBA = (0.1, 0.8, 0.2, 0.9)
 GHOST_RGBA = (0.6, 0.6, 0.6, 0.6)
 AUTHORITY_RGBA = (0.9, 0.2, 0.1, 0.9)
 #: the drawn reference and ghost leave out points within this distance of their segments, m
-#: (under half the lines' widths: invisible; 2,048 table points become a few dozen segments)
+#: (2,048 table points become a few dozen segments; simplified once here, when the reference
+#: changes, so the viewer is given the points to draw as they are: "tolerance" 0)
 PATH_TOLERANCE = 2e-4
 
 
@@ -428,8 +429,8 @@ class Teaching(TeleopHooks):
     def _lines(ref, ghost, sh: _Shown) -> list[dict]:
         lines = []
         if ghost is not None:
-            lines.append({"points": ghost, "rgba": GHOST_RGBA, "width": 0.0008})
-        lines.append({"points": ref, "rgba": REFERENCE_RGBA, "width": 0.001})
+            lines.append({"points": ghost, "rgba": GHOST_RGBA, "width": 0.0008, "tolerance": 0})
+        lines.append({"points": ref, "rgba": REFERENCE_RGBA, "width": 0.001, "tolerance": 0})
         x = np.array(sh.slave)
         g = max(sh.gamma[DAD_AXIS], 0.0)
         if g > 0.01:
