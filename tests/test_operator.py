@@ -174,3 +174,23 @@ def test_hands_back_when_the_agent_already_does_what_it_intends(fitted):
         rise = log.master[rel, 1].max() - log.master[rel, 1][0]
         assert rise == pytest.approx(lift, abs=0.0015)
     assert after[0.004] < 0.7 < after[0.0]
+
+
+def test_tremor_drawn_in_blocks_equals_three_normals_a_tick():
+    """The hand force of a yielding person on a still handle moving at a constant velocity:
+    ``B (0 - v) + tremor`` with the tremor filtered from three normals a tick, over two and a
+    half blocks of drawn noise (x and z yield; y too, nothing being blocked)."""
+    from liveteach.devices import RigState
+    from liveteach.sim.operator import NOISE_BLOCK
+    p = OperatorParams(tremor=0.5)
+    op = SimulatedOperator(p, True, np.random.default_rng(7))
+    twin = np.random.default_rng(7)
+    a = np.exp(-2 * np.pi * 10.0 * 1e-3)
+    b = np.sqrt(1 - a * a) * p.tremor
+    x, v = np.array([0.01, 0.02, -0.01]), np.array([0.003, -0.002, 0.001])
+    r = np.zeros(3)
+    for k in range(int(2.5 * NOISE_BLOCK)):
+        f = op.act(RigState(k * 1e-3, x, v, np.zeros(3), x, np.zeros(3), np.zeros(3)))
+        r = np.array([float(a) * ri + float(b) * ni for ri, ni in zip(r, twin.standard_normal(3))])
+        expected = p.yield_stiffness * (x - x) + p.yield_damping * (0.0 - v) + r
+        np.testing.assert_array_equal(f, np.clip(expected, -p.force_limit, p.force_limit))

@@ -97,3 +97,49 @@ def test_interface_and_errors():
         SimulatedRig.hole_position(0)
     with pytest.raises(ValueError, match="slave_start"):
         SimulatedRig(slave_start=[0, 0])
+
+
+def _contact_force_on_arrays(r):
+    """The contact force as numpy computes it: each peg contact's force rotated by its frame
+    (``f[:3] @ frame``), summed in contact order."""
+    import mujoco
+    d, out, f6 = r.data, np.zeros(3), np.zeros(6)
+    for i in range(d.ncon):
+        c = d.contact[i]
+        if r._peg not in (c.geom1, c.geom2):
+            continue
+        mujoco.mj_contactForce(r.model, d, i, f6)
+        f = f6[:3] @ c.frame.reshape(3, 3)
+        out += f if c.geom2 == r._peg else -f
+    return out
+
+
+def test_contact_force_on_floats_equals_the_array_product():
+    """Peg on a cap, in a corner of a hole and against a wall while sliding: several contacts
+    with tangential forces; the float sum equals numpy's product bit for bit."""
+    seen = 0
+    for start, v, cap in (([-R.HOLE_X, 0.01, -R.HOLE_Z], [0.003, -0.02, 0.002], True),
+                          ([-R.HOLE_X, -0.008, -R.HOLE_Z], [0.02, -0.01, 0.015], False),
+                          ([0.0, 0.005, 0.0], [0.01, -0.02, -0.01], False)):
+        r = SimulatedRig(slave_start=start)
+        if cap:
+            r.set_cap(1)
+        for k in range(500):
+            r.command(v, (0, 0, 0))
+            r.step()
+            if k % 5 == 0:
+                np.testing.assert_array_equal(r.contact_force(), _contact_force_on_arrays(r))
+                seen += r.data.ncon
+    assert seen > 200  # contacts were there to sum
+
+
+def test_rig_state_stays_a_frozen_dataclass():
+    import dataclasses
+    a = np.zeros(3)
+    st = R.RigState(0.5, a, a, a, a, a, a)
+    assert (st.master_valid, st.master_age, st.slave_valid) == (True, 0.0, True)
+    assert dataclasses.replace(st, t=1.0, slave_valid=False).slave_valid is False
+    assert [f.name for f in dataclasses.fields(st)][:2] == ["t", "master_pos"]
+    assert st == R.RigState(0.5, a, a, a, a, a, a, True, 0.0, True)
+    with pytest.raises(dataclasses.FrozenInstanceError):
+        st.t = 2.0

@@ -148,6 +148,10 @@ def test_hold_last():
     h = HoldLast([0.0, 1.0])
     np.testing.assert_array_equal(h([np.nan, 2.0]), [0.0, 2.0])
     np.testing.assert_array_equal(h([3.0, np.inf]), [3.0, 2.0])
+    x = np.array([4.0, 5.0])
+    out = h(x)
+    out[:] = -1.0  # what the hold returned is the caller's: the held value is a copy
+    np.testing.assert_array_equal(h([np.nan, np.nan]), [4.0, 5.0])
 
 
 # ---------------------------------------------------------------- the command

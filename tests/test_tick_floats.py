@@ -11,7 +11,8 @@ from hypothesis import given, settings, strategies as st
 
 from liveteach.control.agent import GMRAgent
 from liveteach.control.coupling import KinestheticCoupling, coupling_force
-from liveteach.control.safety import limit_display_force, limit_force, limit_norm
+from liveteach.control.safety import (MasterWatchdog, SafeCommand, limit_display_force,
+                                     limit_force, limit_norm)
 
 finite = st.floats(-10.0, 10.0, allow_nan=False)
 anything = st.floats(allow_nan=True, allow_infinity=True, width=64)
@@ -119,3 +120,60 @@ def test_limit_norm_examples():
     np.testing.assert_array_equal(limit_norm([3.0, 4.0, 0.0], 5.0), [3.0, 4.0, 0.0])
     np.testing.assert_allclose(limit_norm([3.0, 4.0, 0.0], 2.5), [1.5, 2.0, 0.0])
     np.testing.assert_array_equal(limit_norm([np.nan, 0.0, 0.0], 1.0), [0.0, 0.0, 0.0])
+
+
+# ------------------------------------------------- three axes written out, other lengths generic
+vecn_any = st.integers(1, 5).flatmap(
+    lambda n: st.tuples(*[st.lists(st.one_of(finite, anything), min_size=n, max_size=n)] * 4))
+
+
+@settings(max_examples=300, deadline=None)
+@given(vecs=vecn_any, gain=st.floats(0.0, 100.0), enabled=st.booleans())
+def test_coupling_on_any_length_equals_the_array_law(vecs, gain, enabled):
+    args = [np.array(a) for a in vecs]
+    with np.errstate(all="ignore"):
+        np.testing.assert_array_equal(KinestheticCoupling(gain, enabled)(*args),
+                                      coupling_force(*args, gain=gain, enabled=enabled))
+
+
+@settings(max_examples=300, deadline=None)
+@given(vecs=vecn_any, clip=st.floats(0.1, 5.0), f_max=st.floats(0.1, 5.0))
+def test_limit_display_force_on_any_length_equals_clip_then_limit(vecs, clip, f_max):
+    f = np.array(vecs[0])
+    with np.errstate(all="ignore"):
+        expected = _reference_limit_norm(np.minimum(np.maximum(f, -clip), clip), f_max)
+    np.testing.assert_array_equal(limit_display_force(f, clip, f_max), expected)
+
+
+@settings(max_examples=200, deadline=None)
+@given(s=st.floats(-50.0, 50.0), ds_dt=st.floats(-2.0, 2.0), x=vec3_any)
+def test_agent_on_two_axes_equals_the_array_law(s, ds_dt, x):
+    agent = GMRAgent([_Table(0.01, 0.002), _Table(-0.005, 0.001)], grid=128)
+    v, r = agent.velocity(s, ds_dt, np.array(x[:2]))
+    v_ref, r_ref, _ = _reference_velocity(agent, s, ds_dt, x[:2])
+    np.testing.assert_array_equal(v, v_ref)
+    np.testing.assert_array_equal(r, r_ref)
+
+
+def _twins():
+    """Two equal safe commands of 3 axes, one of them advanced a few ticks."""
+    lo, hi = np.array([-0.1, -0.035, -0.18]), np.array([0.1, 0.235, 0.18])
+    return [SafeCommand(lo, hi, MasterWatchdog(dt=1e-3), v_max=0.5, a_max=10.0, margin=0.01)
+            for _ in range(2)]
+
+
+@settings(max_examples=400, deadline=None)
+@given(steps=st.lists(st.tuples(vec3_any, vec3_any, vec3_any, st.lists(
+    st.one_of(st.floats(-0.2, 0.3), anything), min_size=3, max_size=3),
+    st.floats(0.0, 1.0), st.booleans()), min_size=1, max_size=6))
+def test_safe_command_on_three_axes_equals_the_generic_law(steps):
+    """The written-out three axes against the per-axis list law, over a few ticks (the held
+    master velocity carries over), NaN and inf included."""
+    a, b = _twins()
+    for g, vm, va, x, c, valid in steps:
+        args = [np.array(v) for v in (g, vm, va, x)]
+        out3 = a._command3(*args, c, valid)
+        outn = b._command_n(*args, c, valid)
+        np.testing.assert_array_equal(out3, outn)
+        np.testing.assert_array_equal(a.gamma, b.gamma)
+        assert a._vm == b._vm

@@ -108,9 +108,30 @@ class GMRAgent:
         """Agent velocity ``r'(s) ds/dt + sat(kp (r(s) - x))`` (m/s) and the reference (m), (n_axes,).
 
         A non-finite ``x_i`` gives a NaN velocity on axis i (the saturation keeps NaN)."""
-        r, d = self._reference(s)
         kp, vm = self.kp, self.v_fb_max
         x = x.tolist() if isinstance(x, np.ndarray) else [float(v) for v in x]
+        if len(self._ref_l) == 3 == len(x):  # the tick's case, written out per axis
+            u = (s % TWO_PI) * (self.n_grid / TWO_PI)
+            j = int(u)
+            if j >= self.n_grid:
+                j = self.n_grid - 1
+            f = u - j
+            (r0, r1, r2), (d0, d1, d2) = self._ref_l, self._dref_l
+            a, b = r0[j], d0[j]
+            r0, d0 = a + f * (r0[j + 1] - a), b + f * (d0[j + 1] - b)
+            a, b = r1[j], d1[j]
+            r1, d1 = a + f * (r1[j + 1] - a), b + f * (d1[j + 1] - b)
+            a, b = r2[j], d2[j]
+            r2, d2 = a + f * (r2[j + 1] - a), b + f * (d2[j + 1] - b)
+            x0, x1, x2 = x
+            a, b, c = kp * (r0 - x0), kp * (r1 - x1), kp * (r2 - x2)
+            # _clip per axis (NaN stays NaN)
+            a = -vm if a < -vm else vm if a > vm else a
+            b = -vm if b < -vm else vm if b > vm else b
+            c = -vm if c < -vm else vm if c > vm else c
+            return (np.array((d0 * ds_dt + a, d1 * ds_dt + b, d2 * ds_dt + c)),
+                    np.array((r0, r1, r2)))
+        r, d = self._reference(s)
         v = [di * ds_dt + _clip(kp * (ri - xi), vm) for ri, di, xi in zip(r, d, x)]
         return np.array(v), np.array(r)
 

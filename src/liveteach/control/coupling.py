@@ -73,6 +73,21 @@ class KinestheticCoupling:
     def __call__(self, gamma, v_agent, v_op, f_slave) -> np.ndarray:
         """See :func:`coupling_force`; 1-D float arrays (the tick's case) are computed per axis
         on floats, the same operations in the same order."""
+        nd = np.ndarray
+        if (type(gamma) is nd and type(v_agent) is nd and type(v_op) is nd
+                and type(f_slave) is nd and gamma.shape == (3,) == v_agent.shape == v_op.shape
+                == f_slave.shape and gamma.dtype.char == "d" == v_agent.dtype.char
+                == v_op.dtype.char == f_slave.dtype.char):  # three axes, written out
+            g0, g1, g2 = gamma.tolist()
+            f0, f1, f2 = f_slave.tolist()
+            if not self.enabled:
+                return np.array((g0 * f0, g1 * f1, g2 * f2))
+            a0, a1, a2 = v_agent.tolist()
+            o0, o1, o2 = v_op.tolist()
+            k = self.gain
+            return np.array((g0 * f0 + k * (a0 - o0) * (1.0 - g0),
+                             g1 * f1 + k * (a1 - o1) * (1.0 - g1),
+                             g2 * f2 + k * (a2 - o2) * (1.0 - g2)))
         if not (_vector(gamma) and _vector(v_agent) and _vector(v_op) and _vector(f_slave)
                 and len(gamma) == len(v_agent) == len(v_op) == len(f_slave)):
             return coupling_force(gamma, v_agent, v_op, f_slave, self.gain, self.enabled)

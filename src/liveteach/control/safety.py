@@ -124,6 +124,14 @@ def limit_display_force(f, clip: float, f_max: float = OMNI_MAX_FORCE) -> np.nda
     (computed on floats; the norm decides exactly as :func:`limit_norm` does).
     """
     # NaN stays NaN, as with np.minimum(np.maximum(f, -clip), clip)
+    if type(f) is np.ndarray and f.shape == (3,) and f.dtype.char == "d":  # the tick's case
+        a, b, c = f.tolist()
+        a = -clip if a < -clip else clip if a > clip else a
+        b = -clip if b < -clip else clip if b > clip else b
+        c = -clip if c < -clip else clip if c > clip else c
+        if f_max > 0 and a * a + b * b + c * c < f_max * f_max * (1.0 - 1e-9):  # see below
+            return np.array((a, b, c))
+        return limit_norm(np.array((a, b, c)), f_max)
     c = [-clip if x < -clip else clip if x > clip else x for x in _floats(f)]
     n2 = 0.0
     for x in c:
@@ -177,6 +185,17 @@ def _limit_list(v: list, limit: float) -> list:
         return [0.0] * len(v)
     f = limit / n
     return [x * f for x in v]
+
+
+def _limit3(a: float, b: float, c: float, limit: float) -> tuple:
+    """:func:`_limit_list` on three floats."""
+    n = math.hypot(a, b, c)
+    if n <= limit:
+        return a, b, c
+    if not math.isfinite(n):
+        return 0.0, 0.0, 0.0
+    f = limit / n
+    return a * f, b * f, c * f
 
 
 class MasterWatchdog:
@@ -279,13 +298,15 @@ class HoldLast:
         self.value = np.array(initial, dtype=float)
 
     def __call__(self, x) -> np.ndarray:
-        """The signal with holes filled, shape (n,)."""
+        """The signal with holes filled, shape (n,): ``x`` itself when it has none (a float
+        array: the tick's case, without a copy), else a new array. The held value is a copy
+        either way, so changing what this returns changes nothing here."""
         if type(x) is not np.ndarray or x.dtype.char != "d":
             x = np.asarray(x, dtype=float)
         if x.ndim == 1 and x.size <= 8 and all(map(math.isfinite, x.tolist())):
             self.value = x.copy()  # the usual case, without numpy's per-call overhead
-        else:
-            self.value = np.where(np.isfinite(x), x, self.value)
+            return x
+        self.value = np.where(np.isfinite(x), x, self.value)
         return self.value.copy()
 
 
@@ -396,7 +417,13 @@ class SafeCommand:
                 return np.zeros(n)
         # plain floats: this runs every 1 ms tick on 3-vectors, where numpy calls cost more
         # than the arithmetic (same laws as limit_norm and workspace_clamp; the blend is
-        # authority.blend, per axis)
+        # authority.blend, per axis); three axes (the tick's case) unrolled, the same operations
+        if n == 3:
+            return self._command3(gamma, v_master, v_agent, x_slave, c, valid)
+        return self._command_n(gamma, v_master, v_agent, x_slave, c, valid)
+
+    def _command_n(self, gamma, v_master, v_agent, x_slave, c: float, valid: bool) -> np.ndarray:
+        """:meth:`__call__`'s laws on any number of axes (``c``: the ceiling)."""
         vm, v_max, isfinite = self._vm, self.v_max, math.isfinite
         if valid:
             target = _limit_list(_floats(v_master), v_max)
@@ -415,6 +442,39 @@ class SafeCommand:
                 vi = vi * (0.0 if scale < 0.0 else 1.0 if scale > 1.0 else scale)
             out.append(vi)
         return np.array(out)
+
+    def _command3(self, gamma, v_master, v_agent, x_slave, c: float, valid: bool) -> np.ndarray:
+        """:meth:`__call__`'s laws for three axes, written out per axis (``c``: the ceiling)."""
+        v_max, isfinite = self.v_max, math.isfinite
+        m0, m1, m2 = self._vm
+        if valid:
+            a, b, d = _limit3(*_floats(v_master), v_max)
+            a, b, d = _limit3(a - m0, b - m1, d - m2, self.a_max * self.dt)
+            m0, m1, m2 = m0 + a, m1 + b, m2 + d
+            self._vm = [m0, m1, m2]
+        sa = self._agent_scale
+        a, b, d = _floats(v_agent)
+        a, b, d = _limit3(a if isfinite(a) else 0.0, b if isfinite(b) else 0.0,
+                          d if isfinite(d) else 0.0, v_max)
+        g0, g1, g2 = _floats(gamma)
+        g0 = (g0 if g0 < c else c) if isfinite(g0) else 0.0
+        g1 = (g1 if g1 < c else c) if isfinite(g1) else 0.0
+        g2 = (g2 if g2 < c else c) if isfinite(g2) else 0.0
+        self.gamma = np.array((g0, g1, g2))
+        v0, v1, v2 = _limit3(blend(g0, m0, a * sa), blend(g1, m1, b * sa), blend(g2, m2, d * sa),
+                             v_max)
+        x0, x1, x2 = _floats(x_slave)
+        (lo0, lo1, lo2), (hi0, hi1, hi2), margin = self._lo, self._hi, self.margin
+        s = ((hi0 - x0) if v0 > 0 else (x0 - lo0)) / margin
+        if isfinite(s):
+            v0 = v0 * (0.0 if s < 0.0 else 1.0 if s > 1.0 else s)
+        s = ((hi1 - x1) if v1 > 0 else (x1 - lo1)) / margin
+        if isfinite(s):
+            v1 = v1 * (0.0 if s < 0.0 else 1.0 if s > 1.0 else s)
+        s = ((hi2 - x2) if v2 > 0 else (x2 - lo2)) / margin
+        if isfinite(s):
+            v2 = v2 * (0.0 if s < 0.0 else 1.0 if s > 1.0 else s)
+        return np.array((v0, v1, v2))
 
     @property
     def v_master(self) -> np.ndarray:

@@ -32,7 +32,7 @@ from typing import Protocol
 import numpy as np
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, init=False)
 class RigState:
     """One reading of both devices (all arrays shape (3,), world axes x, y, z).
 
@@ -67,6 +67,15 @@ class RigState:
     master_valid: bool = True
     master_age: float = 0.0
     slave_valid: bool = True
+
+    def __init__(self, t, master_pos, master_vel, hand_force, slave_pos, slave_vel,
+                 contact_force, master_valid=True, master_age=0.0, slave_valid=True):
+        # the fields at once: a frozen dataclass's own __init__ sets each one through
+        # object.__setattr__, which costs twice as much on every 1 ms reading
+        self.__dict__.update(t=t, master_pos=master_pos, master_vel=master_vel,
+                             hand_force=hand_force, slave_pos=slave_pos, slave_vel=slave_vel,
+                             contact_force=contact_force, master_valid=master_valid,
+                             master_age=master_age, slave_valid=slave_valid)
 
     def master_samples(self):
         """Every valid master sample that arrived this tick as ``(hand force (3,) N, handle

@@ -58,6 +58,8 @@ from liveteach.sim.rig import HOLE_CENTERS, RigState, TIMESTEP, check_hole
 
 #: nominal durations (s) of one hole's slot: hover, descend, dwell, ascend, transit to the next
 NOMINAL_SEGMENTS = (0.9, 0.85, 0.9, 0.85, 1.2)
+#: ticks of tremor noise :class:`SimulatedOperator` draws at once (3 normals a tick)
+NOISE_BLOCK = 1024
 
 
 @dataclass(frozen=True)
@@ -287,7 +289,9 @@ class SimulatedOperator:
     coupling : bool
         Whether the master displays the kinesthetic coupling (the person then feels the agent).
     rng : Generator
-        Noise source (tremor).
+        Noise source (tremor), this person's own: the tremor's normals are drawn from it in
+        blocks of :data:`NOISE_BLOCK` ticks (the same numbers, in the same order, as three per
+        tick; the generator is then ahead of the ticks run).
     plan : TaskPlan
         The person's knowledge of the task (transit height).
     learning_expected : bool
@@ -335,6 +339,8 @@ class SimulatedOperator:
         self.mode = self.SUPERVISE
         self._xh = None  # where the hand wants the handle, list of 3 floats (m)
         self._tremor = [0.0, 0.0, 0.0]  # N
+        self._noise: list = []  # the tremor's next normals (3 a tick), drawn in blocks
+        self._noise_i = 0
         self._cue_since = None
         self._t_mode = 0.0
         self._push = None
@@ -419,25 +425,28 @@ class SimulatedOperator:
         -------
         array, shape (3,), N.
         """
-        # per-axis arithmetic on floats, the same operations as on (3,) arrays
+        # per-axis arithmetic on floats (x, z: the yielding hand; y: the mode's law), the same
+        # operations as on (3,) arrays
         p, dt, t = self.p, self.dt, st.t
-        xm, vm = _floats(st.master_pos), _floats(st.master_vel)
+        xm, vm = st.master_pos.tolist(), st.master_vel.tolist()
         seen_pos, seen_vel, felt_pos, felt_vel = self._perceive(st, xm, vm)
         if self._xh is None:
             self._xh = list(xm)
         # a yielding hand follows the handle with a lag
         c = dt / p.yield_lag
-        self._xh = [h + (m - h) * c for h, m in zip(self._xh, xm)]
-        K = [p.yield_stiffness] * 3
-        B = [p.yield_damping] * 3
-        target, tvel = list(self._xh), [0.0, 0.0, 0.0]
+        h0, h1, h2 = self._xh
+        x0, x1, x2 = xm
+        h0, h1, h2 = h0 + (x0 - h0) * c, h1 + (x1 - h1) * c, h2 + (x2 - h2) * c
+        self._xh = xh = [h0, h1, h2]
+        k_yield, b_yield = p.yield_stiffness, p.yield_damping
+        ky, by, ty, tvy = k_yield, b_yield, xh[1], 0.0  # the y axis' stiffness, damping, target
         y = 1
         if self.dad[y]:
             slow = 1.0 if self.coupling else 1.5  # visual-only cues take longer
             if self.mode == self.SUPERVISE:
                 if self._done_hole is not None and _lateral2(seen_pos, self._done_hole) > 0.015 ** 2:
                     self._done_hole = None
-                hole = self._near_blocked(seen_pos)
+                hole = self._near_blocked(seen_pos) if self.known_blocked else None
                 cue, kind = False, None
                 if hole is not None and hole != self._done_hole:
                     if self._expect_insert[hole]:
@@ -448,21 +457,22 @@ class SimulatedOperator:
                         cue = (seen_pos[y] + 0.2 * v_pred
                                < h_t - (h_t - p.conflict_height) * slow)
                         kind = "reactive"
-                if self._cue(cue, t, p.reaction_time * slow):
-                    self._start_push(t, xm, seen_pos, felt_pos, hole, kind)
+                if cue or self._cue_since is not None:
+                    if self._cue(cue, t, p.reaction_time * slow):
+                        self._start_push(t, xm, seen_pos, felt_pos, hole, kind)
             elif self.mode == self.PUSH:
-                target[y], tvel[y] = self._push_target(t, seen_pos)
-                K[y], B[y] = p.push_stiffness, p.push_damping
-                self._xh[y] = xm[y]
+                ty, tvy = self._push_target(t, seen_pos)
+                ky, by = p.push_stiffness, p.push_damping
+                xh[y] = xm[y]
                 if self._cue(self._departed(seen_pos, felt_pos), t, p.reaction_time * slow):
                     self._end_push(t, xm)
             elif self.mode == self.RELEASE:
                 # lift a little, then let go (see the module docstring, "Handing back")
                 tr = p.release_time
                 f, df = min_jerk((t - self._t_mode) / tr)
-                target[y], tvel[y] = self._hb_pos + p.release_lift * f, p.release_lift * df / tr
-                K[y], B[y] = p.push_stiffness, p.push_damping
-                self._xh[y] = xm[y]
+                ty, tvy = self._hb_pos + p.release_lift * f, p.release_lift * df / tr
+                ky, by = p.push_stiffness, p.push_damping
+                xh[y] = xm[y]
                 if t - self._t_mode >= tr:
                     self.mode = self.SUPERVISE
                     self._xh = list(xm)
@@ -499,21 +509,32 @@ class SimulatedOperator:
                 else:
                     v = 0.0
                 self._hb_pos += sign * v * dt
-                target[y], tvel[y] = self._hb_pos, sign * v
-                K[y], B[y] = p.push_stiffness, p.push_damping
-                self._xh[y] = xm[y]
+                ty, tvy = self._hb_pos, sign * v
+                ky, by = p.push_stiffness, p.push_damping
+                xh[y] = xm[y]
                 back = abs(seen_pos[y] - self.plan.transit_height) < p.raise_height / 3
                 if (on_its_own and back) or t - self._t_mode > 3.0:
                     self.mode = self.SUPERVISE
                     self._xh = list(xm)
+        i = self._noise_i
+        noise = self._noise
+        if i + 3 > len(noise):
+            noise = self._noise = self.rng.standard_normal(3 * NOISE_BLOCK).tolist()
+            i = 0
+        self._noise_i = i + 3
         a, b = self._tremor_a, self._tremor_b
-        self._tremor = tremor = [a * r + b * n for r, n in
-                                 zip(self._tremor, self.rng.standard_normal(3).tolist())]
+        r0, r1, r2 = self._tremor
+        r0, r1, r2 = a * r0 + b * noise[i], a * r1 + b * noise[i + 1], a * r2 + b * noise[i + 2]
+        self._tremor = [r0, r1, r2]
         lim = p.force_limit
-        f = [k * (x_t - x) + d * (v_t - v) + r
-             for k, x_t, x, d, v_t, v, r in zip(K, target, xm, B, tvel, vm, tremor)]
+        v0, v1, v2 = vm
+        f0 = k_yield * (h0 - x0) + b_yield * (0.0 - v0) + r0
+        f1 = ky * (ty - x1) + by * (tvy - v1) + r1
+        f2 = k_yield * (h2 - x2) + b_yield * (0.0 - v2) + r2
         # clipped to +-lim (NaN stays NaN, as with np.minimum(np.maximum(f, -lim), lim))
-        return np.array([-lim if fi < -lim else lim if fi > lim else fi for fi in f])
+        return np.array([-lim if f0 < -lim else lim if f0 > lim else f0,
+                         -lim if f1 < -lim else lim if f1 > lim else f1,
+                         -lim if f2 < -lim else lim if f2 > lim else f2])
 
     def _start_push(self, t, xm, seen_pos, felt_pos, hole, kind):
         self.mode = self.PUSH

@@ -249,20 +249,33 @@ class SimulatedRig:
         return self._last
 
     def contact_force(self) -> np.ndarray:
-        """Force of the environment on the peg (N, world frame, shape (3,)), from the contacts."""
+        """Force of the environment on the peg (N, world frame, shape (3,)), from the contacts.
+
+        Each peg contact's force in its frame (``mj_contactForce``) is rotated to the world on
+        floats: ``f[:3] @ frame.reshape(3, 3)``, summed in the same order as numpy's product
+        (``tests/test_rig.py`` checks them equal)."""
         d = self.data
-        out = np.zeros(3)
-        if not d.ncon:
-            return out
-        for i in range(d.ncon):
-            c = d.contact[i]
-            if c.geom1 != self._peg and c.geom2 != self._peg:
+        ncon = d.ncon
+        if not ncon:
+            return np.zeros(3)
+        con = d.contact  # the contacts' fields as arrays (one struct per contact costs ~1 us)
+        g1, g2, frames = con.geom1.tolist(), con.geom2.tolist(), con.frame.tolist()
+        peg, f6, m = self._peg, self._f6, self.model
+        o0 = o1 = o2 = 0.0
+        for i in range(ncon):
+            if g1[i] != peg and g2[i] != peg:
                 continue
-            mujoco.mj_contactForce(self.model, d, i, self._f6)
+            mujoco.mj_contactForce(m, d, i, f6)
             # contact frame rows: normal (from geom1 to geom2) and two tangents
-            f = self._f6[:3] @ c.frame.reshape(3, 3)
-            out += f if c.geom2 == self._peg else -f
-        return out
+            a, b, c = f6.tolist()[:3]
+            r = frames[i]
+            x, y, z = (a * r[0] + b * r[3] + c * r[6], a * r[1] + b * r[4] + c * r[7],
+                       a * r[2] + b * r[5] + c * r[8])
+            if g2[i] == peg:
+                o0, o1, o2 = o0 + x, o1 + y, o2 + z
+            else:
+                o0, o1, o2 = o0 + -x, o1 + -y, o2 + -z
+        return np.array((o0, o1, o2))
 
     def command(self, v_slave, f_master) -> None:
         """Slave velocity command (m/s, (3,)) and master display force (N, (3,), clipped at 3.3 N)."""
