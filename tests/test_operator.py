@@ -194,3 +194,45 @@ def test_tremor_drawn_in_blocks_equals_three_normals_a_tick():
         r = np.array([float(a) * ri + float(b) * ni for ri, ni in zip(r, twin.standard_normal(3))])
         expected = p.yield_stiffness * (x - x) + p.yield_damping * (0.0 - v) + r
         np.testing.assert_array_equal(f, np.clip(expected, -p.force_limit, p.force_limit))
+
+
+def _trajectory_on_arrays(segments, period, t):
+    """The plan's position and velocity at ``t`` as numpy computes them (searchsorted, (3,)
+    arrays), the reference for :meth:`PlanTrajectory.floats`."""
+    starts = np.array([s[0] for s in segments])
+    tau = t % period
+    i = int(np.searchsorted(starts, tau, side="right")) - 1
+    t0, d, p0, p1, arc = segments[max(i, 0)]
+    u = min(max((tau - t0) / d, 0.0), 1.0)
+    f, df = min_jerk(u)
+    pos, vel = p0 + (p1 - p0) * f, (p1 - p0) * (df / d)
+    if arc:
+        pos[1] += arc * 16.0 * u * u * (1 - u) ** 2
+        vel[1] += arc * 32.0 * u * (1 - u) * (1 - 2 * u) / d
+    return pos, vel
+
+
+def test_plan_on_floats_equals_the_array_law():
+    """A jittered rendition (arcs, uneven durations), at every ms of two cycles, at the segment
+    boundaries and before 0: the same bits."""
+    segs, period = TaskPlan().waypoints(np.random.default_rng(4), 0.06, 0.0007)
+    traj = PlanTrajectory(segs, period)
+    times = np.concatenate([np.arange(-0.5, 2 * period, 1e-3), [s[0] for s in segs],
+                            [s[0] + s[1] for s in segs]])
+    for t in times.tolist():
+        pos, vel = traj(t)
+        ref_pos, ref_vel = _trajectory_on_arrays(segs, period, t)
+        np.testing.assert_array_equal(pos, ref_pos)
+        np.testing.assert_array_equal(vel, ref_vel)
+
+
+def test_demonstration_draws_what_three_normals_a_tick_draw():
+    """The demonstration's tremor comes from one draw of all its normals: the generator ends
+    where n draws of three would leave it (a caller's next number is the same)."""
+    plan = TaskPlan().scaled(0.05)
+    rng, twin = np.random.default_rng(9), np.random.default_rng(9)
+    _, _, period = demonstrate(SimulatedRig(), plan, OperatorParams(), rng)
+    plan.waypoints(twin, 0.06, 0.0007)
+    for _ in range(int(round(period / 1e-3))):
+        twin.standard_normal(3)
+    assert rng.standard_normal() == twin.standard_normal()

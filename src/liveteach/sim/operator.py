@@ -49,6 +49,7 @@ Coordinates are the rig's (:mod:`liveteach.sim.rig`): y vertical, plate top at y
 """
 from __future__ import annotations
 
+import bisect
 from dataclasses import dataclass, field, replace
 
 import numpy as np
@@ -159,15 +160,28 @@ class PlanTrajectory:
         self.segments = segments
         self.period = float(period)
         self._starts = np.array([s[0] for s in segments])
+        # per segment, as Python floats: t0, duration, p0, p1 - p0 (3 each), arc
+        self._floats = [(float(t0), float(d), [float(v) for v in p0],
+                         [float(b) - float(a) for a, b in zip(p0, p1)], float(arc))
+                        for t0, d, p0, p1, arc in segments]
+        self._starts_l = [f[0] for f in self._floats]
 
     def __call__(self, t: float):
         """Position (3,) in m and velocity (3,) in m/s at time ``t`` (s)."""
+        pos, vel = self.floats(t)
+        return np.array(pos), np.array(vel)
+
+    def floats(self, t: float) -> tuple[list, list]:
+        """:meth:`__call__` as two lists of 3 floats (every tick of a demonstration: the same
+        operations, on floats)."""
         tau = t % self.period
-        i = int(np.searchsorted(self._starts, tau, side="right")) - 1
-        t0, d, p0, p1, arc = self.segments[max(i, 0)]
+        i = bisect.bisect_right(self._starts_l, tau) - 1  # numpy's searchsorted, side="right"
+        t0, d, p0, dp, arc = self._floats[max(i, 0)]
         u = min(max((tau - t0) / d, 0.0), 1.0)
         f, df = min_jerk(u)
-        pos, vel = p0 + (p1 - p0) * f, (p1 - p0) * (df / d)
+        r = df / d
+        pos = [p0[0] + dp[0] * f, p0[1] + dp[1] * f, p0[2] + dp[2] * f]
+        vel = [dp[0] * r, dp[1] * r, dp[2] * r]
         if arc:
             # smooth bump in y, zero velocity at both ends, ``arc`` at mid-segment
             pos[1] += arc * 16.0 * u * u * (1 - u) ** 2
@@ -616,31 +630,48 @@ def demonstrate(rig, plan: TaskPlan, params: OperatorParams, rng: np.random.Gene
     rig.reset(slave_start=start, master_start=start)
     n = int(round(period / TIMESTEP))
     nv = max(1, int(round(params.vision_delay / TIMESTEP)))
-    seen = np.tile(start, (nv, 1))
+    seen = [start.tolist()] * nv  # the delayed camera image (a ring of 3-float lists)
     st = rig.read()
-    anchor = st.master_pos - start
-    c = np.zeros(3)
-    tremor = np.zeros(3)
+    anchor = (st.master_pos - start).tolist()
+    c0 = c1 = c2 = 0.0  # the integral of the seen error, m
+    r0 = r1 = r2 = 0.0  # the tremor, N
     a = np.exp(-2 * np.pi * 10.0 * TIMESTEP)
+    # the same numbers as three normals a tick, drawn at once (the generator ends where it would)
+    noise = rng.standard_normal(3 * n).tolist()
+    a, b = float(a), float(np.sqrt(1 - a * a) * params.tremor)
     ts = np.empty(n)
     xs = np.empty((n, 3))
+    gain, delay, dt = params.vision_gain, params.vision_delay, TIMESTEP
+    K, B, lim = params.push_stiffness, params.push_damping, params.force_limit
     if log is not None:
         log.event("demonstration_start", None, period_s=float(period), samples=n)
+    # per axis on floats: the same operations, in the same order, as on (3,) arrays
     for k in range(n):
         st = rig.read()
-        ts[k], xs[k] = st.t, st.slave_pos
+        t = st.t
+        ts[k], xs[k] = t, st.slave_pos
         if log is not None:
-            log.append(st.t, st.slave_pos)
-        want, vwant = traj(st.t)
-        want_seen, _ = traj(max(st.t - params.vision_delay, 0.0))
+            log.append(t, st.slave_pos)
+        want, vwant = traj.floats(t)
+        want_seen, _ = traj.floats(max(t - delay, 0.0))
         i = k % nv
-        delayed = seen[i].copy()
-        seen[i] = st.slave_pos
-        c = np.clip(c + params.vision_gain * (want_seen - delayed) * TIMESTEP, -0.02, 0.02)
-        tremor = a * tremor + np.sqrt(1 - a * a) * params.tremor * rng.standard_normal(3)
-        f = (params.push_stiffness * (anchor + want + c - st.master_pos)
-             + params.push_damping * (vwant - st.master_vel) + tremor)
-        rig.apply_hand_force(np.clip(f, -params.force_limit, params.force_limit))
+        d0, d1, d2 = seen[i]
+        seen[i] = st.slave_pos.tolist()
+        c0, c1, c2 = (c0 + gain * (want_seen[0] - d0) * dt, c1 + gain * (want_seen[1] - d1) * dt,
+                      c2 + gain * (want_seen[2] - d2) * dt)
+        c0 = -0.02 if c0 < -0.02 else 0.02 if c0 > 0.02 else c0  # np.clip (NaN stays NaN)
+        c1 = -0.02 if c1 < -0.02 else 0.02 if c1 > 0.02 else c1
+        c2 = -0.02 if c2 < -0.02 else 0.02 if c2 > 0.02 else c2
+        j = 3 * k
+        r0, r1, r2 = a * r0 + b * noise[j], a * r1 + b * noise[j + 1], a * r2 + b * noise[j + 2]
+        x0, x1, x2 = st.master_pos.tolist()
+        v0, v1, v2 = st.master_vel.tolist()
+        f0 = K * (anchor[0] + want[0] + c0 - x0) + B * (vwant[0] - v0) + r0
+        f1 = K * (anchor[1] + want[1] + c1 - x1) + B * (vwant[1] - v1) + r1
+        f2 = K * (anchor[2] + want[2] + c2 - x2) + B * (vwant[2] - v2) + r2
+        rig.apply_hand_force(np.array((-lim if f0 < -lim else lim if f0 > lim else f0,
+                                       -lim if f1 < -lim else lim if f1 > lim else f1,
+                                       -lim if f2 < -lim else lim if f2 > lim else f2)))
         rig.command(st.master_vel, st.contact_force)
         rig.step()
     if log is not None:
