@@ -161,10 +161,10 @@ class PlanTrajectory:
         self.period = float(period)
         self._starts = np.array([s[0] for s in segments])
         # per segment, as Python floats: t0, duration, p0, p1 - p0 (3 each), arc
-        self._floats = [(float(t0), float(d), [float(v) for v in p0],
+        self._segs = [(float(t0), float(d), [float(v) for v in p0],
                          [float(b) - float(a) for a, b in zip(p0, p1)], float(arc))
                         for t0, d, p0, p1, arc in segments]
-        self._starts_l = [f[0] for f in self._floats]
+        self._starts_l = [f[0] for f in self._segs]
 
     def __call__(self, t: float):
         """Position (3,) in m and velocity (3,) in m/s at time ``t`` (s)."""
@@ -176,7 +176,7 @@ class PlanTrajectory:
         operations, on floats)."""
         tau = t % self.period
         i = bisect.bisect_right(self._starts_l, tau) - 1  # numpy's searchsorted, side="right"
-        t0, d, p0, dp, arc = self._floats[max(i, 0)]
+        t0, d, p0, dp, arc = self._segs[max(i, 0)]
         u = min(max((tau - t0) / d, 0.0), 1.0)
         f, df = min_jerk(u)
         r = df / d
