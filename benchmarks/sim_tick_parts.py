@@ -6,8 +6,11 @@ around each call the tick makes on its parts (the rig's read and local state, DA
 holds, the agent, the safety command, the link monitor, the coupling and the display limit,
 the command, the simulated person, the MuJoCo step, the learner's offer, the tick's log). The
 timers wrap the parts' methods, not the tick's code, so they follow the tick as it changes; each
-adds about 0.3-0.5 µs to its part. Printed: the mean per tick of each part (µs) of the run with
-the smallest median tick, the median tick with the timers, and what the timers leave unnamed.
+costs about 1 µs a call (the tick's median goes from about 48 to 63 µs with its 16 timed calls),
+part of it inside its part's number and the rest in "the rest of the tick": compare parts with
+each other and with earlier runs of this script, not with ``sim_tick.py``. Printed: the mean per
+tick of each part (µs) of the run with the smallest median tick, that median with the timers,
+and what the timers leave unnamed.
 """
 from __future__ import annotations
 
