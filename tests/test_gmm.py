@@ -332,3 +332,26 @@ def test_partial_update_reads_only_the_public_interface():
         src = (Path(partial.__file__).parent / name).read_text()
         code = re.sub(r'"""[\s\S]*?"""|#.*', "", src)  # docstrings and comments aside
         assert not re.findall(r"\w\._[a-z]\w*", code), name
+
+
+@settings(max_examples=200, deadline=None)
+@given(k=st.integers(1, 6), n=st.integers(1, 40), axis=st.integers(0, 1), seed=st.integers(0, 2**16),
+       scale=st.floats(0.1, 2000.0), n_inf=st.integers(0, 3))
+def test_normalize_log_weights_equals_the_log_sum_exp_formula(k, n, axis, seed, scale, n_inf):
+    """The in-place log-sum-exp against its formula written out of place (the same ufuncs,
+    bit for bit), with -inf entries and all -inf columns; the input is left as it was."""
+    from liveteach.numerics.gaussian import normalize_log_weights
+    rng = np.random.default_rng(seed)
+    log_w = rng.standard_normal((k, n)) * scale
+    log_w.flat[rng.integers(0, k * n, n_inf)] = -np.inf
+    if n_inf == 3:
+        log_w[:, 0] = -np.inf
+    before = log_w.copy()
+    w, log_norm = normalize_log_weights(log_w, axis=axis)
+    m = np.max(log_w, axis=axis, keepdims=True)
+    m = np.where(np.isfinite(m), m, 0.0)
+    ref = np.exp(np.maximum(log_w - m, -700.0))
+    s = np.sum(ref, axis=axis, keepdims=True)
+    np.testing.assert_array_equal(w, ref / s)
+    np.testing.assert_array_equal(log_norm, np.squeeze(np.log(s) + m, axis=axis))
+    np.testing.assert_array_equal(log_w, before)

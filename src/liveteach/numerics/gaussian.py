@@ -205,8 +205,11 @@ def normalize_log_weights(log_w: np.ndarray, axis: int = 0) -> tuple[np.ndarray,
     # An all -inf column (impossible under finite parameters) would give NaN: keep it finite.
     m = np.where(np.isfinite(m), m, 0.0)
     # Clipping at -700 keeps exp out of the subnormal range (far slower)
-    # and changes a weight by less than 1e-304 relative to the largest one.
-    w = np.exp(np.maximum(log_w - m, -700.0))
+    # and changes a weight by less than 1e-304 relative to the largest one. One array, the
+    # steps in place: no (K, N) temporary per step.
+    w = np.subtract(log_w, m)
+    np.maximum(w, -700.0, out=w)
+    np.exp(w, out=w)
     s = np.sum(w, axis=axis, keepdims=True)
     w /= s
     return w, np.squeeze(np.log(s) + m, axis=axis)
