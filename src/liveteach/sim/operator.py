@@ -442,7 +442,7 @@ class SimulatedOperator:
         # per-axis arithmetic on floats (x, z: the yielding hand; y: the mode's law), the same
         # operations as on (3,) arrays
         p, dt, t = self.p, self.dt, st.t
-        xm, vm = st.master_pos.tolist(), st.master_vel.tolist()
+        xm, vm = _floats(st.master_pos), _floats(st.master_vel)
         seen_pos, seen_vel, felt_pos, felt_vel = self._perceive(st, xm, vm)
         if self._xh is None:
             self._xh = list(xm)
