@@ -159,12 +159,11 @@ class PlanTrajectory:
     def __init__(self, segments, period: float):
         self.segments = segments
         self.period = float(period)
-        self._starts = np.array([s[0] for s in segments])
         # per segment, as Python floats: t0, duration, p0, p1 - p0 (3 each), arc
         self._segs = [(float(t0), float(d), [float(v) for v in p0],
-                         [float(b) - float(a) for a, b in zip(p0, p1)], float(arc))
-                        for t0, d, p0, p1, arc in segments]
-        self._starts_l = [f[0] for f in self._segs]
+                       [float(b) - float(a) for a, b in zip(p0, p1)], float(arc))
+                      for t0, d, p0, p1, arc in segments]
+        self._starts = [f[0] for f in self._segs]
 
     def __call__(self, t: float):
         """Position (3,) in m and velocity (3,) in m/s at time ``t`` (s)."""
@@ -175,7 +174,7 @@ class PlanTrajectory:
         """:meth:`__call__` as two lists of 3 floats (every tick of a demonstration: the same
         operations, on floats)."""
         tau = t % self.period
-        i = bisect.bisect_right(self._starts_l, tau) - 1  # numpy's searchsorted, side="right"
+        i = bisect.bisect_right(self._starts, tau) - 1  # numpy's searchsorted, side="right"
         t0, d, p0, dp, arc = self._segs[max(i, 0)]
         u = min(max((tau - t0) / d, 0.0), 1.0)
         f, df = min_jerk(u)
@@ -288,6 +287,14 @@ def _floats(v) -> list:
     return v.tolist() if isinstance(v, np.ndarray) else [float(x) for x in v]
 
 
+def tremor_filter(tremor: float, dt: float) -> tuple[float, float]:
+    """The hand's tremor as a 10 Hz low-pass of Gaussian noise: ``r <- a r + b n`` per axis and
+    tick, ``n`` standard normal, ``b`` keeping the variance at ``tremor**2`` (N). Returns
+    ``(a, b)`` as Python floats (numpy scalars are slow in the per-tick float arithmetic)."""
+    a = np.exp(-2 * np.pi * 10.0 * dt)
+    return float(a), float(np.sqrt(1 - a * a) * tremor)
+
+
 def _lateral2(pos, hole) -> float:
     """Squared horizontal (x, z) distance of ``pos`` (3 floats, m) from the centre of ``hole``."""
     cx, cz = _HOLE_XZ[hole - 1]
@@ -360,10 +367,7 @@ class SimulatedOperator:
         self._push = None
         self._hb_pos = None
         self.log = OperatorLog()
-        # 10 Hz low-pass of the tremor, its gain keeping the variance at tremor**2 (Python
-        # floats of the same values: numpy scalars are slow in the per-tick float arithmetic)
-        a = np.exp(-2 * np.pi * 10.0 * dt)
-        self._tremor_a, self._tremor_b = float(a), float(np.sqrt(1 - a * a) * params.tremor)
+        self._tremor_a, self._tremor_b = tremor_filter(params.tremor, dt)
 
     # ------------------------------------------------------------------ perception
     def cap_placed(self, hole: int, t: float) -> None:
@@ -460,7 +464,7 @@ class SimulatedOperator:
             if self.mode == self.SUPERVISE:
                 if self._done_hole is not None and _lateral2(seen_pos, self._done_hole) > 0.015 ** 2:
                     self._done_hole = None
-                hole = self._near_blocked(seen_pos) if self.known_blocked else None
+                hole = self._near_blocked(seen_pos)
                 cue, kind = False, None
                 if hole is not None and hole != self._done_hole:
                     if self._expect_insert[hole]:
@@ -471,9 +475,8 @@ class SimulatedOperator:
                         cue = (seen_pos[y] + 0.2 * v_pred
                                < h_t - (h_t - p.conflict_height) * slow)
                         kind = "reactive"
-                if cue or self._cue_since is not None:
-                    if self._cue(cue, t, p.reaction_time * slow):
-                        self._start_push(t, xm, seen_pos, felt_pos, hole, kind)
+                if self._cue(cue, t, p.reaction_time * slow):
+                    self._start_push(t, xm, seen_pos, felt_pos, hole, kind)
             elif self.mode == self.PUSH:
                 ty, tvy = self._push_target(t, seen_pos)
                 ky, by = p.push_stiffness, p.push_damping
@@ -635,10 +638,9 @@ def demonstrate(rig, plan: TaskPlan, params: OperatorParams, rng: np.random.Gene
     anchor = (st.master_pos - start).tolist()
     c0 = c1 = c2 = 0.0  # the integral of the seen error, m
     r0 = r1 = r2 = 0.0  # the tremor, N
-    a = np.exp(-2 * np.pi * 10.0 * TIMESTEP)
+    a, b = tremor_filter(params.tremor, TIMESTEP)
     # the same numbers as three normals a tick, drawn at once (the generator ends where it would)
     noise = rng.standard_normal(3 * n).tolist()
-    a, b = float(a), float(np.sqrt(1 - a * a) * params.tremor)
     ts = np.empty(n)
     xs = np.empty((n, 3))
     gain, delay, dt = params.vision_gain, params.vision_delay, TIMESTEP

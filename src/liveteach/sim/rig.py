@@ -274,7 +274,7 @@ class SimulatedRig:
             if g2[i] == peg:
                 o0, o1, o2 = o0 + x, o1 + y, o2 + z
             else:
-                o0, o1, o2 = o0 + -x, o1 + -y, o2 + -z
+                o0, o1, o2 = o0 - x, o1 - y, o2 - z
         return np.array((o0, o1, o2))
 
     def command(self, v_slave, f_master) -> None:
