@@ -219,3 +219,18 @@ def test_release_parameters_are_checked():
         DynamicAuthority(release_force=0.1, release_rate=0.0)
     with pytest.raises(ValueError, match="release_after"):
         DynamicAuthority(release_force=0.1, release_after=-1)
+
+
+@pytest.mark.parametrize("f, v", [(math.inf, 0.1), (-math.inf, 0.1), (0.01, math.inf),
+                                  (0.01, math.nan), (math.nan, 0.1), (0.0, -math.inf)])
+def test_a_non_finite_sample_changes_nothing_on_its_axis(f, v):
+    """NaN or infinite force or velocity: no information. The counter, the dominance and the
+    release wait stay as they were (a small force with a NaN velocity does not go on
+    releasing), while the other axis takes its own sample."""
+    a = DynamicAuthority(enabled=[True, True], n0=0.5, n_max=2.0, release_force=0.05,
+                         release_after=0.0)
+    a.update([0.01, 0.01], [0.0, 0.0])  # both axes let go: each release has begun
+    n, g, idle = a.n.copy(), a.gamma.copy(), a.idle_s.copy()
+    out = a.update([f, 1.0], [v, 1.0])
+    assert a.n[0] == n[0] and a.gamma[0] == g[0] and a.idle_s[0] == idle[0] and out[0] == g[0]
+    assert a.n[1] == n[1] + STEP and a.idle_s[1] == 0.0  # 1 W inflow, a push: counted

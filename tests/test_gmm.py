@@ -355,3 +355,27 @@ def test_normalize_log_weights_equals_the_log_sum_exp_formula(k, n, axis, seed, 
     np.testing.assert_array_equal(w, ref / s)
     np.testing.assert_array_equal(log_norm, np.squeeze(np.log(s) + m, axis=axis))
     np.testing.assert_array_equal(log_w, before)
+
+
+def test_scalar_and_vector_paths_wrap_half_a_period_alike():
+    """A phase exactly half a period from a component's mean is on the same side for the scalar
+    path (the agent's, a float) and the vector path (its table): both wrap with
+    numerics.gaussian.wrap_difference, which keeps the sign of an exact half."""
+    m = lt.GMM.from_params([1.0], [[0.0, 0.0]], [np.array([[1.0, 0.5], [0.5, 1.0]])],
+                           periodic={0: TWO_PI})
+    for s in (np.pi, -np.pi + TWO_PI, 0.3, 6.0):
+        assert m.predict(float(s))[0] == m.predict(np.array([s]))[0, 0]
+    assert m.predict(np.pi)[0] == pytest.approx(0.5 * np.pi)  # slope 0.5 times +pi
+
+
+@given(st.floats(min_value=-50.0, max_value=50.0, allow_nan=False),
+       st.floats(min_value=0.1, max_value=20.0))
+def test_wrap_difference_is_the_centred_remainder(d, period):
+    from liveteach.numerics.gaussian import wrap_difference
+    w = float(wrap_difference(d, period))
+    assert -period / 2 <= w <= period / 2
+    k = round((d - w) / period)
+    assert abs(d - w - k * period) <= 1e-12 * max(1.0, abs(d))
+    col = np.array([[d, 1.0]])
+    from liveteach.numerics.gaussian import wrap_columns
+    assert wrap_columns(col, {0: period})[0, 0] == w and col[0, 1] == 1.0

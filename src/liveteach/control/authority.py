@@ -244,18 +244,22 @@ class DynamicAuthority:
 
         Notes
         -----
-        A non-finite force or velocity on an axis counts as "no information": its counter is left
-        unchanged for that tick (and, with a release force, neither starts nor ends a release).
+        A non-finite force or velocity on an axis (NaN or infinite) counts as "no information":
+        that axis' counter, dominance and release wait are left unchanged for that tick (a release
+        neither starts, goes on nor ends).
         """
         # scalar loop over the DAD axes: this runs every 1 ms tick
         db_in = self.power_deadband * self.dt
         db_out = self.outflow_deadband * self.dt
         release = self.release_force
+        isfinite = math.isfinite
         for i in self._axes:
-            f = float(hand_force[i])
-            dE = energy_increment(f, float(master_velocity[i]), self.dt)
+            f, v = float(hand_force[i]), float(master_velocity[i])
+            if not (isfinite(f) and isfinite(v)):
+                continue  # no information on this axis this tick
+            dE = energy_increment(f, v, self.dt)
             n = counter_step(self.n[i], dE, self.step, self.n_max, db_in, db_out)
-            if release is not None and f == f:  # (NaN: no information)
+            if release is not None:
                 if abs(f) <= release:
                     self.idle_s[i] += self.dt
                     n = release_step(n, self.idle_s[i], self.release_rate, self.dt, self.n_max,

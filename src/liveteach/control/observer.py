@@ -31,7 +31,7 @@ Contact wrench
 --------------
 The contact is assumed at the end of the contact link (report section 5.1); with its Jacobian
 ``J_C`` (3 x n for a force, 6 x n for a force and a moment), ``f_e = pinv(J_C^T) r`` through the
-damped pseudo-inverse of :func:`liveteach.control.transition.damped_pinv`: exact where ``J_C`` is well
+damped pseudo-inverse of :func:`liveteach.numerics.linalg.damped_pinv`: exact where ``J_C`` is well
 conditioned; directions in which a force produces no joint torque (``J_C^T`` rank deficient, e.g. a
 push along the upper arm at the elbow) are unobservable and estimated as zero.
 """
@@ -148,7 +148,7 @@ def contact_wrench(residual, jacobian, damping: float = 1e-3, threshold: float =
         Jacobian of the contact point (linear rows, then angular rows if 6), as from
         :meth:`liveteach.sim.arm.LWR4Arm.jacobian`.
     damping, threshold : float
-        Of :func:`liveteach.control.transition.damped_pinv`.
+        Of :func:`liveteach.numerics.linalg.damped_pinv`.
 
     Returns
     -------

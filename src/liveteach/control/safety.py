@@ -32,7 +32,9 @@ Between two ticks (``dt``) the command then changes by at most (away from the wo
 i.e. 10 mm/s (hand-back) + 10 mm/s (master data) per 1 ms tick with the defaults, plus what the
 authority law and the agent change on their own (see :meth:`SafeCommand.jump_bound`).
 Nothing of a stale period should reach the learner: :attr:`MasterWatchdog.clear` is False from
-the tick the age exceeds the timeout until the ceiling is back at 1.
+the tick the age exceeds the timeout until the data has been fresh again for ``recover_time``;
+during the ceiling's ramp back to 1 the dominance in use, ``min(gamma, ceiling)``, still gates
+what the learner takes.
 
 Safe stop (:class:`LinkMonitor`, :meth:`SafeCommand.stop`)
 ----------------------------------------------------------
@@ -211,6 +213,9 @@ class MasterWatchdog:
         Time for the ceiling to go all the way from 1 to 0 and back, s (> 0).
     recover_time : float
         How long data must be fresh again before the ceiling starts rising, s (>= 0).
+    start_clear : bool
+        Start with fresh data and the ceiling at 1 (default); False starts stale, the ceiling
+        at 0, until data has been fresh for ``recover_time``.
     learn_timeout : float, optional
         Largest age at which samples may be learned (:attr:`clear`), s; default ``timeout``. A
         smaller value also keeps out the ticks between the data stopping and the timeout, when
@@ -224,9 +229,10 @@ class MasterWatchdog:
     stale : bool
         The last update saw data older than the timeout (or invalid for longer).
     clear : bool
-        The master data is within the timeout (and ``learn_timeout``) and the ceiling is at 1 (after a stale period only
-        once it has recovered): the tick's samples may be learned. A single missing or NaN
-        sample within the timeout does not count as stale (a jittery link delivers in bursts).
+        The master data is within ``learn_timeout`` and has been fresh for ``recover_time``
+        (after a stale period, while the ceiling may still be rising): the tick's samples may be
+        learned. A single missing or NaN sample within the timeout does not count as stale (a
+        jittery link delivers in bursts).
     """
 
     def __init__(self, timeout: float = DEFAULT_TIMEOUT, dt: float = 1e-3,

@@ -71,7 +71,8 @@ class RigState:
     def __init__(self, t, master_pos, master_vel, hand_force, slave_pos, slave_vel,
                  contact_force, master_valid=True, master_age=0.0, slave_valid=True):
         # the fields at once: a frozen dataclass's own __init__ sets each one through
-        # object.__setattr__, which costs twice as much on every 1 ms reading
+        # object.__setattr__, which costs more on every 1 ms reading (docs/decisions.md,
+        # "Three axes written out")
         self.__dict__.update(t=t, master_pos=master_pos, master_vel=master_vel,
                              hand_force=hand_force, slave_pos=slave_pos, slave_vel=slave_vel,
                              contact_force=contact_force, master_valid=master_valid,

@@ -416,6 +416,8 @@ class OmniHand(_Status):
         Age (s) of the stylus's sample after which the device counts as gone.
     start_timeout : float
         Time (s) :meth:`open` waits for the first servo tick.
+    velocity_tau : float
+        Time constant (s, >= 0) of the low-pass on the stylus's finite-difference velocity.
     device_name : str
         OpenHaptics' device name ("Default Device" or the one set in Touch Setup).
     clock : callable

@@ -9,8 +9,8 @@ A batch is rejected, in this order, when
 2. it holds a non-finite value (the reason names the first row and column);
 3. a stale mask is given and marks any sample (master data older than the safety timeout);
 4. its phase (column ``phase_dim``) covers an arc below ``min_phase_range`` (default
-   :data:`MIN_PHASE_RANGE` = 0.05 rad, 0.8 % of a cycle: 0.17 s of the 20.8 s peg-in-hole cycle,
-   where a seed batch of 3000 points at 1 kHz covers 0.9 rad). On a periodic phase the arc is
+   :data:`MIN_PHASE_RANGE` = 0.05 rad, 0.8 % of a cycle: 0.15 s of the peg-in-hole's cycle of
+   about 18.6 s, where a batch of 3000 points at 1 kHz covers about 1.0 rad). On a periodic phase the arc is
    the circle minus the largest gap between sorted phases, so a batch across phase 0 counts its
    true extent. A batch with (almost) one phase, e.g. a frozen clock or a single repeated point,
    says nothing about the motion along the skill and would collapse the components it touches;
@@ -21,7 +21,7 @@ A batch is rejected, in this order, when
    (default 1e12: beyond it the log-determinants and GMR solves lose most digits); or GMR on
    a grid of phases over the period not finite.
 
-Models layer: imports numerics and models only.
+Learning layer: imports numerics and models only.
 """
 from __future__ import annotations
 

@@ -47,8 +47,9 @@ from liveteach.numerics.validation import InvalidParameterError, check_int, chec
 TWO_PI = 2.0 * np.pi
 
 #: The learner's default update: the seed's modified EM exactly as the paper writes it (eq. (3)
-#: and its M-step), the formula the peg-in-hole experiment reproduces the paper with.
-#: ``partial_update``'s own default is the local variant ``input_marginal="local"``.
+#: and its M-step). ``partial_update``'s own default is the local variant
+#: ``input_marginal="local"``, which the peg-in-hole experiment, the faults, the sweeps and the
+#: teaching sessions pass to the learner (``scenarios.peg_in_hole.config.INPUT_MARGINAL``).
 seed_update = functools.partial(partial_update, input_marginal="seed")
 
 
@@ -161,8 +162,8 @@ class OnlineLearner:
         Dominance above which samples are buffered, in (0.1, 0.9) (0.7 in the seed).
     update : callable, optional
         ``update(model, X_batch, alpha) -> model``; default :data:`seed_update`, the seed's
-        formula (``partial_update(..., input_marginal="seed")``), which the experiments
-        reproduce the paper with; pass ``partial_update`` for the local variant.
+        formula (``partial_update(..., input_marginal="seed")``); pass ``partial_update`` for the
+        local variant, which the experiments use.
     clock : callable
         Wall clock for the update timing (``time.perf_counter``).
     flush_on_release : bool

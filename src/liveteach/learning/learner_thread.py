@@ -42,7 +42,8 @@ class ThreadedLearner(OnlineLearner):
     latency_ticks : int
         Simulated-time publication delay, ticks (only with ``threaded=False``).
     prepare : callable(axis, model) -> anything, optional
-        Runs on the worker after each update; its result is ``ModelVersion.prepared``.
+        Runs on the worker after each update; its result is stored in ``self.prepared[axis]``
+        (and the update's ``UpdateRecord.prepared``).
     **kwargs : further :class:`OnlineLearner` arguments (update, flush_on_release, ...).
 
     Attributes

@@ -3,7 +3,8 @@
 The model follows the teleoperation paper, section II: full covariances, standard EM with
 ``reg_covar * I`` in every M-step, and GMR for retrieval. Any dimension can be periodic
 (``periodic={dim: period}``); a periodic value is seen by component k as
-``mu_k + wrap(x - mu_k)`` with ``wrap`` into ``[-P/2, P/2)`` in every pdf, E-step, M-step sum and
+``mu_k + wrap(x - mu_k)`` with ``wrap`` into ``[-P/2, P/2]`` (an exact half period keeps its
+sign) in every pdf, E-step, M-step sum and
 GMR term, and periodic means are wrapped into ``[0, P)`` after every M-step (DESIGN decision 1).
 
 A fitted model is a value: its arrays are read-only, ``em_step`` and the partial update return new
@@ -26,7 +27,7 @@ from liveteach.numerics.convergence import ConvergenceMonitor
 from liveteach.numerics.gaussian import (LOG_2PI, NotPositiveDefiniteError, check_finite_2d,
                                          check_periodic, cholesky_factors, differences,
                                          normalize_log_weights, precision_cholesky, symmetrize,
-                                         wrap_values)
+                                         wrap_difference, wrap_values)
 from liveteach.numerics.phase import RhythmicPhase
 from liveteach.numerics.quadratic import Design
 from liveteach.numerics.validation import check_choice, check_int, check_real
@@ -677,8 +678,8 @@ class GMM(StoredModel):
         if not math.isfinite(s):
             raise ValueError(f"x_in must be finite, got {s}")
         d = s - mu_i
-        if period is not None:
-            d = (d + 0.5 * period) % period - 0.5 * period
+        if period is not None:  # the same wrap as the array path's (wrap_columns)
+            d = wrap_difference(d, period)
         log_w = log_norm + neg_half_prec * d * d
         w = np.exp(log_w - log_w.max())
         out = (w @ (mu_o + slope * d[:, None])) / w.sum()

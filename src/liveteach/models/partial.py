@@ -19,7 +19,7 @@ M-step (DESIGN decision 4; ``_blend``), means and covariances only, priors uncha
 periodic values are seen as ``mu_k + wrap(x_i - mu_k)`` and periodic means are wrapped back.
 
 Three variants (``input_marginal``). ``"seed"`` is the M-step above exactly as the seed writes it
-(the paper's method; ``OnlineLearner`` and so the experiments use it). With the seed's alpha = 10
+(the paper's method and ``OnlineLearner``'s default; the experiments pass ``"local"``). With the seed's alpha = 10
 and batches of 3000 points it moves every entry of a mean, the phase included, so a component whose
 phase extent straddles the border of the corrected region is dragged into it, and the replay
 changes by centimetres elsewhere in the skill. ``"keep"`` keeps each component's phase marginal

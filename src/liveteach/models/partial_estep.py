@@ -61,7 +61,7 @@ PRUNE_EPS = 1e-14
 # components and the exact value used to check the choice.
 _PRUNE_MARGIN = 5.0
 _LOG2E = 1.0 / math.log(2.0)
-# the ufuncs' reductions, without the ndarray-method wrappers (a microsecond each)
+# the ufuncs' reductions, without the ndarray methods' wrappers (their per-call overhead)
 _max, _min = np.maximum.reduce, np.minimum.reduce
 _any, _all = np.logical_or.reduce, np.logical_and.reduce
 

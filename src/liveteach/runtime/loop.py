@@ -10,7 +10,8 @@ Clocks
   even short sleeps let the core idle, while a core that never idles keeps its clock and caches
   warm: the default spin is therefore the whole slot (the fewest missed deadlines and the
   shortest ticks; ``docs/decisions.md``, "runtime: RealClock spins the whole slot"). The loop
-  sleeps only when more than a slot ahead, and owns one core; the learning worker uses the other.
+  sleeps only when more than a slot ahead, so its thread keeps a core to itself; the learning
+  worker and the other threads need another one.
   A tick that starts more than a slot late re-anchors the schedule (one miss, then ticks on
   time again) instead of running the missed slots back to back, which would step the commanded
   velocity; ``catch_up=True`` keeps the fixed schedule.

@@ -15,20 +15,22 @@ velocity and the hand-force sensor) travels over a link to it. Per control tick:
   reports a failed read), flagged. A tick on which only corrupted master samples arrived reads
   NaN; a valid sample arriving in the same tick wins.
 - ``stale:D``: the master stops sending for ``D`` seconds (a cable or network hiccup; the issue's
-  range is 20-500 ms) at random times, one episode every ``every`` seconds on average
-  (exponential gaps, default 2 s).
+  range is 20-500 ms) at random times: after each episode, a pause of ``every`` seconds on
+  average (exponential, default 2 s) before the next one starts, so episodes start ``D +
+  every`` apart on average.
 - ``delay:d`` and ``jitter:j``: every master sample arrives ``d + U(0, j)`` seconds after it was
   taken (a delay line of master states). The link delivers in order (like TCP or a sequence
   numbered UDP stream that drops late packets): a sample never arrives before an earlier one, so
   a late packet holds back the next ones (head-of-line blocking). The controller gets the newest
   sample that has arrived. Only the master-to-slave direction is delayed; the display force
   command is applied at once.
-- ``spike:A``: at random times (one every ``every`` s on average, default 1 s) the hand-force and
+- ``spike:A``: at random times (after each spike a pause of ``every`` s on average, default 1 s;
+  exponential) the hand-force and
   contact-force readings get an added spike of ``A`` newtons in a random direction for
   ``SPIKE_TICKS`` ticks (a sensor glitch: the physics is not pushed).
-- ``letgo:D``: the operator lets go of the handle for ``D`` seconds at random times (one every
-  ``every`` s on average, default 6 s): the hand force applied to the handle, and the one the
-  sensor reads, are zero.
+- ``letgo:D``: the operator lets go of the handle for ``D`` seconds at random times (after each
+  episode a pause of ``every`` s on average, default 6 s; exponential): the hand force applied to
+  the handle, and the one the sensor reads, are zero.
 
 No episode starts before ``start`` (default 0.5 s) so that a run settles first.
 
@@ -74,13 +76,16 @@ class FaultConfig:
     dropout, nan : float
         Probability per tick that a sample is lost / arrives as NaN.
     stale, stale_every : float
-        Duration of one stale-master episode and mean gap between episode starts, s.
+        Duration of one stale-master episode and the mean pause from the end of one episode to
+        the start of the next, s.
     delay, jitter : float
         Constant master-to-slave delay and the upper end of its uniform jitter, s.
     spike, spike_every : float
-        Spike amplitude (N) and mean gap between spikes (s).
+        Spike amplitude (N) and the mean pause from the end of one spike to the start of the
+        next (s).
     letgo, letgo_every : float
-        Duration of one let-go episode and mean gap between episode starts, s.
+        Duration of one let-go episode and the mean pause from the end of one episode to the
+        start of the next, s.
     start : float
         No episode (stale, spike, let-go) starts before this time, s.
     """
@@ -236,7 +241,8 @@ class FaultyState(RigState):
 
 @dataclass
 class _Episodes:
-    """Random episodes of one kind: start times with exponential gaps, fixed duration."""
+    """Random episodes of one kind: fixed duration, each followed by an exponential pause (mean
+    ``every``) before the next starts."""
 
     duration: float
     every: float
@@ -273,7 +279,8 @@ class FaultyDevices:
     episodes : list of (kind, t_start, t_end)
         Every stale, spike and let-go episode started so far (s).
     counts : dict kind -> int
-        Ticks on which each per-sample fault (dropout, nan) hit a master or slave sample.
+        Samples each per-sample fault (dropout, nan) hit, master and slave samples counted
+        separately.
     """
 
     def __init__(self, inner, faults=None, rng=None, dt: float = 1e-3):

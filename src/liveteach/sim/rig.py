@@ -258,7 +258,9 @@ class SimulatedRig:
         ncon = d.ncon
         if not ncon:
             return np.zeros(3)
-        con = d.contact  # the contacts' fields as arrays (one struct per contact costs ~1 us)
+        # the contacts' fields as arrays, not one MjContact struct per contact (docs/decisions.md,
+        # "Three axes written out")
+        con = d.contact
         g1, g2, frames = con.geom1.tolist(), con.geom2.tolist(), con.frame.tolist()
         peg, f6, m = self._peg, self._f6, self.model
         o0 = o1 = o2 = 0.0

@@ -14,7 +14,8 @@ MJB bytes (no pickle of the user's model), and the loop talks to it through shar
   ``(nbody, 6)``, N and N m), the pulled body's id and the time it was received back into shared
   memory under a second counter; :meth:`ProcessViewer.wrench` and
   :meth:`ProcessViewer.perturbation` read them without blocking. The child also stamps a
-  heartbeat: a child that stopped stamping (killed, frozen) for ``stale_s`` pulls nothing.
+  heartbeat: a child that stopped stamping (killed, frozen) for
+  :attr:`ProcessViewer.stale_after_s` pulls nothing.
 - every other method (``select``, ``look_at``, and any public method or attribute of the
   viewer, including those added to :class:`~.viewer.Viewer` later) is forwarded over a
   ``multiprocessing`` pipe as ``(name, args, kwargs)`` of plain data (numpy arrays, str, numbers,

@@ -83,7 +83,8 @@ class SessionRecorder:
         item = (model, int(axis), phase_range, int(n_points), alpha, t, note)
         if self._writer is not None:
             # encoded and handed to the writer by idle(), between ticks: a swap tick that also
-            # woke the writer was more than twice as long (docs/decisions.md, "session")
+            # woke the writer was much longer (docs/decisions.md, "session: what runs between
+            # ticks")
             self._versions_pending.append(item)
         else:
             self._add(*item)

@@ -34,8 +34,8 @@ def run_cell(experiment: str, params: dict, cell_id: str, runs_dir: str,
 
     The run uses one BLAS thread wherever it runs (in this process, a ``LocalCluster`` worker or
     a worker of someone's cluster): a matrix product summed by two threads rounds differently
-    from one summed by one, so without the limit the same cell gave rows that differ in the
-    11th digit between ``--workers 0`` and a cluster.
+    from one summed by one, so without the limit the same cell would give different rows in
+    this process and on a cluster.
     """
     from threadpoolctl import threadpool_limits
 
@@ -77,8 +77,8 @@ def lost_cell_row(cell: Cell, error: BaseException) -> dict:
 
 #: Dask's nannies start each worker with glibc's ``MALLOC_TRIM_THRESHOLD_=65536`` (to hand freed
 #: memory back to the system at once); a cell's many small numpy and MuJoCo allocations then cost
-#: page faults, and a cell ran about 1.4 times slower on a worker than in a plain process
-#: (docs/reliability.md). Our workers start without it: glibc's own adaptive threshold.
+#: page faults, and a cell ran slower on a worker than in a plain process (measured:
+#: docs/reliability.md). Our workers start without it: glibc's own adaptive threshold.
 NANNY_CONFIG = {"distributed.nanny.pre-spawn-environ.MALLOC_TRIM_THRESHOLD_": None}
 
 
@@ -114,6 +114,7 @@ def run_sweep(cells: Sequence[Cell], table: SweepTable, *, runs_dir, scheduler=N
         raised). Without it, a table that already holds rows is refused.
     keep_runs : keep the run folders of cells that meet their criteria too
     progress : a tqdm bar on stderr (cells done, failed, time left)
+    on_row : called with each row as it is added to the table (for a caller's own record)
 
     Returns
     -------

@@ -116,8 +116,16 @@ def tune(experiment: str, base_axes: dict[str, list], *, storage, study_name: st
 
     Parameters
     ----------
-    base_axes : the cells of every trial (e.g. ``{"seed": [0, 1, 2], "blocked": [[1], [2, 4]]}``)
+    experiment : the experiment every cell runs (a name of :mod:`liveteach.sweeps.grid`)
+    base_axes : the cells of every trial (e.g. ``{"seed": [0, 1, 2], "blocked": [[1], [2, 4]]}``);
+        it may not fix a parameter that ``space`` searches
+    storage : the study's storage: a path (an SQLite file) or an RDB URL (:func:`storage_url`)
+    study_name : the study's name in the storage; an existing one is resumed
+    n_trials : how many more trials to run
     run_cells : runs a list of cells and returns their rows (the sweep's runner, on Dask)
+    space : the metaparameters searched and their ranges
+    seed : the TPE sampler's seed
+    progress : a tqdm bar on stderr (trials done)
     """
     from tqdm import tqdm
 

@@ -75,8 +75,8 @@ class HMM(StoredModel):
         In the unit of the observations squared (m^2 for positions in metres; the time column is
         progress, unitless, with ``normalize_time``).
     tol : float
-        ``fit`` stops when the log-likelihood per frame (all sequences) improves by less than
-        ``tol`` nats.
+        ``fit`` stops when the log-likelihood per frame (all sequences) changes by less than
+        ``tol`` nats in absolute value (:class:`liveteach.numerics.convergence.ConvergenceMonitor`).
     max_iter : int
         Maximum Baum-Welch iterations of ``fit``.
     random_state : int or numpy Generator, optional
@@ -471,8 +471,8 @@ class HMM(StoredModel):
         ``align="joint"`` (default) is plain Baum-Welch: maximum likelihood of the full model.
         With few demonstrations that differ in path, maximum likelihood tends to give some states
         to a subset of the demonstrations, the others passing through them in one frame
-        ("route splitting"; five simulated demonstrations, 10 states: 12-17 such one-frame visits
-        at convergence). The generated mean stays smooth, but those states, broad in time,
+        ("route splitting"; measured in docs/decisions.md, "hmm: refinements align by time").
+        The generated mean stays smooth, but those states, broad in time,
         make later refinements wobble. ``align="time"`` takes the E-step from the time marginals
         only (see :meth:`weighted_em_step`): every demonstration then visits every state over
         the same part of its progress, the time parameters follow EM for the time-only HMM (its
@@ -563,7 +563,7 @@ class HMM(StoredModel):
                  rate: float | None = None, return_cov: bool = False):
         """A smooth trajectory from the model by time-driven Gaussian regression.
 
-        With a time column (``time_dim``), DESIGN decision 9 "time as an input dimension": every
+        With a time column (``time_dim``), DESIGN decision 9, "HMM generation" over time: every
         component ``(i, k)`` is a joint Gaussian over time ``t`` and the outputs ``x`` (the other
         columns); at each query time (:meth:`generation_times`)::
 
@@ -577,9 +577,8 @@ class HMM(StoredModel):
         :func:`liveteach.models.hmm.generation.time_regression`). The trajectory is infinitely
         differentiable (ratios of Gaussians in ``t``) and spans the demonstrations' mean duration
         unless told otherwise. Where neighbouring states have narrow time Gaussians the hand-over
-        between their regression lines is quick: for five simulated 2 s, 0.36 m demonstrations
-        and 10 states the largest finite-difference jerk is 35-93 m/s^3 (a minimum-jerk motion
-        peaks near 3 m/s^3; a 1 mm step at 100 Hz gives ~3000).
+        between their regression lines is quick, so the jerk there is well above a minimum-jerk
+        motion's (measured in docs/decisions.md, "hmm: refinements align by time").
         With ``normalize_time`` the regression input is the progress
         ``tau = linspace(0, 1, n_steps)`` and the returned time column is
         ``t_start + tau * duration`` (seconds), so the whole motion is played in ``duration``.

@@ -67,8 +67,8 @@ FLUSH_ON_RELEASE = True
 #: the learner's partial update in the experiment and in teaching sessions
 #: (:func:`liveteach.models.partial.partial_update`'s ``input_marginal``): the library's default,
 #: ``"local"``. The paper's M-step (``"seed"``) moves every component's phase marginal, so the
-#: rest of the skill moves with a correction: with three holes blocked it failed the 2 mm
-#: locality limit on every seed swept (``docs/reliability.md``)
+#: rest of the skill moves with a correction: it failed the 2 mm locality limit on all four
+#: three-hole sets of seed 0 (``docs/reliability.md``)
 INPUT_MARGINAL = _INPUT_MARGINAL
 #: after a safe stop the command is zero; the run goes on this many ticks so the slave comes to
 #: rest (its velocity loop lags the command by ~10 ms) before it ends
@@ -130,7 +130,7 @@ class PegInHoleConfig:
     workload_operators, workload_cycles : int
         Simulated persons per condition and cycles per workload run, >= 1.
     time_scale : float
-        Multiplies the task's durations (1 = the default 20.8 s cycle).
+        Multiplies the task's durations (1 = the default cycle of about 18.6 s).
     figures : bool
         Write the PNG figures.
     n_components : int

@@ -52,7 +52,7 @@ BLOCKED_MAX_DEPTH_MM = -(CAP_HEIGHT_MM + CAP_MARGIN_MM)
 LOCALITY_RMS_MM = 2.0
 #: The largest change outside the modified arcs is judged outside the arcs widened by this
 #: (rad) on each side. An update moves whole Gaussian components, and the components of the
-#: 20-component model are spaced 2 pi / 20 = 0.31 rad in phase (1 s of the 20.8 s cycle): the
+#: 20-component model are spaced 2 pi / 20 = 0.31 rad in phase (0.9 s of the 18.6 s cycle): the
 #: model must join the new behaviour to the old within about one component of the recorded
 #: arc, which also starts only where the dominance crosses the threshold, after the person has
 #: already begun to push. Beyond that the old behaviour must be intact.
