@@ -76,3 +76,15 @@ def test_min_jerk_closed_form_scalar_and_array_alike():
     # one law: a float (the simulated person's every tick) and an array give the same bits
     scalars = [min_jerk(float(x)) for x in tau]
     assert [a for a, _ in scalars] == s.tolist() and [b for _, b in scalars] == ds.tolist()
+
+
+@given(st.floats(min_value=-1e6, max_value=1e6, allow_nan=False),
+       st.floats(min_value=1e-3, max_value=1e3))
+def test_rhythmic_phase_float_path_equals_array_path(t, period):
+    """The control loop's phase (a float every tick) is the array path's value bit for bit: one
+    home for s = 2 pi t / T mod 2 pi, for the fit, the loop and the figures alike."""
+    ph = lt.RhythmicPhase(period)
+    s = ph(t)
+    assert type(s) is float and 0.0 <= s < 2 * np.pi
+    assert s == ph(np.array([t]))[0]
+    assert s == float(np.mod(2 * np.pi * np.float64(t) / period, 2 * np.pi)) or s == 0.0

@@ -140,10 +140,13 @@ class RhythmicPhase:
 
         Returns
         -------
-        float or array of the same shape, radians in ``[0, 2*pi)``.
+        float or array of the same shape, radians in ``[0, 2*pi)``. A float (the control loop's
+        case, every tick) is computed with plain floats: Python's ``%`` gives ``np.mod``'s value.
         """
-        return wrap(TWO_PI * np.asarray(t, dtype=float) / self.period) if np.ndim(t) else float(
-            wrap(TWO_PI * float(t) / self.period))
+        if type(t) is not float and np.ndim(t):
+            return wrap(TWO_PI * np.asarray(t, dtype=float) / self.period)
+        s = (TWO_PI * float(t) / self.period) % TWO_PI
+        return s - TWO_PI if s >= TWO_PI else s
 
     def derivative(self, t):
         """ds/dt at time ``t`` (rad/s), same shape as ``t``."""

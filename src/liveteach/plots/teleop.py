@@ -15,6 +15,7 @@ from matplotlib.patches import Ellipse  # noqa: E402
 from matplotlib.ticker import MaxNLocator  # noqa: E402
 from matplotlib.transforms import blended_transform_factory  # noqa: E402
 
+from liveteach.numerics.phase import RhythmicPhase
 from liveteach.plots.style import add_caption, save_figure
 
 TWO_PI = 2.0 * np.pi
@@ -82,7 +83,7 @@ def fig3(path, t_demo, y_demo, period, model, phases, y_ref0, y_refs_updates,
     """
     blocked = {int(b) for b in blocked}
     fig, axs = plt.subplots(3, 1, figsize=(10, 9.5), sharex=True)
-    s_demo = np.mod(TWO_PI * np.asarray(t_demo) / period, TWO_PI)
+    s_demo = RhythmicPhase(period)(np.asarray(t_demo, dtype=float))
     axs[0].plot(s_demo, np.asarray(y_demo) * 1000, color="k", lw=1)
     axs[0].set_title("Teleoperated demonstration (y axis, original task)", fontsize=10)
     axs[1].plot(s_demo, np.asarray(y_demo) * 1000, color="0.7", lw=1, label="demonstration")

@@ -34,9 +34,9 @@ import numpy as np
 
 from liveteach.control.safety import HoldLast, LinkMonitor, SafeCommand, limit_display_force
 from liveteach.devices import RigState, TeleopDevices
+from liveteach.numerics.phase import RhythmicPhase
 from liveteach.runtime.loop import ControlLoop, SimClock, TickStats
 
-TWO_PI = 2 * np.pi
 
 #: ticks between two reports of the learner's refused batches and of :meth:`TeleopHooks.report`
 REPORT_EVERY = 100
@@ -165,7 +165,8 @@ class TeleopLoop:
         self.learner = learner
         self.recorder = recorder
         self.period = float(period)
-        self.rate = 2 * np.pi / period
+        self.phase = RhythmicPhase(self.period)
+        self.rate = self.phase.rate
         self.n_ticks = int(n_ticks)
         self.dt = float(dt)
         self.offset = np.zeros(3) if master_offset is None else np.asarray(master_offset, float)
@@ -192,7 +193,7 @@ class TeleopLoop:
                     recorder.version(v.model, v.axis, phase_range=v.phase_range,
                                      n_points=v.n_points, alpha=learner.alpha, t=t)
         hooks.start(t)
-        s = (self.rate * t) % TWO_PI
+        s = self.phase(t)
         local = dev.local()
         auth = self.authority
         # DAD counts every valid master sample that arrived (a jittery link delivers bursts)

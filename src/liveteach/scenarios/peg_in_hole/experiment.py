@@ -8,8 +8,8 @@
 3. **Supervised execution.** The agent replays the models (GMR); DAD on the vertical axis y only
    (the insertion direction, as the seed's y), the other axes are the agent's alone; kinesthetic
    coupling on the master (unless switched off). Cycle 1 runs the original task; the caps go on
-   right after the agent's last insertion of cycle 1 (``cap_margin`` after the agent's reference
-   is back near the transit height after hole 4); in cycle 2 the operator corrects the agent over
+   right after the agent's last insertion of cycle 1 (``margin``, 0.1 s, after the agent's
+   reference is back near the transit height after hole 4: :func:`cap_time_after_last_insertion`); in cycle 2 the operator corrects the agent over
    the blocked holes; later cycles show what the agent learned. While the operator's dominance
    on y exceeds the threshold, (phase, slave y) fill mini batches of ``batch_size`` points, each
    learned with one ``partial_update`` and swapped in at a tick boundary; when the dominance
@@ -60,6 +60,7 @@ from liveteach.learning.learner import OnlineLearner
 from liveteach.learning.learner_thread import ThreadedLearner
 from liveteach.models.gmm import GMM
 from liveteach.models.partial import partial_update
+from liveteach.numerics.phase import RhythmicPhase
 from liveteach.runtime.loop import RealClock, SimClock
 from liveteach.runtime.teleop import TeleopHooks, TeleopLoop, TeleopSafety
 from liveteach.scenarios.peg_in_hole import report
@@ -107,7 +108,7 @@ def fit_models(t, X, period, n_components=N_COMPONENTS, tol: float = FIT_TOL):
     models : list of GMM (x, y, z)
     info : list of dict per axis with ``fit_s`` (wall) and ``em_iterations``
     """
-    s = np.mod(2 * np.pi * np.asarray(t) / period, 2 * np.pi)
+    s = RhythmicPhase(period)(np.asarray(t, dtype=float))
     models, info = [], []
     for d in range(X.shape[1]):
         t0 = time.perf_counter()
