@@ -379,3 +379,27 @@ def test_wrap_difference_is_the_centred_remainder(d, period):
     col = np.array([[d, 1.0]])
     from liveteach.numerics.gaussian import wrap_columns
     assert wrap_columns(col, {0: period})[0, 0] == w and col[0, 1] == 1.0
+
+
+def test_periodic_gmr_against_brute_force():
+    """Periodic GMR on random components equals an explicit per-query computation (the wrapped
+    difference, each component's Gaussian weight and its regression line), both paths."""
+    from scipy.stats import norm
+    rng = np.random.default_rng(1)
+    K = 7
+    means = np.c_[rng.uniform(0, TWO_PI, K), rng.normal(size=K)]
+    A = rng.normal(size=(K, 2, 2)) * 0.5
+    cov = A @ np.swapaxes(A, 1, 2) + 0.05 * np.eye(2)
+    cov[:, 0, 0] += rng.uniform(0, 2, K)
+    pri = rng.uniform(0.2, 1.0, K)
+    pri /= pri.sum()
+    m = lt.GMM.from_params(pri, means, cov, periodic={0: TWO_PI})
+    s = rng.uniform(0, TWO_PI, 300)
+    brute = []
+    for si in s:
+        d = (si - means[:, 0] + np.pi) % TWO_PI - np.pi
+        w = pri * norm.pdf(d, 0.0, np.sqrt(cov[:, 0, 0]))
+        brute.append((w / w.sum()) @ (means[:, 1] + cov[:, 1, 0] / cov[:, 0, 0] * d))
+    np.testing.assert_allclose(m.predict(s)[:, 0], brute, rtol=1e-12, atol=1e-14)
+    np.testing.assert_allclose([m.predict(float(x))[0] for x in s[:50]], brute[:50], rtol=1e-12,
+                               atol=1e-14)

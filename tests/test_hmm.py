@@ -532,3 +532,16 @@ def test_fitted_attributes_have_a_trailing_underscore_and_old_names_read_only(tm
     assert refined.time_span_ is not None and refined.n_samples == refined.n_samples_
     unfitted = HMM(3)
     assert unfitted.time_span_ is None and unfitted.n_samples is None
+
+
+def test_refine_forgetting_weighs_the_new_demo_eta_and_the_model_one_minus_eta(fitted):
+    """eta = 0.25: the same step as the new demonstration once and the model's generated
+    trajectory three times, all weighted alike (weights scale the statistics of their sequence;
+    the repeated-sequence equivalence itself is checked against hmmlearn above)."""
+    demo = kinesthetic_demos(1, seed=42)[0]
+    a = fitted.refine(demo, forgetting=0.25)
+    gen = fitted.generate()
+    b = fitted.weighted_em_step([demo, gen, gen, gen], [1.0, 1.0, 1.0, 1.0], align="time")
+    np.testing.assert_allclose(a.means, b.means, rtol=1e-10, atol=1e-12)
+    np.testing.assert_allclose(a.covariances, b.covariances, rtol=1e-9, atol=1e-14)
+    np.testing.assert_allclose(a.transmat, b.transmat, rtol=1e-10, atol=1e-14)

@@ -218,3 +218,52 @@ def test_keep_input_marginal_option(demo):
     assert np.all(np.linalg.eigvalsh(keep.covariances) > 0)
     with pytest.raises(ValueError, match="input_marginal"):
         lt.partial_update(model, batch, input_marginal="freeze")
+
+
+@pytest.mark.parametrize("mu, S, span, alpha, n", [
+    ((1.0, 0.2), ((0.3, 0.05), (0.05, 0.04)), (0.9, 1.5), 10.0, 400),
+    ((0.0, -1.0), ((1.0, -0.3), (-0.3, 0.5)), (-2.0, -0.5), 1.0, 150),
+    ((2.0, 0.0), ((0.05, 0.01), (0.01, 0.02)), (1.7, 2.05), 100.0, 1000),
+])
+def test_local_update_against_quadrature(mu, S, span, alpha, n):
+    """input_marginal="local" on one component, computed independently: the old Gaussian
+    (weight alpha), its part outside the batch's input range (the truncated Gaussian's moments by
+    numerical integration, weight N P_out / P_in) and the batch (weight N) are pooled; the
+    result keeps the old input marginal and takes the pooled regression of the output on it."""
+    from scipy.integrate import quad
+    mu, S = np.array(mu), np.array(S)
+    m = lt.GMM.from_params([1.0], [mu], [S], reg_covar=1e-6)
+    rng = np.random.default_rng(0)
+    s = rng.uniform(*span, n)
+    X = np.c_[s, 0.5 + 0.1 * s + 0.01 * rng.standard_normal(n)]
+    new = lt.partial_update(m, X, alpha=alpha, input_marginal="local")
+
+    sd = np.sqrt(S[0, 0])
+    lo, hi = X[:, 0].min(), X[:, 0].max()
+    p_in = norm.cdf(hi, mu[0], sd) - norm.cdf(lo, mu[0], sd)
+    p_out = 1.0 - p_in
+
+    def outside(f):
+        g = lambda x: f(x) * norm.pdf(x, mu[0], sd)
+        return (quad(g, -np.inf, lo, epsabs=1e-14, epsrel=1e-12)[0]
+                + quad(g, hi, np.inf, epsabs=1e-14, epsrel=1e-12)[0])
+
+    e1, e2 = outside(lambda x: x) / p_out, outside(lambda x: x * x) / p_out
+    a = S[1, 0] / S[0, 0]
+    c = S[1, 1] - a * S[0, 1]
+    m_out = np.array([e1, mu[1] + a * (e1 - mu[0])])
+    v_in = e2 - e1 ** 2
+    C_out = np.array([[v_in, a * v_in], [a * v_in, c + a * a * v_in]])
+    w = n * p_out / p_in
+    xb, Cb = X.mean(0), np.cov(X.T, bias=True)
+    tot = alpha + w + n
+    mp = (alpha * mu + w * m_out + n * xb) / tot
+    Cp = (alpha * S + w * (C_out + np.outer(m_out - mp, m_out - mp))
+          + n * (Cb + np.outer(xb - mp, xb - mp))) / tot + 1e-6 * np.eye(2)
+    a2 = Cp[1, 0] / Cp[0, 0]
+    c2 = Cp[1, 1] - a2 * Cp[0, 1]
+    expected_mean = [mu[0], mp[1] + a2 * (mu[0] - mp[0])]
+    expected_cov = [[S[0, 0], a2 * S[0, 0]], [a2 * S[0, 0], c2 + a2 * a2 * S[0, 0]]]
+    np.testing.assert_allclose(new.means[0], expected_mean, rtol=1e-9, atol=1e-12)
+    np.testing.assert_allclose(new.covariances[0], expected_cov, rtol=1e-8, atol=1e-12)
+    assert new.priors[0] == 1.0
