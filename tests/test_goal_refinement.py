@@ -115,3 +115,30 @@ def test_min_jerk_between_is_the_closed_form_held_outside_its_interval():
                                atol=1e-15)
     X = minimum_jerk(x0, x1, 1.2, rate=50.0)
     np.testing.assert_array_equal(X[:, 1:], min_jerk_between(x0, x1, X[:, 0], 0.0, 1.2))
+
+
+@pytest.mark.parametrize("command", [["goal-refinement", "--refinements", "1"], ["nullspace"]])
+def test_a_folder_with_an_earlier_run_is_refused(tmp_path, capsys, command):
+    """A second run into the same --out would leave the first run's models and demonstrations
+    beside its own summary: refused, before any work, naming --force."""
+    (tmp_path / "summary.json").write_text("{}")
+    (tmp_path / "models").mkdir()
+    (tmp_path / "models" / "hmm_4.npz").write_bytes(b"earlier")
+    assert main([command[0], "--out", str(tmp_path), "--quiet", *command[1:]]) == 2
+    err = capsys.readouterr().err
+    assert "already holds a session (summary.json)" in err and "--force" in err
+    assert (tmp_path / "models" / "hmm_4.npz").read_bytes() == b"earlier"
+
+
+def test_force_moves_the_earlier_run_aside(tmp_path, capsys):
+    from liveteach.scenarios.arm.teaching import output_folder
+    out = tmp_path / "goal"
+    (out / "models").mkdir(parents=True)
+    (out / "summary.json").write_text("{}")
+    (out / "models" / "hmm_4.npz").write_bytes(b"earlier")
+    assert output_folder(out, force=True) == out
+    assert sorted(p.name for p in out.iterdir()) == ["demos", "models"]
+    assert not any((out / "models").iterdir())
+    old = [p for p in tmp_path.iterdir() if p.name.startswith("goal.old-")]
+    assert len(old) == 1 and (old[0] / "models" / "hmm_4.npz").read_bytes() == b"earlier"
+    assert "moved the earlier session" in capsys.readouterr().err

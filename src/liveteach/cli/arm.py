@@ -16,6 +16,8 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--seed", type=int, default=0, help="seed of demonstrations and person (0)")
     p.add_argument("--refinements", type=int, default=4, help="guided executions (default 4)")
     p.add_argument("--quiet", action="store_true", help="no progress lines")
+    p.add_argument("--force", action="store_true",
+                   help="move an earlier run in --out aside (nothing is deleted) instead of refusing")
     p.set_defaults(func=_goal_refinement)
 
     p = sub.add_parser("nullspace",
@@ -27,17 +29,19 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--out", required=True, help="output folder")
     p.add_argument("--seed", type=int, default=0, help="seed of demonstrations and person (0)")
     p.add_argument("--quiet", action="store_true", help="no progress lines")
+    p.add_argument("--force", action="store_true",
+                   help="move an earlier run in --out aside (nothing is deleted) instead of refusing")
     p.set_defaults(func=_nullspace)
 
 
 def _goal_refinement(args) -> int:
     from liveteach.scenarios.arm.goal_refinement import run_goal_refinement
     run_goal_refinement(args.out, seed=args.seed, refinements=args.refinements,
-                        progress=not args.quiet)
+                        progress=not args.quiet, force=args.force)
     return 0
 
 
 def _nullspace(args) -> int:
     from liveteach.scenarios.arm.nullspace import run_nullspace
-    run_nullspace(args.out, seed=args.seed, progress=not args.quiet)
+    run_nullspace(args.out, seed=args.seed, progress=not args.quiet, force=args.force)
     return 0

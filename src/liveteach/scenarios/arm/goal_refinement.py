@@ -77,7 +77,7 @@ def _guide_intent(new_goal, t_grab: float, t_arrive: float) -> Callable:
 
 
 def run_goal_refinement(out_dir, *, seed: int = 0, refinements: int = 4,
-                        progress: bool = True) -> dict:
+                        progress: bool = True, force: bool = False) -> dict:
     """Learn a point-to-point motion, then move its goal by kinesthetic refinement.
 
     Parameters
@@ -91,6 +91,10 @@ def run_goal_refinement(out_dir, *, seed: int = 0, refinements: int = 4,
         Number of guided executions (>= 1).
     progress : bool
         Print one line per step.
+    force : bool
+        A folder that already holds a run (a ``summary.json``, ...) is refused unless ``force``;
+        then it is moved aside (:func:`liveteach.storage.session.prepare_output_folder`), so the
+        new run's folder holds only its own files.
 
     Returns
     -------
@@ -103,7 +107,7 @@ def run_goal_refinement(out_dir, *, seed: int = 0, refinements: int = 4,
     if isinstance(refinements, bool) or int(refinements) != refinements or refinements < 1:
         raise ValueError(f"refinements must be an integer >= 1, got {refinements!r}")
     refinements = int(refinements)
-    out = output_folder(out_dir)
+    out = output_folder(out_dir, force)
     wall0 = time.perf_counter()
     arm = LWR4Arm(q0=START_Q)
     start = arm.ee_position()

@@ -201,7 +201,7 @@ def nullspace_setup(arm: LWR4Arm, ee_model) -> NullspaceSetup:
                           clearance(nominal["q"], arm))
 
 
-def run_nullspace(out_dir, *, seed: int = 0, progress: bool = True) -> dict:
+def run_nullspace(out_dir, *, seed: int = 0, progress: bool = True, force: bool = False) -> dict:
     """Learn an elbow motion in the null space of the end-effector task, then avoid an obstacle.
 
     Parameters
@@ -212,12 +212,14 @@ def run_nullspace(out_dir, *, seed: int = 0, progress: bool = True) -> dict:
         Fig. 4) and ``nullspace_learning.png`` (like Fig. 5).
     seed : int
     progress : bool
+    force : bool
+        A folder that already holds a run is refused unless ``force``; then it is moved aside.
 
     Returns
     -------
     dict: the summary (see the module docstring for the fields).
     """
-    out = output_folder(out_dir)
+    out = output_folder(out_dir, force)
     wall0 = time.perf_counter()
     arm = LWR4Arm(q0=START_Q)
     if progress:

@@ -37,7 +37,6 @@ import sys
 import threading
 import time
 from dataclasses import dataclass
-from pathlib import Path
 
 import numpy as np
 
@@ -50,7 +49,7 @@ from liveteach.scenarios.arm.teaching import (SETTLE, START_Q, demo_array, execu
 from liveteach.sim.arm import LWR4Arm
 from liveteach.sim.viewer import present
 from liveteach.storage.files import save_demo_csv, write_json
-from liveteach.storage.session import prepare_output_folder, write_config
+from liveteach.storage.session import write_config
 
 SCENARIO = "teach goal-refinement"
 
@@ -338,11 +337,7 @@ def start_session(out_dir, scenario: str, opt: ArmSessionOptions, force: bool,
     (out, arm, model): the folder (Path), the arm (``LWR4Arm`` at the start posture's model)
     and the end-effector ``HMM``.
     """
-    out = Path(out_dir)
-    moved = prepare_output_folder(out, force)
-    if moved is not None:
-        print(f"liveteach: moved the earlier session in {out} to {moved}", file=sys.stderr)
-    out = output_folder(out)
+    out = output_folder(out_dir, force)  # a folder with a session: refused, or moved aside
     write_config(out, {"scenario": scenario, **opt.settings(), "stage": "demonstration"})
     arm = LWR4Arm(q0=START_Q)
     if primitive is None:

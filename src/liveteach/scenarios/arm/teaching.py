@@ -16,6 +16,7 @@ link 7, the elbow at the end of link 3) rather than identified from the residual
 """
 from __future__ import annotations
 
+import sys
 from pathlib import Path
 from typing import Callable
 
@@ -24,6 +25,7 @@ import numpy as np
 from liveteach.runtime.arm import DT, ArmLoop, ControlGains, Reference
 from liveteach.runtime.loop import SimClock
 from liveteach.sim.arm import ArmWithHand, Hand, LWR4Arm
+from liveteach.storage.session import prepare_output_folder
 
 START_Q = np.deg2rad([0.0, 30.0, 0.0, -70.0, 0.0, 80.0, 0.0])
 GOAL = np.array([0.45, 0.30, 0.30])
@@ -118,9 +120,17 @@ def kinesthetic_teaching(arm: LWR4Arm, intended_paths, *, seed: int = 0,
     return demos
 
 
-def output_folder(out_dir) -> Path:
-    """``out_dir`` as a Path, with its ``demos/`` and ``models/`` folders made."""
+def output_folder(out_dir, force: bool = False) -> Path:
+    """``out_dir`` as a Path, with its ``demos/`` and ``models/`` folders made.
+
+    A folder that already holds a run (a session's or an experiment's ``summary.json``, ...) is
+    refused with :class:`~liveteach.storage.session.SessionExistsError` unless ``force``; with
+    ``force`` it is moved aside (nothing is deleted; said on stderr), so that a run never leaves
+    its files mixed with an earlier run's."""
     out = Path(out_dir)
+    moved = prepare_output_folder(out, force)
+    if moved is not None:
+        print(f"liveteach: moved the earlier session in {out} to {moved}", file=sys.stderr)
     (out / "demos").mkdir(parents=True, exist_ok=True)
     (out / "models").mkdir(parents=True, exist_ok=True)
     return out
