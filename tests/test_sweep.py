@@ -243,20 +243,103 @@ def test_grid_parsing_and_its_errors(tmp_path):
         read_toml(f)
 
 
-def test_the_cli_runs_and_reports(tmp_path, capsys):
-    """(A cell that raises at once, cycles=2, keeps the test short: the runs are tested above.)"""
+def _crashing(monkeypatch, exc):
+    """peg-in-hole's cells raise ``exc`` at once (a run that crashes, without its seconds; the
+    real runs are tested above)."""
+    from dataclasses import replace
+
+    from liveteach.sweeps import experiments
+    calls = []
+
+    def run(params, folder):
+        calls.append(params)
+        raise exc(f"the simulated crash of cell {len(calls)}")
+
+    monkeypatch.setitem(experiments.EXPERIMENTS, "peg-in-hole",
+                        replace(experiments.EXPERIMENTS["peg-in-hole"], run=run))
+    return calls
+
+
+def test_the_cli_runs_and_reports(tmp_path, capsys, monkeypatch):
+    _crashing(monkeypatch, RuntimeError)
     out = tmp_path / "s.parquet"
-    args = ["sweep", "peg-in-hole", "--seeds", "0-1", "--blocked", "1", "--param", "cycles=2",
-            "--workers", "0", "--no-progress", "--out", str(out)]
-    assert cli.main(args) == 0
-    assert "ran 2 cells" in capsys.readouterr().out
-    assert len(read_rows(out)) == 2 and (tmp_path / "s.csv").exists()
+    args = ["sweep", "peg-in-hole", "--seeds", "0-1", "--blocked", "1", "--workers", "0",
+            "--no-progress", "--out", str(out)]
+    assert cli.main(args) == 1  # cells raised: said, and each is a row
+    printed = capsys.readouterr()
+    assert "ran 2 cells" in printed.out and "2 cells raised" in printed.err
+    rows = read_rows(out)
+    assert len(rows) == 2 and all(r["error"].startswith("RuntimeError") for r in rows)
+    assert (tmp_path / "s.csv").exists()
     assert cli.main(args) == 2
     assert "--resume" in capsys.readouterr().err
     assert cli.main(["sweep", "report", str(out), "--no-figures"]) == 0
     assert "Success:" in capsys.readouterr().out
     assert cli.main(["sweep", "peg-in-hole", "--param", "gain=1", "--out", str(out)]) == 2
     assert "no parameter 'gain'" in capsys.readouterr().err
+
+
+def test_the_cli_names_the_errors_of_the_cells(tmp_path, capsys, monkeypatch):
+    _crashing(monkeypatch, RuntimeError)
+    out = tmp_path / "s.parquet"
+    assert cli.main(["sweep", "peg-in-hole", "--seeds", "0-1", "--blocked", "1", "--workers", "0",
+                     "--no-progress", "--out", str(out)]) == 1
+    err = capsys.readouterr().err
+    assert "2 cells raised, with RuntimeError: the simulated crash of cell 1; RuntimeError: " \
+           "the simulated crash of cell 2." in err
+    assert "--resume --retry-errors" in err
+
+
+@pytest.mark.parametrize("param, match", [
+    ("cycles=2", r"cycles must be an integer >= 3.*\(cell seed=0, blocked=\[1\], cycles=2\); "
+                 r"nothing was run"),
+    ("input_marginal=sed", r"input_marginal.*'sed'.*nothing was run"),
+    ("threshold=0.7,0.95", r"threshold.*threshold=0.95\); nothing was run"),
+    ("alpha=-1", r"alpha.*nothing was run"),
+])
+def test_a_bad_value_is_refused_before_any_cell_runs(tmp_path, capsys, monkeypatch, param, match):
+    """A typo in a 700-cell sweep would otherwise run 700 cells to the same error."""
+    import re
+    calls = _crashing(monkeypatch, RuntimeError)
+    out = tmp_path / "s.parquet"
+    assert cli.main(["sweep", "peg-in-hole", "--seeds", "0", "--blocked", "1", "--param", param,
+                     "--workers", "0", "--no-progress", "--out", str(out)]) == 2
+    assert re.search(match, capsys.readouterr().err)
+    assert calls == [] and not out.exists()
+
+
+def test_ctrl_c_keeps_the_finished_cells_and_says_how_to_go_on(tmp_path, capsys, monkeypatch):
+    from liveteach.sweeps import experiments
+    from dataclasses import replace
+    calls = []
+
+    def run(params, folder):
+        calls.append(params)
+        if len(calls) == 2:
+            raise KeyboardInterrupt
+        raise RuntimeError("a crash")
+
+    monkeypatch.setitem(experiments.EXPERIMENTS, "peg-in-hole",
+                        replace(experiments.EXPERIMENTS["peg-in-hole"], run=run))
+    out = tmp_path / "s.parquet"
+    assert cli.main(["sweep", "peg-in-hole", "--seeds", "0-2", "--blocked", "1", "--workers", "0",
+                     "--no-progress", "--out", str(out)]) == 130
+    err = capsys.readouterr().err
+    assert "interrupted; 1 of 3 cells are in" in err and "--resume" in err
+    assert len(read_rows(out)) == 1
+
+
+def test_a_grid_file_says_what_it_means(tmp_path):
+    f = tmp_path / "g.toml"
+    f.write_text('[grid]\nseeds = "0-1"\nblocked = [1, 3]\n')
+    with pytest.raises(GridError, match=r"list of hole sets.*\[\[1\], \[3\]\] for 2 cells, or "
+                                        r"\[\[1, 3\]\] for one cell"):
+        read_toml(f)
+    f.write_text('experimnet = "peg-in-hole"\n[grid]\nseeds = "0-1"\n')
+    with pytest.raises(GridError, match="unknown key.*'experimnet'"):
+        read_toml(f)
+    f.write_text('[grid]\nseed = "0-2"\n')
+    assert read_toml(f) == (None, {"seed": [0, 1, 2]})
 
 
 # ------------------------------------------------------------------ tuning with Optuna
@@ -383,13 +466,18 @@ def test_the_tune_space_holds_the_dad_deadbands_and_the_coupling_gain():
         Space("alpha", "float", 5.0, 1.0)
 
 
-def test_the_tune_command(tmp_path, capsys):
-    """Two trials of cells that raise at once (cycles=2), in-process: the command's wiring."""
+def test_the_tune_command(tmp_path, capsys, monkeypatch):
+    """Two trials of cells that raise at once, in-process: the command's wiring."""
     import optuna
+    _crashing(monkeypatch, RuntimeError)
     out = tmp_path / "t"
     assert cli.main(["tune", "peg-in-hole", "--seeds", "0", "--blocked", "1", "--param",
                      "cycles=2", "--trials", "2", "--workers", "0", "--no-progress",
-                     "--out", str(out)]) == 0
+                     "--out", str(out)]) == 2  # refused before any trial
+    assert "cycles must be an integer >= 3" in capsys.readouterr().err
+    assert not (out / "study.db").exists()
+    assert cli.main(["tune", "peg-in-hole", "--seeds", "0", "--blocked", "1", "--trials", "2",
+                     "--workers", "0", "--no-progress", "--out", str(out)]) == 0
     text = capsys.readouterr().out
     assert "2 complete trials of 2" in text
     study = optuna.load_study(study_name="peg-in-hole", storage=f"sqlite:///{out / 'study.db'}")

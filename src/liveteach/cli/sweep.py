@@ -55,7 +55,7 @@ def register(subparsers) -> None:
         q.set_defaults(func=run, experiment=name)
     q = sub.add_parser("report", help="success rate, failure reasons and figures of a table")
     q.add_argument("table", help="a table written by liveteach sweep")
-    q.add_argument("--out", default=None, help="folder of the report (default: TABLE.report/)")
+    q.add_argument("--out", default=None, help="folder of the report (default: beside the table, s.parquet -> s.report/)")
     q.add_argument("--no-figures", action="store_true", help="only report.md and report.json")
     q.set_defaults(func=report)
     p.set_defaults(func=lambda args: (p.print_help(), 2)[1])
@@ -118,23 +118,45 @@ def _axes(args) -> dict:
 
 
 def run(args) -> int:
+    """Exit 0 when every cell ran (whether or not it met the criteria), 1 when a cell raised (the
+    first errors are printed; each is a row of the table), 130 when interrupted."""
+    from liveteach.sweeps.experiments import check_cells
     from liveteach.sweeps.grid import expand
     from liveteach.sweeps.run import run_sweep
     from liveteach.sweeps.table import SweepTable
 
     cells = expand(args.experiment, _axes(args))
+    check_cells(cells)  # a bad value is refused now, not raised by every cell in a worker
     table = SweepTable(args.out)
     scheduler = "in-process" if args.workers == 0 else args.scheduler
     print(f"liveteach sweep: {len(cells)} cells of {args.experiment} -> {table.path}",
           file=sys.stderr)
-    stats = run_sweep(cells, table, runs_dir=table.path.with_suffix(".runs"),
-                      scheduler=scheduler, n_workers=args.workers or None, resume=args.resume,
-                      retry_errors=args.retry_errors, keep_runs=args.keep_runs,
-                      progress=not args.no_progress)
+    try:
+        stats = run_sweep(cells, table, runs_dir=table.path.with_suffix(".runs"),
+                          scheduler=scheduler, n_workers=args.workers or None,
+                          resume=args.resume, retry_errors=args.retry_errors,
+                          keep_runs=args.keep_runs, progress=not args.no_progress)
+    except KeyboardInterrupt:
+        ids = {c.id for c in cells}
+        done = sum(1 for r in table.rows if r["cell_id"] in ids)
+        print(f"\nliveteach sweep: interrupted; {done} of {len(cells)} cells are in "
+              f"{table.path}. Run the same command with --resume to run the rest.",
+              file=sys.stderr)
+        return 130
     print(f"ran {stats['ran']} cells ({stats['skipped']} already in the table) in "
           f"{stats['wall_s']:.0f} s: {stats['ran'] - stats['failed']} met the criteria, "
           f"{stats['failed']} failed ({stats['errors']} raised); table {table.path}, "
           f"CSV {table.path.with_suffix('.csv')}")
+    if stats["errors"]:
+        ids = {c.id for c in cells}
+        errors = sorted({r["error"] for r in table.rows if r["cell_id"] in ids and r.get("error")})
+        print(f"liveteach sweep: {stats['errors']} cells raised, with "
+              + "; ".join(errors[:3]) + (f" and {len(errors) - 3} other errors"
+                                          if len(errors) > 3 else "")
+              + f". Each is a row of the table (its traceback too); `liveteach sweep report "
+              f"{table.path}` counts them, and --resume --retry-errors runs them again.",
+              file=sys.stderr)
+        return 1
     return 0
 
 
@@ -147,8 +169,8 @@ def report(args) -> int:
 
 
 def tune(args) -> int:
-    from liveteach.sweeps.experiments import convert
-    from liveteach.sweeps.grid import GridError, parse_range
+    from liveteach.sweeps.experiments import check_cells, convert
+    from liveteach.sweeps.grid import GridError, expand, parse_range
     from liveteach.sweeps.tune import tune_in_folder
 
     if args.trials < 1:
@@ -160,7 +182,9 @@ def tune(args) -> int:
         if not sep:
             raise GridError(f"--param {item!r}: give NAME=VALUE")
         axes[name.strip().replace("-", "_")] = [value.strip()]
-    report = tune_in_folder(args.experiment, convert(args.experiment, axes), args.out,
+    axes = convert(args.experiment, axes)
+    check_cells(expand(args.experiment, axes))  # the fixed values, with the space's defaults
+    report = tune_in_folder(args.experiment, axes, args.out,
                             storage=args.storage, study_name=args.study, n_trials=args.trials,
                             scheduler="in-process" if args.workers == 0 else args.scheduler,
                             n_workers=args.workers or None, seed=args.sampler_seed,

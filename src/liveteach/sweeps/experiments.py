@@ -23,12 +23,15 @@ GOAL_TOLERANCE_MM = 10.0
 @dataclass(frozen=True)
 class Experiment:
     """A runnable experiment: its parameters (name -> converter of a grid value) with defaults for
-    the axes a sweep varies when none is given, and the function that runs one cell."""
+    the axes a sweep varies when none is given, the function that runs one cell, and ``check``:
+    one cell's parameters checked as the run will check them (raises ``ValueError``), so that a
+    bad value is refused before the sweep starts."""
 
     name: str
     run: Callable[[dict, Path], dict]
     params: dict[str, Callable[[Any], Any]]
     default_axes: dict[str, list]
+    check: Callable[[dict], None] | None = None
 
 
 def _blocked(v) -> list[int]:
@@ -95,6 +98,23 @@ def _peg_in_hole(params: dict, folder: Path) -> dict:
     return row
 
 
+def _check_peg_in_hole(params: dict) -> None:
+    """The run's own checks (:class:`~liveteach.scenarios.peg_in_hole.config.PegInHoleConfig`)."""
+    from liveteach.scenarios.peg_in_hole.config import PegInHoleConfig
+
+    p = dict(params)
+    faults = p.pop("faults", "")
+    PegInHoleConfig(faults=faults.split(",") if faults else None, workload=False, progress=False,
+                    figures=False, **p)
+
+
+def _check_goal_refinement(params: dict) -> None:
+    from liveteach.numerics.validation import check_int
+
+    check_int("seed", params.get("seed", 0), min=0)
+    check_int("refinements", params.get("refinements", 4), min=1)
+
+
 def _goal_refinement(params: dict, folder: Path) -> dict:
     from liveteach.scenarios.arm.goal_refinement import run_goal_refinement
 
@@ -137,10 +157,13 @@ _PEG = {"seed": int, "blocked": _blocked, "faults": _faults, "alpha": float,
 
 EXPERIMENTS = {
     "peg-in-hole": Experiment("peg-in-hole", _peg_in_hole, _PEG,
-                              {"seed": list(range(50)), "blocked": list(BLOCKED_SETS)}),
-    "faults": Experiment("faults", _peg_in_hole, _PEG, {"seed": [0], "faults": None}),
+                              {"seed": list(range(50)), "blocked": list(BLOCKED_SETS)},
+                              _check_peg_in_hole),
+    "faults": Experiment("faults", _peg_in_hole, _PEG, {"seed": [0], "faults": None},
+                         _check_peg_in_hole),
     "goal-refinement": Experiment("goal-refinement", _goal_refinement,
-                                  {"seed": int, "refinements": int}, {"seed": list(range(100))}),
+                                  {"seed": int, "refinements": int}, {"seed": list(range(100))},
+                                  _check_goal_refinement),
     "nullspace": Experiment("nullspace", _nullspace, {"seed": int}, {"seed": list(range(20))}),
 }
 
@@ -152,6 +175,24 @@ def default_axes(name: str) -> dict[str, list]:
         from liveteach.scenarios.peg_in_hole.faults import DEFAULT_GRID
         axes["faults"] = [spec for _, specs in DEFAULT_GRID for spec in specs]
     return axes
+
+
+def check_cells(cells) -> None:
+    """Every cell's parameters checked as its run will check them, before any cell starts: a bad
+    value (a threshold above 0.9, a misspelt ``input_marginal``) is a
+    :class:`~liveteach.sweeps.grid.GridError` naming it and the cell, instead of every cell of the
+    sweep raising the same error in a worker."""
+    from liveteach.sweeps.grid import GridError
+
+    for c in cells:
+        check = EXPERIMENTS[c.experiment].check
+        if check is None:
+            continue
+        try:
+            check(c.kwargs())
+        except (TypeError, ValueError) as e:
+            shown = ", ".join(f"{k}={v}" for k, v in c.params)
+            raise GridError(f"{e} (cell {shown}); nothing was run") from None
 
 
 def convert(name: str, axes: dict[str, list]) -> dict[str, list]:

@@ -80,7 +80,8 @@ def expand(experiment: str, axes: Mapping[str, Sequence]) -> list[Cell]:
 
 def read_toml(path) -> tuple[str | None, dict[str, list]]:
     """A grid file: ``experiment = "peg-in-hole"`` (optional) and a ``[grid]`` table of axes,
-    each a list of values (``seeds`` may also be a range string such as ``"0-49"``)::
+    each a list of values (``seeds`` may also be a range string such as ``"0-49"``; ``blocked``
+    is a list of hole sets, each a list; any other key is refused)::
 
         experiment = "peg-in-hole"
         [grid]
@@ -93,15 +94,25 @@ def read_toml(path) -> tuple[str | None, dict[str, list]]:
         data = tomllib.loads(path.read_text())
     except tomllib.TOMLDecodeError as e:
         raise GridError(f"{path}: not a TOML file ({e})") from None
+    unknown = sorted(set(data) - {"experiment", "grid"})
+    if unknown:  # a misspelt key would otherwise be dropped without a word
+        raise GridError(f"{path}: unknown key(s) {', '.join(map(repr, unknown))}; a grid file "
+                        f"holds `experiment = \"...\"` and a [grid] table")
     grid = data.get("grid")
     if not isinstance(grid, dict) or not grid:
         raise GridError(f"{path}: needs a [grid] table with at least one axis")
     axes = {}
     for k, v in grid.items():
-        if k == "seeds" and isinstance(v, (str, int)):
+        if k in ("seeds", "seed") and isinstance(v, (str, int)):
             v = parse_range(str(v))
         if not isinstance(v, list):
             raise GridError(f"{path}: grid.{k} must be a list of values")
+        if k == "blocked" and any(isinstance(b, int) for b in v):
+            # [1, 3] could mean the sets {1} and {3} or the one set {1, 3}: say which
+            raise GridError(f"{path}: grid.blocked is a list of hole sets, each a list: write "
+                            f"{[[b] if isinstance(b, int) else b for b in v]} for "
+                            f"{len(v)} cells, or {[[b for b in v if isinstance(b, int)]]} for "
+                            f"one cell with those holes blocked")
         axes[k] = v
     exp = data.get("experiment")
     if exp is not None and not isinstance(exp, str):

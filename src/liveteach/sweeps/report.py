@@ -134,7 +134,7 @@ def markdown(summary: dict, table_name: str) -> str:
 def write_report(table_path, out_dir=None, figures: bool = True) -> dict:
     """Read a sweep table and write ``report.md``, ``report.json`` and the figures
     (``success_map_<experiment>.png``, ``measures_<experiment>.png``) into ``out_dir`` (default:
-    beside the table, ``<table>.report/``); returns the summary."""
+    beside the table: ``s.parquet`` -> ``s.report/``); returns the summary."""
     table_path = Path(table_path)
     rows = read_rows(table_path)
     out = Path(out_dir) if out_dir is not None else table_path.with_suffix(".report")
