@@ -388,3 +388,24 @@ def test_fault_cells_are_measured(tmp_path):
     assert row["locality_rms_mm"] == summary["locality_rms_mm"]
     text = (tmp_path / "faults.md").read_text()
     assert "`stale:0.2`" in text
+
+
+def test_the_cli_says_whether_the_run_meets_the_criteria(default_run, tmp_path, capsys,
+                                                          monkeypatch):
+    """The verdict of criteria.judge on stderr after the summary: the default run's own summary
+    (meets them), then the same with hole 1 still entered (does not, and why)."""
+    import copy
+
+    import liveteach.scenarios.peg_in_hole as pih
+    s = default_run[1]
+    monkeypatch.setattr(pih, "run_peg_in_hole", lambda out, **kw: s)
+    assert cli.main(["peg-in-hole", "--out", str(tmp_path / "a"), "--no-progress"]) == 0
+    assert "liveteach peg-in-hole: meets the experiment's criteria" in capsys.readouterr().err
+    bad = copy.deepcopy(s)
+    for h in bad["holes"]:
+        if h["hole"] == 1:
+            h["depth_last_cycle_mm"] = h["depth_final_model_mm"] = 4.0
+    monkeypatch.setattr(pih, "run_peg_in_hole", lambda out, **kw: bad)
+    assert cli.main(["peg-in-hole", "--out", str(tmp_path / "b"), "--no-progress"]) == 0
+    err = capsys.readouterr().err
+    assert "does not meet the experiment's criteria: last cycle: hole 1" in err

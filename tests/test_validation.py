@@ -259,3 +259,30 @@ def test_invalid_parameter_error_is_a_value_error_and_a_type_error():
     assert issubclass(InvalidParameterError, ValueError)
     assert issubclass(InvalidParameterError, TypeError)
     assert issubclass(SessionError, ValueError)
+
+
+def test_the_command_line_names_what_is_wrong(tmp_path, capsys):
+    """Found by a new user's walk through the README: each refused with one line that says what
+    to do instead, before anything runs."""
+    from liveteach import cli
+    afile = tmp_path / "afile"
+    afile.write_text("")
+    cases = [
+        (["peg-in-hole", "--out", str(afile), "--no-workload"],
+         f"{afile} is a file, not a folder"),
+        (["sweep", "report", str(tmp_path / "nothere.parquet")], "no such file"),
+        (["peg-in-hole", "--out", str(tmp_path / "x"), "--fault", "stale:0,2"],
+         "'2' is a number, not a kind: write decimals with a point (stale:0.2)"),
+    ]
+    for argv, message in cases:
+        assert cli.main(argv) == 2
+        assert message in capsys.readouterr().err
+    for argv, message in [
+        (["resume", str(tmp_path), "--cycles", "-1"], "--cycles: must be an integer >= 1, got -1"),
+        (["teach", "peg-in-hole", "--out", str(tmp_path / "t"), "--rt-priority", "200"],
+         "--rt-priority: must be an integer in 0-99 (0: normal priority, 1-99: SCHED_FIFO)"),
+    ]:
+        with pytest.raises(SystemExit) as e:
+            cli.main(argv)
+        assert e.value.code == 2 and message in capsys.readouterr().err
+    assert not (tmp_path / "x").exists() and not (tmp_path / "t").exists()

@@ -19,19 +19,11 @@ import sys
 
 import numpy as np
 
+from liveteach.cli.argtypes import positive_int
+
 TWO_PI = 2 * np.pi
 # Fewer samples than this per component and EM fits the noise (a warning, not an error).
 MIN_SAMPLES_PER_COMPONENT = 10
-
-
-def _positive_int(text: str) -> int:
-    try:
-        v = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"{text!r} is not an integer") from None
-    if v < 1:
-        raise argparse.ArgumentTypeError(f"must be an integer >= 1, got {text}")
-    return v
 
 
 def _finite_float(minimum: float, strict: bool):
@@ -58,7 +50,7 @@ def register(sub: argparse._SubParsersAction) -> None:
                                    "column is the phase, or time with --period). A CSV file "
                                    "needs a header row naming the columns, e.g. t,x.")
     p.add_argument("demo", help="demonstration file (.csv with a header row, or .npz)")
-    p.add_argument("--components", "-k", type=_positive_int, required=True,
+    p.add_argument("--components", "-k", type=positive_int, required=True,
                    help=f"number of Gaussians (at least {MIN_SAMPLES_PER_COMPONENT} samples "
                         "per component advised)")
     p.add_argument("--rhythmic", action="store_true",
@@ -73,7 +65,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--tol", type=_non_negative, default=1e-5,
                    help="EM stops when the mean log-likelihood per sample changes by less "
                         "than this (default: %(default)g)")
-    p.add_argument("--max-iter", type=_positive_int, default=500,
+    p.add_argument("--max-iter", type=positive_int, default=500,
                    help="at most this many EM iterations (default: %(default)s)")
     p.add_argument("-o", "--output", required=True,
                    help="model file to write (.npz appended if it has no suffix)")

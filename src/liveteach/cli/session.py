@@ -5,6 +5,8 @@ from __future__ import annotations
 import argparse
 import time
 
+from liveteach.cli.argtypes import positive_int
+
 
 def register(subparsers) -> None:
     """Add the ``history`` and ``revert`` subcommands."""
@@ -31,7 +33,7 @@ def register(subparsers) -> None:
                     "figures to resume_NN_fig3.png and resume_NN_fig4.png. A session stopped "
                     "during the fit is fitted from its recorded demonstration and continues.")
     p.add_argument("session", metavar="SESSION_DIR", help="session folder")
-    p.add_argument("--cycles", type=int, default=None,
+    p.add_argument("--cycles", type=positive_int, default=None,
                    help="supervised cycles to run (default 2; a session stopped before its "
                         "supervised execution runs the cycles it planned)")
     p.add_argument("--realtime", action="store_true", help="pace the cycles on the wall clock")

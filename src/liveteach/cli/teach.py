@@ -6,6 +6,7 @@ import argparse
 import json
 import sys
 
+from liveteach.cli.argtypes import int_range
 from liveteach.models.partial import INPUT_MARGINAL
 
 
@@ -61,7 +62,8 @@ def register(subparsers) -> None:
     p.add_argument("--seed", type=int, default=0, help="seed of the demonstration (0)")
     p.add_argument("--time-scale", type=float, default=1.0,
                    help="scale the task's durations (default 1)")
-    p.add_argument("--rt-priority", type=int, default=None, metavar="N",
+    p.add_argument("--rt-priority", type=int_range(0, 99, "0: normal priority, 1-99: SCHED_FIFO"),
+                   default=None, metavar="N",
                    help="run the 1 kHz loop under SCHED_FIFO at priority N (1-99; "
                         "default 10 where Linux allows it: as root or with an rtprio limit, "
                         "else normal priority with a note; 0: normal priority): far fewer "

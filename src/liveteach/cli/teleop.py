@@ -90,6 +90,12 @@ def run(args: argparse.Namespace) -> int:
     print(json.dumps(brief, indent=1))
     if args.realtime:
         print(format_realtime(s["realtime"]))
+    if not s["stopped"]:  # the experiment's criteria (liveteach.scenarios.peg_in_hole.criteria)
+        from liveteach.scenarios.peg_in_hole.criteria import judge
+        fails = judge(s, args.threshold)
+        print("liveteach peg-in-hole: " + ("meets the experiment's criteria" if not fails else
+                                           "does not meet the experiment's criteria: "
+                                           + "; ".join(fails)), file=sys.stderr)
     if s["stopped"]:
         st = s["stopped"]
         print(f"liveteach peg-in-hole: stopped safely at t = {st['t_s']:.2f} s (command at zero at "

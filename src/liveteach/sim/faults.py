@@ -124,6 +124,14 @@ def _number(v: float) -> str:
     return r[:-2] if r.endswith(".0") else r
 
 
+def _is_number(text: str) -> bool:
+    try:
+        float(text)
+    except ValueError:
+        return False
+    return True
+
+
 def parse_fault(spec: str) -> dict:
     """Parse one ``kind:value[:every]`` spec into FaultConfig fields.
 
@@ -146,6 +154,10 @@ def parse_fault(spec: str) -> dict:
         raise ValueError(f"fault spec must be a string like 'dropout:0.05', got {spec!r}")
     parts = [p.strip() for p in spec.strip().split(":")]
     kind = parts[0].lower()
+    if len(parts) == 1 and _is_number(kind):  # "stale:0,2": a decimal comma split the spec
+        raise ValueError(f"fault spec {spec!r} is a number, not a kind: write decimals with a "
+                         f"point (stale:0.2) and separate specs with commas "
+                         f"(dropout:0.05,nan:0.01)")
     if kind not in FAULT_KINDS:
         raise ValueError(f"fault spec {spec!r}: unknown kind {parts[0]!r}; expected one of "
                          f"{', '.join(FAULT_KINDS)}")

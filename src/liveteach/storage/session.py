@@ -157,6 +157,9 @@ def prepare_output_folder(folder, force: bool = False) -> Path | None:
     Path where the old session went, or None if nothing was moved.
     """
     folder = Path(folder)
+    if folder.exists() and not folder.is_dir():
+        raise NotADirectoryError(f"{folder} is a file, not a folder: give a folder for the run's "
+                                 "outputs (it is created if missing)")
     found = session_markers(folder)
     moved = None
     if found:

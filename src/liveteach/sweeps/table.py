@@ -81,6 +81,9 @@ class SweepTable:
 def read_rows(path) -> list[dict]:
     """The rows of a table written by :class:`SweepTable` (a list of dicts)."""
     path = Path(path)
+    if not path.exists():
+        raise FileNotFoundError(f"{path}: no such file (a sweep table is the --out of "
+                                "`liveteach sweep`)")
     try:
         table = pq.read_table(path)
     except (pa.ArrowInvalid, OSError) as e:
