@@ -268,6 +268,8 @@ def test_the_command_line_names_what_is_wrong(tmp_path, capsys):
     afile = tmp_path / "afile"
     afile.write_text("")
     cases = [
+        (["teach", "peg-in-hole", "--out", str(tmp_path / "t"), "--rt-priority", "200"],
+         "rt_priority must be 0 (normal priority) or 1-99 (SCHED_FIFO), got 200"),
         (["peg-in-hole", "--out", str(afile), "--no-workload"],
          f"{afile} is a file, not a folder"),
         (["sweep", "report", str(tmp_path / "nothere.parquet")], "no such file"),
@@ -279,8 +281,6 @@ def test_the_command_line_names_what_is_wrong(tmp_path, capsys):
         assert message in capsys.readouterr().err
     for argv, message in [
         (["resume", str(tmp_path), "--cycles", "-1"], "--cycles: must be an integer >= 1, got -1"),
-        (["teach", "peg-in-hole", "--out", str(tmp_path / "t"), "--rt-priority", "200"],
-         "--rt-priority: must be an integer in 0-99 (0: normal priority, 1-99: SCHED_FIFO)"),
     ]:
         with pytest.raises(SystemExit) as e:
             cli.main(argv)

@@ -6,7 +6,6 @@ import argparse
 import json
 import sys
 
-from liveteach.cli.argtypes import int_range
 from liveteach.models.partial import INPUT_MARGINAL
 
 
@@ -62,8 +61,7 @@ def register(subparsers) -> None:
     p.add_argument("--seed", type=int, default=0, help="seed of the demonstration (0)")
     p.add_argument("--time-scale", type=float, default=1.0,
                    help="scale the task's durations (default 1)")
-    p.add_argument("--rt-priority", type=int_range(0, 99, "0: normal priority, 1-99: SCHED_FIFO"),
-                   default=None, metavar="N",
+    p.add_argument("--rt-priority", type=int, default=None, metavar="N",
                    help="run the 1 kHz loop under SCHED_FIFO at priority N (1-99; "
                         "default 10 where Linux allows it: as root or with an rtprio limit, "
                         "else normal priority with a note; 0: normal priority): far fewer "
@@ -100,8 +98,11 @@ def _run_session(args, viewer, session):
 
 
 def _rt_priority(args: argparse.Namespace) -> int | None:
-    """``--rt-priority``: unset is the default priority, 0 normal priority."""
+    """``--rt-priority``: unset is the default priority, 0 normal priority, 1-99 SCHED_FIFO."""
     from liveteach.runtime.loop import RT_PRIORITY
+    if args.rt_priority is not None and not 0 <= args.rt_priority <= 99:
+        raise ValueError(f"rt_priority must be 0 (normal priority) or 1-99 (SCHED_FIFO), got "
+                         f"{args.rt_priority}")
     return RT_PRIORITY if args.rt_priority is None else args.rt_priority or None
 
 
