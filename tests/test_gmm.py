@@ -360,7 +360,7 @@ def test_normalize_log_weights_equals_the_log_sum_exp_formula(k, n, axis, seed, 
 def test_scalar_and_vector_paths_wrap_half_a_period_alike():
     """A phase exactly half a period from a component's mean is on the same side for the scalar
     path (the agent's, a float) and the vector path (its table): both wrap with
-    numerics.gaussian.wrap_difference, which keeps the sign of an exact half."""
+    numerics.phase.wrap_centered, which keeps the sign of an exact half."""
     m = lt.GMM.from_params([1.0], [[0.0, 0.0]], [np.array([[1.0, 0.5], [0.5, 1.0]])],
                            periodic={0: TWO_PI})
     for s in (np.pi, -np.pi + TWO_PI, 0.3, 6.0):
@@ -370,9 +370,9 @@ def test_scalar_and_vector_paths_wrap_half_a_period_alike():
 
 @given(st.floats(min_value=-50.0, max_value=50.0, allow_nan=False),
        st.floats(min_value=0.1, max_value=20.0))
-def test_wrap_difference_is_the_centred_remainder(d, period):
-    from liveteach.numerics.gaussian import wrap_difference
-    w = float(wrap_difference(d, period))
+def test_wrap_centered_is_the_centred_remainder(d, period):
+    from liveteach.numerics.phase import wrap_centered
+    w = float(wrap_centered(d, period))
     assert -period / 2 <= w <= period / 2
     k = round((d - w) / period)
     assert abs(d - w - k * period) <= 1e-12 * max(1.0, abs(d))

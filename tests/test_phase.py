@@ -35,7 +35,7 @@ def test_wrap_ranges(x):
     w = wrap(x)
     assert 0 <= w < 2 * np.pi
     c = wrap_centered(x)
-    assert -np.pi <= c < np.pi
+    assert -np.pi <= c <= np.pi
     # same point on the circle
     assert abs(np.cos(w) - np.cos(x)) < 1e-9 and abs(np.sin(c) - np.sin(x)) < 1e-9
 
@@ -88,3 +88,13 @@ def test_rhythmic_phase_float_path_equals_array_path(t, period):
     assert type(s) is float and 0.0 <= s < 2 * np.pi
     assert s == ph(np.array([t]))[0]
     assert s == float(np.mod(2 * np.pi * np.float64(t) / period, 2 * np.pi)) or s == 0.0
+
+
+def test_wrap_centered_keeps_the_sign_of_an_exact_half_and_works_in_place():
+    """(x = -7 in the first column is left alone: only the view is written.)"""
+    assert wrap_centered(np.pi) == np.pi and wrap_centered(-np.pi) == -np.pi
+    assert abs(wrap_centered(3 * np.pi)) == pytest.approx(np.pi)  # a half, either side
+    x = np.array([[0.1, 7.0], [-7.0, 2.0]])
+    col = x[:, 1]
+    assert wrap_centered(col, 2 * np.pi, out=col) is col
+    np.testing.assert_allclose(x, [[0.1, 7.0 - 2 * np.pi], [-7.0, 2.0]])

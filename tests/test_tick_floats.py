@@ -177,3 +177,31 @@ def test_safe_command_on_three_axes_equals_the_generic_law(steps):
         np.testing.assert_array_equal(out3, outn)
         np.testing.assert_array_equal(a.gamma, b.gamma)
         assert a._vm == b._vm
+
+
+@settings(max_examples=400, deadline=None)
+@given(steps=st.lists(st.tuples(vec3_any, vec3_any, vec3_any, st.lists(
+    st.one_of(st.floats(-0.2, 0.3), anything), min_size=3, max_size=3),
+    st.floats(0.0, 1.0), st.booleans()), min_size=1, max_size=6))
+def test_safe_command_equals_the_laws_it_writes_out(steps):
+    """SafeCommand's float laws against the array laws they restate: limit_norm (the master's
+    target, its rate limit, the agent's velocity, the blend), authority.blend and
+    workspace_clamp. The norms differ (math.hypot against sqrt of the dot product) in the last
+    bit, so equal to 1e-12."""
+    from liveteach.control.authority import blend
+    from liveteach.control.safety import limit_norm, workspace_clamp
+    safe = _twins()[0]
+    vm = np.zeros(3)
+    for g, v_m, v_a, x, c, valid in steps:
+        g, v_m, v_a, x = (np.array(v, dtype=float) for v in (g, v_m, v_a, x))
+        out = safe._command3(g, v_m, v_a, x, c, valid)
+        with np.errstate(over="ignore", invalid="ignore"):  # 1e300 and inf are drawn on purpose
+            if valid:
+                vm = vm + limit_norm(limit_norm(v_m, safe.v_max) - vm, safe.a_max * safe.dt)
+            va = limit_norm(np.where(np.isfinite(v_a), v_a, 0.0), safe.v_max)
+            gam = np.where(np.isfinite(g), np.minimum(g, c), 0.0)
+            v = limit_norm(blend(gam, vm, va * 1.0), safe.v_max)
+            ref = workspace_clamp(x, v, safe.lo, safe.hi, safe.margin)
+        np.testing.assert_allclose(safe.v_master, vm, rtol=1e-12, atol=1e-15)
+        np.testing.assert_array_equal(safe.gamma, gam)
+        np.testing.assert_allclose(out, ref, rtol=1e-12, atol=1e-15)

@@ -83,7 +83,9 @@ def limit_norm(v, limit: float) -> np.ndarray:
     Returns
     -------
     array, shape (n,). A vector with a non-finite entry gives zeros: inside the control tick a
-    NaN command means a fault upstream, and the safe command is to stop, not to raise.
+    NaN command means a fault upstream, and the safe command is to stop, not to raise. A finite
+    vector whose squares overflow (entries beyond about 1e154) is scaled to the limit like any
+    other: its norm is finite.
     """
     v = np.asarray(v, dtype=float)
     if v.ndim == 1 and v.size <= 8 and limit > 0:
@@ -91,11 +93,17 @@ def limit_norm(v, limit: float) -> np.ndarray:
         # on floats; within a relative 1e-9 of the limit (where the sum of squares here and
         # numpy's dot may round differently) or above it, the norm below decides
         n2 = 0.0
-        for x in v.tolist():
+        vals = v.tolist()
+        for x in vals:
             n2 += x * x
         if n2 < limit * limit * (1.0 - 1e-9):
             return v.copy()
+        if n2 == math.inf and all(map(math.isfinite, vals)):  # the squares overflowed
+            return v * (limit / math.hypot(*vals))
     n = math.sqrt(float(v @ v)) if v.ndim == 1 else float(np.linalg.norm(v))
+    if n == math.inf and np.isfinite(v).all():  # the squares overflowed, not the norm
+        big = float(np.abs(v).max())
+        n = big * float(np.linalg.norm(v / big))
     if not math.isfinite(n):
         return np.zeros_like(v)
     return v * (limit / n) if n > limit else v.copy()
@@ -149,8 +157,9 @@ def workspace_clamp(x, v, lo, hi, margin: float = DEFAULT_MARGIN) -> np.ndarray:
     Parameters
     ----------
     x : array, shape (n,)
-        Slave position, m. Non-finite entries leave their axis' velocity unscaled (no
-        position, no clamp: the device's own joint limits remain).
+        Slave position, m. A NaN entry leaves its axis' velocity unscaled (no position, no
+        clamp: the device's own joint limits remain); an infinite one is beyond a wall (scale 0
+        toward it, 1 away from it).
     v : array, shape (n,)
         Commanded velocity, m/s.
     lo, hi : array, shape (n,)
@@ -444,7 +453,7 @@ class SafeCommand:
         out = []
         for vi, x, lo, hi in zip(v, _floats(x_slave), self._lo, self._hi):
             scale = ((hi - x) if vi > 0 else (x - lo)) / margin
-            if isfinite(scale):
+            if scale == scale:  # NaN: no position, unscaled (workspace_clamp)
                 vi = vi * (0.0 if scale < 0.0 else 1.0 if scale > 1.0 else scale)
             out.append(vi)
         return np.array(out)
@@ -471,14 +480,15 @@ class SafeCommand:
                              v_max)
         x0, x1, x2 = _floats(x_slave)
         (lo0, lo1, lo2), (hi0, hi1, hi2), margin = self._lo, self._hi, self.margin
+        # NaN (no position): unscaled; +-inf clips to 0 or 1, as workspace_clamp's np.clip does
         s = ((hi0 - x0) if v0 > 0 else (x0 - lo0)) / margin
-        if isfinite(s):
+        if s == s:
             v0 = v0 * (0.0 if s < 0.0 else 1.0 if s > 1.0 else s)
         s = ((hi1 - x1) if v1 > 0 else (x1 - lo1)) / margin
-        if isfinite(s):
+        if s == s:
             v1 = v1 * (0.0 if s < 0.0 else 1.0 if s > 1.0 else s)
         s = ((hi2 - x2) if v2 > 0 else (x2 - lo2)) / margin
-        if isfinite(s):
+        if s == s:
             v2 = v2 * (0.0 if s < 0.0 else 1.0 if s > 1.0 else s)
         return np.array((v0, v1, v2))
 

@@ -27,8 +27,8 @@ from liveteach.numerics.convergence import ConvergenceMonitor
 from liveteach.numerics.gaussian import (LOG_2PI, NotPositiveDefiniteError, check_finite_2d,
                                          check_periodic, cholesky_factors, differences,
                                          normalize_log_weights, precision_cholesky, symmetrize,
-                                         wrap_difference, wrap_values)
-from liveteach.numerics.phase import RhythmicPhase
+                                         wrap_values)
+from liveteach.numerics.phase import RhythmicPhase, wrap, wrap_centered
 from liveteach.numerics.quadratic import Design
 from liveteach.numerics.validation import check_choice, check_int, check_real
 
@@ -402,9 +402,7 @@ class GMM(StoredModel):
             covariances = symmetrize(covariances)
         prec_chol = precision_cholesky(cholesky_factors(covariances))
         for dim, P in self.periodic.items():  # periodic means into [0, P)
-            col = means[:, dim]
-            np.mod(col, P, out=col)
-            col[col >= P] -= P
+            means[:, dim] = wrap(means[:, dim], P)
         means.flags.writeable = False
         covariances.flags.writeable = False
         self._params = (priors, means, covariances)
@@ -679,7 +677,7 @@ class GMM(StoredModel):
             raise ValueError(f"x_in must be finite, got {s}")
         d = s - mu_i
         if period is not None:  # the same wrap as the array path's (wrap_columns)
-            d = wrap_difference(d, period)
+            d = wrap_centered(d, period)
         log_w = log_norm + neg_half_prec * d * d
         w = np.exp(log_w - log_w.max())
         out = (w @ (mu_o + slope * d[:, None])) / w.sum()

@@ -7,7 +7,7 @@ Conventions
 - Periodic dimensions are given as a mapping ``{dim: period}``. A value ``x_d`` of a periodic
   dimension is seen by a Gaussian of mean ``mu_d`` as ``mu_d + wrap(x_d - mu_d)`` with ``wrap`` into
   ``[-period/2, period/2]`` (DESIGN decision 1; a difference of exactly half a period keeps its
-  sign: :func:`wrap_columns`), so every difference below is wrapped on those
+  sign: :func:`liveteach.numerics.phase.wrap_centered`), so every difference below is wrapped on those
   dimensions.
 - Covariances are handled through the Cholesky factor of the precision (as scikit-learn does):
   ``P = inv(L).T`` where ``cov = L L^T``; then ``(x - mu)^T cov^-1 (x - mu) = |(x - mu) P|^2`` and
@@ -20,6 +20,8 @@ import math
 from typing import Mapping
 
 import numpy as np
+
+from liveteach.numerics.phase import wrap, wrap_centered
 
 LOG_2PI = float(np.log(2.0 * np.pi))
 
@@ -48,27 +50,6 @@ def check_periodic(periodic: Mapping[int, float] | None, n_dims: int) -> dict[in
     return out
 
 
-def wrap_difference(d, period: float, out=None) -> np.ndarray:
-    """Differences on a circle of circumference ``period`` into ``[-period/2, period/2]``: the one
-    home of the wrap of a periodic difference (every pdf, E-step, M-step sum and GMR term).
-
-    ``d - period * rint(d / period)``: a few SIMD passes, many times faster than ``np.mod``. An
-    exact half period (``d = +-period/2``) keeps its sign (``rint`` rounds half to even, 0).
-
-    Parameters
-    ----------
-    d : float or array, in the unit of ``period``
-    period : float, > 0
-    out : array, optional
-        Where to write (``d`` itself for in place; a view works).
-
-    Returns
-    -------
-    array of ``d``'s shape (``out`` when given).
-    """
-    return np.subtract(d, period * np.rint(d * (1.0 / period)), out=out)
-
-
 def wrap_columns(diff: np.ndarray, periodic: Mapping[int, float]) -> np.ndarray:
     """Wrap the periodic columns (last axis) of an array of differences into ``[-P/2, P/2]``, in place.
 
@@ -83,7 +64,7 @@ def wrap_columns(diff: np.ndarray, periodic: Mapping[int, float]) -> np.ndarray:
     """
     for dim, period in periodic.items():
         col = diff[..., dim]
-        wrap_difference(col, period, out=col)
+        wrap_centered(col, period, out=col)
     return diff
 
 
@@ -91,9 +72,7 @@ def wrap_values(X: np.ndarray, periodic: Mapping[int, float]) -> np.ndarray:
     """Copy of ``X`` (shape (..., D)) with the periodic columns wrapped into ``[0, P)``."""
     X = np.array(X, dtype=float, copy=True)
     for dim, period in periodic.items():
-        col = np.mod(X[..., dim], period)
-        col[col >= period] -= period
-        X[..., dim] = col
+        X[..., dim] = wrap(X[..., dim], period)
     return X
 
 

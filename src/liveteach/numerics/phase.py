@@ -32,8 +32,13 @@ def wrap(x, period: float = TWO_PI):
         out - period if out >= period else out)
 
 
-def wrap_centered(x, period: float = TWO_PI):
-    """Wrap values into ``[-period/2, period/2)``: the signed shortest difference on a circle.
+def wrap_centered(x, period: float = TWO_PI, out=None):
+    """Differences on a circle of circumference ``period`` into ``[-period/2, period/2]``: the
+    signed shortest difference, and the one home of the wrap of a periodic difference (every
+    pdf, E-step, M-step sum and GMR term of a periodic model: ``gaussian.wrap_columns``).
+
+    ``x - period * rint(x / period)``: a few SIMD passes on an array, many times faster than
+    ``np.mod``. An exact half period keeps its sign (``rint`` rounds half to even, to 0).
 
     Parameters
     ----------
@@ -41,13 +46,14 @@ def wrap_centered(x, period: float = TWO_PI):
         Differences, in the unit of ``period``.
     period : float
         Length of the period, > 0.
+    out : array, optional
+        Where to write (``x`` itself for in place; a view works).
 
     Returns
     -------
-    float or array, same shape as ``x``.
+    float or array, same shape as ``x`` (``out`` when given).
     """
-    half = 0.5 * period
-    return wrap(np.asarray(x) + half, period) - half
+    return np.subtract(x, period * np.rint(np.multiply(x, 1.0 / period)), out=out)
 
 
 def shortest_arc(phases, period: float = TWO_PI) -> tuple[float, float]:
