@@ -31,13 +31,14 @@ from dataclasses import dataclass
 import numpy as np
 
 from liveteach.control.observer import MomentumObserver, contact_wrench
+from liveteach.control.tasks import (RELAX_RATE, ControlGains,  # noqa: F401 (re-exported)
+                                     orientation_error, relax_offset, tracking_velocity)
 from liveteach.control.transition import Task, TaskTransitionController
 from liveteach.devices import ArmDevice
 from liveteach.runtime.loop import ControlLoop
 
 DT = 0.001            # control period, s
 RECORD_EVERY = 10     # record at 100 Hz
-RELAX_RATE = 50.0     # 1/s, re-anchoring rate of the end-effector offset at full lead
 MODES = ("execute", "teach")
 REANCHORS = ("offset", "pause", None)
 
@@ -89,46 +90,6 @@ class Reference:
         a = (t - self.t[i]) / (self.t[i + 1] - self.t[i])
         return ((1 - a) * self.x[i] + a * self.x[i + 1],
                 (1 - a) * self._v[i] + a * self._v[i + 1])
-
-
-# ----------------------------------------------------------------------------- gains
-@dataclass
-class ControlGains:
-    """Gains of the kinematic controller (documented defaults).
-
-    Attributes
-    ----------
-    k_pos : float
-        End-effector position feedback, 1/s.
-    k_ori : float
-        End-effector orientation feedback, 1/s.
-    k_elbow : float
-        Learned elbow task feedback, 1/s.
-    admittance : float
-        ``K`` of ``x_ic = K f_e``, m/s per N.
-    f_m, f_M, hysteresis : float
-        Thresholds of Task Transition Control, N.
-    omega : float
-        Barycentric-coordinate natural frequency, 1/s.
-    observer_gain : float
-        ``K_O``, 1/s.
-    """
-    k_pos: float = 10.0
-    k_ori: float = 10.0
-    k_elbow: float = 5.0
-    admittance: float = 0.012
-    f_m: float = 3.0
-    f_M: float = 6.0
-    hysteresis: float = 1.5
-    omega: float = 15.0
-    observer_gain: float = 60.0
-
-
-def orientation_error(R, R_des) -> np.ndarray:
-    """``0.5 sum_i r_i x d_i`` (columns of R and R_des) = ``0.5 vee(R_des R^T - R R_des^T)``,
-    shape (3,): the angular velocity (per unit gain) that turns ``R`` toward ``R_des``."""
-    W = R_des @ R.T
-    return 0.5 * np.array([W[2, 1] - W[1, 2], W[0, 2] - W[2, 0], W[1, 0] - W[0, 1]])
 
 
 # ----------------------------------------------------------------------------- the loop
@@ -249,15 +210,15 @@ class ArmLoop:
             if self.reanchor is not None:
                 # The offset relaxes toward where the person holds the end effector, at a rate
                 # that grows with the weight of the interaction-first definition (continuous).
-                self._offset += dt * RELAX_RATE * w_lead * ((x - x_d) - self._offset)
+                self._offset = relax_offset(self._offset, dt, w_lead, x - x_d)
             x_d = x_d + self._offset
-            v_pos = xd_d + g.k_pos * (x_d - x)
+            v_pos = tracking_velocity(xd_d, g.k_pos, x_d, x)
             ee_task = Task(J_ee, np.concatenate([v_pos, v_ori]))
         tasks = {"ee": ee_task, "interaction": Task(Jc, g.admittance * f_est)}
         if self.elbow_ref is not None:
             e_d, ed_d = self.elbow_ref(t)
-            tasks["elbow"] = Task(d.jacobian(self.elbow_link),
-                                  ed_d + g.k_elbow * (e_d - d.link_end(self.elbow_link)))
+            tasks["elbow"] = Task(d.jacobian(self.elbow_link), tracking_velocity(
+                ed_d, g.k_elbow, e_d, d.link_end(self.elbow_link)))
         force_norm = math.sqrt(float(f_est.dot(f_est)))  # np.linalg.norm's own formula
         cmd = self.ttc.step(tasks, force_norm if self.mode == "execute"
                             else max(force_norm, g.f_M + 1.0), s.q)

@@ -194,6 +194,39 @@ class PegInHoleWorld(TeleopHooks):
             self._known = known
 
 
+def teleop_controllers(r0, *, coupling: bool = True, coupling_gain: float = DEFAULT_GAIN,
+                       power_deadband: float = POWER_DEADBAND,
+                       outflow_deadband: float = OUTFLOW_DEADBAND,
+                       release_force: float | None = None, timeout: float = DEFAULT_TIMEOUT):
+    """The peg-in-hole's controllers around the agent, as the experiment and a teaching session
+    both build them: the safety layer (the slave's workspace box, the master watchdog with
+    ``timeout`` s, the link monitor, the held slave position from ``r0`` (m, (3,)) and contact
+    force, the display-force limit), DAD on the y axis and the kinesthetic coupling.
+
+    Returns
+    -------
+    (TeleopSafety, DynamicAuthority, KinestheticCoupling)
+    """
+    half_x, half_z = SLAVE_WORKSPACE[0] / 2, SLAVE_WORKSPACE[2] / 2
+    safe = SafeCommand(np.array([-half_x, SLAVE_Y_RANGE[0], -half_z]),
+                       np.array([half_x, SLAVE_Y_RANGE[1], half_z]),
+                       MasterWatchdog(timeout=timeout, dt=TIMESTEP))
+    safety = TeleopSafety(safe, LinkMonitor(dt=TIMESTEP), HoldLast(r0), HoldLast(np.zeros(3)),
+                          MASTER_MAX_FORCE, SETTLE_TICKS)
+    auth = DynamicAuthority(enabled=[i == DAD_AXIS for i in range(3)], dt=TIMESTEP,
+                            n_max=N_MAX, power_deadband=power_deadband,
+                            outflow_deadband=outflow_deadband, release_force=release_force)
+    return safety, auth, KinestheticCoupling(coupling_gain, enabled=coupling)
+
+
+def learner_update(input_marginal: str):
+    """The learner's ``update`` for a variant of the partial update: None for ``"seed"`` (the
+    learners' own default, :data:`liveteach.learning.learner.seed_update`)."""
+    if input_marginal == "seed":
+        return None
+    return functools.partial(partial_update, input_marginal=input_marginal)
+
+
 def supervise(models, period: float, *, cycles: int, blocked=(), cap_time: float | None = 0.0,
               coupling: bool = True, learning: bool = True, batch_size: int = 3000,
               alpha: float = 10.0, threshold: float = 0.7, op_params: OperatorParams | None = None,
@@ -285,26 +318,18 @@ def supervise(models, period: float, *, cycles: int, blocked=(), cap_time: float
     cfg = parse_faults(faults)
     faulty = bool(cfg.active)
     dev = FaultyDevices(rig, cfg, rng=np.random.default_rng([seed, 3])) if faulty else rig
-    half_x, half_z = SLAVE_WORKSPACE[0] / 2, SLAVE_WORKSPACE[2] / 2
     # a link with a known delay and jitter delivers data up to delay + jitter old: the timeout
     # counts from there
-    safe = SafeCommand(np.array([-half_x, SLAVE_Y_RANGE[0], -half_z]),
-                       np.array([half_x, SLAVE_Y_RANGE[1], half_z]),
-                       MasterWatchdog(timeout=cfg.delay + cfg.jitter + DEFAULT_TIMEOUT, dt=TIMESTEP))
-    safety = TeleopSafety(safe, LinkMonitor(dt=TIMESTEP), HoldLast(r0), HoldLast(np.zeros(3)),
-                          MASTER_MAX_FORCE, SETTLE_TICKS)
-    auth = DynamicAuthority(enabled=[i == DAD_AXIS for i in range(3)], dt=TIMESTEP,
-                            n_max=N_MAX, power_deadband=power_deadband,
-                            outflow_deadband=outflow_deadband)
-    coup = KinestheticCoupling(coupling_gain, enabled=coupling)
+    safety, auth, coup = teleop_controllers(
+        r0, coupling=coupling, coupling_gain=coupling_gain, power_deadband=power_deadband,
+        outflow_deadband=outflow_deadband, timeout=cfg.delay + cfg.jitter + DEFAULT_TIMEOUT)
     op = SimulatedOperator(op_params, coupling, rng, plan, learning_expected=learning)
     if person is not None:
         op.restore(person)
     if flush_on_release is None:
         flush_on_release = FLUSH_ON_RELEASE
     learner = None
-    update = None if input_marginal == "seed" else functools.partial(
-        partial_update, input_marginal=input_marginal)
+    update = learner_update(input_marginal)
     if learning and threaded:
         learner = ThreadedLearner({DAD_AXIS: models[DAD_AXIS]}, batch_size, alpha, threshold,
                                   dt=TIMESTEP, prepare=lambda axis, m: agent.tabulate(m),

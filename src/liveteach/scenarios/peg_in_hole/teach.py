@@ -47,28 +47,22 @@ from pathlib import Path
 import numpy as np
 
 from liveteach.control.agent import GMRAgent
-from liveteach.control.authority import DynamicAuthority
-from liveteach.control.coupling import KinestheticCoupling
-from liveteach.control.safety import (DEFAULT_TIMEOUT, HoldLast, LinkMonitor, MasterWatchdog,
-                                      SafeCommand)
 from liveteach.learning.learner import check_learning_params
 from liveteach.numerics.validation import check_choice, check_int, check_real
 from liveteach.learning.learner_thread import ThreadedLearner
 from liveteach.runtime.loop import (RT_PRIORITY, RT_SPIN_S, SimClock,  # noqa: F401 (re-exported)
                                     format_tick_summary, session_clock)
-from liveteach.runtime.teleop import TeleopHooks, TeleopLoop, TeleopSafety
+from liveteach.runtime.teleop import TeleopHooks, TeleopLoop
 from liveteach.scenarios.peg_in_hole.config import (AXES, DAD_AXIS, FLUSH_ON_RELEASE,
                                                     HANDLE_START_Y, INPUT_MARGINAL,
-                                                    N_COMPONENTS, N_MAX,
-                                                    OUTFLOW_DEADBAND, POWER_DEADBAND,
-                                                    SETTLE_TICKS, parse_blocked)
-from liveteach.scenarios.peg_in_hole.experiment import fit_models, record_demonstration
+                                                    N_COMPONENTS, parse_blocked)
+from liveteach.scenarios.peg_in_hole.experiment import (fit_models, learner_update,
+                                                        record_demonstration, teleop_controllers)
 from liveteach.scenarios.peg_in_hole.measures import RunLog, measure_run
 from liveteach.sim.operator import TaskPlan
 from liveteach.sim.rig_view import RigView
 from liveteach.sim.viewer import present, simplify_polyline
-from liveteach.sim.rig import (MASTER_MAX_FORCE, SLAVE_WORKSPACE, SLAVE_Y_RANGE, TIMESTEP,
-                               SimulatedRig)
+from liveteach.sim.rig import TIMESTEP, SimulatedRig
 from liveteach.storage.session import (DEMO_SIGNALS, SessionLog, SessionRecorder,
                                        prepare_output_folder, write_config)
 
@@ -514,22 +508,9 @@ def run_teach(out_dir, options: TeachOptions | None = None, *, viewer=None, hand
     for h in opt.blocked:
         rig.set_cap(h)
     offset = r0 - rig.read().master_pos
-    half_x, half_z = SLAVE_WORKSPACE[0] / 2, SLAVE_WORKSPACE[2] / 2
-    safe = SafeCommand(np.array([-half_x, SLAVE_Y_RANGE[0], -half_z]),
-                       np.array([half_x, SLAVE_Y_RANGE[1], half_z]),
-                       MasterWatchdog(timeout=DEFAULT_TIMEOUT, dt=TIMESTEP))
-    safety = TeleopSafety(safe, LinkMonitor(dt=TIMESTEP), HoldLast(r0), HoldLast(np.zeros(3)),
-                          MASTER_MAX_FORCE, SETTLE_TICKS)
-    auth = DynamicAuthority(enabled=[i == DAD_AXIS for i in range(3)], dt=TIMESTEP,
-                            n_max=N_MAX, power_deadband=POWER_DEADBAND,
-                            outflow_deadband=OUTFLOW_DEADBAND, release_force=opt.release_force)
-    coup = KinestheticCoupling(enabled=opt.coupling)
-    update = None
-    if opt.input_marginal != "seed":
-        import functools
-
-        from liveteach.models.partial import partial_update
-        update = functools.partial(partial_update, input_marginal=opt.input_marginal)
+    safety, auth, coup = teleop_controllers(r0, coupling=opt.coupling,
+                                            release_force=opt.release_force)
+    update = learner_update(opt.input_marginal)
     learner = ThreadedLearner({DAD_AXIS: models[DAD_AXIS]}, opt.batch_size, opt.alpha,
                               opt.threshold, dt=TIMESTEP, threaded=opt.realtime,
                               prepare=lambda axis, m: agent.tabulate(m),
