@@ -119,3 +119,14 @@ def test_hmm_fit_is_baum_welch_steps_until_the_rule(demos):
     assert abs(ll[n - 1] - ll[n - 2]) < fit.tol
     np.testing.assert_allclose(fit.means, models[n - 1].means, rtol=1e-10, atol=1e-13)
     np.testing.assert_allclose(fit.transmat, models[n - 1].transmat, rtol=1e-10, atol=1e-13)
+
+
+def test_direct_update_never_changes_the_model_it_is_given(gmm_data):
+    """Models are values: with no M-step to run (max_iter=0) the result is still a new model,
+    and the input keeps its own sample count."""
+    model = lt.GMM(3, random_state=0).fit(gmm_data[:200])
+    n0 = model.n_samples_
+    out = direct_update(model, gmm_data[200:260], max_iter=0)
+    assert out is not model and model.n_samples_ == n0 and out.n_samples_ == n0 + 60
+    np.testing.assert_array_equal(out.means, model.means)
+    assert out.n_iter_ == 0

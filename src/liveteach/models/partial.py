@@ -493,6 +493,8 @@ def direct_update(model: GMM, X_batch, n_old: int | None = None, tol: float | No
         cov[:, np.arange(D), np.arange(D)] += model.reg_covar
         priors = E_new / E_new.sum()
         cur = model.updated(mu_old + shift, cov, priors)
+    if cur is model:  # no M-step ran (max_iter <= 0): a new model all the same, never the input
+        cur = model.updated(model.means, model.covariances, model.priors)
     cur.n_samples_ = n_old + len(X)
     cur.n_iter_ = monitor.iter
     return cur
