@@ -301,6 +301,23 @@ OVERLAY_STYLES = ("line", "tube")
 LINE_PIXELS = 2.0
 
 
+def spring_mass(model: mujoco.MjModel, data: mujoco.MjData, body: str) -> float:
+    """The mass MuJoCo's mouse spring uses for ``body`` in the state ``data`` (kg):
+    ``mjv_initPerturb``'s ``localmass`` at the body's centre of mass. The mouse spring's force
+    grows with this mass, so a scenario that wants the same pull per metre of drag on every link
+    divides the viewer's wrench by it (``scenarios.arm.teach``). ``data`` is brought up to date
+    with ``mj_forward``."""
+    mujoco.mj_forward(model, data)
+    scn = mujoco.MjvScene(model, 1000)
+    mujoco.mjv_updateScene(model, data, mujoco.MjvOption(), None, mujoco.MjvCamera(),
+                           int(mujoco.mjtCatBit.mjCAT_ALL), scn)
+    p = mujoco.MjvPerturb()
+    p.select = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, body)
+    p.active = int(mujoco.mjtPertBit.mjPERT_TRANSLATE)
+    mujoco.mjv_initPerturb(model, data, scn, p)
+    return float(p.localmass)
+
+
 def simplify_polyline(points, tolerance: float) -> np.ndarray:
     """The points of a polyline that keep every other point within ``tolerance`` of it
     (Ramer-Douglas-Peucker): (m, d), m <= n, first and last points kept, order unchanged.

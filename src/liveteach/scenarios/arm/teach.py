@@ -47,7 +47,7 @@ from liveteach.scenarios.arm.teaching import (SETTLE, START_Q, demo_array, execu
                                               generated_reference, output_folder,
                                               teach_primitive)
 from liveteach.sim.arm import LWR4Arm
-from liveteach.sim.viewer import present
+from liveteach.sim.viewer import present, spring_mass
 from liveteach.storage.files import save_demo_csv, write_json
 from liveteach.storage.session import write_config
 
@@ -186,7 +186,8 @@ class ViewerHand:
         self.max_force = float(max_force)
         self._id = viewer.body_id(link) if viewer is not None else -1
         self._k = 0
-        self._spring = 100.0 * effective_mass(arm, link) if viewer is not None else 1.0
+        self._spring = (100.0 * spring_mass(arm.model, arm.data, link) if viewer is not None
+                        else 1.0)
 
     def force(self, t: float, pos, vel, dt: float) -> np.ndarray:
         f = np.zeros(3)
@@ -204,22 +205,6 @@ class ViewerHand:
         if self.status is not None:
             self.status["t"] = t
         return f
-
-
-def effective_mass(arm: LWR4Arm, link: str) -> float:
-    """The mass MuJoCo's mouse spring uses for ``link`` at the arm's posture (kg):
-    ``mjv_initPerturb``'s ``localmass`` at the link's centre of mass."""
-    import mujoco
-    m, d = arm.model, arm.data
-    mujoco.mj_forward(m, d)
-    scn = mujoco.MjvScene(m, 1000)
-    mujoco.mjv_updateScene(m, d, mujoco.MjvOption(), None, mujoco.MjvCamera(),
-                           int(mujoco.mjtCatBit.mjCAT_ALL), scn)
-    p = mujoco.MjvPerturb()
-    p.select = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, link)
-    p.active = int(mujoco.mjtPertBit.mjPERT_TRANSLATE)
-    mujoco.mjv_initPerturb(m, d, scn, p)
-    return float(p.localmass)
 
 
 class ArmTeaching:
