@@ -28,6 +28,12 @@ def test_phase_of_is_the_rhythmic_phase_of_time_since_t0(period, t0, ts):
     t = np.array(ts)
     s = info.phase_of(t)
     assert np.all((s >= 0) & (s < 2 * np.pi))
-    np.testing.assert_array_equal(s, RhythmicPhase(period)(t - t0))
+    np.testing.assert_array_equal(s, RhythmicPhase(period)(t - t0))  # the one home of the phase
+    # and the phase itself, independently: the same point on the circle as 2 pi (t - t0) / P
+    # (to within the float 2 pi's own error times the number of turns)
+    a = 2 * np.pi * (t - t0) / period
+    tol = 1e-15 * (1.0 + np.abs(a).max())
+    np.testing.assert_allclose(np.cos(s), np.cos(a), atol=tol)
+    np.testing.assert_allclose(np.sin(s), np.sin(a), atol=tol)
     if t0 == 0.0:  # what fit --period did before the time base was stored
         np.testing.assert_array_equal(s, RhythmicPhase(period)(t))

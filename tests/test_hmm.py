@@ -316,9 +316,10 @@ def test_refine_four_times_reaches_new_goal_and_keeps_start(fitted):
         errors.append(np.linalg.norm(G[-1, 1:] - new_goal))
         assert np.linalg.norm(G[0, 1:] - X0[0, 1:]) < 0.002
     assert errors[-1] < 0.010
-    # Each refinement halves the remaining offset, (1 - eta)^k of 100 mm, within 5 mm.
+    # Each refinement halves the remaining offset, (1 - eta)^k of 100 mm, give or take the new
+    # demonstrations' own scatter (measured 50.2, 24.9, 12.9, 7.3 mm: within 1.5 mm)
     expected = 0.100 * 0.5 ** np.arange(1, 5)
-    np.testing.assert_allclose(errors, expected, atol=0.005)
+    np.testing.assert_allclose(errors, expected, atol=0.0015)
     # The original model is untouched (models are values).
     np.testing.assert_array_equal(fitted.generate(), X0)
 
@@ -382,6 +383,8 @@ def test_refine_eta_one_copies_the_new_demo_statistics(fitted):
     a = fitted.refine(demo, forgetting=1.0)
     b = fitted.weighted_em_step([demo], [1.0], align="time")
     np.testing.assert_allclose(a.means, b.means, rtol=1e-12)
+    np.testing.assert_allclose(a.covariances, b.covariances, rtol=1e-10, atol=1e-15)
+    np.testing.assert_allclose(a.transmat, b.transmat, rtol=1e-12, atol=1e-15)
     assert a.time_span == pytest.approx((0.0, demo[-1, 0]))
 
 

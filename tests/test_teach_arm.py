@@ -87,10 +87,11 @@ def test_an_arm_execution_on_the_wall_clock_under_the_sessions_priority():
     rt = realtime_summary(recs)
     assert rt["ticks"] == sum(len(r.compute_s) for r in recs) >= 290
     assert rt["missed_deadlines"] == sum(int(r.missed.sum()) for r in recs)
-    if os.geteuid() == 0:  # root may: this machine's CI
-        assert rt["scheduling"] == "SCHED_FIFO 10"
-    else:
-        assert rt["scheduling"] in ("SCHED_FIFO 10", recs[0].scheduling)
+    # granted (root on this machine's CI) or refused (a container without CAP_SYS_NICE): the
+    # summary says which, and a refusal says why
+    assert rt["scheduling"] == "SCHED_FIFO 10" or rt["scheduling"].startswith(
+        "normal (SCHED_FIFO 10 refused")
+    assert all(r.scheduling == rt["scheduling"] for r in recs)
     assert os.sched_getscheduler(0) != os.SCHED_FIFO  # back to normal after the run
 
 

@@ -152,9 +152,10 @@ def test_a_dead_master_link_stops_the_run_safely():
     progress = []
     log = _loop(dev, 5000).run(SimClock(DT), progress=progress.append)
     assert log.stopped is not None and "master" in log.stopped["reason"]
-    # the monitor trips after 1 s without master data; the command reaches zero, then the run
-    # settles for 50 ticks and ends
-    assert log.stopped["t_s"] == pytest.approx(0.1 + 1.0, abs=0.06)
+    # the data stop at 0.1 s and are stale from the first tick more than the watchdog's 50 ms
+    # after them (0.151 s); the monitor trips on the tick its run of stale ticks exceeds 1 s
+    # (1001 ticks: 1.151 s); the command reaches zero, then the run settles for 50 ticks and ends
+    assert log.stopped["t_s"] == pytest.approx(0.1 + 0.05 + 0.001 + 1.0, abs=1e-9)
     assert log.stopped["t_s"] < log.stopped["halted_t_s"] < log.t[-1]
     assert len(log.t) == round(log.stopped["halted_t_s"] / DT) + 51
     assert dev.f_master is not None and sum(progress) == 5000

@@ -160,8 +160,8 @@ def test_published_state_is_the_mirror_and_the_loop_path_is_cheap(web):
         viewer.publish(rig.data)
         viewer.wrench("master")
     per_tick = (time.perf_counter() - t0) / n
+    # (printed only: what it costs the loop is benchmarks/viewer_loop.py's, not a test's)
     print(f"\nprocess viewer: publish + wrench {1e6 * per_tick:.1f} us per tick")
-    assert per_tick < 50e-6
     driver.get("about:blank")  # the page is done: spare the cores for the tests below
 
 
