@@ -399,9 +399,23 @@ def test_the_cli_says_whether_the_run_meets_the_criteria(default_run, tmp_path, 
 
     import liveteach.scenarios.peg_in_hole as pih
     s = default_run[1]
-    monkeypatch.setattr(pih, "run_peg_in_hole", lambda out, **kw: s)
+    given = []
+    monkeypatch.setattr(pih, "run_peg_in_hole", lambda out, **kw: given.append(kw) or s)
     assert cli.main(["peg-in-hole", "--out", str(tmp_path / "a"), "--no-progress"]) == 0
     assert "liveteach peg-in-hole: meets the experiment's criteria" in capsys.readouterr().err
+    # and the options reach the run as they were typed
+    assert cli.main(["peg-in-hole", "--out", str(tmp_path / "o"), "--no-progress", "--blocked",
+                     "1,3", "--alpha", "5", "--batch-size", "2000", "--threshold", "0.65",
+                     "--no-coupling", "--seed", "4", "--no-workload", "--input-marginal", "keep",
+                     "--power-deadband", "1e-3", "--coupling-gain", "20", "--cycles", "4",
+                     "--fault", "dropout:0.05", "--force"]) == 0
+    kw = given[-1]
+    assert (kw["blocked"], kw["alpha"], kw["batch_size"], kw["threshold"], kw["coupling"],
+            kw["seed"], kw["workload"], kw["input_marginal"], kw["power_deadband"],
+            kw["coupling_gain"], kw["cycles"], kw["force"], kw["progress"]) == (
+        "1,3", 5.0, 2000, 0.65, False, 4, False, "keep", 1e-3, 20.0, 4, True, False)
+    assert list(kw["faults"]) == ["dropout:0.05"] and "outflow_deadband" not in kw
+    capsys.readouterr()
     bad = copy.deepcopy(s)
     for h in bad["holes"]:
         if h["hole"] == 1:

@@ -526,3 +526,35 @@ def test_the_learner_variant_is_a_parameter_of_the_experiment(tmp_path):
     assert all(rows[None][k] == rows["local"][k] for k in same)
     assert rows["local"]["updates"] >= 1
     assert rows["local"]["locality_rms_mm"] < 0.5 * rows["seed"]["locality_rms_mm"]
+
+
+def test_the_arm_experiments_rows_and_criteria(monkeypatch, tmp_path):
+    """goal-refinement and nullspace cells: the row a summary gives and the success criterion
+    (the end point within 10 mm after the 4th refinement; the elbow clear of the obstacle and the
+    end effector within 5 mm), on summaries of the runs' own shape."""
+    from liveteach.scenarios.arm import goal_refinement, nullspace
+    from liveteach.sweeps.experiments import EXPERIMENTS, default_axes
+    goal = {"goal_error_mm": [100.0, 52.0, 26.0, 14.0, 9.5], "simulated_time_s": 30.0}
+    monkeypatch.setattr(goal_refinement, "run_goal_refinement", lambda folder, **kw: goal)
+    row = EXPERIMENTS["goal-refinement"].run({"seed": 3}, tmp_path)
+    assert row["success"] is True and row["reasons"] == "" and row["goal_error_final_mm"] == 9.5
+    assert [row[f"goal_error_{i}_mm"] for i in range(5)] == goal["goal_error_mm"]
+    goal["goal_error_mm"] = [100.0, 52.0, 26.0, 14.0, 10.5, 6.0]  # the 4th counts, not the last
+    row = EXPERIMENTS["goal-refinement"].run({"seed": 3, "refinements": 5}, tmp_path)
+    assert row["success"] is False
+    assert row["reasons"] == "end point 10.5 mm from the goal after refinement 4 (limit 10 mm)"
+    ns = {"obstacle_clearance_mm": {"before_learning": -12.0, "after_learning": 8.0},
+          "ee_error_max_mm_after_learning": 3.0, "elbow_displacement_mm_during_push": 40.0,
+          "simulated_time_s": 20.0}
+    monkeypatch.setattr(nullspace, "run_nullspace", lambda folder, **kw: ns)
+    row = EXPERIMENTS["nullspace"].run({"seed": 0}, tmp_path)
+    assert row["success"] is True and row["clearance_after_mm"] == 8.0
+    ns["obstacle_clearance_mm"]["after_learning"] = -1.0
+    ns["ee_error_max_mm_after_learning"] = 6.0
+    row = EXPERIMENTS["nullspace"].run({"seed": 0}, tmp_path)
+    assert row["success"] is False and row["reasons"] == (
+        "the learned elbow path hits the obstacle (clearance -1.0 mm); end effector off its "
+        "path by 6.0 mm after learning (limit 5 mm)")
+    from liveteach.scenarios.peg_in_hole.faults import DEFAULT_GRID
+    specs = default_axes("faults")["faults"]
+    assert len(specs) == sum(len(s) for _, s in DEFAULT_GRID) == 22
