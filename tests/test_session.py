@@ -549,3 +549,24 @@ def test_the_parts_are_importable_from_storage_session():
                          env={**os.environ, "PYTHONPATH": str(Path(S.__file__).parents[2])})
     assert out.stdout.split() == ["['liveteach.storage',", "'liveteach.storage.files',",
                                   "'liveteach.storage.session']"]
+
+
+@pytest.mark.parametrize("background", [False, True])
+def test_undo_reverts_to_the_parent_and_keeps_every_version(tmp_path, model, background):
+    """The person's undo while a session runs: an original has nothing to undo (None); a
+    version still queued for the writer is added first, then undone; the history keeps it, the
+    log says what was undone, and the folder on disk reads the same after close()."""
+    rec = SessionRecorder(tmp_path, background=background, flush_every=1e-9)
+    rec.original(model, 1)
+    assert rec.undo(1, t=0.0) is None
+    v1 = partial_update(model, _batch(0.5, 1.5, 0.01), alpha=10.0)
+    rec.version(v1, 1, phase_range=(0.5, 1.5), n_points=200, alpha=10.0, t=0.1)
+    back = rec.undo(1, t=0.2)  # v1 may still be queued (background): added, then undone
+    assert back.id == 0 and rec.history.current(1).id == 0
+    assert [r.id for r in rec.history.versions()] == [0, 1]
+    rec.close()
+    h = ModelHistory(tmp_path, create=False)
+    assert h.current(1).id == 0 and [r.id for r in h.versions()] == [0, 1]
+    np.testing.assert_array_equal(h.model(1).means, v1.means)  # the undone version is kept
+    undos = [e for e in read_log(tmp_path).events if e["kind"] == "undo"]
+    assert [(e["t"], e["axis"], e["version"], e["undone"]) for e in undos] == [(0.2, 1, 0, 1)]

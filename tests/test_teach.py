@@ -126,6 +126,40 @@ def test_commands_cap_undo_and_save(tmp_path):
     assert log.gamma[let_go, 1] > 0.7 and log.t[back] - log.t[let_go] < 1.0
 
 
+def test_undo_during_a_correction_drops_that_correction_only(tmp_path):
+    """Undo pressed while the person still corrects (their samples are being buffered): the
+    correction in progress is what is undone. It is dropped, the reference stays the one in use
+    (no version is reverted), and the log says how many points were dropped."""
+    box = {"sent": set()}
+    sched = [(1.15, "undo"), (1.5, "save")]  # in cycles; the pull is 1.06-1.21
+
+    class Hand(SpringHand):
+        def hand_force(self, t, pos, vel):
+            for c, name in sched:
+                if t >= c * self.T and name not in box["sent"]:
+                    box["sent"].add(name)
+                    box["t"].command(name)
+            return super().hand_force(t, pos, vel)
+
+    hand = Hand()
+
+    def ready(teaching):
+        hand.ready(teaching)
+        box["t"] = teaching
+
+    out = tmp_path / "s"
+    res = run_teach(out, TeachOptions(cycles=3, blocked=(1,), realtime=False, time_scale=0.4),
+                    hand=hand, on_ready=ready)
+    s = res.summary
+    (undo,) = s["person"]["undos"]
+    assert undo["version"] is None and undo["dropped_in_progress"] > 0
+    hist = ModelHistory(out, create=False)
+    assert not any(e["kind"] == "revert" for e in hist.events)  # nothing landed was reverted
+    assert hist.current(1).id == max(r.id for r in hist.versions(1))
+    events = [e for e in read_log(out).events if e["kind"] == "undo"]
+    assert [e["dropped_points"] for e in events] == [undo["dropped_in_progress"]]
+
+
 def test_options_are_checked():
     with pytest.raises(TeachError, match="cycles"):
         TeachOptions(cycles=0)

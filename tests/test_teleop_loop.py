@@ -174,3 +174,44 @@ def test_the_experiments_progress_bar_is_on_stderr_and_silenced(capsys):
     bar.update(1000)
     bar.close()
     assert capsys.readouterr() == ("", "")
+
+
+class HeldAuthority(DynamicAuthority):
+    """The person holds the y axis the whole run (dominance 0.85 there): every tick's sample is
+    buffered for learning."""
+
+    def update(self, hand_force, master_velocity):
+        self.gamma[:] = (0.0, 0.85, 0.0)
+        return self.gamma.copy()
+
+
+class VersionRecorder(Recorder):
+    __slots__ = ("versions",)
+
+    def __init__(self):
+        super().__init__()
+        self.versions = []
+
+    def version(self, model, axis, **kw):
+        self.versions.append((axis, kw["n_points"], kw["t"]))
+
+
+@pytest.mark.parametrize("threaded", [False, True])
+def test_what_the_last_ticks_taught_is_learned_and_recorded(threaded):
+    """A session that ends while the person still holds the authority (1.5 s of samples, half a
+    batch) or with a batch in flight loses nothing: the partial buffer is learned as the
+    learner would on release, and the new version is swapped in and recorded."""
+    import liveteach as lt
+    from conftest import TWO_PI, rhythmic_demo
+    from liveteach.learning.learner import OnlineLearner
+    from liveteach.learning.learner_thread import ThreadedLearner
+    model = lt.GMM(4, periodic={0: TWO_PI}, random_state=0).fit(rhythmic_demo(n=400))
+    learner = (ThreadedLearner({1: model}, 3000, 10.0, 0.7, dt=DT, flush_on_release=True)
+               if threaded else OnlineLearner({1: model}, 3000, 10.0, 0.7, flush_on_release=True))
+    rec = VersionRecorder()
+    loop = _loop(Devices(), 1500, learner, rec)
+    loop.authority = HeldAuthority(dt=DT)
+    loop.run(SimClock(DT))
+    assert learner.buffered(1) == 0 and len(learner.updates(1)) == 1
+    assert rec.versions == [(1, 1500, pytest.approx(1.5))]
+    assert loop.agent.models[1][0] is learner.models[1] is not model

@@ -298,6 +298,12 @@ class OnlineLearner:
         """Points waiting in ``axis``'s buffer."""
         return self._fill[axis]
 
+    def in_progress(self, axis: int) -> int:
+        """Points of ``axis`` the person has given that are not in a swapped-in model yet: the
+        buffer and the batches learned or being learned but not swapped in (0: every correction
+        so far is in the model in use)."""
+        return self._fill[axis] + sum(v.n_points for v in self._pending if v.axis == axis)
+
     def submit(self, axis: int, batch: np.ndarray, t_first: float, t_closed: float) -> None:
         """Learn one batch (full, or a flushed partial buffer); the result waits for :meth:`poll`.
 

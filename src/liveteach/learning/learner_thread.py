@@ -104,6 +104,11 @@ class ThreadedLearner(OnlineLearner):
             out.append(v)
         return out
 
+    def in_progress(self, axis: int) -> int:
+        """As :meth:`OnlineLearner.in_progress`: the buffer's points, plus one for each batch
+        the axis's worker has not swapped in yet (its size is known on the worker only)."""
+        return self._fill[axis] + self.workers[axis].in_flight()
+
     def reset(self, axis: int, model) -> None:
         """As :meth:`OnlineLearner.reset`; the axis's worker drops the batches in flight."""
         super().reset(axis, model)

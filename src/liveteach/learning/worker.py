@@ -165,6 +165,14 @@ class UpdateWorker:
             self.model = model
             self._latest = model
 
+    def in_flight(self) -> int:
+        """Batches submitted whose result is not swapped in yet (queued, being learned, or
+        learned and waiting for their tick)."""
+        n = len(self._pending) + (self._slot is not None)
+        if self.threaded:
+            n += self._jobs.unfinished_tasks
+        return n
+
     def drain(self, timeout: float = 10.0) -> None:
         """Wait until every submitted batch has been learned (threaded mode)."""
         if not self.threaded:

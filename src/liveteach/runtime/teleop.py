@@ -244,6 +244,25 @@ class TeleopLoop:
         g[k], m[k], x[k], r[k], h[k], v[k], d[k], c[k] = gamma, st.master_pos, st.slave_pos, ref, \
             f_h, st.master_vel, f_m, st.contact_force
 
+    def _learn_the_rest(self, t_last: float) -> None:
+        """At the end of a run nothing the person taught is lost: a partial buffer the learner
+        would learn when the person lets go (``flush_on_release``, at least ``min_flush``
+        points) is learned now, every batch in flight is finished, and each finished update is
+        swapped into the agent and recorded as a version (at ``t_last`` + one tick), as the next
+        tick would have done."""
+        learner, recorder = self.learner, self.recorder
+        if getattr(learner, "flush_on_release", False):
+            for axis in list(learner.models):
+                if learner.buffered(axis) >= learner.min_flush:
+                    learner.flush(axis)
+        learner.finish()
+        t = t_last + self.dt
+        for v in learner.poll(t):
+            self.agent.set_model(v.axis, v.model, learner.prepared.get(v.axis))
+            if recorder is not None:
+                recorder.version(v.model, v.axis, phase_range=v.phase_range,
+                                 n_points=v.n_points, alpha=learner.alpha, t=t)
+
     def _report_refused(self, t) -> None:
         """Refused batches and failed updates not yet in the session's log."""
         if self.learner is None:
@@ -280,10 +299,10 @@ class TeleopLoop:
 
         stats = ControlLoop(clock, watch=watch).run(self.n_ticks, self.tick, idle=idle,
                                                     progress=advance if progress else None)
-        if learner is not None:
-            learner.finish()
         ran = len(stats.compute_s)
         ts = self._t
+        if learner is not None:
+            self._learn_the_rest(float(ts[ran - 1]) if ran else 0.0)
         if recorder is not None:
             self._report_refused(None)
             self.hooks.report(float(ts[ran - 1]) if ran else 0.0, recorder)

@@ -304,6 +304,18 @@ class Teaching(TeleopHooks):
             rec.event("save", t)
 
     def _undo(self, t: float) -> None:
+        """Undo the last correction. One still being buffered or learned is that one: it is
+        dropped and the reference stays as it is (its samples are in the session's log); else the
+        last version swapped in is reverted (the history keeps it)."""
+        busy = self.learner.in_progress(DAD_AXIS)
+        if busy:
+            self.learner.reset(DAD_AXIS, self._stack[-1][0])
+            self.recorder.event("undo", t, axis=DAD_AXIS, dropped_points=int(busy))
+            self.undos.append({"t_s": t, "version": None, "dropped_in_progress": int(busy)})
+            self.shown.undos = len(self.undos)
+            self.shown.message = ("undone: the correction still being learned was dropped; "
+                                  "the reference stays as it is")
+            return
         if len(self._stack) < 2:
             self.shown.message = "nothing to undo"
             return
