@@ -407,3 +407,26 @@ def test_a_session_json_of_the_earlier_format_resumes(session, tmp_path):
     back = read_config(folder)
     assert back["resumes"] == 1 and back["period_s"] == new["period_s"]
     assert PegInHoleConfig.from_session(back) == PegInHoleConfig()
+
+
+def test_sigterm_ends_a_run_as_ctrl_c_does(tmp_path):
+    """A terminal closed or a ``kill`` (SIGTERM): the run closes its session as on Ctrl+C (the
+    history and the log readable), says so on one line and exits 130, without a traceback."""
+    import signal
+    import subprocess
+    import sys
+    out = tmp_path / "run"
+    p = subprocess.Popen([sys.executable, "-m", "liveteach.cli", "peg-in-hole", "--no-workload",
+                          "--no-progress", "--out", str(out)], stdout=subprocess.DEVNULL,
+                         stderr=subprocess.PIPE, text=True,
+                         env={**os.environ, "MPLBACKEND": "Agg"})
+    deadline = time.monotonic() + 120
+    while not (out / "log").is_dir() or not any((out / "log").glob("chunk_*.npz")):
+        assert p.poll() is None and time.monotonic() < deadline, p.stderr.read()
+        time.sleep(0.1)
+    p.send_signal(signal.SIGTERM)
+    err = p.communicate(timeout=60)[1]
+    assert p.returncode == 130, err
+    assert "interrupted (SIGTERM)" in err and "Traceback" not in err
+    assert len(ModelHistory(out, create=False).versions()) >= 3
+    assert read_log(out)["t"].size > 0
