@@ -285,7 +285,8 @@ def test_log_errors(tmp_path):
     log = SessionLog(tmp_path, flush_every=10)
     log.append(*(np.zeros(w) for w in FIG4_SIGNALS.values()))
     log.close()
-    (tmp_path / "log" / "chunk_000009.npz").write_bytes(b"garbage")
+    (tmp_path / "log" / "chunk_000000.npz").rename(tmp_path / "log" / "chunk_000001.npz")
+    (tmp_path / "log" / "chunk_000000.npz").write_bytes(b"garbage")  # a bad chunk before the last
     with pytest.raises(ModelFileError):
         read_log(tmp_path)
 
@@ -570,3 +571,51 @@ def test_undo_reverts_to_the_parent_and_keeps_every_version(tmp_path, model, bac
     np.testing.assert_array_equal(h.model(1).means, v1.means)  # the undone version is kept
     undos = [e for e in read_log(tmp_path).events if e["kind"] == "undo"]
     assert [(e["t"], e["axis"], e["version"], e["undone"]) for e in undos] == [(0.2, 1, 0, 1)]
+
+
+def test_a_damaged_last_chunk_is_left_out_with_a_warning(tmp_path):
+    """Our writes are atomic, but a power cut or a copy cut short can damage the newest chunk:
+    the log reads without it (and says so); a damaged chunk before the last is an error."""
+    log = SessionLog(tmp_path, signals={"t": 1, "x": 3}, flush_every=1e9)
+    for k in range(30):
+        log.append(float(k), np.full(3, k))
+        if k % 10 == 9:
+            log.flush()
+    log.close()
+    chunks = sorted((tmp_path / "log").glob("chunk_*.npz"))
+    assert len(chunks) == 3
+    data = chunks[-1].read_bytes()
+    chunks[-1].write_bytes(data[:len(data) // 2])
+    with pytest.warns(UserWarning, match=r"chunk_000002\.npz cannot be read.*last chunk"):
+        got = read_log(tmp_path)
+    np.testing.assert_array_equal(got["t"], np.arange(20.0))
+    chunks[0].write_bytes(b"not a chunk")
+    with pytest.raises((OSError, ValueError)):
+        read_log(tmp_path)
+
+
+def test_a_running_session_folder_is_never_moved_or_changed_by_another_command(tmp_path, capsys,
+                                                                              model):
+    """While a process holds a session's lock (it runs there), --force does not move the folder
+    away from under it, and revert and resume do not write its history; once it ends (the lock
+    is released, as the OS does when a process dies) they go through."""
+    from liveteach import cli
+    from liveteach.storage.session import SessionBusyError, SessionLock, session_busy
+    d = tmp_path / "s"
+    write_config(d, {"scenario": "peg-in-hole"})
+    rec = SessionRecorder(d)
+    rec.original(model, 1)
+    rec.close()
+    with SessionLock(d):
+        assert session_busy(d)
+        assert str(os.getpid()) in (d / ".lock").read_text()
+        for argv in (["peg-in-hole", "--out", str(d), "--force", "--no-progress"],
+                     ["resume", str(d)], ["revert", str(d), "0"]):
+            assert cli.main(argv) == 2
+            assert "in use by a running session" in capsys.readouterr().err, argv
+        with pytest.raises(SessionBusyError, match=r"process \d+"):
+            SessionLock(d).__enter__()
+        assert sorted(p.name for p in tmp_path.iterdir()) == ["s"]  # nothing moved aside
+    assert not session_busy(d)
+    from liveteach.storage.session import prepare_output_folder
+    assert prepare_output_folder(d, force=True) is not None  # now it may be moved aside

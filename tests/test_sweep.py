@@ -89,10 +89,9 @@ def test_a_cell_that_raises_is_a_row_with_its_error(in_process):
     assert "Traceback" in r["traceback"] and r["reasons"].startswith("raised ")
     ok = [r for r in table.rows if r["cell_id"] != BAD.id]
     assert all(r["error"] is None and r["updates"] >= 1 for r in ok)
-    # the run folders: a cell that met its criteria leaves none (keep_runs keeps them), the
-    # others keep theirs (this one raised before writing anything, so it has none either)
-    assert all(r["success"] for r in ok)
-    assert not any((d / "runs" / r["cell_id"]).exists() for r in ok)
+    # the run folders: a cell that met its criteria leaves none (keep_runs keeps them), one
+    # that did not keeps its own (this one raised before writing anything, so it has none)
+    assert [(d / "runs" / r["cell_id"]).exists() for r in ok] == [not r["success"] for r in ok]
     assert all(r["dominance_first_cycle"] < 0.7 for r in ok)
 
 

@@ -67,8 +67,13 @@ def history(args: argparse.Namespace) -> int:
 def revert(args: argparse.Namespace) -> int:
     """Make a version current (a version that is already current: says so, changes nothing);
     returns 0."""
-    from liveteach.storage.session import ModelHistory
+    from liveteach.storage.session import ModelHistory, SessionLock
     h = ModelHistory(args.session, create=False)
+    with SessionLock(args.session):  # not while a session runs there (it writes the history)
+        return _revert(h, args)
+
+
+def _revert(h, args) -> int:
     rec = h.get(args.version)
     axis = "xyz"[rec.axis] if 0 <= rec.axis < 3 else rec.axis
     before = h.current_ids.get(rec.axis)

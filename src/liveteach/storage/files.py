@@ -82,6 +82,14 @@ def atomic_write_text(path: str | os.PathLike, text: str) -> None:
     atomic_write_bytes(path, text.encode("utf-8"))
 
 
+def save_npz(path: str | os.PathLike, arrays: Mapping[str, np.ndarray]) -> None:
+    """``arrays`` as a plain numpy ``.npz`` (``np.load`` reads it, no header of ours), written
+    atomically (:func:`atomic_write_bytes`): a crash never leaves half a file."""
+    buf = _stdio.BytesIO()
+    np.savez(buf, **arrays)
+    atomic_write_bytes(path, buf.getvalue())
+
+
 def write_json(path: str | os.PathLike, obj: Any) -> None:
     """Write ``obj`` as indented JSON, atomically; numpy scalars and arrays are converted."""
     atomic_write_bytes(path, json_bytes(obj))

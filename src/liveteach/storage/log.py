@@ -19,6 +19,7 @@ import math
 import os
 import re
 import time
+import warnings
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Callable, Mapping
@@ -314,8 +315,18 @@ def read_log(folder, name: str = "log") -> LogData:
     parts: dict[str, list] = {}
     events: list = []
     widths = None
-    for _, name in names:
-        header, arrays = lio.load_arrays(d / name, LOG_FORMAT_CLASS)
+    for i, (_, name) in enumerate(names):
+        try:
+            header, arrays = lio.load_arrays(d / name, LOG_FORMAT_CLASS)
+        except (OSError, ValueError) as e:
+            if i < len(names) - 1:
+                raise
+            # the last chunk only: our writes are atomic, so it was damaged after it was written
+            # (a power cut before the disk had it, a copy cut short); the rest still reads
+            warnings.warn(f"{d / name} cannot be read ({e}); the log is read without this, its "
+                          f"last chunk", stacklevel=2)
+            names = names[:i]
+            break
         sig = header.get("signals", {})
         if widths is None:
             widths = sig

@@ -27,9 +27,11 @@ are also importable from here (loaded at their first use, so that ``write_config
 """
 from __future__ import annotations
 
+import contextlib
 import importlib
 import json
 import os
+import sys
 import time
 from pathlib import Path
 from typing import Any, Callable, Mapping
@@ -50,7 +52,8 @@ _PARTS = {"ModelHistory": "history", "VersionRecord": "history",
 
 __all__ = ["HISTORY_FORMAT", "LOG_FORMAT_CLASS", "FORMAT_VERSION", "SESSION_MARKERS",
            "SessionError", "SessionExistsError", "write_config", "read_config",
-           "session_markers", "move_aside", "prepare_output_folder", *_PARTS]
+           "session_markers", "move_aside", "prepare_output_folder", "SessionBusyError",
+           "SessionLock", "session_busy", "claimed_folder", "LOCK_NAME", *_PARTS]
 
 
 def __getattr__(name: str):
@@ -143,6 +146,74 @@ def move_aside(folder, now: Callable[[], float] = time.time) -> Path:
     return dest
 
 
+class SessionBusyError(SessionError):
+    """The folder's session is being run by another process (it holds the folder's lock)."""
+
+
+#: the lock file a running session holds (an advisory ``flock``; the OS releases it when the
+#: process ends, however it ends)
+LOCK_NAME = ".lock"
+
+
+class SessionLock:
+    """Held while a process runs or changes the session in ``folder``: an exclusive advisory
+    lock on ``folder/.lock`` (``fcntl.flock``), with the holder's pid in the file. A second
+    process asking for it gets :class:`SessionBusyError` naming the pid. Use as a context
+    manager; without ``fcntl`` (not POSIX) it does nothing."""
+
+    def __init__(self, folder):
+        self.path = Path(folder) / LOCK_NAME
+        self._fd = None
+
+    def __enter__(self) -> "SessionLock":
+        try:
+            import fcntl
+        except ImportError:  # pragma: no cover - not POSIX: no lock
+            return self
+        self.path.parent.mkdir(parents=True, exist_ok=True)
+        fd = os.open(self.path, os.O_RDWR | os.O_CREAT, 0o644)
+        try:
+            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except BlockingIOError:
+            pid = os.read(fd, 32).decode(errors="replace").strip() or "?"
+            os.close(fd)
+            raise SessionBusyError(f"{self.path.parent} is in use by a running session (process "
+                                   f"{pid}): wait until it ends, or choose another folder") from None
+        os.ftruncate(fd, 0)
+        os.write(fd, str(os.getpid()).encode())
+        self._fd = fd
+        return self
+
+    def __exit__(self, *exc) -> None:
+        if self._fd is not None:
+            os.close(self._fd)  # closing the descriptor releases the lock
+            self._fd = None
+
+
+def session_busy(folder) -> bool:
+    """Whether a running process holds ``folder``'s session lock (:class:`SessionLock`)."""
+    if not (Path(folder) / LOCK_NAME).exists():
+        return False
+    try:
+        with SessionLock(folder):
+            return False
+    except SessionBusyError:
+        return True
+
+
+@contextlib.contextmanager
+def claimed_folder(folder, force: bool = False):
+    """:func:`prepare_output_folder`, then the new run's :class:`SessionLock` held on the folder
+    for as long as the ``with`` block runs; yields the folder (a Path). An earlier session moved
+    aside is said on stderr."""
+    folder = Path(folder)
+    moved = prepare_output_folder(folder, force)
+    if moved is not None:
+        print(f"liveteach: moved the earlier session in {folder} to {moved}", file=sys.stderr)
+    with SessionLock(folder):
+        yield folder
+
+
 def prepare_output_folder(folder, force: bool = False) -> Path | None:
     """Make ``folder`` ready for a new run that records a session there.
 
@@ -160,6 +231,9 @@ def prepare_output_folder(folder, force: bool = False) -> Path | None:
     if folder.exists() and not folder.is_dir():
         raise NotADirectoryError(f"{folder} is a file, not a folder: give a folder for the run's "
                                  "outputs (it is created if missing)")
+    if folder.is_dir() and session_busy(folder):  # never moved away from under a running session
+        raise SessionBusyError(f"{folder} is in use by a running session: wait until it ends, "
+                               "or choose another folder (--force does not move a running one)")
     found = session_markers(folder)
     moved = None
     if found:

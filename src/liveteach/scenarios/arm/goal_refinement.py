@@ -46,7 +46,7 @@ from liveteach.scenarios.arm.teaching import (GOAL, N_DEMOS, N_STATES, SETTLE, S
                                               execute, generated_reference, output_folder,
                                               teach_primitive)
 from liveteach.sim.arm import Hand, LWR4Arm
-from liveteach.storage.files import write_json
+from liveteach.storage.files import save_npz, write_json
 
 # ----------------------------------------------------------------------------- the experiment
 #: mm. How close the simulated person brings the end effector to where they want it: a guided
@@ -167,7 +167,7 @@ def run_goal_refinement(out_dir, *, seed: int = 0, refinements: int = 4,
     for i, r in enumerate(guided):
         for key in ("t", "ee", "force_true", "force_est", "weights", "level"):
             arrays[f"guided_{i}_{key}"] = r[key]
-    np.savez(out / "executions.npz", **arrays)
+    save_npz(out / "executions.npz", arrays)  # plain numpy .npz, written atomically
     summary = {
         "goal_error_mm": errors,
         "old_goal_m": goal, "new_goal_m": new_goal, "start_m": start,

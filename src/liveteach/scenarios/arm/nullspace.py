@@ -41,7 +41,7 @@ from liveteach.runtime.arm import ControlGains, Reference
 from liveteach.scenarios.arm.teaching import (N_DEMOS, N_STATES, SETTLE, START_Q, execute,
                                               generated_reference, output_folder, teach_primitive)
 from liveteach.sim.arm import Hand, LWR4Arm, Obstacle
-from liveteach.storage.files import save_demo_csv, write_json
+from liveteach.storage.files import save_demo_csv, save_npz, write_json
 
 N_PUSH_DEMOS = 3
 OBSTACLE_RADIUS = 0.05
@@ -282,7 +282,7 @@ def run_nullspace(out_dir, *, seed: int = 0, progress: bool = True, force: bool 
         for key in ("elbow", "ee", "ee_error", "ee_ref_error", "clearance", "force_true", "force_est", "weights",
                     "level", "displacement"):
             arrays[f"pushed_{k}_{key}"] = r[key]
-    np.savez(out / "executions.npz", **arrays)
+    save_npz(out / "executions.npz", arrays)  # plain numpy .npz, written atomically
     stats = [nominal, learned] + pushed
     summary = {
         "ee_error_max_mm_during_push": 1000.0 * max(float(r["ee_error"].max()) for r in pushed),

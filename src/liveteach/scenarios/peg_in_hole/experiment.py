@@ -75,8 +75,8 @@ from liveteach.sim.faults import FaultyDevices, parse_faults
 from liveteach.sim.operator import OperatorParams, SimulatedOperator, TaskPlan, demonstrate
 from liveteach.sim.rig import (MASTER_MAX_FORCE, SLAVE_WORKSPACE, SLAVE_Y_RANGE, TIMESTEP,
                                SimulatedRig)
-from liveteach.storage.session import (DEMO_SIGNALS, SessionLog, SessionRecorder,
-                                       prepare_output_folder, write_config)
+from liveteach.storage.session import (DEMO_SIGNALS, SessionLog, SessionRecorder, claimed_folder,
+                                       write_config)
 
 
 def progress_bar(total: int, enabled: bool = True) -> tqdm:
@@ -447,14 +447,18 @@ def dad_coupling(cfg: PegInHoleConfig) -> dict:
 
 
 def run_config(out_dir, cfg: PegInHoleConfig) -> dict:
-    """:func:`run_peg_in_hole` with its options as a :class:`PegInHoleConfig`."""
+    """:func:`run_peg_in_hole` with its options as a :class:`PegInHoleConfig`. A folder that
+    holds a session is refused unless ``force`` (then moved aside); the run holds the folder's
+    lock (:class:`liveteach.storage.session.SessionLock`) until it ends."""
+    parse_faults(cfg.faults)  # a bad spec fails before anything is written
+    with claimed_folder(out_dir, cfg.force) as out:
+        return _run_config(out, cfg)
+
+
+def _run_config(out: Path, cfg: PegInHoleConfig) -> dict:
     blocked, n_components = cfg.blocked, cfg.n_components
     fault_cfg = parse_faults(cfg.faults)
     plan = cfg.plan
-    out = Path(out_dir)
-    moved = prepare_output_folder(out, cfg.force)  # refuses a session unless force: moved aside
-    if moved is not None:
-        print(f"liveteach: moved the earlier session in {out} to {moved}", file=sys.stderr)
     wall0 = time.perf_counter()
     # the settings go first, so that a run killed during the demonstration or the fit leaves a
     # session (its demonstration so far); period and cap time follow once they are known

@@ -55,8 +55,8 @@ from liveteach.scenarios.peg_in_hole.experiment import (cap_time_after_last_inse
 from liveteach.scenarios.peg_in_hole.measures import measure_run
 from liveteach.sim.rig import TIMESTEP
 from liveteach.storage import files as lio
-from liveteach.storage.session import (ModelHistory, SessionError, SessionRecorder, read_config,
-                                       read_log, write_config)
+from liveteach.storage.session import (ModelHistory, SessionError, SessionLock, SessionRecorder,
+                                       read_config, read_log, write_config)
 
 
 def recorded_demonstration(folder):
@@ -144,6 +144,13 @@ def resume_session(session_dir, cycles: int | None = None, progress: bool = True
     """
     cycles = check_int("cycles", cycles, min=1, allow_none=True)
     folder = Path(session_dir)
+    read_config(folder)  # a session folder, before a lock file is made in it
+    with SessionLock(folder):  # never two processes on one session
+        return _resume(folder, cycles, progress, realtime, figures)
+
+
+def _resume(folder: Path, cycles: int | None, progress: bool, realtime: bool,
+            figures: bool) -> dict:
     settings = read_config(folder)
     if settings.get("scenario") != SCENARIO:
         raise SessionError(f"{folder}: not a peg-in-hole session (scenario "

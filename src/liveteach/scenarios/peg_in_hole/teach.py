@@ -63,8 +63,8 @@ from liveteach.sim.operator import TaskPlan
 from liveteach.sim.rig_view import RigView
 from liveteach.sim.viewer import present, simplify_polyline
 from liveteach.sim.rig import TIMESTEP, SimulatedRig
-from liveteach.storage.session import (DEMO_SIGNALS, SessionLog, SessionRecorder,
-                                       prepare_output_folder, write_config)
+from liveteach.storage.session import (DEMO_SIGNALS, SessionLog, SessionRecorder, claimed_folder,
+                                       write_config)
 
 #: the session's scenario name in ``session.json``
 SCENARIO = "teach peg-in-hole"
@@ -501,10 +501,12 @@ def run_teach(out_dir, options: TeachOptions | None = None, *, viewer=None, hand
     TeachResult
     """
     opt = options if options is not None else TeachOptions()
-    out = Path(out_dir)
-    moved = prepare_output_folder(out, force)
-    if moved is not None:
-        print(f"liveteach: moved the earlier session in {out} to {moved}", file=sys.stderr)
+    with claimed_folder(out_dir, force) as out:  # the folder's lock held for the session
+        return _run_teach(out, opt, viewer, hand, progress, on_ready)
+
+
+def _run_teach(out: Path, opt: TeachOptions, viewer, hand, progress: bool,
+               on_ready) -> "TeachResult":
     settings = {"scenario": SCENARIO, **opt.settings()}
     write_config(out, {**settings, "stage": "demonstration"})
     plan = opt.plan
@@ -547,12 +549,14 @@ def run_teach(out_dir, options: TeachOptions | None = None, *, viewer=None, hand
         run = loop.run(session_clock(TIMESTEP, opt.rt_priority, opt.spin_s) if opt.realtime
                        else SimClock(TIMESTEP))
     finally:
-        if teaching is not None:
-            teaching.stop_presenter()
-        if hand is not None:
-            hand.close()
-        learner.close()
-        recorder.close()
+        try:
+            if teaching is not None:
+                teaching.stop_presenter()
+            if hand is not None:
+                hand.close()
+            learner.close()
+        finally:  # whatever failed above (or a second Ctrl+C), the session is closed on disk
+            recorder.close()
     log = RunLog(run.t, run.phase, run.gamma, run.master, run.slave, run.ref, run.hand,
                  run.master_vel, run.display, run.contact, period, learner, None, None,
                  time.perf_counter() - wall0,
