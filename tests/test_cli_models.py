@@ -355,3 +355,26 @@ def test_demo_refuses_an_earlier_session_unless_forced(tmp_path, capsys):
     assert "--force" in err and str(out) in err and (out / "session.json").exists()
     assert build_parser().parse_args(["demo", "--force"]).force
     assert "--force" in open(Path(__file__).parents[1] / "Makefile").read().split("demo:")[1]
+
+
+def test_output_is_never_a_file_of_a_recorded_session(tmp_path, capsys):
+    """fit/update -o into a session's folder or its models/ would change a recorded version
+    without a trace in its history: refused, the file untouched."""
+    from liveteach.cli import main
+    from liveteach.storage.session import write_config
+    session = tmp_path / "s"
+    write_config(session, {"scenario": "peg-in-hole"})
+    (session / "models").mkdir()
+    target = session / "models" / "v0001_axis1.npz"
+    target.write_bytes(b"recorded")
+    demo = tmp_path / "demo.csv"
+    s = np.linspace(0, 10, 400, endpoint=False)
+    np.savetxt(demo, np.c_[s, 0.05 * np.sin(2 * np.pi * s / 10)], delimiter=",", header="t,x",
+               comments="")
+    for out in (target, session / "mine.npz"):
+        assert main(["fit", str(demo), "--components", "3", "--period", "10", "-o",
+                     str(out)]) == 2
+        assert "is inside the session in" in capsys.readouterr().err
+    assert target.read_bytes() == b"recorded" and not (session / "mine.npz").exists()
+    assert main(["fit", str(demo), "--components", "3", "--period", "10", "-o",
+                 str(tmp_path / "ok.npz")]) == 0

@@ -511,18 +511,22 @@ def test_every_experiment_a_sweep_names_can_be_imported():
 
 def test_the_learner_variant_is_a_parameter_of_the_experiment(tmp_path):
     """``input_marginal`` reaches the learner: "local" changes the skill less outside the
-    correction than the paper's M-step on the same short run, and "local" is the default (the
-    same row as a run without the parameter)."""
+    correction than the paper's M-step on the same short run, and "local" is what a cell
+    without the parameter runs (every default on its way to the learner says so)."""
+    import inspect
+
+    from liveteach.scenarios.peg_in_hole import run_peg_in_hole
     from liveteach.scenarios.peg_in_hole.config import PegInHoleConfig
+    from liveteach.scenarios.peg_in_hole.experiment import supervise
     from liveteach.sweeps.run import run_cell
     with pytest.raises(ValueError, match="input_marginal must be one of"):
         PegInHoleConfig(input_marginal="update")
+    assert PegInHoleConfig().input_marginal == "local"
+    for f in (run_peg_in_hole, supervise):
+        assert inspect.signature(f).parameters["input_marginal"].default == "local"
     base = {"seed": 0, "blocked": [1], "time_scale": 0.3}
-    rows = {v: run_cell("peg-in-hole", dict(base, **({} if v is None else {"input_marginal": v})),
-                        f"c{v}", str(tmp_path)) for v in (None, "seed", "local")}
-    same = [k for k in rows[None] if k not in ("cell_id", "params", "input_marginal", "wall_s",
-                                                "worker", "finished_at")]
-    assert all(rows[None][k] == rows["local"][k] for k in same)
+    rows = {v: run_cell("peg-in-hole", dict(base, input_marginal=v), f"c{v}", str(tmp_path))
+            for v in ("seed", "local")}
     assert rows["local"]["updates"] >= 1
     assert rows["local"]["locality_rms_mm"] < 0.5 * rows["seed"]["locality_rms_mm"]
 

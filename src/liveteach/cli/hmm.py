@@ -5,6 +5,8 @@ import argparse
 
 import numpy as np
 
+from liveteach.cli.models import writable_output
+
 
 def register(sub: argparse._SubParsersAction) -> None:
     """Add ``hmm-fit``, ``hmm-refine`` and ``hmm-plot``."""
@@ -68,6 +70,7 @@ def _fit(args) -> int:
     model = HMM(args.states, n_mix=args.mix, topology=args.topology, reg_covar=args.reg_covar,
                 tol=args.tol, max_iter=args.max_iter, time_dim=None if args.no_time else 0)
     model.fit([X for X, _ in loaded], align=args.align)
+    writable_output(args.output)
     model.save(args.output)
     path = model_path(args.output)
     ll = sum(model.score(X) for X, _ in loaded)
@@ -84,6 +87,7 @@ def _refine(args) -> int:
     model = HMM.load(args.model)
     X, _ = load_demo(args.demo)
     new = model.refine(X, forgetting=args.forgetting, align=args.align)
+    writable_output(args.output)
     new.save(args.output)
     path = model_path(args.output)
     space = [d for d in range(model.n_dims) if d != model.time_dim]

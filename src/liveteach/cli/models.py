@@ -123,6 +123,13 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.set_defaults(func=_demo)
 
 
+def writable_output(output) -> None:
+    """``-o``: never a file of a recorded session (its history lists those)."""
+    from liveteach.storage.files import model_path
+    from liveteach.storage.session import refuse_session_file
+    refuse_session_file(model_path(output))
+
+
 def _warn(command: str, text: str) -> None:
     print(f"liveteach {command}: warning: {text}", file=sys.stderr)
 
@@ -246,6 +253,7 @@ def _fit(args) -> int:
                 max_iter=args.max_iter, data_info=info).fit(X)
     except ValueError as e:  # (numerics: a covariance not positive definite, ...)
         raise ValueError(f"{args.demo}: cannot fit --components {K}: {e}") from e
+    writable_output(args.output)
     path = m.save(args.output)
     names = ([f"phase from {cols[0]} (period {args.period:g} s)"] if args.period is not None
              else cols[:1]) + cols[1:]
@@ -268,6 +276,7 @@ def _update(args) -> int:
                              input_marginal=args.input_marginal)
     except ValueError as e:
         raise ValueError(f"cannot update {args.model} with {args.batch}: {e}") from e
+    writable_output(args.output)
     path = new.save(args.output)
     shift = np.abs(new.means - m.means).max()
     print(f"updated with {len(X)} samples (alpha={args.alpha:g}, input marginal "

@@ -53,7 +53,7 @@ _PARTS = {"ModelHistory": "history", "VersionRecord": "history",
 __all__ = ["HISTORY_FORMAT", "LOG_FORMAT_CLASS", "FORMAT_VERSION", "SESSION_MARKERS",
            "SessionError", "SessionExistsError", "write_config", "read_config",
            "session_markers", "move_aside", "prepare_output_folder", "SessionBusyError",
-           "SessionLock", "session_busy", "claimed_folder", "LOCK_NAME", *_PARTS]
+           "SessionLock", "refuse_session_file", "session_busy", "claimed_folder", "LOCK_NAME", *_PARTS]
 
 
 def __getattr__(name: str):
@@ -212,6 +212,18 @@ def claimed_folder(folder, force: bool = False):
         print(f"liveteach: moved the earlier session in {folder} to {moved}", file=sys.stderr)
     with SessionLock(folder):
         yield folder
+
+
+def refuse_session_file(path) -> None:
+    """Refuse to write ``path`` when it is a file of a session (in a folder that holds a session,
+    or in its ``models/``): a session's files are written by its run and listed by its history,
+    and overwriting one would change a recorded version without a trace. Raises
+    :class:`SessionExistsError` naming the session."""
+    path = Path(path).absolute()
+    for folder in (path.parent, path.parent.parent if path.parent.name == "models" else None):
+        if folder is not None and session_markers(folder):
+            raise SessionExistsError(f"{path} is inside the session in {folder}: write to a file "
+                                     "outside it (the session's own files are its history's)")
 
 
 def prepare_output_folder(folder, force: bool = False) -> Path | None:
