@@ -430,3 +430,11 @@ def test_sigterm_ends_a_run_as_ctrl_c_does(tmp_path):
     assert "interrupted (SIGTERM)" in err and "Traceback" not in err
     assert len(ModelHistory(out, create=False).versions()) >= 3
     assert read_log(out)["t"].size > 0
+
+
+def test_resume_says_what_to_do_with_a_teaching_session(tmp_path, capsys):
+    from liveteach.storage.session import write_config
+    write_config(tmp_path, {"scenario": "teach peg-in-hole"})
+    assert cli.main(["resume", str(tmp_path)]) == 2
+    err = capsys.readouterr().err
+    assert "a teaching session ('teach peg-in-hole')" in err and "liveteach history" in err

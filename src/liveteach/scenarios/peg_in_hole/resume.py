@@ -153,8 +153,13 @@ def _resume(folder: Path, cycles: int | None, progress: bool, realtime: bool,
             figures: bool) -> dict:
     settings = read_config(folder)
     if settings.get("scenario") != SCENARIO:
-        raise SessionError(f"{folder}: not a peg-in-hole session (scenario "
-                           f"{settings.get('scenario')!r})")
+        scenario = settings.get("scenario")
+        if isinstance(scenario, str) and scenario.startswith("teach"):
+            raise SessionError(f"{folder}: a teaching session ({scenario!r}), which resume does "
+                               "not continue (it runs the simulated person); its versions are "
+                               f"kept: 'liveteach history {folder}' lists them, and 'liveteach "
+                               f"revert {folder} N' makes one current")
+        raise SessionError(f"{folder}: not a peg-in-hole session (scenario {scenario!r})")
     try:
         cfg = PegInHoleConfig.from_session(settings)
     except (TypeError, ValueError) as e:
