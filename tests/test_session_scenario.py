@@ -437,4 +437,4 @@ def test_resume_says_what_to_do_with_a_teaching_session(tmp_path, capsys):
     write_config(tmp_path, {"scenario": "teach peg-in-hole"})
     assert cli.main(["resume", str(tmp_path)]) == 2
     err = capsys.readouterr().err
-    assert "a teaching session ('teach peg-in-hole')" in err and "liveteach history" in err
+    assert "a teaching session ('teach peg-in-hole')" in err and "--resume" in err

@@ -637,3 +637,44 @@ def test_ctrl_c_of_the_teach_command_keeps_the_session(tmp_path):
                           capture_output=True, text=True, env=env, timeout=60)
     assert hist.returncode == 0, hist.stderr
     assert [line.split()[-1] for line in hist.stdout.splitlines()[1:]] == ["x", "y", "z"]
+
+
+def test_a_teaching_session_is_resumed_from_its_current_versions(tmp_path):
+    """A session ended (or killed) goes on where it was: --resume starts from the versions
+    current in its history, without a new demonstration; the person's new corrections become
+    versions after the old ones, and the first session's summary and figures stay."""
+    out = tmp_path / "s"
+    hand = SpringHand(cycle=1, window=(0.06, 0.21))
+    first = run_teach(out, TeachOptions(cycles=2, blocked=(1,), realtime=False, time_scale=0.4),
+                      hand=hand, on_ready=hand.ready).summary
+    hist = ModelHistory(out, create=False)
+    before = [r.id for r in hist.versions()]
+    current_y = hist.current(1).id
+    assert first["updates"] >= 1 and current_y > 2
+    summary_json = (out / "summary.json").read_bytes()
+    demo_chunks = sorted(p.name for p in (out / "demo").iterdir())
+    hand2 = SpringHand(cycle=0, window=(0.06, 0.21))
+    res = run_teach(out, TeachOptions(cycles=1, blocked=(1,), realtime=False, time_scale=0.4),
+                    hand=hand2, on_ready=hand2.ready, resume=True)
+    s = res.summary
+    assert s["resume"] == 1 and (out / "resume_01.json").exists()
+    assert (out / "resume_01_fig4.png").exists() and (out / "summary.json").read_bytes() == \
+        summary_json
+    assert sorted(p.name for p in (out / "demo").iterdir()) == demo_chunks  # no new demonstration
+    hist = ModelHistory(out, create=False)
+    new = [r for r in hist.versions() if r.id not in before]
+    assert [r.id for r in hist.versions()][:len(before)] == before  # the old versions kept
+    print(f"\nresumed from y v{current_y}: new versions {[(r.id, r.parent) for r in new]}, "
+          f"updates {s['updates']}")
+    # the resumed session's correction descends from the version it started from
+    assert s["updates"] >= 1 and new[0].parent == current_y and hist.current(1).id == new[-1].id
+    events = [e for e in read_log(out).events if e["kind"] == "resume"]
+    assert events[0]["from_versions"]["y"] == current_y
+    assert read_config(out)["resumes"] == 1 and read_config(out)["stage"] == "done"
+    with pytest.raises(TeachError, match="give one of them"):
+        run_teach(out, TeachOptions(realtime=False), resume=True, force=True)
+    with pytest.raises(TeachError, match="not a teaching session"):
+        other = tmp_path / "o"
+        from liveteach.storage.session import write_config
+        write_config(other, {"scenario": "peg-in-hole", "period_s": 18.0})
+        run_teach(other, TeachOptions(realtime=False), resume=True)

@@ -29,6 +29,10 @@ def register(subparsers) -> None:
     p.add_argument("--out", required=True, help="session folder")
     p.add_argument("--force", action="store_true",
                    help="if --out holds a session, move it aside (nothing is deleted)")
+    p.add_argument("--resume", action="store_true",
+                   help="peg-in-hole: continue the teaching session in --out from its current "
+                        "versions (no new demonstration; --cycles more cycles; its summary and "
+                        "figures go to resume_NN.json and resume_NN_fig3/4.png)")
     p.add_argument("--viewer", choices=("web", "desktop", "none"), default="web",
                    help="web: a page served on --host (default); desktop: a window (needs a "
                         "display); none: no viewer (an input device or a script teaches)")
@@ -108,6 +112,9 @@ def _rt_priority(args: argparse.Namespace) -> int | None:
 
 def run(args: argparse.Namespace) -> int:
     if args.task in ("goal-refinement", "nullspace"):
+        if args.resume:
+            raise ValueError(f"--resume continues a peg-in-hole teaching session; a {args.task} "
+                             "session starts anew (its models are in --out/models)")
         return run_arm(args)
     from liveteach.scenarios.peg_in_hole.teach import DRAG_GAIN, TeachOptions, run_teach
     from liveteach.sim.rig_view import RigView
@@ -124,7 +131,8 @@ def run(args: argparse.Namespace) -> int:
     viewer = _open_viewer(args, RigView().model, "master", ("upright", 0.4),
                           "drag the yellow handle")
     result = _run_session(args, viewer, lambda: run_teach(args.out, opt, viewer=viewer,
-                                                          hand=hand, force=args.force))
+                                                          hand=hand, force=args.force,
+                                                          resume=args.resume))
     if result is None:
         return 130
     s = result.summary

@@ -155,10 +155,11 @@ def _resume(folder: Path, cycles: int | None, progress: bool, realtime: bool,
     if settings.get("scenario") != SCENARIO:
         scenario = settings.get("scenario")
         if isinstance(scenario, str) and scenario.startswith("teach"):
+            task = scenario.split(" ", 1)[-1]
             raise SessionError(f"{folder}: a teaching session ({scenario!r}), which resume does "
-                               "not continue (it runs the simulated person); its versions are "
-                               f"kept: 'liveteach history {folder}' lists them, and 'liveteach "
-                               f"revert {folder} N' makes one current")
+                               "not continue (it runs the simulated person): go on teaching with "
+                               f"'liveteach teach {task} --out {folder} --resume'; "
+                               f"'liveteach history {folder}' lists its versions")
         raise SessionError(f"{folder}: not a peg-in-hole session (scenario {scenario!r})")
     try:
         cfg = PegInHoleConfig.from_session(settings)

@@ -63,7 +63,9 @@ from liveteach.sim.operator import TaskPlan
 from liveteach.sim.rig_view import RigView
 from liveteach.sim.viewer import present, simplify_polyline
 from liveteach.sim.rig import TIMESTEP, SimulatedRig
-from liveteach.storage.session import (DEMO_SIGNALS, SessionLog, SessionRecorder, claimed_folder,
+from liveteach.storage import files as lio
+from liveteach.storage.session import (DEMO_SIGNALS, ModelHistory, SessionError, SessionLock,
+                                       SessionLog, SessionRecorder, claimed_folder, read_config,
                                        write_config)
 
 #: the session's scenario name in ``session.json``
@@ -479,7 +481,8 @@ class TeachResult:
 
 
 def run_teach(out_dir, options: TeachOptions | None = None, *, viewer=None, hand=None,
-              force: bool = False, progress: bool = True, on_ready=None) -> TeachResult:
+              force: bool = False, progress: bool = True, on_ready=None,
+              resume: bool = False) -> TeachResult:
     """Run a teaching session into ``out_dir`` (see the module docstring).
 
     Parameters
@@ -501,20 +504,57 @@ def run_teach(out_dir, options: TeachOptions | None = None, *, viewer=None, hand
     TeachResult
     """
     opt = options if options is not None else TeachOptions()
+    if resume:
+        if force:
+            raise TeachError("resume continues the session in the folder and force would move "
+                             "it aside: give one of them")
+        with SessionLock(out_dir):  # the folder's lock held for the session
+            return _run_teach(Path(out_dir), opt, viewer, hand, progress, on_ready, True)
     with claimed_folder(out_dir, force) as out:  # the folder's lock held for the session
-        return _run_teach(out, opt, viewer, hand, progress, on_ready)
+        return _run_teach(out, opt, viewer, hand, progress, on_ready, False)
+
+
+def _resume_point(out: Path):
+    """What a resumed teaching session starts from: (settings, the current models, the
+    period, the recorded demonstration or None, the resume's number)."""
+    from liveteach.scenarios.peg_in_hole.resume import recorded_demonstration
+    prev = read_config(out)
+    if prev.get("scenario") != SCENARIO:
+        raise TeachError(f"{out}: not a teaching session (scenario {prev.get('scenario')!r}); "
+                         "'liveteach resume' continues an experiment's session")
+    if "period_s" not in prev or not (out / "history.json").exists():
+        raise TeachError(f"{out}: the session stopped before teaching began (no models yet): "
+                         f"start it again with --force")
+    history = ModelHistory(out, create=False)
+    missing = [AXES[a] for a in range(3) if a not in history.current_ids]
+    if missing:
+        raise TeachError(f"{out}: no current model of axis {', '.join(missing)}: start again "
+                         "with --force")
+    models = [history.current_model(a) for a in range(3)]
+    try:
+        demo = recorded_demonstration(out)
+    except SessionError:
+        demo = None
+    return prev, models, float(prev["period_s"]), demo, int(prev.get("resumes", 0)) + 1
 
 
 def _run_teach(out: Path, opt: TeachOptions, viewer, hand, progress: bool,
-               on_ready) -> "TeachResult":
-    settings = {"scenario": SCENARIO, **opt.settings()}
-    write_config(out, {**settings, "stage": "demonstration"})
-    plan = opt.plan
+               on_ready, resume: bool) -> "TeachResult":
     wall0 = time.perf_counter()
-    with SessionLog(out, signals=DEMO_SIGNALS, name="demo") as demo_log:
-        t_demo, X_demo, period = record_demonstration(opt.seed, plan, log=demo_log)
-    models, fit_info = fit_models(t_demo, X_demo, period, opt.n_components)
-    write_config(out, {**settings, "period_s": period, "stage": "teaching"})
+    if resume:  # from the versions current now, without a demonstration
+        prev, models, period, demo, n_resume = _resume_point(out)
+        settings = {**prev, "resumes": n_resume}
+        t_demo, X_demo = demo[:2] if demo is not None else (np.empty(0), np.empty((0, 3)))
+        fit_info = None
+        write_config(out, {**settings, "stage": "teaching"})
+    else:
+        n_resume = 0
+        settings = {"scenario": SCENARIO, **opt.settings()}
+        write_config(out, {**settings, "stage": "demonstration"})
+        with SessionLog(out, signals=DEMO_SIGNALS, name="demo") as demo_log:
+            t_demo, X_demo, period = record_demonstration(opt.seed, opt.plan, log=demo_log)
+        models, fit_info = fit_models(t_demo, X_demo, period, opt.n_components)
+        write_config(out, {**settings, "period_s": period, "stage": "teaching"})
     agent0 = GMRAgent(models)
     agent = GMRAgent(models)
     r0, _ = agent.reference(0.0)
@@ -532,8 +572,12 @@ def _run_teach(out: Path, opt: TeachOptions, viewer, hand, progress: bool,
     recorder = SessionRecorder(out, background=opt.realtime)
     teaching = None
     try:
-        for i, mod in enumerate(models):
-            recorder.original(mod, i, note=f"original {AXES[i]}")
+        if resume:
+            recorder.event("resume", 0.0, resume=n_resume, from_versions={
+                AXES[a]: recorder.history.current_ids[a] for a in range(3)}, cycles=opt.cycles)
+        else:
+            for i, mod in enumerate(models):
+                recorder.original(mod, i, note=f"original {AXES[i]}")
         teaching = Teaching(rig, viewer, agent, learner, recorder, opt, hand=hand)
         n_ticks = int(round(opt.cycles * period / TIMESTEP))
         loop = _TeachLoop(rig, agent, auth, coup, safety, learner, recorder, period=period,
@@ -563,9 +607,14 @@ def _run_teach(out: Path, opt: TeachOptions, viewer, hand, progress: bool,
                  extra={"ticks": run.ticks, "stopped": run.stopped})
     summary = summarize(opt, period, log, agent0, teaching, fit_info)
     write_config(out, {**settings, "period_s": period, "stage": "done"})
-    figures(out, opt, period, log, agent0, models, t_demo, X_demo, summary, teaching)
-    from liveteach.scenarios.peg_in_hole.report import write_summary
-    write_summary(out, summary)
+    stem = f"resume_{n_resume:02d}_" if resume else ""
+    figures(out, opt, period, log, agent0, models, t_demo, X_demo, summary, teaching, stem)
+    if resume:  # the first session's summary stays; each resume has its own
+        summary["resume"] = n_resume
+        lio.write_json(out / f"resume_{n_resume:02d}.json", summary)
+    else:
+        from liveteach.scenarios.peg_in_hole.report import write_summary
+        write_summary(out, summary)
     learner.models[DAD_AXIS].save(out / "models" / f"final_{AXES[DAD_AXIS]}.npz")
     return TeachResult(summary, log, teaching)
 
@@ -590,17 +639,18 @@ def summarize(opt: TeachOptions, period: float, log: RunLog, agent0: GMRAgent,
 
 
 def figures(out: Path, opt: TeachOptions, period: float, log: RunLog, agent0: GMRAgent, models,
-            t_demo, X_demo, summary: dict, teaching: Teaching) -> None:
-    """fig3.png (the demonstration, the original model and every update the person kept) and
-    fig4.png (the session's dominance and y signals), as the experiment draws them."""
+            t_demo, X_demo, summary: dict, teaching: Teaching, stem: str = "") -> None:
+    """fig3.png (the demonstration, the model the session started from and every update the
+    person kept) and fig4.png (the session's dominance and y signals), as the experiment draws
+    them; ``stem`` before the names (a resumed session's ``resume_NN_``)."""
     if not len(log.t):
         return
     from liveteach.plots import teleop as tplots
     kept = [m for m, _ in teaching._stack[1:]]
-    tplots.fig3(out / "fig3.png", t_demo, X_demo[:, DAD_AXIS], period, models[DAD_AXIS],
+    tplots.fig3(out / f"{stem}fig3.png", t_demo, X_demo[:, DAD_AXIS], period, models[DAD_AXIS],
                 agent0.phases, agent0.table(DAD_AXIS), [GMRAgent([m]).table(0) for m in kept],
                 blocked=tuple(summary["blocked"]))
-    tplots.fig4(out / "fig4.png", log.t, log.gamma[:, DAD_AXIS], log.master[:, DAD_AXIS],
+    tplots.fig4(out / f"{stem}fig4.png", log.t, log.gamma[:, DAD_AXIS], log.master[:, DAD_AXIS],
                 log.ref[:, DAD_AXIS], log.slave[:, DAD_AXIS], period,
                 summary.get("cycles_run", 1), opt.threshold,
                 summary.get("modified_phase_ranges", []), None)
