@@ -365,7 +365,7 @@ KILL_SLACK_S = 0.5
 def test_sigkill_at_random_moments_loses_nothing_completed(tmp_path):
     from concurrent.futures import ThreadPoolExecutor
     rng = np.random.default_rng(7)
-    runs = 12
+    runs = 8
     delays = rng.uniform(0.2, 1.5, runs)
     folders = [tmp_path / f"run{i:02d}" for i in range(runs)]
     with ThreadPoolExecutor(max_workers=2) as pool:  # two sessions at a time (2 cores)

@@ -410,8 +410,9 @@ def test_a_session_json_of_the_earlier_format_resumes(session, tmp_path):
 
 
 def test_sigterm_ends_a_run_as_ctrl_c_does(tmp_path):
-    """A terminal closed or a ``kill`` (SIGTERM): the run closes its session as on Ctrl+C (the
-    history and the log readable), says so on one line and exits 130, without a traceback."""
+    """A terminal closed or a ``kill`` (SIGTERM), here during the demonstration: the run closes
+    its session as on Ctrl+C (the demonstration recorded so far readable), says so on one line
+    and exits 130, without a traceback."""
     import signal
     import subprocess
     import sys
@@ -421,15 +422,17 @@ def test_sigterm_ends_a_run_as_ctrl_c_does(tmp_path):
                          stderr=subprocess.PIPE, text=True,
                          env={**os.environ, "MPLBACKEND": "Agg"})
     deadline = time.monotonic() + 120
-    while not (out / "log").is_dir() or not any((out / "log").glob("chunk_*.npz")):
+    while not (out / "demo").is_dir() or not any((out / "demo").glob("chunk_*.npz")):
         assert p.poll() is None and time.monotonic() < deadline, p.stderr.read()
-        time.sleep(0.1)
+        time.sleep(0.05)
     p.send_signal(signal.SIGTERM)
     err = p.communicate(timeout=60)[1]
     assert p.returncode == 130, err
     assert "interrupted (SIGTERM)" in err and "Traceback" not in err
-    assert len(ModelHistory(out, create=False).versions()) >= 3
-    assert read_log(out)["t"].size > 0
+    demo = read_log(out, name="demo")
+    assert demo["t"].size >= 1000  # at least the first second's chunk, every row intact
+    np.testing.assert_allclose(np.diff(demo["t"]), 1e-3, atol=1e-9)
+    assert read_config(out)["stage"] == "demonstration"
 
 
 def test_resume_says_what_to_do_with_a_teaching_session(tmp_path, capsys):

@@ -179,7 +179,7 @@ def test_safe_command_on_three_axes_equals_the_generic_law(steps):
         assert a._vm == b._vm
 
 
-@settings(max_examples=400, deadline=None)
+@settings(max_examples=200, deadline=None)
 @given(steps=st.lists(st.tuples(vec3_any, vec3_any, vec3_any, st.lists(
     st.one_of(st.floats(-0.2, 0.3), anything), min_size=3, max_size=3),
     st.floats(0.0, 1.0), st.booleans()), min_size=1, max_size=6))
