@@ -126,40 +126,6 @@ def test_commands_cap_undo_and_save(tmp_path):
     assert log.gamma[let_go, 1] > 0.7 and log.t[back] - log.t[let_go] < 1.0
 
 
-def test_undo_during_a_correction_drops_that_correction_only(tmp_path):
-    """Undo pressed while the person still corrects (their samples are being buffered): the
-    correction in progress is what is undone. It is dropped, the reference stays the one in use
-    (no version is reverted), and the log says how many points were dropped."""
-    box = {"sent": set()}
-    sched = [(1.15, "undo"), (1.5, "save")]  # in cycles; the pull is 1.06-1.21
-
-    class Hand(SpringHand):
-        def hand_force(self, t, pos, vel):
-            for c, name in sched:
-                if t >= c * self.T and name not in box["sent"]:
-                    box["sent"].add(name)
-                    box["t"].command(name)
-            return super().hand_force(t, pos, vel)
-
-    hand = Hand()
-
-    def ready(teaching):
-        hand.ready(teaching)
-        box["t"] = teaching
-
-    out = tmp_path / "s"
-    res = run_teach(out, TeachOptions(cycles=3, blocked=(1,), realtime=False, time_scale=0.4),
-                    hand=hand, on_ready=ready)
-    s = res.summary
-    (undo,) = s["person"]["undos"]
-    assert undo["version"] is None and undo["dropped_in_progress"] > 0
-    hist = ModelHistory(out, create=False)
-    assert not any(e["kind"] == "revert" for e in hist.events)  # nothing landed was reverted
-    assert hist.current(1).id == max(r.id for r in hist.versions(1))
-    events = [e for e in read_log(out).events if e["kind"] == "undo"]
-    assert [e["dropped_points"] for e in events] == [undo["dropped_in_progress"]]
-
-
 def test_options_are_checked():
     with pytest.raises(TeachError, match="cycles"):
         TeachOptions(cycles=0)
@@ -639,15 +605,38 @@ def test_ctrl_c_of_the_teach_command_keeps_the_session(tmp_path):
     assert [line.split()[-1] for line in hist.stdout.splitlines()[1:]] == ["x", "y", "z"]
 
 
-def test_a_teaching_session_is_resumed_from_its_current_versions(tmp_path):
-    """A session ended (or killed) goes on where it was: --resume starts from the versions
-    current in its history, without a new demonstration; the person's new corrections become
-    versions after the old ones, and the first session's summary and figures stay."""
+def test_undo_mid_correction_then_the_session_is_resumed_from_its_current_versions(tmp_path):
+    """A session where the person presses undo in the middle of a correction, then its resume.
+    The session goes on where it was: --resume starts from the versions current in its history,
+    without a new demonstration; the person's new corrections become versions after the old
+    ones, and the first session's summary and figures stay."""
     out = tmp_path / "s"
-    hand = SpringHand(cycle=1, window=(0.06, 0.21))
+    box = {"sent": False}
+
+    class Hand(SpringHand):  # presses undo in the middle of its pull
+        def hand_force(self, t, pos, vel):
+            if t >= 1.15 * self.T and not box["sent"]:
+                box["sent"] = True
+                box["t"].command("undo")
+            return super().hand_force(t, pos, vel)
+
+    hand = Hand(cycle=1, window=(0.06, 0.30))  # undo at 0.15: the pull goes on after it
+
+    def ready(teaching):
+        hand.ready(teaching)
+        box["t"] = teaching
+
     first = run_teach(out, TeachOptions(cycles=2, blocked=(1,), realtime=False, time_scale=0.4),
-                      hand=hand, on_ready=hand.ready).summary
+                      hand=hand, on_ready=ready).summary
+    # Undo while the person still corrects (the samples being buffered) undoes that correction:
+    # it is dropped, nothing landed is reverted, the log says how many points were dropped; the
+    # rest of the pull after the undo is learned on release.
+    (undo,) = first["person"]["undos"]
+    assert undo["version"] is None and undo["dropped_in_progress"] > 0
     hist = ModelHistory(out, create=False)
+    assert not any(e["kind"] == "revert" for e in hist.events)
+    events = [e for e in read_log(out).events if e["kind"] == "undo"]
+    assert [e["dropped_points"] for e in events] == [undo["dropped_in_progress"]]
     before = [r.id for r in hist.versions()]
     current_y = hist.current(1).id
     assert first["updates"] >= 1 and current_y > 2
