@@ -72,6 +72,8 @@ class ThreadedLearner(OnlineLearner):
                                prepare=(lambda mod, _ax=axis: prepare(_ax, mod)) if prepare else None)
             for axis, model in self.models.items()}
         self.prepared: dict = {}
+        # per axis, (batch id, points) of the batches handed over and not swapped in yet
+        self._flight: dict = {axis: [] for axis in self.models}
 
     def _tick(self, t: float) -> int:
         return int(round(t / self.dt))
@@ -82,7 +84,8 @@ class ThreadedLearner(OnlineLearner):
         # the batch's phase arcs are worked out on the worker, not in the tick
         info = lambda: (phase_arc(batch[:, 0]), t_first, t_closed, len(batch),
                         tuple(contiguous_arcs(batch[:, 0], times)) if times is not None else ())
-        self.workers[axis].submit(batch, self._tick(t_closed), info=info)
+        bid = self.workers[axis].submit(batch, self._tick(t_closed), info=info)
+        self._flight[axis].append((bid, len(batch)))
 
     def poll(self, t: float) -> list[ModelVersion]:
         """At the start of a tick: swap in finished models; returns their new versions.
@@ -95,6 +98,8 @@ class ThreadedLearner(OnlineLearner):
             if rec is None:
                 continue
             phase_range, t_first, t_closed, n, ranges = rec.info
+            # this model was learned on top of every batch handed over before it
+            self._flight[axis] = [(b, k) for b, k in self._flight[axis] if b > rec.batch_id]
             self._count[axis] += 1
             v = ModelVersion(self._count[axis], axis, rec.model, phase_range, t_first, t_closed,
                              float(t), rec.update_ms, n, ranges)
@@ -105,14 +110,16 @@ class ThreadedLearner(OnlineLearner):
         return out
 
     def in_progress(self, axis: int) -> int:
-        """As :meth:`OnlineLearner.in_progress`: the buffer's points, plus one for each batch
-        the axis's worker has not swapped in yet (its size is known on the worker only)."""
-        return self._fill[axis] + self.workers[axis].in_flight()
+        """As :meth:`OnlineLearner.in_progress`: the buffer's points and those of the batches
+        handed to the axis's worker and not swapped in yet (a failed update's are not)."""
+        failed = {r.batch_id for r in self.workers[axis].errors}
+        return self._fill[axis] + sum(k for b, k in self._flight[axis] if b not in failed)
 
     def reset(self, axis: int, model) -> None:
         """As :meth:`OnlineLearner.reset`; the axis's worker drops the batches in flight."""
         super().reset(axis, model)
         self.workers[axis].reset(model)
+        self._flight[axis] = []
 
     @property
     def errors(self) -> list:

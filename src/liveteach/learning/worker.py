@@ -165,14 +165,6 @@ class UpdateWorker:
             self.model = model
             self._latest = model
 
-    def in_flight(self) -> int:
-        """Batches submitted whose result is not swapped in yet (queued, being learned, or
-        learned and waiting for their tick)."""
-        n = len(self._pending) + (self._slot is not None)
-        if self.threaded:
-            n += self._jobs.unfinished_tasks
-        return n
-
     def drain(self, timeout: float = 10.0) -> None:
         """Wait until every submitted batch has been learned (threaded mode)."""
         if not self.threaded:

@@ -26,8 +26,12 @@ def wrap(x, period: float = TWO_PI):
     -------
     float or array, same shape as ``x``.
     """
+    # np.mod can return `period` itself for tiny negative inputs (rounding): fold it back. A
+    # float (the control loop's phase, every tick) on plain floats: Python's % is np.mod's value
+    if type(x) is float:
+        out = x % period
+        return out - period if out >= period else out
     out = np.mod(x, period)
-    # np.mod can return `period` itself for tiny negative inputs (rounding): fold it back.
     return np.where(out >= period, out - period, out) if np.ndim(out) else (
         out - period if out >= period else out)
 
@@ -146,13 +150,11 @@ class RhythmicPhase:
 
         Returns
         -------
-        float or array of the same shape, radians in ``[0, 2*pi)``. A float (the control loop's
-        case, every tick) is computed with plain floats: Python's ``%`` gives ``np.mod``'s value.
+        float or array of the same shape, radians in ``[0, 2*pi)`` (a float for a float ``t``).
         """
         if type(t) is not float and np.ndim(t):
             return wrap(TWO_PI * np.asarray(t, dtype=float) / self.period)
-        s = (TWO_PI * float(t) / self.period) % TWO_PI
-        return s - TWO_PI if s >= TWO_PI else s
+        return wrap(TWO_PI * float(t) / self.period)
 
     def derivative(self, t):
         """ds/dt at time ``t`` (rad/s), same shape as ``t``."""

@@ -187,11 +187,9 @@ class TeleopLoop:
         st = dev.read()
         t = st.t
         if learner is not None:  # a finished update is swapped in at the start of a tick
-            for v in learner.poll(t):
-                self.agent.set_model(v.axis, v.model, learner.prepared.get(v.axis))
-                if recorder is not None:
-                    recorder.version(v.model, v.axis, phase_range=v.phase_range,
-                                     n_points=v.n_points, alpha=learner.alpha, t=t)
+            versions = learner.poll(t)
+            if versions:
+                self._swap_in(versions, t)
         hooks.start(t)
         s = self.phase(t)
         local = dev.local()
@@ -250,14 +248,19 @@ class TeleopLoop:
         points) is learned now, every batch in flight is finished, and each finished update is
         swapped into the agent and recorded as a version (at ``t_last`` + one tick), as the next
         tick would have done."""
-        learner, recorder = self.learner, self.recorder
+        learner = self.learner
         if getattr(learner, "flush_on_release", False):
             for axis in list(learner.models):
                 if learner.buffered(axis) >= learner.min_flush:
                     learner.flush(axis)
         learner.finish()
         t = t_last + self.dt
-        for v in learner.poll(t):
+        self._swap_in(learner.poll(t), t)
+
+    def _swap_in(self, versions, t: float) -> None:
+        """The learner's new versions into the agent and, with a recorder, into the session."""
+        learner, recorder = self.learner, self.recorder
+        for v in versions:
             self.agent.set_model(v.axis, v.model, learner.prepared.get(v.axis))
             if recorder is not None:
                 recorder.version(v.model, v.axis, phase_range=v.phase_range,

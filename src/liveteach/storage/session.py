@@ -53,7 +53,8 @@ _PARTS = {"ModelHistory": "history", "VersionRecord": "history",
 __all__ = ["HISTORY_FORMAT", "LOG_FORMAT_CLASS", "FORMAT_VERSION", "SESSION_MARKERS",
            "SessionError", "SessionExistsError", "write_config", "read_config",
            "session_markers", "move_aside", "prepare_output_folder", "SessionBusyError",
-           "SessionLock", "refuse_session_file", "session_busy", "claimed_folder", "LOCK_NAME", *_PARTS]
+           "SessionLock", "refuse_session_file", "session_busy", "claimed_folder",
+           "open_output_folder", "LOCK_NAME", *_PARTS]
 
 
 def __getattr__(name: str):
@@ -201,15 +202,21 @@ def session_busy(folder) -> bool:
         return True
 
 
-@contextlib.contextmanager
-def claimed_folder(folder, force: bool = False):
-    """:func:`prepare_output_folder`, then the new run's :class:`SessionLock` held on the folder
-    for as long as the ``with`` block runs; yields the folder (a Path). An earlier session moved
-    aside is said on stderr."""
+def open_output_folder(folder, force: bool = False) -> Path:
+    """:func:`prepare_output_folder`, saying on stderr where an earlier session was moved;
+    returns the folder (a Path)."""
     folder = Path(folder)
     moved = prepare_output_folder(folder, force)
     if moved is not None:
         print(f"liveteach: moved the earlier session in {folder} to {moved}", file=sys.stderr)
+    return folder
+
+
+@contextlib.contextmanager
+def claimed_folder(folder, force: bool = False):
+    """:func:`open_output_folder`, then the new run's :class:`SessionLock` held on the folder for
+    as long as the ``with`` block runs; yields the folder (a Path)."""
+    folder = open_output_folder(folder, force)
     with SessionLock(folder):
         yield folder
 
@@ -243,9 +250,9 @@ def prepare_output_folder(folder, force: bool = False) -> Path | None:
     if folder.exists() and not folder.is_dir():
         raise NotADirectoryError(f"{folder} is a file, not a folder: give a folder for the run's "
                                  "outputs (it is created if missing)")
-    if folder.is_dir() and session_busy(folder):  # never moved away from under a running session
-        raise SessionBusyError(f"{folder} is in use by a running session: wait until it ends, "
-                               "or choose another folder (--force does not move a running one)")
+    if (folder / LOCK_NAME).exists():  # never moved away from under a running session
+        with SessionLock(folder):  # SessionBusyError naming the running process, if one holds it
+            pass
     found = session_markers(folder)
     moved = None
     if found:

@@ -74,14 +74,19 @@ def _nonnegative(unit: str) -> Callable[[Any], float]:
     return convert
 
 
+def _peg_options(params: dict) -> tuple[dict, list | None]:
+    """A peg-in-hole cell's parameters as the run takes them: the rest, and the fault specs."""
+    p = dict(params)
+    faults = p.pop("faults", "")
+    return p, (faults.split(",") if faults else None)
+
+
 def _peg_in_hole(params: dict, folder: Path) -> dict:
     from liveteach.scenarios.peg_in_hole.criteria import judge
     from liveteach.scenarios.peg_in_hole import run_peg_in_hole
 
-    p = dict(params)
-    faults = p.pop("faults", "")
-    s = run_peg_in_hole(folder, faults=faults.split(",") if faults else None, workload=False,
-                        figures=False, progress=False, **p)
+    p, faults = _peg_options(params)
+    s = run_peg_in_hole(folder, faults=faults, workload=False, figures=False, progress=False, **p)
     fails = judge(s, p.get("threshold", 0.7))
     row = {"success": not fails, "reasons": "; ".join(fails),
            "locality_rms_mm": s["locality_rms_mm"], "locality_max_mm": s["locality_max_mm"],
@@ -102,10 +107,8 @@ def _check_peg_in_hole(params: dict) -> None:
     """The run's own checks (:class:`~liveteach.scenarios.peg_in_hole.config.PegInHoleConfig`)."""
     from liveteach.scenarios.peg_in_hole.config import PegInHoleConfig
 
-    p = dict(params)
-    faults = p.pop("faults", "")
-    PegInHoleConfig(faults=faults.split(",") if faults else None, workload=False, progress=False,
-                    figures=False, **p)
+    p, faults = _peg_options(params)
+    PegInHoleConfig(faults=faults, workload=False, progress=False, figures=False, **p)
 
 
 def _check_goal_refinement(params: dict) -> None:

@@ -16,7 +16,6 @@ link 7, the elbow at the end of link 3) rather than identified from the residual
 """
 from __future__ import annotations
 
-import sys
 from pathlib import Path
 from typing import Callable
 
@@ -25,7 +24,7 @@ import numpy as np
 from liveteach.runtime.arm import DT, ArmLoop, ControlGains, Reference
 from liveteach.runtime.loop import SimClock
 from liveteach.sim.arm import ArmWithHand, Hand, LWR4Arm
-from liveteach.storage.session import prepare_output_folder
+from liveteach.storage.session import open_output_folder
 
 START_Q = np.deg2rad([0.0, 30.0, 0.0, -70.0, 0.0, 80.0, 0.0])
 GOAL = np.array([0.45, 0.30, 0.30])
@@ -127,10 +126,7 @@ def output_folder(out_dir, force: bool = False) -> Path:
     refused with :class:`~liveteach.storage.session.SessionExistsError` unless ``force``; with
     ``force`` it is moved aside (nothing is deleted; said on stderr), so that a run never leaves
     its files mixed with an earlier run's."""
-    out = Path(out_dir)
-    moved = prepare_output_folder(out, force)
-    if moved is not None:
-        print(f"liveteach: moved the earlier session in {out} to {moved}", file=sys.stderr)
+    out = open_output_folder(out_dir, force)
     (out / "demos").mkdir(parents=True, exist_ok=True)
     (out / "models").mkdir(parents=True, exist_ok=True)
     return out

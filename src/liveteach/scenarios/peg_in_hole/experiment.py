@@ -450,7 +450,6 @@ def run_config(out_dir, cfg: PegInHoleConfig) -> dict:
     """:func:`run_peg_in_hole` with its options as a :class:`PegInHoleConfig`. A folder that
     holds a session is refused unless ``force`` (then moved aside); the run holds the folder's
     lock (:class:`liveteach.storage.session.SessionLock`) until it ends."""
-    parse_faults(cfg.faults)  # a bad spec fails before anything is written
     with claimed_folder(out_dir, cfg.force) as out:
         return _run_config(out, cfg)
 

@@ -106,6 +106,23 @@ def _person(folder: Path, history: ModelHistory) -> dict | None:
     return known
 
 
+def current_models(folder, history) -> list:
+    """The model of each axis (x, y, z) current in ``history``; :class:`SessionError` naming an
+    axis that has none."""
+    missing = [AXES[a] for a in range(3) if a not in history.current_ids]
+    if missing:
+        raise SessionError(f"{folder}: no current model of axis {', '.join(missing)}")
+    return [history.current_model(a) for a in range(3)]
+
+
+def demonstration_if_recorded(folder):
+    """:func:`recorded_demonstration`, or None when the folder holds no complete one."""
+    try:
+        return recorded_demonstration(folder)
+    except SessionError:
+        return None
+
+
 def resume_session(session_dir, cycles: int | None = None, progress: bool = True,
                    realtime: bool = False, figures: bool = True) -> dict:
     """Run more supervised cycles of a recorded peg-in-hole session.
@@ -173,13 +190,8 @@ def _resume(folder: Path, cycles: int | None, progress: bool, realtime: bool,
     # were written)
     fitted = history is None or (not any(r.parent is not None for r in history.versions())
                                  and any(a not in history.current_ids for a in range(3)))
-    if fitted:
-        demo = recorded_demonstration(folder)
-    else:  # for Fig. 3 only
-        try:
-            demo = recorded_demonstration(folder)
-        except SessionError:
-            demo = None
+    # killed before the supervised execution: the demonstration is needed; else for Fig. 3 only
+    demo = recorded_demonstration(folder) if fitted else demonstration_if_recorded(folder)
     if fitted:  # killed before the supervised execution: fit from the demonstration
         if demo is None:
             raise SessionError(f"{folder}: no models and no recorded demonstration: nothing to "
@@ -193,11 +205,8 @@ def _resume(folder: Path, cycles: int | None, progress: bool, realtime: bool,
         cycles = cfg.cycles if cycles is None else cycles
         start_ids, person, seed, cap_time = None, None, cfg.seed, cap_t
     else:
-        missing = [AXES[a] for a in range(3) if a not in history.current_ids]
-        if missing:
-            raise SessionError(f"{folder}: no current model of axis {', '.join(missing)}")
+        models = current_models(folder, history)
         start_ids = {AXES[a]: history.current_ids[a] for a in range(3)}
-        models = [history.current_model(a) for a in range(3)]
         period = float(settings["period_s"])
         state = {k: settings.get(k) for k in ("period_s", "cap_time_s", "stage")}
         cycles = 2 if cycles is None else cycles

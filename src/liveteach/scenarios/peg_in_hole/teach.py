@@ -517,7 +517,7 @@ def run_teach(out_dir, options: TeachOptions | None = None, *, viewer=None, hand
 def _resume_point(out: Path):
     """What a resumed teaching session starts from: (settings, the current models, the
     period, the recorded demonstration or None, the resume's number)."""
-    from liveteach.scenarios.peg_in_hole.resume import recorded_demonstration
+    from liveteach.scenarios.peg_in_hole.resume import current_models, demonstration_if_recorded
     prev = read_config(out)
     if prev.get("scenario") != SCENARIO:
         raise TeachError(f"{out}: not a teaching session (scenario {prev.get('scenario')!r}); "
@@ -525,17 +525,12 @@ def _resume_point(out: Path):
     if "period_s" not in prev or not (out / "history.json").exists():
         raise TeachError(f"{out}: the session stopped before teaching began (no models yet): "
                          f"start it again with --force")
-    history = ModelHistory(out, create=False)
-    missing = [AXES[a] for a in range(3) if a not in history.current_ids]
-    if missing:
-        raise TeachError(f"{out}: no current model of axis {', '.join(missing)}: start again "
-                         "with --force")
-    models = [history.current_model(a) for a in range(3)]
     try:
-        demo = recorded_demonstration(out)
-    except SessionError:
-        demo = None
-    return prev, models, float(prev["period_s"]), demo, int(prev.get("resumes", 0)) + 1
+        models = current_models(out, ModelHistory(out, create=False))
+    except SessionError as e:
+        raise TeachError(f"{e}: start again with --force") from None
+    return (prev, models, float(prev["period_s"]), demonstration_if_recorded(out),
+            int(prev.get("resumes", 0)) + 1)
 
 
 def _run_teach(out: Path, opt: TeachOptions, viewer, hand, progress: bool,
