@@ -187,3 +187,28 @@ def test_flush_is_off_by_default_and_min_flush_is_checked(model):
     for bad in (5, 101, 2.5, True):
         with pytest.raises(ValueError, match="min_flush"):
             OnlineLearner({1: model}, batch_size=100, flush_on_release=True, min_flush=bad)
+
+
+@pytest.mark.parametrize("threaded", [False, True])
+def test_in_progress_is_the_correction_not_yet_in_the_model(model, threaded):
+    """What an undo would drop: the buffer while the person fills it and every batch handed
+    over and not swapped in; a remainder left after letting go (under min_flush) is not a
+    correction in progress, and neither is anything once swapped in."""
+    from liveteach.learning.learner_thread import ThreadedLearner
+    kw = dict(flush_on_release=True, min_flush=50)
+    ln = (ThreadedLearner({1: model}, 200, 10.0, 0.7, dt=1e-3, threaded=False, **kw)
+          if threaded else OnlineLearner({1: model}, 200, 10.0, 0.7, **kw))
+    hold, free = np.array([0.0, 0.85, 0.0]), np.zeros(3)
+    t, k = 0.0, 0
+    for _ in range(30):  # filling: 30 points
+        ln.offer(t, 0.5 + 1e-3 * k, np.array([0.0, 0.02, 0.0]), hold)
+        t, k = t + 1e-3, k + 1
+    assert ln.in_progress(1) == 30
+    ln.offer(t, 0.5 + 1e-3 * k, np.zeros(3), free)  # let go: 30 < min_flush stays buffered
+    assert ln.buffered(1) == 30 and ln.in_progress(1) == 0
+    for _ in range(200):  # a batch of 200 (the 30 first) handed over, 30 filling again
+        t, k = t + 1e-3, k + 1
+        ln.offer(t, 0.5 + 1e-3 * k, np.array([0.0, 0.02, 0.0]), hold)
+    assert ln.in_progress(1) == 200 + 30
+    ln.poll(t + 1e-3)
+    assert ln.in_progress(1) == 30 and len(ln.updates(1)) == 1

@@ -219,6 +219,7 @@ class OnlineLearner:
         self._buf = {a: np.empty((self.batch_size, 3)) for a in self.models}  # s, x, t
         self._fill = {a: 0 for a in self.models}
         self._t_first = {a: None for a in self.models}
+        self._t_offer = None  # the last offered sample's time
         self._pending: list[ModelVersion] = []
         self._times = None  # control-loop times of the batch being submitted
         self._count = {a: 0 for a in self.models}
@@ -243,6 +244,7 @@ class OnlineLearner:
             Operator dominance.
         """
         thr = self.threshold
+        self._t_offer = t
         for a in self._buf:
             if gamma[a] <= thr:
                 if self.flush_on_release and self._fill[a] >= self.min_flush:
@@ -298,11 +300,18 @@ class OnlineLearner:
         """Points waiting in ``axis``'s buffer."""
         return self._fill[axis]
 
+    def _filling(self, axis: int) -> int:
+        """The buffer's points while the person is giving them (the last offered sample is in
+        it), else 0: a short remainder left after letting go waits for the next correction
+        and is not one in progress."""
+        i = self._fill[axis]
+        return i if i and self._buf[axis][i - 1, 2] == self._t_offer else 0
+
     def in_progress(self, axis: int) -> int:
-        """Points of ``axis`` the person has given that are not in a swapped-in model yet: the
-        buffer and the batches learned or being learned but not swapped in (0: every correction
-        so far is in the model in use)."""
-        return self._fill[axis] + sum(v.n_points for v in self._pending if v.axis == axis)
+        """Points of ``axis`` of a correction not in a swapped-in model yet: the buffer while the
+        person fills it and the batches learned or being learned but not swapped in (0: every
+        correction so far is in the model in use)."""
+        return self._filling(axis) + sum(v.n_points for v in self._pending if v.axis == axis)
 
     def submit(self, axis: int, batch: np.ndarray, t_first: float, t_closed: float) -> None:
         """Learn one batch (full, or a flushed partial buffer); the result waits for :meth:`poll`.

@@ -110,10 +110,11 @@ class ThreadedLearner(OnlineLearner):
         return out
 
     def in_progress(self, axis: int) -> int:
-        """As :meth:`OnlineLearner.in_progress`: the buffer's points and those of the batches
-        handed to the axis's worker and not swapped in yet (a failed update's are not)."""
+        """As :meth:`OnlineLearner.in_progress`: the buffer while the person fills it and the
+        points of the batches handed to the axis's worker and not swapped in yet (a failed
+        update's are not)."""
         failed = {r.batch_id for r in self.workers[axis].errors}
-        return self._fill[axis] + sum(k for b, k in self._flight[axis] if b not in failed)
+        return self._filling(axis) + sum(k for b, k in self._flight[axis] if b not in failed)
 
     def reset(self, axis: int, model) -> None:
         """As :meth:`OnlineLearner.reset`; the axis's worker drops the batches in flight."""
